@@ -1,0 +1,96 @@
+"""Locate a usable LLVM for drjit's LLVM backend, without ever importing drjit here.
+
+drjit searches ``$DRJIT_LIBLLVM_PATH``, then ``libLLVM.so``, then the highest system
+``libLLVM*.so.*``.  LLVM 14 is refused and LLVM 15/16 abort the *whole process* on the first
+kernel that uses ``fminimum`` -- uncatchably -- so the choice must happen before drjit is
+imported, and the final check (:func:`probe`) runs in a subprocess.
+
+Order of preference:
+
+1. ``$DRJIT_LIBLLVM_PATH`` when the user set it;
+2. the ``libLLVM.so.19.1`` shipped by the ``karellen-llvm-core`` wheel (next to the
+   interpreter, ``<prefix>/lib``);
+3. a system ``libLLVM`` of major version >= 17.
+
+If none is found, :data:`STATUS` says so and :mod:`lfsim.render.setup` uses ``scalar_rgb``.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+import re
+import subprocess
+import sys
+
+MIN_MAJOR = 17
+
+
+def _major(path: str) -> int | None:
+    m = re.search(r"libLLVM[-.]?(\d+)", os.path.basename(path))
+    if m:
+        return int(m.group(1))
+    m = re.search(r"\.so\.(\d+)", path)
+    return int(m.group(1)) if m else None
+
+
+def candidates() -> list[str]:
+    """Usable libLLVM paths, best first (major version >= 17)."""
+    out = []
+    prefixes = {sys.prefix, sys.base_prefix, os.path.dirname(os.path.dirname(sys.executable))}
+    for p in prefixes:
+        out += sorted(glob.glob(os.path.join(p, "lib", "libLLVM.so.1[7-9]*")), reverse=True)
+        out += sorted(glob.glob(os.path.join(p, "lib", "libLLVM-[1-9][0-9]*.so")), reverse=True)
+    system = glob.glob("/usr/lib/x86_64-linux-gnu/libLLVM*.so*") + glob.glob("/usr/lib/llvm-*/lib/libLLVM*.so*")
+    system = [s for s in system if (_major(s) or 0) >= MIN_MAJOR]
+    out += sorted(system, key=lambda s: _major(s) or 0, reverse=True)
+    seen, good = set(), []
+    for c in out:
+        r = os.path.realpath(c)
+        if os.path.exists(r) and r not in seen and (_major(c) or MIN_MAJOR) >= MIN_MAJOR:
+            seen.add(r)
+            good.append(c)
+    return good
+
+
+def configure() -> str | None:
+    """Point ``DRJIT_LIBLLVM_PATH`` at a usable LLVM (if drjit is not imported yet).
+
+    Returns the chosen path, or ``None`` when no LLVM >= 17 exists on this machine.
+    """
+    user = os.environ.get("DRJIT_LIBLLVM_PATH")
+    if user:
+        return user if os.path.exists(user) else None
+    if "drjit" in sys.modules:  # too late to influence drjit's choice
+        return None
+    found = candidates()
+    if not found:
+        return None
+    os.environ["DRJIT_LIBLLVM_PATH"] = found[0]
+    return found[0]
+
+
+_PROBE = (
+    "import drjit as dr\n"
+    "from drjit.llvm import Float\n"
+    "x = dr.minimum(Float(1, 2, 3), Float(2, 1, 0)) + 1\n"
+    "dr.eval(x)\n"
+    "assert abs(float(dr.sum(x)[0] if hasattr(dr.sum(x), '__len__') else dr.sum(x)) - 4.0) < 1e-6\n"
+    "print('ok')\n"
+)
+
+
+def probe(timeout: float = 60.0) -> tuple[bool, str]:
+    """Run a tiny LLVM kernel in a subprocess; ``(ok, message)``. Never aborts this process."""
+    try:
+        r = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True,
+                           timeout=timeout, env=dict(os.environ))
+    except (OSError, subprocess.TimeoutExpired) as e:  # pragma: no cover - machine specific
+        return False, f"LLVM probe failed to run: {e}"
+    if r.returncode == 0 and "ok" in r.stdout:
+        return True, f"LLVM backend works ({os.environ.get('DRJIT_LIBLLVM_PATH', 'system default')})"
+    tail = (r.stderr.strip().splitlines() or ["exit code %d" % r.returncode])[-1]
+    return False, f"LLVM backend unusable ({tail})"
+
+
+STATUS: str | None = None

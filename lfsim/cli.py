@@ -1,0 +1,50 @@
+"""The ``lfsim`` command.
+
+Each subsystem registers its own subcommands (a ``register(subparsers)`` function in its
+``cli`` module, listed in :data:`COMMAND_MODULES`).  Bad input exits with status 2 and a
+one-line reason; no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from .errors import LfsimError
+
+COMMAND_MODULES = [
+    "lfsim.commands",          # import, capture, designs, info, demo
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    p = argparse.ArgumentParser(prog="lfsim", description="Compressive light field camera testbed")
+    p.add_argument("--version", action="version", version=f"lfsim {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 1
+    try:
+        rc = args.func(args)
+    except LfsimError as e:
+        print(f"lfsim {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"lfsim {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return int(rc or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

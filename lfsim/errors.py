@@ -1,0 +1,47 @@
+"""One error type for bad input, with one-line messages that name the problem.
+
+Every public entry point validates its input with these helpers, so a user sees
+``lfsim: light field contains 3 NaN values`` rather than a traceback from inside numpy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class LfsimError(ValueError):
+    """Bad input or an impossible request; the message is one line and names the problem."""
+
+
+def require(cond: bool, msg: str) -> None:
+    if not cond:
+        raise LfsimError(msg)
+
+
+def check_array(a, what: str, ndim: int | tuple[int, ...] | None = None, *, finite: bool = True,
+                nonneg: bool = False, lo: float | None = None, hi: float | None = None,
+                dtype=np.float32) -> np.ndarray:
+    """Return ``a`` as an ndarray of ``dtype`` after shape and value checks."""
+    try:
+        arr = np.asarray(a)
+    except Exception as e:  # pragma: no cover - exotic inputs
+        raise LfsimError(f"{what}: cannot be read as an array ({e})") from None
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
+        raise LfsimError(f"{what}: expected a numeric array, got dtype {arr.dtype}")
+    if ndim is not None:
+        nd = (ndim,) if isinstance(ndim, int) else tuple(ndim)
+        if arr.ndim not in nd:
+            raise LfsimError(f"{what}: expected {' or '.join(map(str, nd))} dimensions, got shape {arr.shape}")
+    if dtype is not None:
+        arr = arr.astype(dtype, copy=False)
+    if finite and arr.size and not np.isfinite(arr).all():
+        nan = int(np.isnan(arr).sum())
+        inf = int(np.isinf(arr).sum())
+        raise LfsimError(f"{what}: contains {nan} NaN and {inf} Inf values")
+    if nonneg and arr.size and arr.min() < 0:
+        raise LfsimError(f"{what}: negative values (min {float(arr.min()):.4g}); radiance must be >= 0")
+    if lo is not None and arr.size and arr.min() < lo:
+        raise LfsimError(f"{what}: values must lie in [{lo}, {hi}], min is {float(arr.min()):.4g}")
+    if hi is not None and arr.size and arr.max() > hi:
+        raise LfsimError(f"{what}: values must lie in [{lo}, {hi}], max is {float(arr.max()):.4g}")
+    return arr

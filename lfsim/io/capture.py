@@ -1,0 +1,102 @@
+"""Capture folders: sensor images + the operator that produced them + metadata.
+
+A simulated camera and a real rig both produce a :class:`Capture`; nothing downstream can
+tell them apart.  On disk a capture is a folder::
+
+    capture/
+      shot_00.exr ...     sensor images (H, W, C), radiance units, one file per shot
+      operator.npz        weights (S, V, U, H, W), period, name (the forward model used)
+      capture.json        design, sensor settings, source, tau, light field shape, ...
+
+The folder is written to a temporary sibling and renamed into place, so an interrupted
+write never leaves a half-written capture.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import LfsimError
+from ..optics.pixelwise import PixelwiseOperator
+from .exr import read_image, write_image
+
+
+@dataclass
+class Capture:
+    """Sensor images (S, H, W, C) and their forward model."""
+
+    images: np.ndarray
+    operator: PixelwiseOperator
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        im = np.asarray(self.images, np.float32)
+        if im.ndim == 3:
+            im = im[None]
+        if im.ndim != 4:
+            raise LfsimError(f"capture: images must be (S, H, W, C), got shape {im.shape}")
+        if im.shape[:3] != self.operator.oshape:
+            raise LfsimError(f"capture: images {im.shape[:3]} do not match the operator's output {self.operator.oshape}")
+        if not np.isfinite(im).all():
+            raise LfsimError(f"capture: sensor images contain {int((~np.isfinite(im)).sum())} NaN/Inf values")
+        self.images = im
+
+    @property
+    def lf_shape(self) -> tuple[int, int, int, int, int]:
+        return tuple(self.operator.ishape) + (self.images.shape[-1],)  # type: ignore[return-value]
+
+    def stats(self) -> dict:
+        im = self.images
+        return {"shots": int(im.shape[0]), "size": [int(im.shape[2]), int(im.shape[1])], "channels": int(im.shape[3]),
+                "min": float(im.min()), "mean": float(im.mean()), "max": float(im.max()), "tau": self.operator.tau()}
+
+    def save(self, folder: str) -> None:
+        folder = os.path.abspath(folder)
+        parent = os.path.dirname(folder)
+        os.makedirs(parent, exist_ok=True)
+        tmp = tempfile.mkdtemp(prefix=".tmp-capture-", dir=parent)
+        try:
+            for s in range(self.images.shape[0]):
+                write_image(os.path.join(tmp, f"shot_{s:02d}.exr"), self.images[s], {"shot": s})
+            op = self.operator
+            np.savez_compressed(os.path.join(tmp, "operator.npz"), weights=op.weights,
+                                period=np.array(op.period if op.period else [-1, -1]), name=np.array(op.name))
+            meta = {**self.meta, "shots": int(self.images.shape[0]), "lf_shape": list(self.lf_shape),
+                    "tau": op.tau(), "operator": op.name}
+            with open(os.path.join(tmp, "capture.json"), "w") as f:
+                json.dump(meta, f, indent=2)
+            if os.path.isdir(folder):
+                shutil.rmtree(folder)
+            os.replace(tmp, folder)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+
+    @classmethod
+    def load(cls, folder: str) -> "Capture":
+        if not os.path.isdir(folder):
+            raise LfsimError(f"{folder}: no such capture folder")
+        jpath = os.path.join(folder, "capture.json")
+        opath = os.path.join(folder, "operator.npz")
+        for p in (jpath, opath):
+            if not os.path.exists(p):
+                raise LfsimError(f"{folder}: not a capture folder (missing {os.path.basename(p)})")
+        try:
+            with open(jpath) as f:
+                meta = json.load(f)
+        except ValueError as e:
+            raise LfsimError(f"{jpath}: corrupt JSON ({e})") from None
+        try:
+            z = np.load(opath)
+            w, per, name = z["weights"], z["period"], str(z["name"])
+        except Exception as e:
+            raise LfsimError(f"{opath}: unreadable operator ({e})") from None
+        op = PixelwiseOperator(w, None if per[0] < 0 else tuple(int(p) for p in per), name)
+        shots = [read_image(os.path.join(folder, f"shot_{s:02d}.exr"))[0] for s in range(int(meta.get("shots", w.shape[0])))]
+        return cls(np.stack(shots), op, meta)

@@ -1,0 +1,116 @@
+"""OpenEXR light fields and images.
+
+Layout: one part, one layer per view named ``v{v}u{u}`` with channels ``R, G, B`` (or ``Y``
+for one channel), float32, ZIP compression; the metadata (shape, geometry, provenance) is a
+JSON string in the header attribute ``lfsim``.  Round trips are bit-exact.  Files are
+written atomically (a temporary file renamed into place).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+
+import numpy as np
+
+from ..errors import LfsimError
+from ..lightfield import Geometry, LightField
+
+ATTR = "lfsim"
+_CH = {1: ("Y",), 3: ("R", "G", "B")}
+
+
+def _atomic_write(path: str, write) -> None:
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1], dir=d)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+
+
+def _write_channels(path: str, channels: dict, meta: dict) -> None:
+    import OpenEXR
+
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
+              ATTR: json.dumps(meta)}
+    _atomic_write(path, lambda tmp: OpenEXR.File(header, channels).write(tmp))
+
+
+def _read_channels(path: str) -> tuple[dict, dict]:
+    import OpenEXR
+
+    if not os.path.exists(path):
+        raise LfsimError(f"{path}: no such file")
+    try:
+        f = OpenEXR.File(path, separate_channels=True)
+        header = f.header()
+        chans = {k: np.asarray(v.pixels) for k, v in f.channels().items()}
+    except Exception as e:
+        raise LfsimError(f"{path}: not a readable OpenEXR file ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
+    meta = {}
+    if ATTR in header:
+        try:
+            meta = json.loads(header[ATTR])
+        except (TypeError, ValueError):
+            raise LfsimError(f"{path}: corrupt '{ATTR}' metadata attribute") from None
+    return chans, meta
+
+
+def write_lightfield(path: str, lf: LightField, extra: dict | None = None) -> None:
+    """Write ``lf`` to ``path`` (one layer per view, JSON metadata)."""
+    V, U, H, W, C = lf.shape
+    names = _CH[C]
+    chans = {f"v{v}u{u}.{n}": np.ascontiguousarray(lf.data[v, u, :, :, c])
+             for v in range(V) for u in range(U) for c, n in enumerate(names)}
+    meta = {"kind": "lightfield", **lf.metadata(), **(extra or {})}
+    _write_channels(path, chans, meta)
+
+
+def read_lightfield(path: str) -> LightField:
+    """Read a light field written by :func:`write_lightfield`."""
+    chans, meta = _read_channels(path)
+    if meta.get("kind") != "lightfield" or "shape" not in meta:
+        raise LfsimError(f"{path}: not an lfsim light field (no '{ATTR}' metadata with kind=lightfield)")
+    V, U, H, W, C = meta["shape"]
+    if C not in _CH:
+        raise LfsimError(f"{path}: metadata says {C} channels, expected 1 or 3")
+    data = np.empty((V, U, H, W, C), np.float32)
+    for v in range(V):
+        for u in range(U):
+            for c, n in enumerate(_CH[C]):
+                key = f"v{v}u{u}.{n}"
+                if key not in chans:
+                    raise LfsimError(f"{path}: missing channel {key} (file truncated or not a {V}x{U} light field)")
+                px = chans[key]
+                if px.shape != (H, W):
+                    raise LfsimError(f"{path}: channel {key} is {px.shape}, metadata says {(H, W)}")
+                data[v, u, :, :, c] = px
+    return LightField(data, Geometry.from_dict(meta.get("geometry")), check=False)
+
+
+def write_image(path: str, img: np.ndarray, meta: dict | None = None) -> None:
+    """Write an (H, W, C) float image (C = 1 or 3) to EXR."""
+    img = np.asarray(img, np.float32)
+    if img.ndim == 2:
+        img = img[..., None]
+    if img.ndim != 3 or img.shape[2] not in _CH:
+        raise LfsimError(f"write_image: expected (H, W, 1|3), got shape {img.shape}")
+    names = _CH[img.shape[2]]
+    _write_channels(path, {n: np.ascontiguousarray(img[..., c]) for c, n in enumerate(names)},
+                    {"kind": "image", **(meta or {})})
+
+
+def read_image(path: str) -> tuple[np.ndarray, dict]:
+    """Read an EXR image as (H, W, C) float32 and its lfsim metadata (may be empty)."""
+    chans, meta = _read_channels(path)
+    for names in (("R", "G", "B"), ("Y",)):
+        if all(n in chans for n in names):
+            return np.stack([chans[n].astype(np.float32) for n in names], axis=-1), meta
+    raise LfsimError(f"{path}: expected R,G,B or Y channels, found {sorted(chans)}")

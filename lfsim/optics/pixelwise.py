@@ -1,0 +1,98 @@
+"""Per-pixel weighting operators: every design whose sensor pixel sums the rays of its own
+spatial position, ``i_s(y, x) = sum_{v,u} w_s(v, u, y, x) l(v, u, y, x)`` (paper Eq. 3: each
+submatrix Phi_j is diagonal).
+
+Mask at an offset, coded aperture, dual layer, lenslet and coded lenslet are all of this
+form; they differ only in how the weights are made (:mod:`lfsim.optics.designs`).  A
+calibrated operator measured on a real rig is one too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import LfsimError
+from .base import LinearOperator
+
+
+class PixelwiseOperator(LinearOperator):
+    """``i_s = sum_j w_{s,j} * l_j`` with weights of shape (S, V, U, H, W).
+
+    Parameters
+    ----------
+    weights : ndarray of shape (S, V, U, H, W)
+        Non-negative ray weights; an open conventional camera has ``w = 1 / (V U)``.
+    period : (int, int) or None
+        Spatial period of the weights, if any: ``w[..., y + Py, x] == w[..., y, x]``.  A
+        tiled mask has ``Py x Px`` distinct patch matrices; ``None`` means every patch differs.
+    name : str
+    """
+
+    def __init__(self, weights: np.ndarray, period: tuple[int, int] | None = None, name: str = "pixelwise"):
+        w = np.asarray(weights, np.float32)
+        if w.ndim != 5:
+            raise LfsimError(f"{name}: weights must have shape (S, V, U, H, W), got {w.shape}")
+        if not np.isfinite(w).all():
+            raise LfsimError(f"{name}: weights contain NaN or Inf")
+        if w.size and w.min() < 0:
+            raise LfsimError(f"{name}: weights must be >= 0 (an attenuator cannot add light), min {w.min():.3g}")
+        S, V, U, H, W = w.shape
+        super().__init__((V, U, H, W), (S, H, W), name)
+        self.weights = np.ascontiguousarray(w)
+        self.period = None if period is None else (int(period[0]), int(period[1]))
+
+    def _forward(self, x):
+        # x (V, U, H, W, C) -> (S, H, W, C)
+        return np.einsum("svuhw,vuhwc->shwc", self.weights, x, optimize=True)
+
+    def _adjoint(self, y):
+        return np.einsum("svuhw,shwc->vuhwc", self.weights, y, optimize=True)
+
+    def tau(self) -> float:
+        return float(self.weights.sum(axis=(1, 2)).mean())
+
+    # -- local patch matrices ------------------------------------------------------------
+    def _check_patch(self, y: int, x: int, p: int):
+        H, W = self.ishape[2:]
+        if p < 1 or p > min(H, W):
+            raise LfsimError(f"{self.name}: patch size {p} is larger than the {W}x{H} image")
+        if not (0 <= y <= H - p and 0 <= x <= W - p):
+            raise LfsimError(f"{self.name}: patch at ({y}, {x}) of size {p} leaves the {W}x{H} image")
+
+    def patch_weights(self, y: int, x: int, p: int) -> np.ndarray:
+        """Weights of the sensor patch with top-left (y, x) and size p: shape (S, p, p, V, U)."""
+        self._check_patch(y, x, p)
+        return np.ascontiguousarray(self.weights[:, :, :, y:y + p, x:x + p].transpose(0, 3, 4, 1, 2))
+
+    def patch_matrix(self, y: int, x: int, p: int) -> np.ndarray:
+        """Phi_p of shape (S p p, p p V U): sensor patch (s, py, px) from light field patch
+        (py, px, v, u), both flattened in C order.  Equals the global operator restricted
+        to the patch (each pixel sees only rays of its own position)."""
+        w = self.patch_weights(y, x, p)  # (S, p, p, V, U)
+        S, V, U = w.shape[0], w.shape[3], w.shape[4]
+        n_ang = V * U
+        out = np.zeros((S, p * p, p * p, n_ang), np.float32)
+        idx = np.arange(p * p)
+        out[:, idx, idx, :] = w.reshape(S, p * p, n_ang)
+        return out.reshape(S * p * p, p * p * n_ang)
+
+    def patch_key(self, y: int, x: int):
+        """Hashable key: patches with equal keys have identical patch matrices."""
+        if self.period is None:
+            return (y, x)
+        return (y % self.period[0], x % self.period[1])
+
+    def distinct_patches(self, p: int, stride: int = 1) -> int:
+        """How many distinct patch matrices a sliding window of size p and stride makes."""
+        H, W = self.ishape[2:]
+        keys = {self.patch_key(y, x) for y in range(0, H - p + 1, stride) for x in range(0, W - p + 1, stride)}
+        return len(keys)
+
+    def stack(self, other: "PixelwiseOperator", name: str | None = None) -> "PixelwiseOperator":
+        """Shots of ``self`` followed by shots of ``other`` (same light field shape)."""
+        if other.ishape != self.ishape:
+            raise LfsimError(f"stack: {other.name} takes {other.ishape}, {self.name} takes {self.ishape}")
+        per = None
+        if self.period and other.period:
+            per = (int(np.lcm(self.period[0], other.period[0])), int(np.lcm(self.period[1], other.period[1])))
+        return PixelwiseOperator(np.concatenate([self.weights, other.weights]), per, name or f"{self.name}+{other.name}")
