@@ -1,0 +1,228 @@
+"""Import light fields stored as folders of view images.
+
+Known layouts (detected by :func:`detect_layout`):
+
+``hci``       HCI 4D benchmark: ``input_Cam{k:03d}.png``, ``k = U * row + col``, 0-based.
+``grid``      ``lf_{v}_{u}.png`` with 1-based view row/column (Lytro Illum ESLF exports).
+``lytro``     ``*_{NNN}_{RR}_{CC}.png`` with 1-based row/column (MATLAB LF Toolbox exports).
+``stanford``  Stanford gantry ``out_{row}_{col}_{y}_{x}_.png``, 0-based row/column.
+
+Any other grid goes through a pattern: ``'name-{k:02d}.png'`` (row-major index ``k``) or
+``'img_{v}_{u}.png'`` (view row and column), with the grid size and index base given.
+
+8-bit and 16-bit PNG (and TIFF) values are display-encoded (sRGB); they are converted to
+linear radiance in [0, 1].  An alpha channel is dropped.  ``views=N`` keeps the central
+N x N views, ``scale=F`` resamples each view by the factor F (area averaging on linear values).
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+import re
+import string
+
+import numpy as np
+
+from ..errors import LfsimError
+from ..lightfield import Geometry, LightField
+
+IMAGE_EXT = (".png", ".tif", ".tiff", ".jpg", ".jpeg")
+
+
+def srgb_to_linear(x: np.ndarray) -> np.ndarray:
+    x = np.asarray(x, np.float32)
+    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4).astype(np.float32)
+
+
+def linear_to_srgb(x: np.ndarray) -> np.ndarray:
+    x = np.clip(np.asarray(x, np.float32), 0, 1)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055).astype(np.float32)
+
+
+def read_png(path: str, srgb: bool = True) -> np.ndarray:
+    """An image file as float32 (H, W, 3) or (H, W, 1) in [0, 1], linear when ``srgb``."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            a = np.asarray(im)
+    except FileNotFoundError:
+        raise LfsimError(f"{path}: no such file") from None
+    except Exception as e:
+        raise LfsimError(f"{path}: unreadable image ({e})") from None
+    if a.dtype == np.uint8:
+        x = a.astype(np.float32) / 255.0
+    elif a.dtype in (np.uint16, np.int32, np.uint32) or a.dtype == np.dtype(">u2"):
+        x = a.astype(np.float32) / 65535.0
+    elif a.dtype == bool:
+        x = a.astype(np.float32)
+    else:
+        x = a.astype(np.float32)
+    if x.ndim == 2:
+        x = x[..., None]
+    if x.shape[-1] in (2, 4):  # drop alpha
+        x = x[..., :-1]
+    if x.shape[-1] not in (1, 3):
+        raise LfsimError(f"{path}: unsupported channel count {x.shape[-1]}")
+    return srgb_to_linear(x) if srgb else x
+
+
+def _files(folder: str) -> list[str]:
+    if not os.path.isdir(folder):
+        raise LfsimError(f"{folder}: no such folder")
+    return sorted(f for f in os.listdir(folder) if f.lower().endswith(IMAGE_EXT))
+
+
+_HCI = re.compile(r"^input_Cam(\d{3})\.png$")
+_GRID = re.compile(r"^lf_(\d+)_(\d+)\.png$")
+_LYTRO = re.compile(r"^.*_(\d{3})_(\d{2})_(\d{2})\.png$")
+_STANFORD = re.compile(r"^out_(\d+)_(\d+)_.*\.png$")
+
+
+def _square(n: int, what: str) -> int:
+    r = int(round(np.sqrt(n)))
+    if r * r != n:
+        raise LfsimError(f"{what}: {n} views do not form a square grid; give --grid VxU")
+    return r
+
+
+def detect_layout(folder: str) -> tuple[str, dict[tuple[int, int], str]]:
+    """Return (format name, {(v, u): filename}) for a known layout, 0-based views."""
+    files = _files(folder)
+    if not files:
+        raise LfsimError(f"{folder}: no image files")
+    hci = [f for f in files if _HCI.match(f)]
+    if hci:
+        ks = sorted(int(_HCI.match(f).group(1)) for f in hci)
+        n = _square(len(ks), folder)
+        return "hci", {(k // n, k % n): f"input_Cam{k:03d}.png" for k in ks}
+    grid = [f for f in files if _GRID.match(f)]
+    if grid:
+        return "grid", {(int(m.group(1)) - 1, int(m.group(2)) - 1): f for f in grid for m in [_GRID.match(f)]}
+    stan = [f for f in files if _STANFORD.match(f)]
+    if stan:
+        return "stanford", {(int(m.group(1)), int(m.group(2))): f for f in stan for m in [_STANFORD.match(f)]}
+    ly = [f for f in files if _LYTRO.match(f)]
+    if ly:
+        return "lytro", {(int(m.group(2)) - 1, int(m.group(3)) - 1): f for f in ly for m in [_LYTRO.match(f)]}
+    raise LfsimError(f"{folder}: unknown layout ({files[0]} ...); give --pattern, e.g. 'view-{{k:02d}}.png' or 'img_{{v}}_{{u}}.png'")
+
+
+def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None, index_base: int = 0
+                   ) -> dict[tuple[int, int], str]:
+    """Map views to files through a format pattern with fields ``k`` or ``v``/``u``."""
+    fields = {f for _, f, _, _ in string.Formatter().parse(pattern) if f}
+    fields = {f.split(":")[0].split("!")[0] for f in fields}
+    if index_base not in (0, 1):
+        raise LfsimError(f"--index-base must be 0 or 1, got {index_base}")
+    files = set(_files(folder))
+    if fields == {"k"}:
+        if grid is None:
+            n = 0
+            while pattern.format(k=n + index_base) in files:
+                n += 1
+            side = _square(n, folder) if n else 0
+            if not n:
+                raise LfsimError(f"{folder}: no file matches pattern {pattern!r} from index {index_base}")
+            grid = (side, side)
+        V, U = grid
+        out = {(v, u): pattern.format(k=v * U + u + index_base) for v in range(V) for u in range(U)}
+    elif fields == {"v", "u"}:
+        if grid is None:
+            V = 0
+            while pattern.format(v=V + index_base, u=index_base) in files:
+                V += 1
+            U = 0
+            while pattern.format(v=index_base, u=U + index_base) in files:
+                U += 1
+            grid = (V, U)
+        V, U = grid
+        out = {(v, u): pattern.format(v=v + index_base, u=u + index_base) for v in range(V) for u in range(U)}
+    else:
+        raise LfsimError(f"pattern {pattern!r} must use {{k}} or both {{v}} and {{u}}, found {sorted(fields) or 'none'}")
+    missing = [f for f in out.values() if f not in files]
+    if missing:
+        raise LfsimError(f"{folder}: {len(missing)} of {len(out)} views missing for pattern {pattern!r} (first: {missing[0]})")
+    return out
+
+
+def _resize(img: np.ndarray, scale: float) -> np.ndarray:
+    from PIL import Image
+
+    H, W = img.shape[:2]
+    h, w = max(1, int(round(H * scale))), max(1, int(round(W * scale)))
+    chans = [np.asarray(Image.fromarray(img[..., c], mode="F").resize((w, h), Image.Resampling.BOX)) for c in range(img.shape[2])]
+    return np.stack(chans, axis=-1).astype(np.float32)
+
+
+def import_lightfield(folder: str, views: int | None = None, scale: float | None = None, *,
+                      fmt: str | None = None, pattern: str | None = None, grid: tuple[int, int] | None = None,
+                      index_base: int = 0, srgb: bool = True, progress: bool = False) -> LightField:
+    """Read a folder of view images as a linear :class:`LightField`.
+
+    Parameters
+    ----------
+    folder : str
+    views : int, optional
+        Keep the central ``views x views`` views.
+    scale : float, optional
+        Resample every view by this factor (0 < scale <= 1 downsamples).
+    fmt : {'hci', 'grid', 'lytro', 'stanford'}, optional
+        Insist on a layout (default: detect).
+    pattern, grid, index_base
+        A generic layout, see the module docstring.
+    """
+    folder = folder.rstrip("/")
+    if pattern:
+        layout, mapping = "pattern", pattern_layout(folder, pattern, grid, index_base)
+    else:
+        layout, mapping = detect_layout(folder)
+        if fmt and fmt != layout:
+            raise LfsimError(f"{folder}: looks like layout {layout!r}, not {fmt!r}")
+    V = max(v for v, _ in mapping) + 1
+    U = max(u for _, u in mapping) + 1
+    missing = [(v, u) for v in range(V) for u in range(U) if (v, u) not in mapping]
+    if missing:
+        raise LfsimError(f"{folder}: {len(missing)} views missing from the {V}x{U} grid (first {missing[0]})")
+    v0 = u0 = 0
+    nv, nu = V, U
+    if views is not None:
+        if views < 1 or views > min(V, U):
+            raise LfsimError(f"--views {views}: the folder has a {V}x{U} grid")
+        v0, u0, nv, nu = (V - views) // 2, (U - views) // 2, views, views
+    if scale is not None and not (0 < scale <= 4):
+        raise LfsimError(f"--scale must lie in (0, 4], got {scale}")
+    keys = [(v, u) for v in range(v0, v0 + nv) for u in range(u0, u0 + nu)]
+    it = keys
+    if progress:
+        from tqdm import tqdm
+        it = tqdm(keys, desc="import", unit="view", leave=False)
+    imgs = {}
+    shape = None
+    for k in it:
+        img = read_png(os.path.join(folder, mapping[k]), srgb=srgb)
+        if scale is not None and scale != 1:
+            img = _resize(img, scale)
+        if shape is None:
+            shape = img.shape
+        elif img.shape != shape:
+            raise LfsimError(f"{folder}: view {mapping[k]} is {img.shape}, others are {shape}")
+        imgs[k] = img
+    data = np.stack([np.stack([imgs[(v, u)] for u in range(u0, u0 + nu)]) for v in range(v0, v0 + nv)])
+    geo = Geometry(source={"import": os.path.abspath(folder), "format": layout, "grid": [V, U],
+                           "views": [v0, u0, nv, nu], "scale": scale, "srgb_decoded": bool(srgb)})
+    return LightField(np.clip(data, 0, None), geo)
+
+
+def find_lightfield_folders(root: str) -> list[str]:
+    """Sub-folders of ``root`` that hold a known layout."""
+    out = []
+    for d in sorted(glob.glob(os.path.join(root, "*"))):
+        if os.path.isdir(d):
+            try:
+                detect_layout(d)
+                out.append(d)
+            except LfsimError:
+                pass
+    return out

@@ -1,0 +1,101 @@
+"""Image and light field quality metrics, computed the way peers report them.
+
+All scores take linear values, clip them to [0, 1] (data range 1) and compute on those
+linear values.  Luma is BT.601 ``Y = 0.299 R + 0.587 G + 0.114 B``.  SSIM uses Gaussian
+weights (sigma = 1.5, truncated at 3.5 sigma), no sample-covariance correction, data range 1
+(Wang et al. 2004 constants K1 = 0.01, K2 = 0.03).  A border of ``border`` pixels is
+excluded from every score and reported.
+"""
+
+from __future__ import annotations
+
+import time
+from contextlib import contextmanager
+
+import numpy as np
+from scipy.ndimage import gaussian_filter
+
+from .errors import LfsimError
+
+
+def _pair(ref, test):
+    a = np.asarray(ref, np.float64)
+    b = np.asarray(test, np.float64)
+    if a.shape != b.shape:
+        raise LfsimError(f"metrics: shapes differ, reference {a.shape} vs test {b.shape}")
+    if not (np.isfinite(a).all() and np.isfinite(b).all()):
+        raise LfsimError("metrics: NaN or Inf in the compared data")
+    return np.clip(a, 0, 1), np.clip(b, 0, 1)
+
+
+def psnr(ref, test, peak: float = 1.0) -> float:
+    """Peak signal-to-noise ratio in dB over all entries (after clipping to [0, 1])."""
+    a, b = _pair(ref, test)
+    mse = float(np.mean((a - b) ** 2))
+    return float("inf") if mse == 0 else 10 * np.log10(peak ** 2 / mse)
+
+
+def luma(img) -> np.ndarray:
+    """BT.601 luma of (..., 3) data; (..., 1) data is returned without its channel axis."""
+    x = np.asarray(img)
+    if x.shape[-1] == 1:
+        return x[..., 0]
+    if x.shape[-1] != 3:
+        raise LfsimError(f"luma: expected 1 or 3 channels, got shape {x.shape}")
+    return x[..., 0] * 0.299 + x[..., 1] * 0.587 + x[..., 2] * 0.114
+
+
+def ssim(a, b) -> float:
+    """Mean SSIM of two 2D images (Gaussian window, sigma 1.5, data range 1)."""
+    x, y = _pair(a, b)
+    if x.ndim != 2:
+        raise LfsimError(f"ssim: expected 2D images, got shape {x.shape}")
+    C1, C2 = 0.01 ** 2, 0.03 ** 2
+    f = lambda z: gaussian_filter(z, 1.5, truncate=3.5)  # noqa: E731
+    mx, my = f(x), f(y)
+    sxx = f(x * x) - mx * mx
+    syy = f(y * y) - my * my
+    sxy = f(x * y) - mx * my
+    s = ((2 * mx * my + C1) * (2 * sxy + C2)) / ((mx * mx + my * my + C1) * (sxx + syy + C2))
+    return float(s.mean())
+
+
+def lf_scores(ref, rec, border: int = 0) -> dict:
+    """Scores of a reconstructed light field (V, U, H, W, C) against the reference.
+
+    Returns ``psnr_rgb`` (whole light field, all channels), ``psnr_y_mean_views`` (mean over
+    views of per-view luma PSNR), ``psnr_worst_view``, ``psnr_centre_view`` (luma),
+    ``ssim_y_mean_views`` and ``border_px``.
+    """
+    a = np.asarray(ref, np.float32)
+    b = np.asarray(rec, np.float32)
+    if a.shape != b.shape or a.ndim != 5:
+        raise LfsimError(f"lf_scores: expected two equal (V, U, H, W, C) arrays, got {a.shape} and {b.shape}")
+    V, U, H, W, _ = a.shape
+    if 2 * border >= min(H, W):
+        raise LfsimError(f"lf_scores: border {border} leaves nothing of a {W}x{H} view")
+    sl = (slice(None), slice(None), slice(border, H - border or None), slice(border, W - border or None))
+    a, b = a[sl], b[sl]
+    ya, yb = luma(a), luma(b)
+    per = np.array([[psnr(ya[v, u], yb[v, u]) for u in range(U)] for v in range(V)])
+    ss = np.array([[ssim(ya[v, u], yb[v, u]) for u in range(U)] for v in range(V)])
+    cv, cu = V // 2, U // 2
+    finite = per[np.isfinite(per)]
+    return {
+        "psnr_rgb": psnr(a, b),
+        "psnr_y_mean_views": float(finite.mean()) if finite.size else float("inf"),
+        "psnr_worst_view": float(per.min()),
+        "psnr_centre_view": float(per[cv, cu]),
+        "ssim_y_mean_views": float(ss.mean()),
+        "border_px": int(border),
+    }
+
+
+@contextmanager
+def timer(record: dict, key: str):
+    """Store the wall time of the block in ``record[key]`` (seconds)."""
+    t0 = time.perf_counter()
+    try:
+        yield
+    finally:
+        record[key] = time.perf_counter() - t0

@@ -1,0 +1,187 @@
+"""Studies: a parameter grid + one function returning metrics per cell.
+
+A study is a :class:`Study` subclass living in ``studies/NAME.py`` (one file per study,
+each runnable on its own: ``python studies/NAME.py``) and registered with
+:func:`register`.  :func:`run_study` runs every cell of its grid, stores each finished
+cell atomically as ``DIR/cells/<key>.json`` (so an interrupted study resumes from its
+finished cells), then writes ``DIR/results.csv``, ``DIR/results.json`` (rows + the full
+configuration) and lets the study draw its figures and state its findings next to the
+paper's claims (``DIR/findings.md``).
+
+Writing a study::
+
+    from lfsim.study import Study, register
+
+    @register
+    class Shots(Study):
+        name = "shots"
+        description = "PSNR against number of shots (paper Fig. 6)"
+        def grid(self, full):            # list of JSON-able dicts
+            return [{"design": d, "shots": s} for d in ("random", "mura") for s in (1, 2, 5)]
+        def run_cell(self, cell, ctx):   # -> dict of metrics
+            ...
+        def finish(self, rows, ctx):     # figures; returns a list of finding strings
+            ...
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import importlib.util
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .errors import LfsimError
+
+STUDIES: dict[str, type["Study"]] = {}
+
+
+def studies_dir() -> Path:
+    return Path(os.environ.get("LFSIM_STUDIES", Path(__file__).resolve().parent.parent / "studies"))
+
+
+def cache_dir() -> Path:
+    """Shared cache root for renders, dictionaries and solves (``LFSIM_CACHE`` overrides)."""
+    p = Path(os.environ.get("LFSIM_CACHE", Path.home() / ".cache" / "lfsim"))
+    p.mkdir(parents=True, exist_ok=True)
+    return p
+
+
+def register(cls: type["Study"]) -> type["Study"]:
+    STUDIES[cls.name] = cls
+    return cls
+
+
+def cell_key(cell: dict) -> str:
+    return hashlib.sha1(json.dumps(cell, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def atomic_json(path: Path, obj) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".tmp-{os.getpid()}-{path.name}")
+    with open(tmp, "w") as f:
+        json.dump(obj, f, indent=2, default=_json_default)
+    os.replace(tmp, path)
+
+
+def _json_default(o):
+    import numpy as np
+
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+@dataclass
+class Context:
+    """What a study's cells share: output folder, size flag, a scratch dict for cached data."""
+
+    outdir: Path
+    full: bool = False
+    shared: dict = field(default_factory=dict)
+    log: callable = print
+
+
+class Study:
+    name = "study"
+    description = ""
+    paper_claim = ""
+    runtime = ""  # documented runtime at default size on 2 cores
+
+    def grid(self, full: bool) -> list[dict]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def setup(self, ctx: Context) -> None:
+        """Prepare shared data (dictionaries, light fields) in ``ctx.shared``; cached by callers."""
+
+    def run_cell(self, cell: dict, ctx: Context) -> dict:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def finish(self, rows: list[dict], ctx: Context) -> list[str]:
+        """Draw figures; return findings (one line each, claim vs measurement)."""
+        return []
+
+
+def load_studies() -> dict[str, type[Study]]:
+    d = studies_dir()
+    if d.is_dir():
+        for f in sorted(d.glob("*.py")):
+            if f.name.startswith("_"):
+                continue
+            modname = f"lfsim_studies.{f.stem}"
+            if modname in sys.modules:
+                continue
+            spec = importlib.util.spec_from_file_location(modname, f)
+            mod = importlib.util.module_from_spec(spec)
+            sys.modules[modname] = mod
+            spec.loader.exec_module(mod)
+    return STUDIES
+
+
+def run_study(name: str, outdir: str | Path | None = None, full: bool = False, log=print) -> list[dict]:
+    studies = load_studies()
+    if name not in studies:
+        raise LfsimError(f"unknown study {name!r}; known: {', '.join(sorted(studies)) or 'none'}")
+    study = studies[name]()
+    out = Path(outdir or Path("results") / name)
+    out.mkdir(parents=True, exist_ok=True)
+    ctx = Context(out, full, log=log)
+    cells = study.grid(full)
+    done = 0
+    rows = []
+    todo = []
+    for cell in cells:
+        p = out / "cells" / f"{cell_key(cell)}.json"
+        if p.exists():
+            with open(p) as f:
+                rows.append(json.load(f))
+            done += 1
+        else:
+            todo.append((cell, p))
+    log(f"study {name}: {len(cells)} cells, {done} already done" + (" (--full)" if full else ""))
+    if todo:
+        study.setup(ctx)
+    from tqdm import tqdm
+
+    for cell, p in tqdm(todo, desc=name, unit="cell", disable=not todo):
+        t0 = time.perf_counter()
+        metrics = study.run_cell(cell, ctx)
+        row = {**cell, **metrics, "cell_seconds": round(time.perf_counter() - t0, 3)}
+        atomic_json(p, row)
+        rows.append(row)
+    order = {cell_key(c): i for i, c in enumerate(cells)}
+    rows.sort(key=lambda r: order.get(cell_key({k: r[k] for k in cells[0] if k in r}) if cells else "", 0))
+    _write_table(out, name, rows, study, full)
+    findings = study.finish(rows, ctx) or []
+    with open(out / "findings.md", "w") as f:
+        f.write(f"# {name}: {study.description}\n\nPaper: {study.paper_claim}\n\n")
+        for line in findings:
+            f.write(f"- {line}\n")
+    for line in findings:
+        log(f"  {line}")
+    log(f"study {name}: wrote {out}/results.csv, results.json, findings.md")
+    return rows
+
+
+def _write_table(out: Path, name: str, rows: list[dict], study: Study, full: bool) -> None:
+    keys: list[str] = []
+    for r in rows:
+        for k in r:
+            if k not in keys and not isinstance(r[k], (list, dict)):
+                keys.append(k)
+    tmp = out / ".tmp-results.csv"
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, "") for k in keys})
+    os.replace(tmp, out / "results.csv")
+    atomic_json(out / "results.json", {"study": name, "description": study.description,
+                                        "paper_claim": study.paper_claim, "full": full, "rows": rows})
