@@ -14,7 +14,7 @@ import sys
 from .errors import LfsimError
 
 COMMAND_MODULES = [
-    "lfsim.commands",          # import, capture, designs, info, demo
+    "lfsim.commands",          # import, capture, designs, info, study, demo
 ]
 
 

@@ -88,13 +88,14 @@ def pinhole(T) -> np.ndarray:
 def sum_of_sinusoids(T, harmonics: int | None = None) -> np.ndarray:
     """Separable sum-of-sinusoids tile (Veeraraghavan et al. 2007), scaled to [0, 1].
 
-    ``g(t) = sum_{k=0..K} cos(2 pi k t / T)`` with ``K = (T - 1) // 2`` equal-amplitude
-    harmonics (a periodic sinc), mapped to [0, 1]; the 2D tile is ``g(y) g(x)``.
+    ``g(t) = sum_{k=0..K} cos(2 pi k t / T)`` with ``K = max(1, (T - 1) // 4)`` equal-amplitude
+    harmonics, mapped to [0, 1]; the 2D tile is ``g(y) g(x)``.  (With the full
+    ``K = (T - 1) / 2`` harmonics the pattern sampled at T points degenerates to a pinhole.)
     """
     Ty, Tx = _tile_shape(T)
 
     def g(n):
-        K = (n - 1) // 2 if harmonics is None else int(harmonics)
+        K = max(1, (n - 1) // 4) if harmonics is None else int(harmonics)
         t = np.arange(n)
         v = sum(np.cos(2 * np.pi * k * t / n) for k in range(K + 1))
         v = np.asarray(v, float)
