@@ -7,8 +7,6 @@ import time
 
 import numpy as np
 
-SHARED_LF = os.environ.get("LFSIM_SHARED_LIGHTFIELDS",
-                           os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "..", "shared", "data", "lightfields"))
 
 
 def run_demo(outdir: str = "demo-out", quick: bool = False) -> int:
@@ -19,7 +17,9 @@ def run_demo(outdir: str = "demo-out", quick: bool = False) -> int:
 
     os.makedirs(outdir, exist_ok=True)
     t0 = time.perf_counter()
-    lf = import_lightfield(os.path.join(SHARED_LF, "hci-antinous"), views=5, scale=0.25 if quick else 0.5)
+    from .data import shared_lightfield
+
+    lf = import_lightfield(str(shared_lightfield("hci-antinous")), views=5, scale=0.25 if quick else 0.5)
     print(f"ground truth: {describe_lightfield(lf)}")
     write_lightfield(os.path.join(outdir, "groundtruth.exr"), lf)
     design = get_design("random")

@@ -1,9 +1,7 @@
-import os
-
 import numpy as np
 import pytest
 
-SHARED_LF = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "lightfields"))
+from lfsim.data import shared_lightfields_dir
 
 
 @pytest.fixture
@@ -13,6 +11,7 @@ def rng():
 
 @pytest.fixture
 def shared_lf_dir():
-    if not os.path.isdir(SHARED_LF):
+    d = shared_lightfields_dir()
+    if d is None:
         pytest.skip("shared real light fields not present")
-    return SHARED_LF
+    return str(d)

@@ -1,0 +1,31 @@
+"""Where the real light fields of other groups live (never copied into the repository).
+
+``LFSIM_SHARED_LIGHTFIELDS`` overrides; otherwise ``../shared/data/lightfields`` next to the
+repository, then ``/work/shared/data/lightfields``.  Returns ``None`` when none exists.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+_REPO = Path(__file__).resolve().parent.parent
+
+
+def shared_lightfields_dir() -> Path | None:
+    env = os.environ.get("LFSIM_SHARED_LIGHTFIELDS")
+    cands = [Path(env)] if env else []
+    cands += [_REPO.parent / "shared" / "data" / "lightfields", Path("/work/shared/data/lightfields")]
+    for c in cands:
+        if c.is_dir():
+            return c
+    return None
+
+
+def shared_lightfield(name: str) -> Path:
+    from .errors import LfsimError
+
+    d = shared_lightfields_dir()
+    if d is None or not (d / name).is_dir():
+        raise LfsimError(f"real light field {name!r} not found (set LFSIM_SHARED_LIGHTFIELDS to the folder holding it)")
+    return d / name
