@@ -1,0 +1,140 @@
+"""Data the studies and applications share: real light fields, training patches, and
+dictionaries learned once and cached under :func:`lfsim.study.cache_dir`.
+
+Held-out evaluation: dictionaries are learned from :data:`TRAIN` (or rendered training
+scenes) and scored on :data:`TEST`, a light field none of them contains.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import LfsimError
+from ..lightfield import LightField
+
+#: real light fields used for learning (three cameras: two Lytro Illum scenes and a Lytro 1)
+TRAIN = ("illum-bikes_4_eslf", "illum-IMG_0288_eslf", "lytro1-img0001")
+#: held-out real light field (rendered, HCI benchmark), never used for learning
+TEST = "hci-antinous"
+
+
+@functools.lru_cache(maxsize=16)
+def _real(name: str, views: int, scale: float) -> LightField:
+    from ..data import shared_lightfield
+    from ..io import import_lightfield
+
+    return import_lightfield(str(shared_lightfield(name)), views=views, scale=scale)
+
+
+def real_lightfield(name: str, views: int = 5, scale: float = 0.25, mono: bool = True,
+                    size: tuple[int, int] | None = None, normalise: bool = True) -> LightField:
+    """A real light field (central ``views x views``, resampled by ``scale``), optionally its
+    luma only, centre-cropped to ``size = (H, W)`` and scaled so its 99.5th percentile is 0.9
+    (dark captures would otherwise score high PSNR for nothing)."""
+    lf = _real(name, int(views), float(scale))
+    a = lf.data
+    if mono and a.shape[-1] == 3:
+        from ..metrics import luma
+
+        a = luma(a)[..., None]
+    if size is not None:
+        H, W = a.shape[2:4]
+        h, w = int(size[0]), int(size[1])
+        if h > H or w > W:
+            raise LfsimError(f"{name}: cannot crop {w}x{h} from {W}x{H}")
+        y0, x0 = (H - h) // 2, (W - w) // 2
+        a = a[:, :, y0:y0 + h, x0:x0 + w]
+    if normalise:
+        a = a * (0.9 / max(float(np.percentile(a, 99.5)), 1e-6))
+        a = np.clip(a, 0, 1)
+    return LightField(np.ascontiguousarray(a, np.float32), lf.geometry, check=False)
+
+
+def random_patches(lightfields, patch: int, count: int, rng: np.random.Generator) -> np.ndarray:
+    """``count`` random 4D patches (N, p p V U) drawn evenly from light fields (V, U, H, W, C);
+    each channel counts as a separate light field."""
+    out = []
+    arrs = []
+    for lf in lightfields:
+        a = np.asarray(getattr(lf, "data", lf), np.float32)
+        if a.ndim == 4:
+            a = a[..., None]
+        arrs += [a[..., c] for c in range(a.shape[-1])]
+    per = int(np.ceil(count / len(arrs)))
+    for a in arrs:
+        V, U, H, W = a.shape
+        ys = rng.integers(0, H - patch + 1, per)
+        xs = rng.integers(0, W - patch + 1, per)
+        iy = ys[:, None] + np.arange(patch)
+        ix = xs[:, None] + np.arange(patch)
+        # (V, U, N, p, p) -> (N, p, p, V, U)
+        t = a[:, :, iy[:, :, None], ix[:, None, :]]
+        out.append(t.transpose(2, 3, 4, 0, 1).reshape(per, -1))
+    X = np.concatenate(out)[:count]
+    return np.ascontiguousarray(X, np.float32)
+
+
+def _key(cfg: dict) -> str:
+    return hashlib.sha1(json.dumps(cfg, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def cached(kind: str, cfg: dict, build, log=print):
+    """``build()`` -> :class:`~lfsim.atoms.dictionary.Dictionary`, cached by ``cfg`` under
+    ``cache_dir()/dictionaries``.  Returns (dictionary, seconds spent learning, from_cache)."""
+    from ..atoms.dictionary import Dictionary
+    from ..study import cache_dir
+
+    path = Path(cache_dir()) / "dictionaries" / f"{kind}-{_key(cfg)}.npz"
+    if path.exists():
+        return Dictionary.load(str(path)), 0.0, True
+    t0 = time.perf_counter()
+    D = build()
+    dt = time.perf_counter() - t0
+    D.meta = {**D.meta, "config": cfg, "learn_seconds": round(dt, 2)}
+    D.save(str(path))
+    log(f"  learned {kind} dictionary {D!r} in {dt:.1f} s -> {path}")
+    return D, dt, False
+
+
+def learn_dictionary(X: np.ndarray, patch_shape: tuple, atoms: int, sparsity: int, seed: int = 0,
+                     epochs: int = 1, sources: list | None = None):
+    """Learn ``atoms`` light field atoms from training patches ``X`` (N, n) with
+    :class:`lfsim.atoms.DictionaryLearner`; returns a :class:`Dictionary`."""
+    from ..atoms import DictionaryLearner
+    from ..atoms.dictionary import Dictionary
+
+    est = DictionaryLearner(n_atoms=int(atoms), sparsity=int(sparsity), random_state=int(seed),
+                            n_epochs=int(epochs)).fit(X)
+    comp = np.asarray(est.components_, np.float32)
+    A = comp.T if comp.shape[0] == int(atoms) and comp.shape[1] == X.shape[1] else comp
+    return Dictionary(A, tuple(patch_shape), {"kind": "learned", "sources": sources or [],
+                                              "training_patches": int(X.shape[0]), "sparsity": int(sparsity)})
+
+
+def standard_dictionary(patch: int = 5, views: int = 5, atoms: int | None = None, coreset: int = 12000,
+                        sparsity: int = 6, seed: int = 0, scale: float = 0.25, lightfields=None,
+                        sources: list | None = None, tag: str = "real", log=print):
+    """The studies' learned dictionary: ``patch x patch x views x views`` atoms (default 2x
+    overcomplete) from the real training light fields (or ``lightfields`` with their ``tag``),
+    a coreset of ``coreset`` of 10x as many random patches.  Cached."""
+    n = patch * patch * views * views
+    atoms = int(atoms or 2 * n)
+    cfg = {"patch": patch, "views": views, "atoms": atoms, "coreset": coreset, "sparsity": sparsity,
+           "seed": seed, "scale": scale, "tag": tag, "sources": sources or list(TRAIN)}
+
+    def build():
+        from ..atoms.coreset import coreset as cs
+
+        lfs = lightfields if lightfields is not None else [real_lightfield(s, views, scale) for s in TRAIN]
+        X = random_patches(lfs, patch, 10 * coreset, np.random.default_rng(seed))
+        X = cs(X, coreset)
+        return learn_dictionary(X, (patch, patch, views, views), atoms, sparsity, seed,
+                                sources=sources or list(TRAIN))
+
+    return cached("learned", cfg, build, log)
