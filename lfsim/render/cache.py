@@ -1,0 +1,91 @@
+"""Render cache: a finished render is stored under a hash of everything that determines it
+(scene, its manifest and parameters, camera and sampling settings, design, Mitsuba variant,
+lfsim version and the render code itself), so a study never renders the same thing twice.
+
+Files are written to a temporary name in the same folder and renamed into place, so an
+interrupted render or write never leaves a half-written entry.  The cache lives in
+``<cache_dir>/renders`` (``$LFSIM_CACHE`` or ``~/.cache/lfsim``).
+"""
+
+from __future__ import annotations
+
+import glob
+import hashlib
+import json
+import os
+import tempfile
+
+import numpy as np
+
+from .setup import cache_dir
+
+
+def _code_hash() -> str:
+    h = hashlib.sha256()
+    here = os.path.dirname(__file__)
+    for p in sorted(glob.glob(os.path.join(here, "*.py"))):
+        with open(p, "rb") as f:
+            h.update(f.read())
+    return h.hexdigest()[:12]
+
+
+_CODE = None
+
+
+def code_hash() -> str:
+    global _CODE
+    if _CODE is None:
+        _CODE = _code_hash()
+    return _CODE
+
+
+def key(spec: dict) -> str:
+    """Stable hash of a JSON-serialisable spec (plus the lfsim version and render code)."""
+    from .. import __version__
+
+    full = {"spec": spec, "lfsim": __version__, "code": code_hash()}
+    raw = json.dumps(full, sort_keys=True, default=_default).encode()
+    return hashlib.sha256(raw).hexdigest()[:24]
+
+
+def _default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    return repr(o)
+
+
+def path(kind: str, scene: str, k: str, ext: str) -> str:
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in scene)
+    return os.path.join(cache_dir(), "renders", safe, f"{kind}-{k}{ext}")
+
+
+def atomic_write(dest: str, write) -> None:
+    """``write(tmp_path)`` then rename to ``dest``; on any failure (also Ctrl-C) nothing stays."""
+    d = os.path.dirname(os.path.abspath(dest))
+    os.makedirs(d, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(dest)[1], dir=d)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, dest)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+
+
+def save_array(dest: str, arr: np.ndarray, meta: dict) -> None:
+    def w(tmp):
+        with open(tmp, "wb") as f:
+            np.savez(f, data=arr, meta=np.array(json.dumps(meta, default=_default)))
+    atomic_write(dest, w)
+
+
+def load_array(src: str) -> tuple[np.ndarray, dict] | None:
+    try:
+        with np.load(src) as z:
+            return z["data"], json.loads(str(z["meta"]))
+    except (OSError, ValueError, KeyError):
+        return None
