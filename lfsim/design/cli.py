@@ -1,0 +1,101 @@
+"""``lfsim optimise-mask``: optimised codes for a dictionary (paper Eq. 8).
+
+::
+
+    lfsim optimise-mask dict.npz -o mask.npz [--tau 0.5 --tile T --binary --seed S]
+                        [--design mask|coded-aperture|dual-layer --shots N --restarts R]
+
+The mask file stores ``tile`` (read by ``lfsim capture --design optimised --mask mask.npz``),
+``tiles`` / ``aperture_codes`` for several shots or other designs, ``tau``, ``mu``, the
+convergence ``history`` and, in ``meta``, the dictionary's provenance.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+
+def load_dictionary(path: str):
+    """A dictionary file as ``(atoms (n, d), patch_shape, provenance)``."""
+    from ..atoms.dictionary import Dictionary
+
+    d = Dictionary.load(path)
+    prov = {"path": os.path.abspath(path), "atoms": d.d, "patch_shape": list(d.patch_shape), **d.meta}
+    return np.asarray(d.atoms), tuple(d.patch_shape), prov
+
+
+def reference_mu(model, D, tau: float, seeds: int = 5) -> float:
+    """Mean mu of random tiles of the same tau under the same model (for the printout)."""
+    from .optimise import codes_mu, project_box_mean
+
+    vals = []
+    for s in range(seeds):
+        rng = np.random.default_rng([s, 4242])
+        codes = [project_box_mean(rng.uniform(max(0, 2 * b.tau - 1), min(1, 2 * b.tau), b.shape), b.tau)
+                 for b in model.blocks]
+        vals.append(codes_mu(model, D, codes, zero_columns="drop"))
+    return float(np.mean(vals))
+
+
+def cmd_optimise_mask(a) -> int:
+    from . import optimise as O
+
+    t0 = time.perf_counter()
+    D, ps, prov = load_dictionary(a.dictionary)
+    p, _, V, U = ps
+    print(f"dictionary {a.dictionary}: {D.shape[1]} atoms of {p}x{p}x{V}x{U}")
+    tau = O.check_feasible_tau(a.tau)
+    positions = "all" if a.positions is None else a.positions
+    if a.design == "mask":
+        model = O.mask_model(ps, tile=a.tile, tau=tau, shots=a.shots, positions=positions, seed=a.seed)
+    elif a.design == "coded-aperture":
+        model = O.aperture_model(ps, tau=tau, shots=a.shots)
+    else:
+        model = O.dual_layer_model(ps, tile=a.tile, tau=tau, aperture_tau=a.aperture_tau, shots=a.shots,
+                                   positions=positions, seed=a.seed)
+    n_free = sum(int(np.prod(b.shape)) for b in model.blocks)
+    print(f"optimising {a.design} ({a.shots} shot(s)): {n_free} free code values, {model.K} patch position(s), "
+          f"tau >= {tau:g}, {a.restarts} restart(s), seed {a.seed}")
+    log = print if a.verbose else None
+    res = O.optimise_codes(model, D, restarts=a.restarts, seed=a.seed, max_iter=a.iterations, binary=a.binary,
+                           swaps=a.swaps, zero_columns="drop" if a.drop_zero else "error",
+                           dtype=np.float32 if a.float32 else np.float64, time_limit=a.time_limit,
+                           provenance={"dictionary": prov, "command": "optimise-mask",
+                                       "settings": {k: v for k, v in vars(a).items() if k != "func"}}, log=log)
+    if res.note:
+        print(res.note)
+    for r in res.restarts:
+        print(f"  restart {r['restart']}: mu {r['mu_initial']:.4f} -> {r['mu']:.4f} "
+              f"({r['iterations']} iterations, {r['seconds']:.1f} s)")
+    if tau < 1:
+        ref = reference_mu(model, D, tau)
+        print(f"mu {res.mu:.4f} (random codes of the same tau: {ref:.4f}); transmission "
+              + ", ".join(f"{k} {v:.3f}" for k, v in res.transmission().items()))
+    res.save(a.output)
+    print(f"wrote {a.output} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("optimise-mask", help="optimise mask / aperture codes for a dictionary (min mu, Eq. 8)")
+    p.add_argument("dictionary", help="dictionary .npz (lfsim learn)")
+    p.add_argument("-o", "--output", required=True, help="mask .npz")
+    p.add_argument("--tau", type=float, default=0.5, help="minimum mean transmission (default 0.5)")
+    p.add_argument("--tile", type=int, default=11, help="mask tile period T (default 11)")
+    p.add_argument("--binary", action="store_true", help="binarise for a printable mask (reports mu before/after)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--restarts", type=int, default=3)
+    p.add_argument("--iterations", type=int, default=150, help="maximum iterations per restart")
+    p.add_argument("--shots", type=int, default=1, help="optimise one code per shot")
+    p.add_argument("--design", choices=["mask", "coded-aperture", "dual-layer"], default="mask")
+    p.add_argument("--aperture-tau", type=float, default=0.5, help="dual layer: aperture code transmission")
+    p.add_argument("--positions", type=int, help="use a seeded subset of the distinct patch positions (speed)")
+    p.add_argument("--swaps", type=int, default=200, help="binarisation: maximum swap trials")
+    p.add_argument("--time-limit", type=float, help="seconds per restart")
+    p.add_argument("--float32", action="store_true", help="single precision products (about 2x faster)")
+    p.add_argument("--drop-zero", action="store_true", help="leave zero-norm projected atoms out of mu")
+    p.add_argument("-v", "--verbose", action="store_true")
+    p.set_defaults(func=cmd_optimise_mask)
