@@ -741,7 +741,7 @@ def binarise(obj: CoherenceObjective, codes: list[np.ndarray], swaps: int = 200,
 def optimise_codes(model: CodeModel, D: np.ndarray, *, restarts: int = 1, seed: int = 0, max_iter: int = 200,
                    tol: float = 1e-5, binary: bool = False, swaps: int = 200, init: list | None = None,
                    zero_columns: str = "error", dtype=np.float64, time_limit: float | None = None,
-                   provenance: dict | None = None, log=None) -> OptimisationResult:
+                   provenance: dict | None = None, objective=None, log=None) -> OptimisationResult:
     """Minimise the mean ``mu`` of a code model's patch matrices over its codes (Eq. 8).
 
     Parameters
@@ -758,13 +758,21 @@ def optimise_codes(model: CodeModel, D: np.ndarray, *, restarts: int = 1, seed: 
         Binarise the result (printable mask) and report mu before and after.
     time_limit : float, optional
         Seconds per restart after which the iteration stops.
+    objective : object, optional
+        Another differentiable objective of the same model (``value(codes)``,
+        ``value_and_grad(codes)``, attribute ``model``), e.g.
+        :class:`lfsim.design.task.RidgeTaskObjective`; ``D`` is then unused and ``mu`` in the
+        result holds that objective's value.
 
     Returns
     -------
     OptimisationResult
     """
     t_all = time.perf_counter()
-    obj = CoherenceObjective(model, D, zero_columns=zero_columns, dtype=dtype)
+    obj = objective if objective is not None else CoherenceObjective(model, D, zero_columns=zero_columns,
+                                                                      dtype=dtype)
+    if obj.model is not model:
+        raise LfsimError("optimise_codes: the objective belongs to another code model")
     taus = {b.name: b.tau for b in model.blocks}
     if all(b.tau >= 1.0 for b in model.blocks):
         ones = [np.ones(b.shape) for b in model.blocks]
