@@ -1,0 +1,199 @@
+"""Calibration from shifting-pinhole scans (Marwah et al. 2013, Sec. 5.1).
+
+A pinhole array with period ``(Py, Px)`` macropixels is displayed on the LCoS; scan offset
+``(a, b)`` opens the macropixels ``(m, n)`` with ``m mod Py = a`` and ``n mod Px = b``.  Binned
+pixel ``(Y, X)`` of view ``(v, u)`` nominally crosses macropixel
+``(O_y + Y + d (v - cv), O_x + X + d (u - cu))`` (origin ``O``, view shift ``d``), so it is lit in
+the scan with offset ``(a_v(Y), b_u(X))``, the residues of that macropixel.  When the residues
+of a pixel's ``V`` views are distinct, every scan lights each pixel through at most one view and
+the ``Py Px`` scans of a uniform white target of radiance ``L`` give every ray's weight::
+
+    w[v, u, Y, X] = scan_{a_v(Y), b_u(X)}[Y, X] / L.
+
+With the pinholes showing a mask pattern's values the weights are that pattern's row of the
+projection matrix Phi, measured through the real optics: vignetting, angle-dependent
+attenuation, blur, the LCoS response and any shift, rotation or scale of the mask against the
+sensor are in them.  With plain pinholes (pattern ``open``) they are the flat field that turns
+pinhole scans of a scene into a light field: ``l[v, u] = scan[v, u] / w_open[v, u]``.
+
+What a white target cannot tell apart is *which view* brought the light through a pinhole: a
+ray whose footprint straddles two macropixels (a misaligned mask) is credited to the nominal
+view of each macropixel.  This is exact for Lambertian content on the focal plane and a small
+model error elsewhere; it is the calibration of the paper.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from ..errors import LfsimError
+from ..optics.pixelwise import PixelwiseOperator
+
+
+def view_offsets(views: int, view_shift: int) -> np.ndarray:
+    """Macropixel offsets ``d (v - cv)`` of the views (integers)."""
+    cv2 = views - 1  # 2 cv
+    off2 = view_shift * (2 * np.arange(views) - cv2)
+    if np.any(off2 % 2):
+        raise LfsimError(f"{views} views with view shift {view_shift} do not land on whole macropixels")
+    return off2 // 2
+
+
+def check_spacing(views: int, view_shift: int, spacing) -> None:
+    """Each pixel's views must fall on distinct pinhole residues."""
+    off = view_offsets(views, view_shift)
+    for axis, p in zip(("rows", "columns"), spacing):
+        res = off % int(p)
+        if len(set(res.tolist())) != views:
+            raise LfsimError(f"pinhole spacing {int(p)} ({axis}) cannot separate {views} views {view_shift} "
+                             f"macropixel(s) apart: two views of a pixel share a pinhole; use a spacing >= "
+                             f"{view_shift * (views - 1) + 1}")
+
+
+def phases(views: int, view_shift: int, origin, spacing, H: int, W: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pinhole offsets lighting each (view, pixel): ``a`` (V, H) and ``b`` (U, W)."""
+    off = view_offsets(views, view_shift)
+    a = (int(origin[0]) + np.arange(H)[None, :] + off[:, None]) % int(spacing[0])
+    b = (int(origin[1]) + np.arange(W)[None, :] + off[:, None]) % int(spacing[1])
+    return a, b
+
+
+def required_offsets(views, view_shift, origin, spacing, H, W) -> list[tuple[int, int]]:
+    a, b = phases(views, view_shift, origin, spacing, H, W)
+    return [(int(i), int(j)) for i in np.unique(a) for j in np.unique(b)]
+
+
+def assemble(scans: dict, views: int, view_shift: int, origin, spacing) -> np.ndarray:
+    """Binned scans ``{(a, b): (H, W, C)}`` -> per-ray values (V, U, H, W, C)."""
+    first = next(iter(scans.values()))
+    H, W, C = first.shape
+    a, b = phases(views, view_shift, origin, spacing, H, W)
+    Py, Px = int(spacing[0]), int(spacing[1])
+    stack = np.full((Py, Px, H, W, C), np.nan, np.float32)
+    for (i, j), img in scans.items():
+        stack[i, j] = img
+    Y = np.arange(H)[:, None]
+    X = np.arange(W)[None, :]
+    out = np.empty((views, views, H, W, C), np.float32)
+    for v in range(views):
+        for u in range(views):
+            out[v, u] = stack[a[v][:, None], b[u][None, :], Y, X]
+    if np.isnan(out).any():
+        missing = sorted({(int(i), int(j)) for i in np.unique(a) for j in np.unique(b)} - set(scans))
+        raise LfsimError(f"pinhole scans missing for offsets {missing[:5]}")
+    return out
+
+
+def nominal_weights(pattern: np.ndarray, views: int, view_shift: int, origin, H: int, W: int) -> np.ndarray:
+    """The ideal operator's weights (V, U, H, W) for a displayed pattern (Hm, Wm) of codes:
+    ``pattern[O_y + Y + d (v - cv), O_x + X + d (u - cu)] / (V U)``."""
+    off = view_offsets(views, view_shift)
+    P = np.asarray(pattern, np.float32)
+    rows = int(origin[0]) + np.arange(H)[None, :] + off[:, None]
+    cols = int(origin[1]) + np.arange(W)[None, :] + off[:, None]
+    if rows.min() < 0 or rows.max() >= P.shape[0] or cols.min() < 0 or cols.max() >= P.shape[1]:
+        raise LfsimError(f"mask pattern of {P.shape[0]}x{P.shape[1]} macropixels does not cover the sensor footprint: "
+                         f"rows {rows.min()}..{rows.max()} and columns {cols.min()}..{cols.max()} are needed")
+    out = np.empty((views, views, H, W), np.float32)
+    for v in range(views):
+        for u in range(views):
+            out[v, u] = P[rows[v][:, None], cols[u][None, :]]
+    return out / (views * views)
+
+
+def correlation(a: np.ndarray, b: np.ndarray) -> float:
+    a = np.asarray(a, np.float64).ravel()
+    b = np.asarray(b, np.float64).ravel()
+    a = a - a.mean()
+    b = b - b.mean()
+    den = float(np.sqrt((a * a).sum() * (b * b).sum()))
+    return float((a * b).sum() / den) if den > 0 else 0.0
+
+
+class Calibration:
+    """Measured per-ray weights of every calibrated pattern.
+
+    Attributes
+    ----------
+    weights : dict of str -> ndarray of shape (V, U, H, W)
+        ``weights[name]`` is the calibrated Phi row block of pattern ``name`` (``'open'``: the
+        plain-pinhole flat field), in units of (sensor radiance) / (white target radiance).
+    meta : dict
+        views, binning, origin, spacing, view_shift, white_radiance, per-pattern statistics
+        (channel gains, correlation with the nominal pattern, clipped negatives), source folder.
+    """
+
+    def __init__(self, weights: dict, meta: dict | None = None):
+        if not weights:
+            raise LfsimError("calibration: no calibrated patterns")
+        shapes = {k: np.asarray(w).shape for k, w in weights.items()}
+        first = next(iter(shapes.values()))
+        if any(s != first or len(s) != 4 for s in shapes.values()):
+            raise LfsimError(f"calibration: weights must all be (V, U, H, W) of one shape, got {shapes}")
+        self.weights = {k: np.ascontiguousarray(w, np.float32) for k, w in weights.items()}
+        self.meta = dict(meta or {})
+
+    @property
+    def shape(self) -> tuple[int, int, int, int]:
+        return next(iter(self.weights.values())).shape
+
+    @property
+    def patterns(self) -> list[str]:
+        return list(self.weights)
+
+    def operator(self, patterns: list[str] | str, name: str | None = None) -> PixelwiseOperator:
+        """The calibrated operator of shots through ``patterns`` (one shot each)."""
+        if isinstance(patterns, str):
+            patterns = [patterns]
+        missing = [p for p in patterns if p not in self.weights]
+        if missing:
+            raise LfsimError(f"calibration has no pattern(s) {missing}; calibrated: {', '.join(self.weights)}")
+        w = np.stack([self.weights[p] for p in patterns])
+        return PixelwiseOperator(w, None, name or ("calibrated " + "+".join(patterns)))
+
+    def flat(self) -> np.ndarray:
+        if "open" not in self.weights:
+            raise LfsimError("calibration has no plain-pinhole (pattern 'open') scans, needed to turn training scans "
+                             "into light fields")
+        return self.weights["open"]
+
+    def save(self, path: str, overwrite: bool = False) -> None:
+        import os
+        import tempfile
+
+        if os.path.exists(path) and not overwrite:
+            raise LfsimError(f"{path} exists; not overwriting it")
+        d = os.path.dirname(os.path.abspath(path))
+        os.makedirs(d, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=d)
+        os.close(fd)
+        try:
+            arrays = {f"w__{k}": w for k, w in self.weights.items()}
+            np.savez_compressed(tmp, meta=np.array(json.dumps({**self.meta, "patterns": self.patterns})), **arrays)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+            raise
+
+    @classmethod
+    def load(cls, path: str) -> "Calibration":
+        import os
+
+        if not os.path.exists(path):
+            raise LfsimError(f"{path}: no such calibration file")
+        try:
+            z = np.load(path)
+            meta = json.loads(str(z["meta"]))
+            weights = {k[3:]: z[k] for k in z.files if k.startswith("w__")}
+        except Exception as e:
+            raise LfsimError(f"{path}: not an lfsim calibration ({e})") from None
+        if meta.get("kind") != "lfsim-rig-calibration":
+            raise LfsimError(f"{path}: not an lfsim calibration (kind {meta.get('kind')!r})")
+        return cls(weights, meta)
+
+    def __repr__(self) -> str:
+        V, U, H, W = self.shape
+        return f"Calibration({', '.join(self.patterns)}; {V}x{U} views, {W}x{H} px)"
