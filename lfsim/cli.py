@@ -16,6 +16,7 @@ from .errors import LfsimError
 COMMAND_MODULES = [
     "lfsim.commands",          # import, capture, designs, info, study, demo
     "lfsim.design.cli",        # optimise-mask
+    "lfsim.render.cli",        # render, show-setup
 ]
 
 
