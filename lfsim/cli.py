@@ -17,6 +17,7 @@ COMMAND_MODULES = [
     "lfsim.commands",          # import, capture, designs, info, study, demo
     "lfsim.design.cli",        # optimise-mask
     "lfsim.render.cli",        # render, show-setup
+    "lfsim.rig.cli",           # rig simulate, check, calibrate, training, reconstruct
 ]
 
 
