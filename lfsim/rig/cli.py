@@ -1,0 +1,262 @@
+"""``lfsim rig ...``: simulate a prototype's folder, check it, calibrate, export training, reconstruct.
+
+::
+
+    lfsim rig simulate SCENE... -o FOLDER [--misalign DY,DX,ROT,SCALE --blur S --vignetting K ...]
+    lfsim rig check FOLDER
+    lfsim rig calibrate FOLDER -o calibration.npz
+    lfsim rig training FOLDER -o DIR
+    lfsim rig reconstruct FOLDER dict.npz -o rec.exr [--capture NAME --ideal --calibration FILE]
+
+Outputs are never overwritten unless ``--force`` is given; a rig folder is only ever read.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import numpy as np
+
+from ..errors import LfsimError
+
+
+def _refuse_existing(path: str, force: bool) -> None:
+    if os.path.exists(path) and not force:
+        raise LfsimError(f"{path} exists; not overwriting it (pass --force to replace it)")
+
+
+def _size(vals) -> tuple[int, int]:
+    if len(vals) == 1:
+        vals = vals * 2
+    W, H = (int(v) for v in vals)
+    if W < 1 or H < 1:
+        raise LfsimError(f"--size must be positive, got {W} {H}")
+    return H, W
+
+
+def _misalign(s: str | None) -> dict:
+    if s is None:
+        return {}
+    try:
+        parts = [float(x) for x in s.split(",")]
+    except ValueError:
+        raise LfsimError(f"--misalign must be DY,DX[,ROT_DEG[,SCALE]] numbers, got {s!r}") from None
+    if len(parts) < 2 or len(parts) > 4:
+        raise LfsimError(f"--misalign must be DY,DX[,ROT_DEG[,SCALE]], got {s!r}")
+    out = {"shift": (parts[0], parts[1])}
+    if len(parts) > 2:
+        out["rotation"] = parts[2]
+    if len(parts) > 3:
+        out["scale"] = parts[3]
+    return out
+
+
+def _prototype(a):
+    from .prototype import Prototype
+
+    base = Prototype.typical if a.preset == "typical" else Prototype.ideal
+    kw = {"views": a.views, "binning": a.binning, "seed": a.seed, **_misalign(a.misalign)}
+    for arg, key in (("blur", "blur"), ("vignetting", "vignetting"), ("angular_falloff", "angular_falloff"),
+                     ("lcos_gamma", "lcos_gamma"), ("encoding", "encoding"), ("gamma", "gamma"), ("bits", "bits"),
+                     ("file_bits", "file_bits"), ("black_level", "black_level"), ("full_well", "full_well"),
+                     ("read_noise", "read_noise"), ("dsnu", "dsnu")):
+        v = getattr(a, arg)
+        if v is not None:
+            kw[key] = v
+    if a.full_well is not None and a.full_well <= 0:
+        kw["full_well"] = None
+    return base(**kw)
+
+
+def _scene_name(src: str) -> str:
+    name = os.path.basename(os.path.normpath(src))
+    name = os.path.splitext(name)[0] if os.path.isfile(src) else name
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in name) or "scene"
+
+
+def cmd_simulate(a) -> int:
+    from ..optics import get_design
+    from .simulated import SimulatedRig
+
+    proto = _prototype(a)
+    overrides = {"tile": a.tile, "shots": a.shots, "seed": a.design_seed}
+    design = get_design(a.design, **overrides)
+    rig = SimulatedRig(design, proto, size=_size(a.size), dark_frames=a.dark_frames,
+                       calibration_exposure=a.calibration_exposure, seed=a.seed,
+                       render_options={"spp": a.spp} if a.spp else None)
+    caps = {}
+    for s in a.scene:
+        n = _scene_name(s)
+        if n in caps:
+            n = f"{n}_{len(caps)}"
+        caps[n] = s
+    train = {}
+    for s in a.train or []:
+        n = _scene_name(s)
+        train[n if n not in train else f"{n}_{len(train)}"] = s
+    t0 = time.perf_counter()
+    print(f"prototype: {json.dumps({k: v for k, v in proto.to_dict().items()})}")
+    print(f"design {design.label()}: {rig.shape[3]}x{rig.shape[2]} px light field, {rig.views}x{rig.views} views, "
+          f"raw {rig.raw_shape[1]}x{rig.raw_shape[0]}, mask {rig.mask_size[1]}x{rig.mask_size[0]} macropixels")
+    rec = rig.write_folder(a.output, caps, train, progress=True)
+    nfiles = len(rec.frames) + len(rec.truths)
+    print(f"recorded {len(rec.spec['calibration']['scans'])} calibration scan sets, {len(caps)} capture(s), "
+          f"{len(train)} training scan set(s): {nfiles} files in {a.output} ({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def cmd_check(a) -> int:
+    from .folder import FolderRig
+
+    rig = FolderRig(a.folder)
+    V, U, H, W = rig.shape
+    print(f"{a.folder}: {rig.sensor['width']}x{rig.sensor['height']} raw, binning {rig.binning} -> {W}x{H} px, "
+          f"{V}x{U} views, patterns {', '.join(rig.pattern_names())}")
+    cal = rig.calibrate(progress=True)
+    for p, st in cal.meta["stats"].items():
+        corr = st.get("correlation_with_nominal")
+        print(f"  calibration {p}: mean transmission {st['mean_weight_x_views']:.3f}"
+              + (f", correlation with the nominal pattern {corr:.3f}" if corr is not None else ""))
+    for n in rig.capture_names():
+        cap = rig.capture(scene=n)
+        print(f"  capture {n}: {cap.images.shape[0]} shot(s), saturated pixels {cap.meta['saturated_pixels']}")
+    for lf, n in zip(rig.training_lightfields(), rig.training_names()):
+        print(f"  training {n}: {lf}")
+    print("ok")
+    return 0
+
+
+def cmd_calibrate(a) -> int:
+    from .folder import FolderRig
+
+    _refuse_existing(a.output, a.force)
+    t0 = time.perf_counter()
+    rig = FolderRig(a.folder)
+    cal = rig.calibrate(progress=True)
+    cal.save(a.output, overwrite=a.force)
+    V, U, H, W = cal.shape
+    print(f"calibrated {len(cal.patterns)} pattern(s) of {a.folder} ({V}x{U} views, {W}x{H} px) in "
+          f"{time.perf_counter() - t0:.1f} s")
+    for p, st in cal.meta["stats"].items():
+        corr = st.get("correlation_with_nominal")
+        print(f"  {p}: mean transmission {st['mean_weight_x_views']:.3f}"
+              + (f", correlation with the nominal pattern {corr:.3f}" if corr is not None else "")
+              + (f", {st['clipped_negative']} negative weights clipped" if st["clipped_negative"] else ""))
+    print(f"wrote {a.output}")
+    return 0
+
+
+def cmd_training(a) -> int:
+    from ..io import write_lightfield
+    from .folder import FolderRig
+
+    rig = FolderRig(a.folder, calibration=a.calibration)
+    names = rig.training_names()
+    if not names:
+        raise LfsimError(f"{a.folder}: no training entries")
+    paths = [os.path.join(a.output, f"{n}.exr") for n in names]
+    for p in paths:
+        _refuse_existing(p, a.force)
+    os.makedirs(a.output, exist_ok=True)
+    for n, lf, p in zip(names, rig.training_lightfields(), paths):
+        write_lightfield(p, lf)
+        print(f"wrote {p}: {lf}")
+    return 0
+
+
+def cmd_reconstruct(a) -> int:
+    from ..atoms import Dictionary
+    from ..io import write_lightfield
+    from ..solve import reconstruct
+    from .folder import FolderRig
+
+    _refuse_existing(a.output, a.force)
+    rig = FolderRig(a.folder, calibration=a.calibration)
+    cap = rig.capture(scene=a.capture, operator="ideal" if a.ideal else "calibrated")
+    d = Dictionary.load(a.dictionary)
+    t0 = time.perf_counter()
+    lf, report = reconstruct(cap, d, solver=a.solver, sparsity=a.sparsity, lam=a.lam, stride=a.stride,
+                             merge=a.merge, progress=True)
+    write_lightfield(a.output, lf, {"rig": os.path.abspath(a.folder), "capture": cap.meta["capture"],
+                                    "forward_model": cap.meta["forward_model"]})
+    print(f"reconstructed {cap.meta['capture']} with the {cap.meta['forward_model']} operator in "
+          f"{time.perf_counter() - t0:.1f} s -> {a.output}: {lf}")
+    truth = rig.truth(cap.meta["capture"])
+    if truth is not None:
+        from ..metrics import psnr
+
+        print(f"PSNR against the recorded ground truth: {psnr(truth.data, lf.data):.2f} dB")
+    return 0
+
+
+def register(sub) -> None:
+    rig = sub.add_parser("rig", help="hardware rig folders: simulate, check, calibrate, training, reconstruct")
+    rs = rig.add_subparsers(dest="rig_command", metavar="RIG_COMMAND")
+    rig.set_defaults(func=lambda a: (rig.print_help(), 1)[1])
+
+    p = rs.add_parser("simulate", help="record a hardware-format folder with a simulated, non-ideal prototype")
+    p.add_argument("scene", nargs="+", help="scene name (rendered), light field EXR or importable folder")
+    p.add_argument("-o", "--output", required=True, help="rig folder to create (must not exist or be empty)")
+    p.add_argument("--design", default="random", help="mask-at-offset design (default random)")
+    p.add_argument("--tile", type=int)
+    p.add_argument("--shots", type=int)
+    p.add_argument("--design-seed", type=int)
+    p.add_argument("--size", type=int, nargs="+", default=[48, 48], metavar="N",
+                   help="light field size W H after binning (default 48 48)")
+    p.add_argument("--views", type=int, default=5)
+    p.add_argument("--binning", type=int, default=4, help="LCoS pixels per macropixel (default 4, as in the paper)")
+    p.add_argument("--preset", choices=["typical", "ideal"], default="typical",
+                   help="starting non-idealities (default typical: see lfsim.rig.Prototype.typical)")
+    p.add_argument("--misalign", help="mask misalignment DY,DX[,ROT_DEG[,SCALE]] (macropixels, degrees)")
+    p.add_argument("--blur", type=float, help="LCoS image blur sigma (LCoS pixels)")
+    p.add_argument("--vignetting", type=float, help="radial fall-off at the corner (0..1)")
+    p.add_argument("--angular-falloff", type=float, help="angle-dependent attenuation of outer views (0..1)")
+    p.add_argument("--lcos-gamma", type=float, help="LCoS response exponent")
+    p.add_argument("--encoding", choices=["linear", "gamma", "srgb"], help="file encoding")
+    p.add_argument("--gamma", type=float, help="exponent of --encoding gamma")
+    p.add_argument("--bits", type=int, help="ADC bits (default 12)")
+    p.add_argument("--file-bits", type=int, choices=[8, 16])
+    p.add_argument("--black-level", type=float)
+    p.add_argument("--full-well", type=float, help="electrons at the white level (0: no shot noise)")
+    p.add_argument("--read-noise", type=float, help="DN")
+    p.add_argument("--dsnu", type=float, help="fixed per-pixel dark offsets, DN rms")
+    p.add_argument("--dark-frames", type=int, default=4)
+    p.add_argument("--calibration-exposure", type=float, default=1.0, help="factor on the calibration exposure")
+    p.add_argument("--train", nargs="*", help="training sources to record as pinhole scans")
+    p.add_argument("--spp", type=int, help="samples per pixel for rendered scenes")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_simulate)
+
+    p = rs.add_parser("check", help="validate a rig folder: decode every frame, calibrate, read captures")
+    p.add_argument("folder")
+    p.set_defaults(func=cmd_check)
+
+    p = rs.add_parser("calibrate", help="measure the projection matrix from the pinhole scans")
+    p.add_argument("folder")
+    p.add_argument("-o", "--output", required=True, help="calibration.npz")
+    p.add_argument("--force", action="store_true", help="replace an existing output")
+    p.set_defaults(func=cmd_calibrate)
+
+    p = rs.add_parser("training", help="write the folder's training light fields as EXR files")
+    p.add_argument("folder")
+    p.add_argument("-o", "--output", required=True, help="output directory")
+    p.add_argument("--calibration", help="a saved calibration.npz")
+    p.add_argument("--force", action="store_true")
+    p.set_defaults(func=cmd_training)
+
+    p = rs.add_parser("reconstruct", help="reconstruct a recorded capture with the calibrated operator")
+    p.add_argument("folder")
+    p.add_argument("dictionary", help="dict.npz")
+    p.add_argument("-o", "--output", required=True, help="rec.exr")
+    p.add_argument("--capture", help="capture name (needed when the folder has several)")
+    p.add_argument("--calibration", help="a saved calibration.npz (default: calibrate from the folder)")
+    p.add_argument("--ideal", action="store_true", help="use the nominal operator instead (for comparison)")
+    p.add_argument("--solver", default="omp")
+    p.add_argument("--sparsity", type=int, default=16)
+    p.add_argument("--lam", type=float)
+    p.add_argument("--stride", type=int, default=1)
+    p.add_argument("--merge", default="median", choices=["median", "mean"])
+    p.add_argument("--force", action="store_true")
+    p.set_defaults(func=cmd_reconstruct)
