@@ -37,7 +37,7 @@ from .scenes import Scene, get_scene
 from .setup import init
 
 #: samples (pixels x spp) rendered per pass; bounds the memory of one Mitsuba launch
-PASS_SAMPLES = int(os.environ.get("LFSIM_PASS_SAMPLES", 1 << 24))
+PASS_SAMPLES = int(os.environ.get("LFSIM_PASS_SAMPLES", 1 << 26))
 
 
 # -- validation ----------------------------------------------------------------------------
@@ -245,7 +245,8 @@ def render_lightfield(scene, *, views=None, size=None, spp: int = 64, focus=None
     if cache and os.path.exists(dest):
         hit = C.load_array(dest)
         if hit is not None and hit[0].shape == (V, V, H, W, C_):
-            return LightField(hit[0], geo, check=False)
+            src = {**hit[1].get("source", source), "from_cache": True}
+            return LightField(hit[0], Geometry(geo.focus, geo.aperture, geo.pixel_pitch, src), check=False)
     cfg = S.LightFieldConfig(W, H, (V, V), cam["focus"], cam["aperture"], cam["footprint"], _to_world(),
                              view_model=view_model)
     key = S.put_config(cfg)
@@ -325,7 +326,7 @@ def _coded_configs(design, cam: dict, shape, aperture_model: str, lenslet_footpr
 def render_capture(scene, design, *, views=None, size=None, spp: int = 64, seed: int = 0, focus=None,
                    aperture=None, fov=None, frame: int = 0, params: dict | None = None,
                    aperture_model: str = "points", lenslet_footprint: str = "pixel", sampler: str | None = None,
-                   max_depth: int | None = None, cache: bool = True, progress: bool = False):
+                   max_depth: int | None = None, cache: bool = True, progress: bool = False, sensor=None):
     """Physically render the sensor images of ``design`` looking at ``scene``.
 
     Every ray is weighted by the coded layers it crosses (the mask at ``xi = (1 - s) x + s nu``,
@@ -383,7 +384,7 @@ def render_capture(scene, design, *, views=None, size=None, spp: int = 64, seed:
     if cache and os.path.exists(dest):
         hit = C.load_array(dest)
         if hit is not None and hit[0].shape == (design.shots, H, W, C_):
-            return Capture(hit[0], op, meta)
+            return _finish(hit[0], op, {**hit[1].get("meta", meta), "from_cache": True}, sensor, seed)
     cfgs = _coded_configs(design, cam, shape, aperture_model, lenslet_footprint)
     keys = [S.put_config(c) for c in cfgs]
     try:
@@ -402,4 +403,13 @@ def render_capture(scene, design, *, views=None, size=None, spp: int = 64, seed:
     images = np.maximum(images, 0)
     if cache:
         C.save_array(dest, images, {"meta": meta})
+    return _finish(images, op, meta, sensor, seed)
+
+
+def _finish(images, op, meta, sensor, seed):
+    from ..io.capture import Capture
+
+    if sensor is not None:
+        meta = {**meta, "sensor": sensor.to_dict(), "saturated_fraction": sensor.saturated_fraction(images)}
+        images = sensor.apply(images, np.random.default_rng(seed))
     return Capture(images, op, meta)

@@ -1,0 +1,97 @@
+"""``lfsim render`` and ``lfsim show-setup``."""
+
+from __future__ import annotations
+
+import json
+import time
+
+from ..errors import LfsimError
+
+
+def _params(pairs) -> dict:
+    out = {}
+    for item in pairs or []:
+        if "=" not in item:
+            raise LfsimError(f"--set expects KEY=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def cmd_render(a) -> int:
+    from ..io.exr import write_lightfield
+    from .core import render_lightfield
+    from .scenes import get_scene, scene_names
+
+    if a.list:
+        for n in scene_names():
+            sc = get_scene(n)
+            needs = sc.needs
+            print(f"{n:16s} {needs.get('channels', 3)}ch depth<={needs.get('max_depth')} "
+                  f"frames={needs.get('frames', 1)}  {sc.manifest['description']}")
+        return 0
+    if not a.scene:
+        raise LfsimError("give a SCENE (lfsim render --list shows them)")
+    if not a.output:
+        raise LfsimError("give the output file with -o lf.exr")
+    if not a.output.lower().endswith(".exr"):
+        raise LfsimError(f"output must be an .exr file, got {a.output!r}")
+    t0 = time.perf_counter()
+    lf = render_lightfield(a.scene, views=a.views, size=tuple(a.size) if a.size else None, spp=a.spp,
+                           focus=a.focus, aperture=a.aperture, fov=a.fov, frame=a.frame, params=_params(a.set),
+                           view_model=a.view_model, seed=a.seed, cache=not a.no_cache, progress=True)
+    write_lightfield(a.output, lf)
+    g = lf.geometry
+    src = g.source
+    how = "from the cache" if src.get("from_cache") else f"in {src.get('render_seconds', 0):.1f} s"
+    print(f"rendered {a.scene} frame {src['frame']}: {lf.V}x{lf.U} {src['view_model']} views of {lf.W}x{lf.H}, "
+          f"{lf.C} channel(s), {src['spp']} spp, max_depth {src['max_depth']}, {src['variant']} ({how})")
+    print(f"camera: focus {g.focus:g} m, aperture {g.aperture:g} m, pixel footprint {g.pixel_pitch:.4g} m")
+    print(f"wrote {a.output} ({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def cmd_show_setup(a) -> int:
+    from ..viz_setup import show_setup
+
+    if not a.output.lower().endswith(".png"):
+        raise LfsimError(f"output must be a .png file, got {a.output!r}")
+    t0 = time.perf_counter()
+    info = show_setup(a.scene, a.output, design=a.design, params=_params(a.set), frame=a.frame,
+                      focus=a.focus, aperture=a.aperture, window=tuple(a.window))
+    print(f"drew {a.scene}: {info['shapes']} shapes, {info['bundles']} ray bundles; camera {json.dumps(info['camera'])}")
+    print(f"wrote {a.output} ({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("render", help="render a scene's light field with Mitsuba (all views in one pass)")
+    p.add_argument("scene", nargs="?", help="scene name (--list shows them)")
+    p.add_argument("-o", "--output", help="light field EXR to write")
+    p.add_argument("--list", action="store_true", help="list the scenes and what each needs")
+    p.add_argument("--views", type=int, help="views per side (default from the scene, 5)")
+    p.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), help="pixels per view")
+    p.add_argument("--spp", type=int, default=64, help="samples per pixel and view (default 64)")
+    p.add_argument("--focus", type=float, help="focal plane distance in metres")
+    p.add_argument("--aperture", type=float, help="aperture side in metres")
+    p.add_argument("--fov", type=float, help="horizontal field of view in degrees")
+    p.add_argument("--frame", type=int, default=0, help="frame of an animated scene")
+    p.add_argument("--view-model", choices=("pinhole", "box"), default="pinhole")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="scene parameter (repeatable)")
+    p.add_argument("--no-cache", action="store_true", help="render even when the cache has this render")
+    p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("show-setup", help="draw the camera, the scene and ray bundles off screen (pyvista)")
+    p.add_argument("scene")
+    p.add_argument("-o", "--output", required=True, help="PNG to write")
+    p.add_argument("--design", default="random", help="camera design whose mask plane is drawn")
+    p.add_argument("--focus", type=float)
+    p.add_argument("--aperture", type=float)
+    p.add_argument("--frame", type=int, default=0)
+    p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.add_argument("--window", type=int, nargs=2, default=(1200, 800), metavar=("W", "H"))
+    p.set_defaults(func=cmd_show_setup)
+
+
+__all__ = ["register", "cmd_render", "cmd_show_setup"]
