@@ -56,30 +56,6 @@ def real_lightfield(name: str, views: int = 5, scale: float = 0.25, mono: bool =
     return LightField(np.ascontiguousarray(a, np.float32), lf.geometry, check=False)
 
 
-def random_patches(lightfields, patch: int, count: int, rng: np.random.Generator) -> np.ndarray:
-    """``count`` random 4D patches (N, p p V U) drawn evenly from light fields (V, U, H, W, C);
-    each channel counts as a separate light field."""
-    out = []
-    arrs = []
-    for lf in lightfields:
-        a = np.asarray(getattr(lf, "data", lf), np.float32)
-        if a.ndim == 4:
-            a = a[..., None]
-        arrs += [a[..., c] for c in range(a.shape[-1])]
-    per = int(np.ceil(count / len(arrs)))
-    for a in arrs:
-        V, U, H, W = a.shape
-        ys = rng.integers(0, H - patch + 1, per)
-        xs = rng.integers(0, W - patch + 1, per)
-        iy = ys[:, None] + np.arange(patch)
-        ix = xs[:, None] + np.arange(patch)
-        # (V, U, N, p, p) -> (N, p, p, V, U)
-        t = a[:, :, iy[:, :, None], ix[:, None, :]]
-        out.append(t.transpose(2, 3, 4, 0, 1).reshape(per, -1))
-    X = np.concatenate(out)[:count]
-    return np.ascontiguousarray(X, np.float32)
-
-
 def _key(cfg: dict) -> str:
     return hashlib.sha1(json.dumps(cfg, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
@@ -103,22 +79,22 @@ def cached(kind: str, cfg: dict, build, log=print):
 
 
 def learn_dictionary(X: np.ndarray, patch_shape: tuple, atoms: int, sparsity: int, seed: int = 0,
-                     epochs: int = 1, sources: list | None = None):
+                     epochs: int = 6, sources: list | None = None):
     """Learn ``atoms`` light field atoms from training patches ``X`` (N, n) with
     :class:`lfsim.atoms.DictionaryLearner`; returns a :class:`Dictionary`."""
     from ..atoms import DictionaryLearner
     from ..atoms.dictionary import Dictionary
 
-    est = DictionaryLearner(n_atoms=int(atoms), sparsity=int(sparsity), random_state=int(seed),
-                            n_epochs=int(epochs)).fit(X)
-    comp = np.asarray(est.components_, np.float32)
-    A = comp.T if comp.shape[0] == int(atoms) and comp.shape[1] == X.shape[1] else comp
-    return Dictionary(A, tuple(patch_shape), {"kind": "learned", "sources": sources or [],
-                                              "training_patches": int(X.shape[0]), "sparsity": int(sparsity)})
+    est = DictionaryLearner(n_atoms=int(atoms), sparsity=int(sparsity), n_iter=int(epochs),
+                            random_state=int(seed)).fit(X)
+    return Dictionary(np.asarray(est.atoms_, np.float32), tuple(patch_shape),
+                      {"kind": "learned", "sources": sources or [], "training_patches": int(X.shape[0]),
+                       "sparsity": int(sparsity), "epochs": int(epochs),
+                       "relative_error": [round(e, 5) for e in est.error_]})
 
 
 def standard_dictionary(patch: int = 5, views: int = 5, atoms: int | None = None, coreset: int = 12000,
-                        sparsity: int = 6, seed: int = 0, scale: float = 0.25, lightfields=None,
+                        sparsity: int = 6, seed: int = 0, scale: float = 0.25, epochs: int = 6, lightfields=None,
                         sources: list | None = None, tag: str = "real", log=print):
     """The studies' learned dictionary: ``patch x patch x views x views`` atoms (default 2x
     overcomplete) from the real training light fields (or ``lightfields`` with their ``tag``),
@@ -126,15 +102,14 @@ def standard_dictionary(patch: int = 5, views: int = 5, atoms: int | None = None
     n = patch * patch * views * views
     atoms = int(atoms or 2 * n)
     cfg = {"patch": patch, "views": views, "atoms": atoms, "coreset": coreset, "sparsity": sparsity,
-           "seed": seed, "scale": scale, "tag": tag, "sources": sources or list(TRAIN)}
+           "seed": seed, "scale": scale, "epochs": epochs, "tag": tag, "sources": sources or list(TRAIN)}
 
     def build():
-        from ..atoms.coreset import coreset as cs
+        from ..atoms.training import training_patches
 
         lfs = lightfields if lightfields is not None else [real_lightfield(s, views, scale) for s in TRAIN]
-        X = random_patches(lfs, patch, 10 * coreset, np.random.default_rng(seed))
-        X = cs(X, coreset)
-        return learn_dictionary(X, (patch, patch, views, views), atoms, sparsity, seed,
+        X = training_patches(lfs, patch, 10 * coreset, coreset, np.random.default_rng(seed))
+        return learn_dictionary(X, (patch, patch, views, views), atoms, sparsity, seed, epochs,
                                 sources=sources or list(TRAIN))
 
     return cached("learned", cfg, build, log)

@@ -172,8 +172,7 @@ class CoupledDictionary:
 def _default_learner(Z, n_atoms, sparsity, seed):
     from ..atoms import DictionaryLearner
 
-    est = DictionaryLearner(n_atoms=n_atoms, sparsity=sparsity, random_state=seed).fit(Z)
-    return est.components_.T if est.components_.shape[0] == n_atoms else est.components_
+    return DictionaryLearner(n_atoms=n_atoms, sparsity=sparsity, n_iter=8, random_state=seed).fit(Z).atoms_
 
 
 def undapple(image, op, coupled: CoupledDictionary | None = None, rel_floor: float = REL_FLOOR,
