@@ -439,15 +439,20 @@ class Recording:
                                      f"{w.mean() * V * U:.3g}); pinholes closed or lens capped?")
             else:
                 corr = C.correlation(w, nominal[name])
+                per_view = np.array([[C.correlation(w[v, u], nominal[name][v, u]) for u in range(U)]
+                                     for v in range(V)])
+                worst = np.unravel_index(int(np.argmin(per_view)), per_view.shape)
                 others = {p: C.correlation(w, n) for p, n in nominal.items() if p != name}
                 better = {p: c for p, c in others.items() if c > corr + 0.1}
-                if corr < MATCH_MIN or better:
+                if corr < MATCH_MIN or per_view.min() < MATCH_MIN or better:
                     hint = (f"; pattern {max(better, key=better.get)!r} matches better "
                             f"({max(better.values()):.2f})") if better else ""
                     raise LfsimError(f"{what} do not match the displayed pattern {self.spec['patterns'][name]} "
-                                     f"(correlation {corr:.2f} with its nominal weights, needs >= {MATCH_MIN}{hint}): "
+                                     f"(correlation {corr:.2f} with its nominal weights, worst view "
+                                     f"{tuple(int(i) for i in worst)} {per_view.min():.2f}, needs >= {MATCH_MIN}{hint}): "
                                      f"wrong pattern file, scans or mask.origin?")
                 st["correlation_with_nominal"] = corr
+                st["worst_view_correlation"] = float(per_view.min())
             weights[name] = w
             stats[name] = st
         self._calibration = C.Calibration(weights, {
@@ -492,7 +497,7 @@ class Recording:
             sats.append(sat)
         patterns = [sh["pattern"] for sh in shots]
         if operator == "calibrated":
-            op = self.calibrated_operator(patterns)
+            op = Recording.calibrated_operator(self, patterns)
         elif operator == "ideal":
             op = self.ideal_operator(patterns)
         else:
