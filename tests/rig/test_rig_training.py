@@ -1,0 +1,38 @@
+"""The real light fields of other groups load as training sources through the rig interface."""
+
+import json
+import os
+
+import numpy as np
+
+from lfsim.rig import FolderRig, Prototype, SimulatedRig
+
+
+def test_folder_training_entry_imports_a_real_lightfield(shared_lf_dir, tmp_path):
+    folder = str(tmp_path / "rig")
+    SimulatedRig("random", Prototype.ideal(), size=(8, 8)).write_folder(folder)
+    spec = json.load(open(os.path.join(folder, "rig.json")))
+    spec["training"] = {"hci": {"lightfield": os.path.join(shared_lf_dir, "hci-antinous"), "scale": 0.125},
+                        "lytro": {"lightfield": os.path.join(shared_lf_dir, "lytro1-img0001"), "scale": 0.25}}
+    json.dump(spec, open(os.path.join(folder, "rig.json"), "w"))
+    rig = FolderRig(folder)
+    hci, lytro = rig.training_lightfields()
+    assert hci.shape == (5, 5, 64, 64, 3) and lytro.shape == (5, 5, 64, 64, 3)
+    assert 0 < hci.data.mean() < 1
+    # the central 5 x 5 views of the 9 x 9 grid, as the data README says
+    assert hci.geometry.source["views"] == [2, 2, 5, 5]
+
+
+def test_real_lightfield_recorded_as_pinhole_scans(shared_lf_dir):
+    src = os.path.join(shared_lf_dir, "lytro1-img0001")
+    rig = SimulatedRig("random", Prototype.ideal(bits=16), size=(16, 16), dark_frames=0, training=[src])
+    got = rig.training_lightfields()[0]
+    truth = rig.truth(src)
+    assert got.shape == truth.shape == (5, 5, 16, 16, 3)
+    np.testing.assert_allclose(got.data, truth.data, atol=2e-3)
+    # through a vignetted, noisy prototype: flat-fielded, within the noise
+    rig = SimulatedRig("random", Prototype.typical(shift=(0.0, 0.0), rotation=0.0, scale=1.0, blur=0.0), size=(16, 16),
+                       training=[src])
+    got = rig.training_lightfields()[0]
+    err = np.abs(got.data - truth.data)
+    assert err.mean() < 0.01 and np.median(err) < 0.01
