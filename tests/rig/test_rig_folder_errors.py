@@ -222,3 +222,44 @@ def test_cli_never_overwrites(good, tmp_path):
     assert main(["rig", "check", good]) == 0
     assert main(["rig", "training", good, "-o", str(tmp_path / "train")]) == 0
     assert (tmp_path / "train" / "t.exr").exists()
+
+
+def test_frames_may_be_tiff_or_exr(copy):
+    from lfsim.io.exr import write_image
+
+    spec = _spec(copy)
+    ref = FolderRig(copy).capture(scene="s").images
+    cal_ref = FolderRig(copy).calibrate().weights["mask_00"]
+    for i, f in enumerate(spec["calibration"]["scans"]["mask_00"]):
+        a = np.asarray(Image.open(os.path.join(copy, f["file"])))
+        if i % 2:
+            f["file"] = f["file"].replace(".png", ".tif")
+            Image.fromarray(a).save(os.path.join(copy, f["file"]))
+        else:
+            f["file"] = f["file"].replace(".png", ".exr")
+            write_image(os.path.join(copy, f["file"]), a.astype(np.float32))
+    shot = spec["captures"]["s"]["shots"][0]
+    a = np.asarray(Image.open(os.path.join(copy, shot["file"])))
+    shot["file"] = "captures/s/shot_00.tif"
+    Image.fromarray(a).save(os.path.join(copy, shot["file"]))
+    _write_spec(copy, spec)
+    rig = FolderRig(copy)
+    np.testing.assert_array_equal(rig.capture(scene="s").images, ref)
+    np.testing.assert_array_equal(rig.calibrate().weights["mask_00"], cal_ref)
+
+
+def test_sixteen_bit_colour_png_is_refused(tmp_path):
+    import struct
+    import zlib
+
+    from lfsim.rig.folder import read_frame_file
+
+    raw = b"".join(b"\x00" + b"\x00" * (2 * 3 * 4) for _ in range(4))
+    def chunk(t, d):
+        return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d) & 0xFFFFFFFF)
+    png = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 4, 4, 16, 2, 0, 0, 0))
+           + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
+    p = tmp_path / "c16.png"
+    p.write_bytes(png)
+    with pytest.raises(LfsimError, match="16-bit colour PNG cannot be read without loss"):
+        read_frame_file(str(p))
