@@ -6,7 +6,9 @@
     lfsim rig check FOLDER
     lfsim rig calibrate FOLDER -o calibration.npz
     lfsim rig training FOLDER -o DIR
+    lfsim rig capture FOLDER -o capture/ [--capture NAME --ideal]
     lfsim rig reconstruct FOLDER dict.npz -o rec.exr [--capture NAME --ideal --calibration FILE]
+    lfsim rig compare SCENE dict.npz [--misalign ... ] [--json report.json]
 
 Outputs are never overwritten unless ``--force`` is given; a rig folder is only ever read.
 """
@@ -191,20 +193,7 @@ def cmd_reconstruct(a) -> int:
     return 0
 
 
-def register(sub) -> None:
-    rig = sub.add_parser("rig", help="hardware rig folders: simulate, check, calibrate, training, reconstruct")
-    rs = rig.add_subparsers(dest="rig_command", metavar="RIG_COMMAND")
-    rig.set_defaults(func=lambda a: (rig.print_help(), 1)[1])
-
-    p = rs.add_parser("simulate", help="record a hardware-format folder with a simulated, non-ideal prototype")
-    p.add_argument("scene", nargs="+", help="scene name (rendered), light field EXR or importable folder")
-    p.add_argument("-o", "--output", required=True, help="rig folder to create (must not exist or be empty)")
-    p.add_argument("--design", default="random", help="mask-at-offset design (default random)")
-    p.add_argument("--tile", type=int)
-    p.add_argument("--shots", type=int)
-    p.add_argument("--design-seed", type=int)
-    p.add_argument("--size", type=int, nargs="+", default=[48, 48], metavar="N",
-                   help="light field size W H after binning (default 48 48)")
+def _add_prototype_args(p) -> None:
     p.add_argument("--views", type=int, default=5)
     p.add_argument("--binning", type=int, default=4, help="LCoS pixels per macropixel (default 4, as in the paper)")
     p.add_argument("--preset", choices=["typical", "ideal"], default="typical",
@@ -222,6 +211,58 @@ def register(sub) -> None:
     p.add_argument("--full-well", type=float, help="electrons at the white level (0: no shot noise)")
     p.add_argument("--read-noise", type=float, help="DN")
     p.add_argument("--dsnu", type=float, help="fixed per-pixel dark offsets, DN rms")
+
+
+def cmd_capture(a) -> int:
+    from .folder import FolderRig
+
+    _refuse_existing(a.output, a.force)
+    rig = FolderRig(a.folder, calibration=a.calibration)
+    cap = rig.capture(scene=a.capture, operator="ideal" if a.ideal else "calibrated")
+    cap.save(a.output)
+    st = cap.stats()
+    print(f"wrote {a.output}: capture {cap.meta['capture']}, {st['shots']} shot(s) {st['size'][0]}x{st['size'][1]}, "
+          f"{cap.meta['forward_model']} operator, tau {st['tau']:.3f}")
+    return 0
+
+
+def cmd_compare(a) -> int:
+    from ..atoms import Dictionary
+    from .compare import compare, solver_reconstructor
+
+    if a.json:
+        _refuse_existing(a.json, a.force)
+    d = Dictionary.load(a.dictionary)
+    rec = solver_reconstructor(d, solver=a.solver, sparsity=a.sparsity, lam=a.lam, stride=a.stride, merge=a.merge)
+    proto = _prototype(a)
+    report = compare(a.scene, rec, design=a.design, prototype=proto, size=_size(a.size), seed=a.seed,
+                     border=a.border, render_options={"spp": a.spp} if a.spp else None)
+    for k in ("calibrated", "ideal", "aligned", "aligned_calibrated"):
+        r = report[k]
+        print(f"{k:>19}: PSNR {r['psnr_rgb']:.2f} dB (Y per view {r['psnr_y_mean_views']:.2f}, worst "
+              f"{r['psnr_worst_view']:.2f}), model residual {r['model_residual']:.4f}, {r['seconds']:.1f} s")
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(report, f, indent=1)
+        print(f"wrote {a.json}")
+    return 0
+
+
+def register(sub) -> None:
+    rig = sub.add_parser("rig", help="hardware rig folders: simulate, check, calibrate, training, reconstruct")
+    rs = rig.add_subparsers(dest="rig_command", metavar="RIG_COMMAND")
+    rig.set_defaults(func=lambda a: (rig.print_help(), 1)[1])
+
+    p = rs.add_parser("simulate", help="record a hardware-format folder with a simulated, non-ideal prototype")
+    p.add_argument("scene", nargs="+", help="scene name (rendered), light field EXR or importable folder")
+    p.add_argument("-o", "--output", required=True, help="rig folder to create (must not exist or be empty)")
+    p.add_argument("--design", default="random", help="mask-at-offset design (default random)")
+    p.add_argument("--tile", type=int)
+    p.add_argument("--shots", type=int)
+    p.add_argument("--design-seed", type=int)
+    p.add_argument("--size", type=int, nargs="+", default=[48, 48], metavar="N",
+                   help="light field size W H after binning (default 48 48)")
+    _add_prototype_args(p)
     p.add_argument("--dark-frames", type=int, default=4)
     p.add_argument("--calibration-exposure", type=float, default=1.0, help="factor on the calibration exposure")
     p.add_argument("--train", nargs="*", help="training sources to record as pinhole scans")
@@ -245,6 +286,33 @@ def register(sub) -> None:
     p.add_argument("--calibration", help="a saved calibration.npz")
     p.add_argument("--force", action="store_true")
     p.set_defaults(func=cmd_training)
+
+    p = rs.add_parser("capture", help="export a recorded capture as a capture folder (for lfsim reconstruct)")
+    p.add_argument("folder")
+    p.add_argument("-o", "--output", required=True, help="capture folder to write")
+    p.add_argument("--capture", help="capture name (needed when the folder has several)")
+    p.add_argument("--calibration", help="a saved calibration.npz")
+    p.add_argument("--ideal", action="store_true", help="attach the nominal operator instead")
+    p.add_argument("--force", action="store_true")
+    p.set_defaults(func=cmd_capture)
+
+    p = rs.add_parser("compare", help="calibrated vs ideal vs aligned reconstructions of one simulated scene")
+    p.add_argument("scene", help="scene name (rendered), light field EXR or importable folder")
+    p.add_argument("dictionary", help="dict.npz")
+    p.add_argument("--design", default="random")
+    p.add_argument("--size", type=int, nargs="+", default=[48, 48], metavar="N")
+    _add_prototype_args(p)
+    p.add_argument("--solver", default="omp")
+    p.add_argument("--sparsity", type=int, default=16)
+    p.add_argument("--lam", type=float)
+    p.add_argument("--stride", type=int, default=1)
+    p.add_argument("--merge", default="median", choices=["median", "mean"])
+    p.add_argument("--border", type=int, default=0, help="pixels excluded from the scores")
+    p.add_argument("--spp", type=int)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", help="write the report here")
+    p.add_argument("--force", action="store_true")
+    p.set_defaults(func=cmd_compare)
 
     p = rs.add_parser("reconstruct", help="reconstruct a recorded capture with the calibrated operator")
     p.add_argument("folder")

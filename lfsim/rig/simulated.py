@@ -104,6 +104,7 @@ class SimulatedRig:
         self.render_options = dict(render_options or {})
         self._check()
         self._cal_cache: dict = {}
+        self._scene_cache: dict = {}
 
     # -- set-up --------------------------------------------------------------------------
     def _check(self):
@@ -205,6 +206,8 @@ class SimulatedRig:
         the raw size; one at binned size is repeated over each macropixel), a light field EXR
         or folder (imported), or the name of a scene in :mod:`lfsim.render`.
         """
+        if isinstance(scene, str) and scene in self._scene_cache:
+            return self._scene_cache[scene]
         Hr, Wr = self.raw_shape
         if isinstance(scene, LightField):
             lf = scene
@@ -226,7 +229,12 @@ class SimulatedRig:
             data = np.repeat(np.repeat(data, b, axis=2), b, axis=3)
         else:
             data = _resize_views(data, Hr, Wr)
-        return LightField(np.clip(data, 0, None), lf.geometry, check=False)
+        out = LightField(np.clip(data, 0, None), lf.geometry, check=False)
+        if isinstance(scene, str):
+            if len(self._scene_cache) >= 8:
+                self._scene_cache.pop(next(iter(self._scene_cache)))
+            self._scene_cache[scene] = out
+        return out
 
     def _render(self, name: str) -> LightField:
         try:

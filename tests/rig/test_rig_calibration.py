@@ -134,3 +134,16 @@ def test_developed_images_are_linearised(encoding, file_bits):
     tol = 0.02 if file_bits == 8 else 2e-3
     assert np.abs(w - ideal).max() / ideal.max() < tol * 5
     assert np.abs(w - ideal).mean() / ideal.mean() < tol
+
+
+def test_compare_reports_all_four_cases(planted, subspace):
+    from lfsim.lightfield import LightField
+    from lfsim.rig.compare import compare
+
+    lf = planted((5, 5, 16, 16), 4, np.random.default_rng(4))
+    rep = compare(lf, lambda cap: LightField(np.clip(subspace(cap, 4), 0, None)), size=(16, 16))
+    assert set(rep) >= {"calibrated", "ideal", "aligned", "aligned_calibrated", "calibration", "prototype"}
+    assert rep["calibrated"]["psnr_rgb"] > rep["ideal"]["psnr_rgb"] + 8
+    assert rep["calibrated"]["model_residual"] < rep["ideal"]["model_residual"] / 4
+    # on an aligned prototype the calibration changes nothing that matters
+    assert abs(rep["aligned_calibrated"]["psnr_rgb"] - rep["aligned"]["psnr_rgb"]) < 1.5

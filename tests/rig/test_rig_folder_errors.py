@@ -263,3 +263,17 @@ def test_sixteen_bit_colour_png_is_refused(tmp_path):
     p.write_bytes(png)
     with pytest.raises(LfsimError, match="16-bit colour PNG cannot be read without loss"):
         read_frame_file(str(p))
+
+
+def test_cli_capture_export_loads_as_a_capture(good, tmp_path):
+    from lfsim.cli import main
+    from lfsim.io import Capture
+
+    out = tmp_path / "cap"
+    assert main(["rig", "capture", good, "-o", str(out)]) == 0
+    cap = Capture.load(str(out))
+    ref = FolderRig(good).capture(scene="s")
+    np.testing.assert_allclose(cap.images, ref.images)
+    np.testing.assert_array_equal(cap.operator.weights, ref.operator.weights)
+    assert cap.meta["forward_model"] == "calibrated"
+    assert main(["rig", "capture", good, "-o", str(out)]) == 2
