@@ -1,0 +1,173 @@
+"""Training patches from light fields, and the cached demo dictionary.
+
+Patches are drawn at random positions (and colour channels: each channel is one
+monochrome training light field), then reduced to a coreset of the highest-variance
+patches.  Values are linear radiance, as everywhere in lfsim.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from ..errors import LfsimError
+from .coreset import coreset
+from .dictionary import Dictionary
+
+
+def cache_dir() -> str:
+    """``$LFSIM_CACHE`` or ``~/.cache/lfsim``."""
+    return os.environ.get("LFSIM_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "lfsim")
+
+
+def load_lightfield(path: str, views: int | None = 5, scale: float | None = None):
+    """A :class:`LightField` from an EXR file or any folder ``lfsim import`` reads."""
+    from ..io import import_lightfield, read_lightfield
+
+    if os.path.isdir(path):
+        return import_lightfield(path, views=views, scale=scale)
+    if not os.path.isfile(path):
+        raise LfsimError(f"{path}: no such light field (EXR file or folder of views)")
+    lf = read_lightfield(path)
+    if views is not None and (lf.shape[0] != views or lf.shape[1] != views):
+        V, U = lf.shape[:2]
+        if V < views or U < views:
+            raise LfsimError(f"{path}: has {V}x{U} views, {views}x{views} requested")
+        v0, u0 = (V - views) // 2, (U - views) // 2
+        from ..lightfield import LightField
+        lf = LightField(lf.data[v0:v0 + views, u0:u0 + views], lf.geometry)
+    return lf
+
+
+def random_patches(data: np.ndarray, p: int, count: int, rng: np.random.Generator) -> np.ndarray:
+    """``count`` random 4D patches (count, p*p*V*U) of a light field (V, U, H, W, C).
+
+    Each patch comes from one random position and one random colour channel.
+    """
+    a = np.asarray(data, np.float32)
+    if a.ndim == 4:
+        a = a[..., None]
+    V, U, H, W, C = a.shape
+    if p > min(H, W):
+        raise LfsimError(f"training: patch {p} larger than the {W}x{H} light field")
+    ys = rng.integers(0, H - p + 1, count)
+    xs = rng.integers(0, W - p + 1, count)
+    cs = rng.integers(0, C, count)
+    ar = np.arange(p)
+    t = a[:, :, ys[:, None, None] + ar[None, :, None], xs[:, None, None] + ar[None, None, :], cs[:, None, None]]
+    # adjacent advanced indices stay in place: t is (V, U, count, p, p)
+    return np.ascontiguousarray(t.transpose(2, 3, 4, 0, 1)).reshape(count, -1)
+
+
+def training_patches(lightfields, p: int, n_random: int, n_coreset: int | None, rng: np.random.Generator):
+    """Random patches from several light fields (equal share each), reduced to a coreset."""
+    lfs = list(lightfields)
+    if not lfs:
+        raise LfsimError("training: no light fields given")
+    per = [n_random // len(lfs) + (1 if i < n_random % len(lfs) else 0) for i in range(len(lfs))]
+    X = np.concatenate([random_patches(lf.data if hasattr(lf, "data") else lf, p, k, rng) for lf, k in zip(lfs, per)])
+    if n_coreset is not None and n_coreset < len(X):
+        X = coreset(X, n_coreset)
+    return X
+
+
+#: training and held-out sources of the demo dictionary (shared real light fields)
+DEMO_TRAIN = ("illum-bikes_4_eslf", "illum-IMG_0288_eslf", "lytro1-img0001")
+DEMO_SETTINGS = {"patch": 7, "views": 5, "atoms": 1225, "sparsity": 8, "random": 200_000, "coreset": 20_000,
+                 "epochs": 8, "seed": 0}
+
+
+def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000, coreset_size: int = 50_000,
+                     random_count: int | None = None, sparsity: int = 8, epochs: int = 10, seed: int = 0,
+                     verbose: int = 0, scale: float | None = None) -> Dictionary:
+    """Learn a :class:`Dictionary` from light field files/folders (or LightField objects)."""
+    from .learn import DictionaryLearner
+
+    rng = np.random.default_rng(seed)
+    lfs, names = [], []
+    for s in sources:
+        if isinstance(s, (str, os.PathLike)):
+            lfs.append(load_lightfield(str(s), views=views, scale=scale))
+            names.append(os.path.abspath(str(s)))
+        else:
+            lfs.append(s)
+            names.append(str(getattr(s, "geometry", None) and s.geometry.source or "array"))
+    V, U = lfs[0].shape[:2]
+    for lf in lfs:
+        if lf.shape[:2] != (V, U):
+            raise LfsimError(f"training: light fields have different view grids {lf.shape[:2]} and {(V, U)}")
+    nr = random_count if random_count is not None else 20 * coreset_size
+    t0 = time.perf_counter()
+    X = training_patches(lfs, patch, nr, coreset_size, rng)
+    if verbose:
+        print(f"training set: {len(X)} patches of {patch}x{patch}x{V}x{U} (coreset of {nr} random) "
+              f"in {time.perf_counter() - t0:.1f} s", flush=True)
+    est = DictionaryLearner(n_atoms=atoms, sparsity=sparsity, n_iter=epochs, random_state=seed,
+                            verbose=verbose).fit(X)
+    meta = {"kind": "learned", "sources": names,
+            "learner": {"algorithm": "approximate K-SVD + batched OMP", "sparsity": sparsity, "epochs": epochs,
+                        "random_patches": nr, "coreset": len(X), "seed": seed},
+            "train_error": est.error_[-1] if est.error_ else None, "learn_time_s": time.perf_counter() - t0}
+    return Dictionary(est.atoms_, (patch, patch, V, U), meta)
+
+
+def demo_dictionary(verbose: bool = True, refresh: bool = False) -> Dictionary:
+    """The demo dictionary (7x7x5x5 atoms learned from the shared real light fields).
+
+    Learned on the first call (about a minute on 2 cores) and cached under
+    :func:`cache_dir`; later calls load the cached file.  The HCI scene is not a training
+    source, so demos and tests can evaluate on it.
+    """
+    from ..data import shared_lightfield
+
+    s = DEMO_SETTINGS
+    tag = "demo-{patch}x{patch}x{views}x{views}-{atoms}-k{sparsity}-r{random}-c{coreset}-e{epochs}-s{seed}".format(**s)
+    path = os.path.join(cache_dir(), "dictionaries", tag + ".npz")
+    if os.path.isfile(path) and not refresh:
+        return Dictionary.load(path)
+    srcs = [str(shared_lightfield(n)) for n in DEMO_TRAIN]
+    if verbose:
+        print(f"learning the demo dictionary ({s['atoms']} atoms of {s['patch']}x{s['patch']}x{s['views']}x{s['views']}) "
+              f"from {', '.join(DEMO_TRAIN)}; cached at {path}", flush=True)
+    D = learn_dictionary(srcs, patch=s["patch"], views=s["views"], atoms=s["atoms"], coreset_size=s["coreset"],
+                         random_count=s["random"], sparsity=s["sparsity"], epochs=s["epochs"], seed=s["seed"],
+                         verbose=int(verbose))
+    D.save(path)
+    return D
+
+
+def analytic_dictionary(name: str, patch_shape, training: np.ndarray | None = None) -> Dictionary:
+    """``dct``, ``haar`` or ``pca`` (``pca`` needs training patches (N, n), or uses the demo sources)."""
+    from .bases import dct4, haar4, pca_basis
+
+    ps = tuple(int(s) for s in patch_shape)
+    if name == "dct":
+        return Dictionary(dct4(ps), ps, {"kind": "dct"})
+    if name == "haar":
+        return Dictionary(haar4(ps), ps, {"kind": "haar"})
+    if name == "pca":
+        if training is None:
+            from ..data import shared_lightfield
+            rng = np.random.default_rng(0)
+            lfs = [load_lightfield(str(shared_lightfield(n)), views=ps[2]) for n in DEMO_TRAIN]
+            training = training_patches(lfs, ps[0], 100_000, None, rng)
+            src = list(DEMO_TRAIN)
+        else:
+            src = ["given patches"]
+        return Dictionary(pca_basis(training), ps, {"kind": "pca", "sources": src})
+    raise LfsimError(f"unknown analytic basis {name!r}; known: dct, haar, pca")
+
+
+def resolve_dictionary(spec: str, patch_shape=None) -> Dictionary:
+    """A dictionary file, or the name of an analytic basis (needs ``patch_shape``)."""
+    from .bases import ANALYTIC
+
+    if spec in ANALYTIC:
+        if patch_shape is None:
+            raise LfsimError(f"basis {spec!r} needs a patch shape")
+        return analytic_dictionary(spec, patch_shape)
+    if spec == "demo":
+        return demo_dictionary()
+    return Dictionary.load(spec)

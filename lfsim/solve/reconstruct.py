@@ -1,0 +1,352 @@
+"""Patchwise sparse reconstruction of a :class:`~lfsim.io.Capture` (paper Sec. 3.3).
+
+For every sensor patch ``y_b`` (all shots, one colour channel) at a stride, find sparse
+codes ``x_b`` with ``y_b ~ Phi_b D x_b`` and take ``D x_b`` as the 4D patch estimate; the
+overlapping estimates are merged by the median (the paper's choice) or the mean.
+
+* Patches with equal patch keys share ``Phi_b`` (a tiled mask has T x T of them): their
+  effective dictionary ``A = Phi D`` is built once and all of them are coded in one batch.
+  Untiled or calibrated operators (every ``Phi_b`` distinct) use
+  :class:`~lfsim.solve.ops.PixelwiseBatch`, still one GEMM per iteration per batch.
+* Each ``y_b`` is divided by its norm before the solve (and the codes multiplied back), so
+  ``tol`` is a *relative* residual ``||y - A x|| / ||y||`` and ``lam`` is relative to the
+  patch's own scale.
+* Flat patches (``y`` proportional to ``Phi 1`` within ``flat_tol``) are solved in closed
+  form as a constant light field patch; dark patches (``max|y| <= dark_level``) are zero.
+  Both are counted and skip the sparse solve.
+* The grid is cut into tiles of grid rows; tiles are solved independently, in-process or
+  as Dask tasks (local threads, or a ``dask.distributed`` scheduler address), with the
+  same tiles either way, so both paths give the same result.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..atoms.dictionary import Dictionary
+from ..atoms.patches import PatchGrid, SensorPatches, merge_mean, merge_median
+from ..errors import LfsimError
+from .ops import KeyedMatrices, PixelwiseBatch, SharedMatrix
+from .sparse import GREEDY, L1, METHODS, SolveStats, sparse_code
+
+MERGES = ("median", "mean")
+
+
+@dataclass
+class _Problem:
+    """Everything a tile solve needs (shared by all tiles)."""
+
+    weights: np.ndarray      # (S, V, U, H, W)
+    period: tuple | None
+    D: np.ndarray            # (n, d)
+    p: int
+    grid: PatchGrid
+    solver: str
+    sparsity: int
+    lam: float | None
+    tol: float
+    flat_tol: float
+    dark_level: float
+    batch: int
+    max_iter: int
+    shared_ops: dict | None = None   # key -> index into mats / tvecs (tiled operators)
+    mats: list | None = None
+    tvecs: list | None = None
+
+    @property
+    def S(self):
+        return self.weights.shape[0]
+
+    @property
+    def VU(self):
+        return self.weights.shape[1] * self.weights.shape[2]
+
+    def key(self, y: int, x: int):
+        if self.period is None:
+            return None
+        return (int(y) % self.period[0], int(x) % self.period[1])
+
+    def patch_w(self, ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
+        """(B, S, P, VU) ray weights of the patches at (ys, xs)."""
+        p = self.p
+        ar = np.arange(p)
+        iy = ys[:, None, None] + ar[None, :, None]
+        ix = xs[:, None, None] + ar[None, None, :]
+        w = self.weights[:, :, :, iy, ix]  # (S, V, U, B, p, p)
+        S, V, U = w.shape[:3]
+        return np.ascontiguousarray(w.transpose(3, 0, 4, 5, 1, 2)).reshape(len(ys), S, p * p, V * U)
+
+    def shared_op(self, key, y, x) -> int:
+        """Index of the shared effective dictionary of ``key`` (built on first use)."""
+        if key not in self.shared_ops:
+            w = self.patch_w(np.array([y]), np.array([x]))[0]  # (S, P, VU)
+            Dr = self.D.reshape(self.p * self.p, self.VU, -1)
+            A = np.einsum("spa,pad->spd", w, Dr, optimize=True).reshape(self.S * self.p * self.p, -1)
+            self.shared_ops[key] = len(self.mats)
+            self.mats.append(SharedMatrix(A))
+            self.tvecs.append(w.sum(-1).reshape(-1))
+        return self.shared_ops[key]
+
+
+def _closed_form(pb: _Problem, Yg: np.ndarray, t: np.ndarray):
+    """Flat values (NaN = not flat) and kinds (0 solve, 1 flat, 2 dark) of rows ``Yg`` (B, m)."""
+    B = Yg.shape[0]
+    flat = np.full(B, np.nan, np.float32)
+    kind = np.zeros(B, np.int8)
+    Y64 = Yg.astype(np.float64)
+    yn = np.linalg.norm(Y64, axis=1)
+    dark = np.abs(Yg).max(axis=1) <= pb.dark_level if B else np.zeros(0, bool)
+    tt = t.astype(np.float64)
+    tn2 = np.einsum("bm,bm->b", tt, tt)
+    c = np.einsum("bm,bm->b", tt, Y64) / np.where(tn2 > 0, tn2, 1.0)
+    res = np.linalg.norm(Y64 - c[:, None] * tt, axis=1)
+    isflat = ~dark & (tn2 > 0) & (c >= 0) & (res <= pb.flat_tol * yn)
+    flat[dark] = 0.0
+    kind[dark] = 2
+    flat[isflat] = c[isflat]
+    kind[isflat] = 1
+    return flat, kind, yn
+
+
+def _solve_rows(pb: _Problem, op, Yg: np.ndarray, yn: np.ndarray, solve: np.ndarray, B: int):
+    """Sparse codes (CSR (B, d), original units) of rows ``solve`` of ``Yg``, and stats."""
+    d = pb.D.shape[1]
+    if solve.size == 0:
+        return sp.csr_matrix((B, d), dtype=np.float32), None
+    s_op = op.sub(solve)
+    Ys = (Yg[solve] / yn[solve, None]).astype(np.float32)
+    r = sparse_code(s_op, Ys, pb.solver, sparsity=pb.sparsity, lam=pb.lam, tol=pb.tol, max_iter=pb.max_iter,
+                    batch=pb.batch if pb.solver in ("omp", "ormp", "lasso", "fista") else None)
+    cs = r.codes.tocsr()
+    cs = sp.csr_matrix((cs.data * np.repeat(yn[solve], np.diff(cs.indptr)).astype(np.float32),
+                        (np.repeat(solve, np.diff(cs.indptr)), cs.indices)), shape=(B, d), dtype=np.float32)
+    st = r.stats
+    st.residual = st.residual * yn[solve]  # back to measurement units
+    st.objective = st.objective * yn[solve] ** 2 if pb.solver in GREEDY else st.objective
+    return cs, st
+
+
+def _solve_tile(pb: _Problem, images: np.ndarray, r0: int, r1: int):
+    """Solve grid rows [r0, r1) for every channel. ``images`` (S, H, W, C)."""
+    t0 = time.perf_counter()
+    grid = pb.grid
+    xs = grid.xs
+    nx = len(xs)
+    rows = np.arange(r0, r1)
+    Y = SensorPatches(images.shape[:3], grid.p, grid.stride).forward(images, rows=rows)  # (Nt, m, C)
+    Nt, m, C = Y.shape
+    py = np.repeat(grid.ys[rows], nx)
+    px = np.tile(xs, len(rows))
+    d = pb.D.shape[1]
+    if pb.period is not None:
+        kid = np.array([pb.shared_ops[pb.key(y, x)] for y, x in zip(py, px)], np.int64)
+        order = np.argsort(kid, kind="stable")
+        chunks = [order]
+    else:
+        order = np.arange(Nt)
+        chunks = [order[s:s + pb.batch] for s in range(0, Nt, pb.batch)]
+    inv = np.empty(Nt, np.int64)
+    inv[order] = np.arange(Nt)
+    out = []
+    ops = []
+    for g in chunks:
+        if pb.period is not None:
+            ops.append((KeyedMatrices(pb.mats, kid[g]), np.stack(pb.tvecs)[kid[g]]))
+        else:
+            w = pb.patch_w(py[g], px[g])
+            ops.append((PixelwiseBatch(pb.D, w), w.sum(-1).reshape(len(g), -1)))
+    for ch in range(C):
+        parts, flats, kinds, stats = [], [], [], []
+        for g, (op, t) in zip(chunks, ops):
+            Yg = Y[g, :, ch]
+            flat, kind, yn = _closed_form(pb, Yg, t)
+            codes, st = _solve_rows(pb, op, Yg, yn, np.nonzero(kind == 0)[0], len(g))
+            parts.append(codes)
+            flats.append(flat)
+            kinds.append(kind)
+            stats.append(st)
+        codes = (sp.vstack(parts).tocsr() if len(parts) > 1 else parts[0])[inv] if parts else \
+            sp.csr_matrix((0, d), dtype=np.float32)
+        out.append((codes, np.concatenate(flats)[inv], np.concatenate(kinds)[inv], SolveStats.concat(stats, pb.solver)))
+    return r0, r1, out, time.perf_counter() - t0
+
+
+def _check_settings(solver, sparsity, lam, tol, stride, merge):
+    if solver not in METHODS:
+        raise LfsimError(f"unknown solver {solver!r}; known: {', '.join(METHODS)}")
+    if merge not in MERGES:
+        raise LfsimError(f"unknown merge {merge!r}; known: {', '.join(MERGES)}")
+    if int(stride) != stride or stride < 1:
+        raise LfsimError(f"stride must be a positive integer, got {stride}")
+    if solver in GREEDY and (int(sparsity) != sparsity or sparsity < 1):
+        raise LfsimError(f"sparsity must be a positive integer, got {sparsity}")
+    if solver in L1:
+        if lam is None or not (np.isfinite(lam) and lam >= 0):
+            raise LfsimError(f"solver {solver!r} needs a finite lam >= 0 (relative to each patch), got {lam}")
+    if not (np.isfinite(tol) and tol >= 0):
+        raise LfsimError(f"tol must be finite and >= 0, got {tol}")
+
+
+def reconstruct(capture, dictionary: Dictionary, solver: str = "omp", sparsity: int = 16, lam: float | None = None,
+                tol: float = 0.0, stride: int = 1, merge: str = "median", flat_tol: float = 1e-4,
+                dark_level: float = 0.0, tile_patches: int | None = None, scheduler: str | None = None,
+                batch: int = 1024, max_iter: int = 300, clip: bool = True, progress: bool = False):
+    """Reconstruct the light field of a capture; returns ``(LightField, report)``.
+
+    Parameters
+    ----------
+    capture : Capture
+        Sensor images (S, H, W, C) and their operator (any number of shots).
+    dictionary : Dictionary
+        Atoms of patch shape (p, p, V, U) matching the capture's views.
+    solver : one of :data:`lfsim.solve.sparse.METHODS`
+    sparsity : int
+        Atoms per patch for the greedy solvers.
+    lam : float
+        L1 weight of the lasso solvers, relative to each patch's norm.
+    tol : float
+        Relative residual at which greedy solvers stop early.
+    stride : int
+        Patch stride (1 = every position; ``p`` = no overlap).
+    merge : 'median' or 'mean'
+    flat_tol, dark_level : float
+        Closed-form shortcuts (see the module docstring); ``flat_tol=0`` disables flat
+        detection except for exactly flat patches.
+    tile_patches : int
+        Patches per tile (the unit of Dask parallelism); results do not depend on the path.
+    scheduler : None, 'threads', 'sync', 'processes' or a ``dask.distributed`` address
+        ``None`` solves the tiles in-process.
+    clip : bool
+        Clip negative radiance to 0.
+    """
+    from ..io.capture import Capture
+    from ..lightfield import Geometry, LightField
+
+    if not isinstance(capture, Capture):
+        raise LfsimError("reconstruct: expected a Capture")
+    if not isinstance(dictionary, Dictionary):
+        raise LfsimError("reconstruct: expected a Dictionary")
+    _check_settings(solver, sparsity, lam, tol, stride, merge)
+    op = capture.operator
+    images = np.asarray(capture.images, np.float32)
+    if not np.isfinite(images).all():
+        raise LfsimError(f"reconstruct: capture contains {int((~np.isfinite(images)).sum())} NaN/Inf values")
+    S, H, W, C = images.shape
+    V, U = op.ishape[:2]
+    p = dictionary.p
+    if dictionary.views != (V, U):
+        raise LfsimError(f"reconstruct: dictionary has {dictionary.views[0]}x{dictionary.views[1]} views, "
+                         f"the capture {V}x{U}")
+    if p > min(H, W):
+        raise LfsimError(f"reconstruct: patch {p} larger than the {W}x{H} sensor")
+    grid = PatchGrid(H, W, p, int(stride))
+    D = dictionary.atoms
+    pb = _Problem(op.weights, op.period, D, p, grid, solver, int(sparsity), None if lam is None else float(lam),
+                  float(tol), float(flat_tol), float(dark_level), int(batch), int(max_iter), {}, [], [])
+    ny, nx = grid.shape
+    if tile_patches is None:  # about 64k patches per tile, and at least 2 tiles per core for small jobs
+        tile_patches = min(65536, max(256, grid.n_patches // (2 * (os.cpu_count() or 1))))
+    tr = max(1, int(math.ceil(tile_patches / nx)))
+    tiles = [(r, min(ny, r + tr)) for r in range(0, ny, tr)]
+    t0 = time.perf_counter()
+    if pb.period is not None:  # build the shared effective dictionaries once, before the tiles
+        for y in range(min(pb.period[0], H - p + 1)):
+            for x in range(min(pb.period[1], W - p + 1)):
+                pb.shared_op(pb.key(y, x), y, x)
+    t_setup = time.perf_counter() - t0
+    # Small per-key batches make small GEMMs, for which multi-threaded BLAS only adds
+    # synchronisation: then BLAS runs single-threaded and the tiles run in parallel threads.
+    per_key = grid.n_patches / max(1, len(pb.shared_ops) if pb.period is not None else grid.n_patches / batch)
+    small = per_key < 512 * len(tiles) and len(tiles) > 1
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1 if small else None, user_api="blas"):
+        if scheduler is None:
+            if small:
+                from concurrent.futures import ThreadPoolExecutor
+                with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as ex:
+                    results = list(ex.map(lambda ab: _solve_tile(pb, images, ab[0], ab[1]), tiles))
+            else:
+                results = []
+                for i, (a, b) in enumerate(tiles):
+                    results.append(_solve_tile(pb, images, a, b))
+                    if progress:
+                        print(f"  tile {i + 1}/{len(tiles)}: grid rows {a}-{b - 1} in {results[-1][3]:.1f} s",
+                              flush=True)
+        else:
+            results = _run_dask(pb, images, tiles, scheduler)
+    t_solve = time.perf_counter() - t0
+    # merge, channel by channel
+    t1 = time.perf_counter()
+    DT = np.ascontiguousarray(D.T)
+    data = np.empty((V, U, H, W, C), np.float32)
+    counts = {"solved": 0, "flat": 0, "dark": 0}
+    stats_all = []
+    for ch in range(C):
+        codes = sp.vstack([r[2][ch][0] for r in results]).tocsr()
+        flat = np.concatenate([r[2][ch][1] for r in results])
+        kind = np.concatenate([r[2][ch][2] for r in results])
+        stats_all.append(SolveStats.concat([r[2][ch][3] for r in results], solver))
+        for name, k in (("solved", 0), ("flat", 1), ("dark", 2)):
+            counts[name] += int((kind == k).sum())
+
+        def decode(i, codes=codes, flat=flat):
+            sl = slice(i * nx, (i + 1) * nx)
+            P = np.asarray(codes[sl] @ DT, np.float32)
+            f = flat[sl]
+            fm = ~np.isnan(f)
+            if fm.any():
+                P[fm] = f[fm, None]
+            return P
+
+        if merge == "median":
+            est = merge_median(decode, grid, V, U)
+        else:
+            est = merge_mean(decode, grid, V, U)
+        data[..., ch] = est
+    bad = ~np.isfinite(data)
+    if bad.any():  # cannot happen with finite inputs; never let NaN reach an output
+        raise LfsimError(f"reconstruct: {int(bad.sum())} non-finite values produced (solver {solver})")
+    if clip:
+        np.maximum(data, 0.0, out=data)
+    t_merge = time.perf_counter() - t1
+    st = SolveStats.concat(stats_all, solver)
+    report = {
+        "solver": solver, "sparsity": int(sparsity) if solver in GREEDY else None, "lam": lam, "tol": tol,
+        "stride": int(stride), "merge": merge, "patch": list(dictionary.patch_shape), "atoms": dictionary.d,
+        "patches": int(grid.n_patches * C), "patches_per_channel": int(grid.n_patches), "channels": int(C),
+        "shots": int(S), "distinct_patch_matrices": (len(pb.shared_ops) if pb.period is not None else int(grid.n_patches)),
+        **counts, "tiles": len(tiles), "scheduler": scheduler or "in-process",
+        "time_setup_s": t_setup, "time_solve_s": t_solve, "time_merge_s": t_merge,
+        "time_total_s": t_solve + t_merge, "solve": st.summary(),
+    }
+    geo = Geometry(source={"reconstruction": {k: report[k] for k in ("solver", "stride", "merge", "patch", "atoms")},
+                           "capture": capture.meta.get("source")})
+    return LightField(data, geo), report
+
+
+def _run_dask(pb: _Problem, images: np.ndarray, tiles, scheduler: str):
+    import dask
+
+    tasks = [dask.delayed(_solve_tile, pure=False)(pb, images, a, b) for a, b in tiles]
+    if scheduler in ("threads", "sync", "synchronous", "processes"):
+        return list(dask.compute(*tasks, scheduler=scheduler))
+    try:
+        from dask.distributed import Client
+    except Exception as e:  # pragma: no cover - depends on the install
+        raise LfsimError(f"scheduler {scheduler!r}: dask.distributed is not installed ({e})") from None
+    try:
+        client = Client(scheduler, timeout=10)
+    except Exception as e:
+        raise LfsimError(f"cannot reach the Dask scheduler at {scheduler!r} ({type(e).__name__}: {e})") from None
+    try:
+        fut = client.compute(tasks)
+        return list(client.gather(fut))
+    finally:
+        client.close()

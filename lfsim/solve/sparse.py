@@ -1,0 +1,569 @@
+"""Batched sparse coding: OMP, ORMP, LASSO (exact homotopy and FISTA), reference solvers.
+
+All solvers take a batch of measurements ``Y`` (B, m) and an effective dictionary (one
+shared ``A`` or per-patch ``A_b``, see :mod:`lfsim.solve.ops`) whose columns are
+normalised to unit norm, and return codes in the *original* column units.
+
+Problems solved (``a_j`` the normalised columns, ``x`` the normalised coefficients):
+
+* ``omp`` / ``ormp``: greedy ``min ||y - A x||_2 s.t. ||x||_0 <= K`` (stop early when
+  ``||y - A x||_2 <= tol``).  OMP picks ``argmax_j |a_j^T r|``; ORMP (optimised OMP, order
+  recursive matching pursuit) picks ``argmax_j |a_j^T r| / ||P_perp a_j||``, the atom that
+  most reduces the residual.  Both run in *residual form*: an orthonormal basis ``Q`` of
+  the selected columns is kept per patch (classical Gram-Schmidt, twice), and each
+  iteration costs one ``(B, m) x (m, d)`` GEMM for the whole batch.  No ``d x d`` Gram.
+* ``lasso`` (paper Eq. 6 in its penalised form, BPDN):
+  ``min_x 0.5 ||y - A x||_2^2 + lam ||x||_1`` by the exact homotopy (LARS with the lasso
+  modification) path, batched: each step costs one GEMM ``(B, m) x (m, d)``; the final
+  coefficients are the exact solution of the KKT system on the active set.
+* ``fista``: the same problem by FISTA (Beck & Teboulle 2009), two GEMMs per iteration.
+* ``sklearn-omp``, ``sklearn-lars``, ``spams-omp``, ``spams-lasso``: reference solvers
+  behind the same call (per signal, float64).
+
+Every solve reports per-patch iterations, residual norm and objective, and wall time.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import LfsimError, check_array
+from .ops import KeyedMatrices, PixelwiseBatch, SharedMatrix
+
+METHODS = ("omp", "ormp", "lasso", "fista", "sklearn-omp", "sklearn-lars", "spams-omp", "spams-lasso")
+GREEDY = ("omp", "ormp", "sklearn-omp", "spams-omp")
+L1 = ("lasso", "fista", "sklearn-lars", "spams-lasso")
+
+
+@dataclass
+class SolveStats:
+    """Per-patch statistics of one solve, plus its wall time."""
+
+    method: str
+    iterations: np.ndarray
+    residual: np.ndarray
+    objective: np.ndarray
+    converged: np.ndarray
+    time_s: float = 0.0
+
+    @classmethod
+    def empty(cls, method: str) -> "SolveStats":
+        z = np.zeros(0)
+        return cls(method, z.astype(np.int64), z, z, z.astype(bool), 0.0)
+
+    def summary(self) -> dict:
+        n = len(self.iterations)
+        return {"method": self.method, "patches": n, "time_s": float(self.time_s),
+                "iterations_mean": float(self.iterations.mean()) if n else 0.0,
+                "iterations_max": int(self.iterations.max()) if n else 0,
+                "residual_mean": float(self.residual.mean()) if n else 0.0,
+                "objective_mean": float(self.objective.mean()) if n else 0.0,
+                "not_converged": int((~self.converged).sum())}
+
+    @staticmethod
+    def concat(parts: list["SolveStats"], method: str | None = None) -> "SolveStats":
+        parts = [p for p in parts if p is not None]
+        if not parts:
+            return SolveStats.empty(method or "none")
+        return SolveStats(method or parts[0].method,
+                          np.concatenate([p.iterations for p in parts]),
+                          np.concatenate([p.residual for p in parts]),
+                          np.concatenate([p.objective for p in parts]),
+                          np.concatenate([p.converged for p in parts]),
+                          float(sum(p.time_s for p in parts)))
+
+
+@dataclass
+class SparseResult:
+    """Codes (B, d) as CSR in original column units, and the solve's statistics."""
+
+    codes: sp.csr_matrix
+    stats: SolveStats
+    extra: dict = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------------------------------
+# helpers
+# ---------------------------------------------------------------------------------------
+def _as_op(A):
+    if isinstance(A, (SharedMatrix, PixelwiseBatch, KeyedMatrices)):
+        return A
+    return SharedMatrix(check_array(A, "effective dictionary", 2))
+
+
+def _to_csr(idx: np.ndarray, val: np.ndarray, d: int) -> sp.csr_matrix:
+    """(B, k) indices / values (0 = unused) -> CSR (B, d), duplicates summed."""
+    B, k = idx.shape
+    nz = val != 0
+    counts = nz.sum(1)
+    indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    M = sp.csr_matrix((val[nz].astype(np.float32), idx[nz].astype(np.int32), indptr), shape=(B, d))
+    M.sum_duplicates()
+    return M
+
+
+def _solve_padded(G: np.ndarray, rhs: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Solve ``G[b,:n_b,:n_b] x = rhs[b,:n_b]`` for a batch; padding becomes the identity."""
+    k = G.shape[1]
+    if k == 0:
+        return np.zeros_like(rhs)
+    pad = np.arange(k)[None, :] >= n[:, None]  # (B, k)
+    G = G.copy()
+    G[pad[:, :, None] | pad[:, None, :]] = 0.0
+    ii = np.arange(k)
+    G[:, ii, ii] = np.where(pad, 1.0, G[:, ii, ii])
+    r = np.where(pad, 0.0, rhs)
+    return np.linalg.solve(G, r[..., None])[..., 0]
+
+
+# ---------------------------------------------------------------------------------------
+# greedy: OMP / ORMP in residual form
+# ---------------------------------------------------------------------------------------
+def _greedy_chunk(op, Y: np.ndarray, K: int, tol: float, ormp: bool):
+    B, m = Y.shape
+    d = op.d
+    K = int(max(0, min(K, m)))
+    R = Y.astype(np.float64)
+    ynorm = np.linalg.norm(R, axis=1)
+    Q = np.zeros((B, K, m))
+    Rt = np.zeros((B, K, K))
+    z = np.zeros((B, K))
+    idx = np.zeros((B, K), np.int64)
+    nsel = np.zeros(B, np.int64)
+    active = ynorm > max(tol, 0.0)
+    active &= ynorm > 0
+    if ormp:
+        C = op.corr(Y.astype(np.float32))
+        pn = op.valid_mask(B).astype(np.float32).copy()
+    thr = 1e-7
+    for k in range(K):
+        act = np.nonzero(active)[0]
+        if act.size == 0:
+            break
+        full = act.size == B
+        sel = slice(None) if full else act  # views, not copies, while every patch is active
+        sop = op if full else op.sub(act)
+        if ormp:
+            Ca = C[sel]
+            pa = pn[sel]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                score = np.where(pa > 1e-6, Ca * Ca / pa, 0.0)
+            j = np.argmax(score, 1)
+            best = np.sqrt(score[np.arange(act.size), j])
+        else:
+            Ca = sop.corr(R[sel].astype(np.float32))
+            j = np.argmax(Ca, 1)
+            j2 = np.argmin(Ca, 1)
+            ra = np.arange(act.size)
+            hi, lo = Ca[ra, j], -Ca[ra, j2]
+            j = np.where(hi >= lo, j, j2)
+            best = np.maximum(hi, lo)
+        a = sop.cols(j[:, None])[:, 0, :].astype(np.float64)  # unit norm (or 0 if blocked)
+        Qa = Q[sel, :k]
+        h = np.matmul(Qa, a[:, :, None])[..., 0]
+        v = a - np.matmul(h[:, None, :], Qa)[:, 0]
+        h2 = np.matmul(Qa, v[:, :, None])[..., 0]
+        v -= np.matmul(h2[:, None, :], Qa)[:, 0]
+        h += h2
+        nv = np.linalg.norm(v, axis=1)
+        ok = (nv > 1e-6) & (best > thr * ynorm[act])
+        if not ok.all():
+            active[act[~ok]] = False
+            if not ok.any():
+                continue
+        rows = act[ok]
+        q = v[ok] / nv[ok, None]
+        Q[rows, k] = q
+        Rt[rows, :k, k] = h[ok]
+        Rt[rows, k, k] = nv[ok]
+        idx[rows, k] = j[ok]
+        zk = np.einsum("bm,bm->b", q, R[rows])
+        z[rows, k] = zk
+        R[rows] -= zk[:, None] * q
+        nsel[rows] += 1
+        if ormp:
+            qA = (sop if ok.all() else sop.sub(np.nonzero(ok)[0])).corr(q.astype(np.float32))
+            C[rows] -= zk[:, None].astype(np.float32) * qA
+            pn[rows] -= qA * qA
+            pn[rows, j[ok]] = 0.0
+        rn = np.linalg.norm(R[rows], axis=1)
+        if tol > 0:
+            active[rows[rn <= tol]] = False
+    ii = np.arange(K)
+    Rp = Rt.copy()
+    pad = ii[None, :] >= nsel[:, None]
+    Rp[:, ii, ii] = np.where(pad, 1.0, Rp[:, ii, ii])
+    xn = np.linalg.solve(Rp, z[..., None])[..., 0] if K else z
+    xn[pad] = 0.0
+    res = np.linalg.norm(R, axis=1)
+    return idx, xn, nsel, res, R
+
+
+def omp(A, Y, sparsity: int, tol: float = 0.0, ormp: bool = False, batch: int = 1024) -> SparseResult:
+    """Batched OMP (or ORMP) in residual form.
+
+    Parameters
+    ----------
+    A : ndarray (m, d) or an effective dictionary from :mod:`lfsim.solve.ops`
+    Y : ndarray (B, m)
+    sparsity : int
+        Maximum number of atoms K per patch (capped at m).
+    tol : float
+        Stop a patch when its residual norm is ``<= tol``.
+    """
+    op = _as_op(A)
+    Y = check_array(Y, "measurements", 2)
+    if Y.shape[1] != op.m:
+        raise LfsimError(f"measurements have {Y.shape[1]} entries per patch, the dictionary {op.m}")
+    if int(sparsity) != sparsity or sparsity < 0:
+        raise LfsimError(f"sparsity must be a non-negative integer, got {sparsity}")
+    t0 = time.perf_counter()
+    B = Y.shape[0]
+    parts_idx, parts_val, its, res = [], [], [], []
+    for s in range(0, B, batch):
+        rows = np.arange(s, min(B, s + batch))
+        sop = op.sub(rows)
+        idx, xn, nsel, r, _ = _greedy_chunk(sop, Y[rows], int(sparsity), float(tol), ormp)
+        scale = sop.col_scale(idx)
+        parts_idx.append(idx)
+        parts_val.append((xn * scale).astype(np.float32))
+        its.append(nsel)
+        res.append(r)
+    K = max((p.shape[1] for p in parts_idx), default=0)
+    idx = np.concatenate([np.pad(p, ((0, 0), (0, K - p.shape[1]))) for p in parts_idx]) if B else np.zeros((0, K), int)
+    val = np.concatenate([np.pad(p, ((0, 0), (0, K - p.shape[1]))) for p in parts_val]) if B else np.zeros((0, K))
+    res = np.concatenate(res) if B else np.zeros(0)
+    its = np.concatenate(its) if B else np.zeros(0, int)
+    codes = _to_csr(idx, val, op.d)
+    # a greedy solve always terminates: K atoms, residual <= tol, or no correlated atom left
+    st = SolveStats("ormp" if ormp else "omp", its, res, 0.5 * res ** 2, np.ones(B, bool),
+                    time.perf_counter() - t0)
+    return SparseResult(codes, st)
+
+
+# ---------------------------------------------------------------------------------------
+# exact L1: batched homotopy (LARS with the lasso modification)
+# ---------------------------------------------------------------------------------------
+def _lars_chunk(op, Y: np.ndarray, lam: float, max_steps: int, kmax: int):
+    B, m = Y.shape
+    kmax = int(min(kmax, m))
+    rowsB = np.arange(B)
+    banned = ~op.valid_mask(B).copy()
+    c = op.corr(Y.astype(np.float32))
+    c[banned] = 0.0
+    inset = np.zeros((B, op.d), bool)
+    ac = np.abs(c)
+    j0 = np.argmax(ac, 1)
+    lam_cur = ac[rowsB, j0].astype(np.float64)
+    idx = np.full((B, kmax), -1, np.int64)
+    x = np.zeros((B, kmax))
+    cols = np.zeros((B, kmax, m))
+    nact = np.zeros(B, np.int64)
+    steps = np.zeros(B, np.int64)
+    converged = np.zeros(B, bool)
+    done = lam_cur <= lam
+    converged[done] = True
+    start = np.nonzero(~done)[0]
+    if start.size and kmax > 0:
+        cols[start, 0] = op.sub(start).cols(j0[start, None])[:, 0]
+        idx[start, 0] = j0[start]
+        inset[start, j0[start]] = True
+        nact[start] = 1
+    elif kmax == 0:
+        done[:] = True
+    last_drop = np.full(B, -1, np.int64)
+    big = np.float32(np.inf)
+    for _ in range(max_steps):
+        act = np.nonzero(~done)[0]
+        if act.size == 0:
+            break
+        sop = op.sub(act)
+        b = act.size
+        rb = np.arange(b)
+        k = int(nact[act].max())
+        AS = cols[act, :k]
+        G = np.matmul(AS, AS.transpose(0, 2, 1))
+        n_a = nact[act]
+        ia = idx[act, :k]
+        sgn = np.sign(np.take_along_axis(c[act], np.maximum(ia, 0), 1)).astype(np.float64)
+        sgn[ia < 0] = 0.0
+        w = _solve_padded(G, sgn, n_a)
+        u = np.matmul(w[:, None, :], AS)[:, 0]
+        a = sop.corr(u.astype(np.float32))
+        Cb = lam_cur[act]
+        g_stop = Cb - lam
+        cb = c[act]
+        cand = ~(banned[act] | inset[act])
+        ld = last_drop[act]
+        cand[rb[ld >= 0], ld[ld >= 0]] = False
+        Cf = Cb.astype(np.float32)[:, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d1 = 1.0 - a
+            d2 = 1.0 + a
+            g1 = np.where(d1 > 1e-6, (Cf - cb) / d1, big)
+            g2 = np.where(d2 > 1e-6, (Cf + cb) / d2, big)
+        g1[(g1 <= 0) | ~cand] = big
+        g2[(g2 <= 0) | ~cand] = big
+        np.minimum(g1, g2, out=g1)
+        jj = np.argmin(g1, 1)
+        g_join = g1[rb, jj].astype(np.float64)
+        xs = x[act, :k]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gd = np.where((np.arange(k)[None, :] < n_a[:, None]) & (xs != 0) & (w != 0), -xs / w, np.inf)
+        gd[gd <= 1e-12 * np.maximum(Cb, 1e-30)[:, None]] = np.inf
+        sd = np.argmin(gd, 1) if k else np.zeros(b, np.int64)
+        g_drop = gd[rb, sd] if k else np.full(b, np.inf)
+        gamma = np.minimum(g_stop, np.minimum(g_join, g_drop))
+        gamma = np.maximum(gamma, 0.0)
+        x[act, :k] = xs + gamma[:, None] * w
+        c[act] = cb - gamma.astype(np.float32)[:, None] * a
+        lam_cur[act] = Cb - gamma
+        steps[act] += 1
+        last_drop[act] = -1
+        ev_stop = g_stop <= np.minimum(g_join, g_drop)
+        ev_drop = ~ev_stop & (g_drop <= g_join)
+        ev_join = ~ev_stop & ~ev_drop & np.isfinite(g_join)
+        stuck = ~ev_stop & ~ev_drop & ~ev_join  # no event left: lam_cur cannot decrease further
+        done[act[ev_stop]] = True
+        converged[act[ev_stop]] = True
+        done[act[stuck]] = True
+        for r in np.nonzero(ev_drop)[0]:
+            g = act[r]
+            s_ = sd[r]
+            last = nact[g] - 1
+            inset[g, idx[g, s_]] = False
+            last_drop[g] = idx[g, s_]
+            if s_ != last:
+                idx[g, s_] = idx[g, last]
+                x[g, s_] = x[g, last]
+                cols[g, s_] = cols[g, last]
+            idx[g, last] = -1
+            x[g, last] = 0.0
+            cols[g, last] = 0.0
+            nact[g] = last
+        jr = np.nonzero(ev_join)[0]
+        if jr.size:
+            newc = sop.sub(jr).cols(jj[jr, None])[:, 0].astype(np.float64)  # (nj, m)
+            h = np.matmul(AS[jr], newc[:, :, None])[..., 0]
+            t = _solve_padded(G[jr], h, n_a[jr])
+            resid = 1.0 - np.einsum("bk,bk->b", h, t)
+            g = act[jr]
+            j = jj[jr]
+            full_ = nact[g] >= kmax
+            dep = resid < 1e-8
+            ban = dep | full_
+            banned[g[ban], j[ban]] = True
+            done[g[full_ & ~dep]] = True  # active set cap reached
+            add = ~ban
+            ga, ja, s_ = g[add], j[add], nact[g[add]]
+            idx[ga, s_] = ja
+            x[ga, s_] = 0.0
+            cols[ga, s_] = newc[add]
+            inset[ga, ja] = True
+            nact[ga] = s_ + 1
+    # exact coefficients on the final active set: A_S^T A_S x = A_S^T y - lam_end * sign
+    lam_end = np.where(converged, lam, lam_cur)
+    k = int(nact.max()) if B else 0
+    Y64 = Y.astype(np.float64)
+    if k:
+        AS = cols[:, :k]
+        G = np.matmul(AS, AS.transpose(0, 2, 1))
+        sgn = np.sign(x[:, :k])
+        sgn[idx[:, :k] < 0] = 0.0
+        rhs = np.matmul(AS, Y64[:, :, None])[..., 0] - lam_end[:, None] * sgn
+        xe = _solve_padded(G, rhs, nact)
+        # keep the exact refit only where it preserves the signs of the path (it should)
+        okr = np.all((np.sign(xe) == sgn) | (sgn == 0), axis=1)
+        x[:, :k] = np.where(okr[:, None], xe, x[:, :k])
+        x[:, :k][idx[:, :k] < 0] = 0.0
+        r = Y64 - np.matmul(x[:, None, :k], AS)[:, 0]
+    else:
+        r = Y64
+    res = np.linalg.norm(r, axis=1)
+    obj = 0.5 * res ** 2 + lam * np.abs(x).sum(1)
+    return np.maximum(idx, 0), np.where(idx >= 0, x, 0.0), steps, res, obj, converged
+
+
+def lasso(A, Y, lam: float, max_steps: int | None = None, max_active: int | None = None,
+          batch: int = 512) -> SparseResult:
+    """Exact batched LASSO ``min 0.5||y - A x||^2 + lam ||x||_1`` by the homotopy path.
+
+    ``lam`` is in the units of the normalised columns (``lam >= max|A^T y|`` gives 0).
+    ``max_active`` caps the active set (default ``m``); ``max_steps`` caps path steps
+    (default ``4 m + 50``).  Patches stopped by a cap are reported as not converged.
+    """
+    op = _as_op(A)
+    Y = check_array(Y, "measurements", 2)
+    if Y.shape[1] != op.m:
+        raise LfsimError(f"measurements have {Y.shape[1]} entries per patch, the dictionary {op.m}")
+    if not (np.isfinite(lam) and lam >= 0):
+        raise LfsimError(f"lasso: lambda must be finite and >= 0, got {lam}")
+    ms = int(max_steps) if max_steps is not None else 4 * op.m + 50
+    ka = int(max_active) if max_active is not None else op.m
+    t0 = time.perf_counter()
+    B = Y.shape[0]
+    P = []
+    for s in range(0, B, batch):
+        rows = np.arange(s, min(B, s + batch))
+        sop = op.sub(rows)
+        idx, xn, steps, res, obj, conv = _lars_chunk(sop, Y[rows], float(lam), ms, ka)
+        scale = sop.col_scale(idx)
+        P.append((idx, (xn * scale).astype(np.float32), steps, res, obj, conv))
+    K = max((p[0].shape[1] for p in P), default=0)
+    cat = lambda i: np.concatenate([np.pad(p[i], ((0, 0), (0, K - p[i].shape[1]))) for p in P])  # noqa: E731
+    if B:
+        codes = _to_csr(cat(0), cat(1), op.d)
+        st = SolveStats("lasso", *(np.concatenate([p[i] for p in P]) for i in (2, 3, 4, 5)),
+                        time_s=time.perf_counter() - t0)
+    else:
+        codes = sp.csr_matrix((0, op.d), dtype=np.float32)
+        st = SolveStats.empty("lasso")
+    return SparseResult(codes, st)
+
+
+# ---------------------------------------------------------------------------------------
+# FISTA
+# ---------------------------------------------------------------------------------------
+def fista(A, Y, lam: float, max_iter: int = 300, tol: float = 1e-4, batch: int = 1024) -> SparseResult:
+    """Batched FISTA for ``min 0.5||y - A x||^2 + lam ||x||_1`` (normalised columns).
+
+    Stops a batch when every patch's relative change ``||x_k - x_{k-1}|| / ||x_k||`` is
+    below ``tol`` or after ``max_iter`` iterations.
+    """
+    op = _as_op(A)
+    Y = check_array(Y, "measurements", 2)
+    if Y.shape[1] != op.m:
+        raise LfsimError(f"measurements have {Y.shape[1]} entries per patch, the dictionary {op.m}")
+    if not (np.isfinite(lam) and lam >= 0):
+        raise LfsimError(f"fista: lambda must be finite and >= 0, got {lam}")
+    t0 = time.perf_counter()
+    B = Y.shape[0]
+    rows_codes, its_all, res_all, obj_all, conv_all = [], [], [], [], []
+    for s in range(0, B, batch):
+        rows = np.arange(s, min(B, s + batch))
+        sop = op.sub(rows)
+        y = Y[rows]
+        b = len(rows)
+        L = np.maximum(sop.lipschitz(b), 1e-12).astype(np.float32)[:, None]
+        x = np.zeros((b, op.d), np.float32)
+        zv = x.copy()
+        t = 1.0
+        its = np.full(b, max_iter, np.int64)
+        conv = np.zeros(b, bool)
+        thr = (np.float32(lam) / L).astype(np.float32)
+        for it in range(max_iter):
+            g = sop.corr(sop.matvec(zv) - y)
+            v = zv - g / L
+            xn = np.sign(v) * np.maximum(np.abs(v) - thr, 0.0)
+            t1 = 0.5 * (1.0 + np.sqrt(1.0 + 4.0 * t * t))
+            zv = xn + np.float32((t - 1.0) / t1) * (xn - x)
+            dx = np.linalg.norm(xn - x, axis=1)
+            nx = np.linalg.norm(xn, axis=1)
+            newly = ~conv & (dx <= tol * np.maximum(nx, 1e-30))
+            its[newly] = it + 1
+            conv |= newly
+            x, t = xn, t1
+            if conv.all():
+                break
+        x[~np.isfinite(x)] = 0.0
+        r = y - sop.matvec(x)
+        res = np.linalg.norm(r.astype(np.float64), axis=1)
+        obj = 0.5 * res ** 2 + lam * np.abs(x).sum(1)
+        rows_codes.append(sp.csr_matrix(x * sop.scale))
+        its_all.append(its); res_all.append(res); obj_all.append(obj); conv_all.append(conv)
+    codes = sp.vstack(rows_codes).tocsr() if rows_codes else sp.csr_matrix((0, op.d), dtype=np.float32)
+    st = SolveStats("fista", *(np.concatenate(a) if a else np.zeros(0) for a in (its_all, res_all, obj_all)),
+                    np.concatenate(conv_all) if conv_all else np.zeros(0, bool), time.perf_counter() - t0)
+    return SparseResult(codes, st)
+
+
+# ---------------------------------------------------------------------------------------
+# reference solvers (per signal, float64)
+# ---------------------------------------------------------------------------------------
+def _dense_groups(op):
+    """(rows, normalised A (m, d) float64, its column scale) for each distinct matrix."""
+    if isinstance(op, SharedMatrix):
+        yield np.arange(-1, 0), op.An.astype(np.float64), op.scale
+    elif isinstance(op, KeyedMatrices):
+        for k, g in op.groups():
+            yield g, op.mats[k].An.astype(np.float64), op.mats[k].scale
+    else:
+        for b in range(op.B):
+            s = op.sub(np.array([b]))
+            yield np.array([b]), s.cols(np.arange(op.d)[None, :])[0].T.astype(np.float64), s.scale[0]
+
+
+def _reference(method: str, op, Y: np.ndarray, sparsity: int, lam: float, tol: float) -> SparseResult:
+    t0 = time.perf_counter()
+    B, m = Y.shape
+    X = np.zeros((B, op.d))
+    its = np.zeros(B, np.int64)
+    if method.startswith("spams"):
+        try:
+            import spams
+        except Exception as e:  # pragma: no cover - depends on the install
+            raise LfsimError(f"{method}: SPAMS is not installed (pip install spams-bin): {e}") from None
+    Xs = np.zeros((B, op.d))
+    for g, A, scale in _dense_groups(op):
+        if len(g) and g[0] < 0:
+            g = np.arange(B)
+        valid = np.linalg.norm(A, axis=0) > 0.5
+        Av = np.asfortranarray(A[:, valid])
+        Yg = Y[g].astype(np.float64)
+        if method == "sklearn-omp":
+            from sklearn.linear_model import orthogonal_mp
+            K = max(1, min(int(sparsity), m, Av.shape[1]))
+            Xg = np.atleast_2d(orthogonal_mp(Av, Yg.T, n_nonzero_coefs=K, precompute=False).T)
+        elif method == "sklearn-lars":
+            from sklearn.linear_model import LassoLars
+            Xg = np.zeros((len(g), Av.shape[1]))
+            for i, yy in enumerate(Yg):
+                est = LassoLars(alpha=lam / m, fit_intercept=False, max_iter=4 * m + 50)
+                est.fit(Av, yy)
+                Xg[i] = est.coef_
+        elif method == "spams-omp":
+            K = max(1, min(int(sparsity), m, Av.shape[1]))
+            Xg = spams.omp(np.asfortranarray(Yg.T), Av, L=K, eps=float(tol) ** 2 if tol else None,
+                           numThreads=-1).toarray().T if tol else \
+                spams.omp(np.asfortranarray(Yg.T), Av, L=K, numThreads=-1).toarray().T
+        elif method == "spams-lasso":
+            Xg = spams.lasso(np.asfortranarray(Yg.T), D=Av, lambda1=float(lam), mode=2,
+                             numThreads=-1).toarray().T
+        else:  # pragma: no cover
+            raise LfsimError(f"unknown reference solver {method!r}")
+        X[np.ix_(g, np.nonzero(valid)[0])] = Xg
+        Xs[g] = X[g] * scale[None, :]
+        its[g] = (Xg != 0).sum(1)
+    R = Y - op.matvec(X.astype(np.float32))
+    res = np.linalg.norm(R.astype(np.float64), axis=1)
+    obj = 0.5 * res ** 2 + (lam * np.abs(X).sum(1) if method in L1 else 0.0)
+    st = SolveStats(method, its, res, obj, np.ones(B, bool), time.perf_counter() - t0)
+    return SparseResult(sp.csr_matrix(Xs.astype(np.float32)), st)
+
+
+def sparse_code(A, Y, method: str = "omp", sparsity: int = 16, lam: float | None = None, tol: float = 0.0,
+                max_iter: int = 300, batch: int | None = None) -> SparseResult:
+    """Sparse codes of measurements ``Y`` (B, m) over ``A`` (m, d) by any of :data:`METHODS`.
+
+    ``lam`` is required by the L1 methods; ``sparsity`` and ``tol`` by the greedy ones.
+    """
+    if method not in METHODS:
+        raise LfsimError(f"unknown solver {method!r}; known: {', '.join(METHODS)}")
+    op = _as_op(A)
+    Y = check_array(Y, "measurements", 2)
+    if Y.shape[1] != op.m:
+        raise LfsimError(f"measurements have {Y.shape[1]} entries per patch, the dictionary {op.m}")
+    if method in L1 and lam is None:
+        raise LfsimError(f"solver {method!r} needs lam (the L1 weight)")
+    kw = {} if batch is None else {"batch": int(batch)}
+    if method in ("omp", "ormp"):
+        return omp(op, Y, sparsity, tol, ormp=method == "ormp", **kw)
+    if method == "lasso":
+        return lasso(op, Y, float(lam), **kw)
+    if method == "fista":
+        return fista(op, Y, float(lam), max_iter=max_iter, **kw)
+    return _reference(method, op, Y, sparsity, float(lam or 0.0), tol)
