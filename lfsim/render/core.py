@@ -295,6 +295,8 @@ def _coded_configs(design, cam: dict, shape, aperture_model: str, lenslet_footpr
     V, U, H, W = shape
     base = dict(width=W, height=H, views=(V, U), focus=cam["focus"], aperture=cam["aperture"],
                 footprint=cam["footprint"], to_world=_to_world(), aperture_model=aperture_model)
+    from ..errors import check_array
+
     cfgs = []
     lay = physical_layout(design, cam)
     for k in range(design.shots):
@@ -320,6 +322,10 @@ def _coded_configs(design, cam: dict, shape, aperture_model: str, lenslet_footpr
             cfgs.append(S.CodedConfig(**base, lenslet=True, lenslet_footprint=lenslet_footprint, pixel_code=pc))
         else:
             raise LfsimError(f"render_capture: no physical model for design kind {design.kind!r}")
+    for c in cfgs:  # an attenuator transmits between nothing and everything
+        for what, a in (("mask", c.mask), ("aperture code", c.aperture_code), ("pixel code", c.pixel_code)):
+            if a is not None:
+                check_array(a, f"{design.label()}: {what}", lo=0.0, hi=1.0)
     return cfgs
 
 
