@@ -18,6 +18,8 @@ COMMAND_MODULES = [
     "lfsim.design.cli",        # optimise-mask
     "lfsim.render.cli",        # render, show-setup
     "lfsim.rig.cli",           # rig simulate, check, calibrate, training, reconstruct
+    "lfsim.atoms.cli",         # learn
+    "lfsim.solve.cli",         # reconstruct, evaluate
 ]
 
 
