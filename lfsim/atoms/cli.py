@@ -1,0 +1,57 @@
+"""``lfsim learn``: learn a dictionary of light field atoms."""
+
+from __future__ import annotations
+
+import os
+import time
+
+from ..errors import LfsimError
+
+
+def cmd_learn(a) -> int:
+    from .learn import representation_error
+    from .training import learn_dictionary, load_lightfield, training_patches
+
+    import numpy as np
+
+    if a.atoms < 1 or a.patch < 1 or a.coreset < 1:
+        raise LfsimError("--atoms, --patch and --coreset must be positive")
+    t0 = time.perf_counter()
+    print(f"learning {a.atoms} atoms of {a.patch}x{a.patch}x{a.views}x{a.views} from {len(a.lightfields)} light field(s)",
+          flush=True)
+    D = learn_dictionary(a.lightfields, patch=a.patch, views=a.views, atoms=a.atoms, coreset_size=a.coreset,
+                         random_count=a.random, sparsity=a.sparsity, epochs=a.epochs, seed=a.seed, verbose=1,
+                         scale=a.scale)
+    line = f"final training representation error {D.meta['train_error']:.4f} (relative, {a.sparsity} atoms/patch)"
+    if a.holdout:
+        lf = load_lightfield(a.holdout, views=a.views, scale=a.scale)
+        X = training_patches([lf], a.patch, 20000, 5000, np.random.default_rng(a.seed + 1))
+        err = representation_error(D.atoms, X, a.sparsity)
+        D.meta["holdout"] = {"source": os.path.abspath(a.holdout), "error": err}
+        line += f"; held-out {err:.4f}"
+    D.save(a.output)
+    print(line)
+    if a.figure:
+        from .viz import plot_atoms
+        plot_atoms(D, a.figure)
+        print(f"atom mosaic: {a.figure}")
+    print(f"wrote {a.output} ({D.d} atoms, {D.overcompleteness:.2f}x overcomplete) in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("learn", help="learn a dictionary of light field atoms")
+    p.add_argument("lightfields", nargs="+", metavar="LF", help="EXR light fields or importable folders")
+    p.add_argument("-o", "--output", required=True, help="dictionary file (.npz)")
+    p.add_argument("--patch", type=int, default=11)
+    p.add_argument("--views", type=int, default=5)
+    p.add_argument("--atoms", type=int, default=5000)
+    p.add_argument("--coreset", type=int, default=50000, help="training patches kept (highest variance)")
+    p.add_argument("--random", type=int, help="random patches drawn before the coreset (default 20 x coreset)")
+    p.add_argument("--sparsity", type=int, default=8, help="atoms per training patch")
+    p.add_argument("--epochs", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--scale", type=float, help="resample the light fields first")
+    p.add_argument("--holdout", help="a light field to report the held-out representation error on")
+    p.add_argument("--figure", help="write an atom mosaic (PNG)")
+    p.set_defaults(func=cmd_learn)

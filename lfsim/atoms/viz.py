@@ -1,0 +1,47 @@
+"""Atoms as 4D mosaics (paper Fig. 4): each atom is a V x U grid of its p x p views."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .dictionary import Dictionary
+
+
+def atom_mosaic(dictionary: Dictionary, n: int = 64, order: str = "variance", gap: int = 1) -> np.ndarray:
+    """Image (rows, cols) of ``n`` atoms, each a V x U mosaic of p x p views, scaled to [0, 1]
+    per atom.  ``order='variance'`` shows the atoms with the most angular/spatial structure
+    first (DC-like atoms last); ``'index'`` keeps the dictionary order."""
+    p, _, V, U = dictionary.patch_shape
+    A = dictionary.atoms
+    n = int(min(n, A.shape[1]))
+    sel = np.argsort(-A.var(axis=0))[:n] if order == "variance" else np.arange(n)
+    cols = int(np.ceil(np.sqrt(n)))
+    rows = int(np.ceil(n / cols))
+    th, tw = V * p + gap, U * p + gap
+    out = np.ones((rows * th + gap, cols * tw + gap), np.float32)
+    for k, j in enumerate(sel):
+        a = A[:, j].reshape(p, p, V, U).transpose(2, 0, 3, 1).reshape(V * p, U * p)  # views side by side
+        lo, hi = a.min(), a.max()
+        a = (a - lo) / (hi - lo) if hi > lo else np.full_like(a, 0.5)
+        r, c = divmod(k, cols)
+        out[gap + r * th: gap + r * th + V * p, gap + c * tw: gap + c * tw + U * p] = a
+    return out
+
+
+def plot_atoms(dictionary: Dictionary, path: str, n: int = 64, title: str | None = None) -> str:
+    """Write the atom mosaic to ``path`` (PNG) with matplotlib; returns the path."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    img = atom_mosaic(dictionary, n)
+    fig, ax = plt.subplots(figsize=(8, 8 * img.shape[0] / img.shape[1] + 0.4))
+    ax.imshow(img, cmap="gray", interpolation="nearest", vmin=0, vmax=1)
+    ax.set_axis_off()
+    p, _, V, U = dictionary.patch_shape
+    ax.set_title(title or f"{min(n, dictionary.d)} of {dictionary.d} atoms ({dictionary.meta.get('kind', '?')}), "
+                 f"each {V}x{U} views of {p}x{p} px")
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return path
