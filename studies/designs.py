@@ -1,0 +1,505 @@
+"""How do light field camera designs compare? (paper Sec. 4.6, Fig. 8; Sec. 4.3)
+
+Every design of the catalogue (lenslet, coded lenslet, coded aperture, URA, MURA, pinhole,
+sum-of-sinusoids, random, random binary, dual layer, open) and the optimised ones (mask tile
+optimised for coherence, Eq. 8, continuous and binarised; mask tile optimised for the
+training-set reconstruction error of a ridge solver, :mod:`lfsim.design.task`; optimised
+coded-aperture codes; optimised dual-layer code pair) is scored by
+
+* tau: mean light transmission of the built operator,
+* mu = ||I - G^T G||_F, mean over the distinct patch matrices (the same learned dictionary
+  for every design),
+* single-shot reconstruction PSNR on held-out light fields (the real HCI "antinous", never
+  used for learning, and two rendered scenes), with the same dictionary and the same
+  sparse solver (batched OMP, stride 1, median merge) for every design; also by the
+  linear ridge solver; the lenslet camera also by plain (cubic) upsampling of its
+  low-resolution views.
+
+Captures are simulated noiselessly and with Gaussian read noise, so light efficiency shows.
+
+    python studies/designs.py            # or: lfsim study designs [--full]
+
+Default size (5x5x5x5 atoms, 1250 atoms, 64x64 crops): about 10 minutes on 2 cores,
+including learning the dictionary once (about 80 s, cached); ``--full`` uses 11x11x5x5
+atoms, 5000 atoms and 128x128 crops (the paper's atom size; hours, dominated by learning).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from lfsim.study import Study, register
+
+#: τ ≥ 0.5 single-shot designs the paper compares its masks with
+DESIGNS = ("lenslet", "coded-lenslet", "coded-aperture", "coded-aperture-opt", "ura", "mura", "pinhole", "sos",
+           "random", "random-binary", "optimised", "optimised-binary", "optimised-task", "dual-layer",
+           "dual-layer-opt", "open")
+OPTIMISED = ("optimised", "optimised-binary", "optimised-task", "coded-aperture-opt", "dual-layer-opt")
+LABELS = {
+    "lenslet": "lenslet", "coded-lenslet": "coded lenslet", "coded-aperture": "coded aperture",
+    "coded-aperture-opt": "coded aperture (opt.)", "ura": "URA mask", "mura": "MURA mask", "pinhole": "pinholes",
+    "sos": "sum of sinusoids", "random": "random mask", "random-binary": "random binary mask",
+    "optimised": "optimised mask (mu)", "optimised-binary": "optimised mask (mu, binary)",
+    "optimised-task": "optimised mask (task)", "dual-layer": "dual layer", "dual-layer-opt": "dual layer (opt.)",
+    "open": "open (no code)",
+}
+
+
+def config(full: bool) -> dict:
+    if full:
+        return {"patch": 11, "views": 5, "atoms": 5000, "coreset": 50000, "scale": 0.5, "size": 128,
+                "render_size": 192, "epochs": 10, "dict_sparsity": 8, "tile": 11, "tau": 0.5, "restarts": 3,
+                "iterations": 150, "train_patches": 40000, "noises": (0.0, 0.005), "spp": 64,
+                "scenes": ("hci-antinous", "cards", "occluded")}
+    return {"patch": 5, "views": 5, "atoms": None, "coreset": 12000, "scale": 0.25, "size": 64, "render_size": 96,
+            "epochs": 6, "dict_sparsity": 6, "tile": 11, "tau": 0.5, "restarts": 3, "iterations": 150,
+            "train_patches": 20000, "noises": (0.0, 0.005), "spp": 16,
+            "scenes": ("hci-antinous", "cards", "occluded")}
+
+
+def sparsity_for(m: int) -> int:
+    """OMP atoms per patch: a quarter of the measurements (6 for one 5x5 shot)."""
+    return max(2, m // 4)
+
+
+# ---------------------------------------------------------------------------------------
+# shared data: dictionary, held-out light fields, training patches (also used by shots.py)
+# ---------------------------------------------------------------------------------------
+
+def load_dictionary(c: dict, log=print):
+    from lfsim.apps.data import standard_dictionary
+
+    D, secs, hit = standard_dictionary(patch=c["patch"], views=c["views"], atoms=c["atoms"], coreset=c["coreset"],
+                                       sparsity=c["dict_sparsity"], epochs=c["epochs"], scale=c["scale"], log=log)
+    return D, secs
+
+
+def _normalise(a: np.ndarray) -> np.ndarray:
+    a = a * (0.9 / max(float(np.percentile(a, 99.5)), 1e-6))
+    return np.clip(a, 0, 1).astype(np.float32)
+
+
+def test_lightfields(c: dict, log=print) -> dict:
+    """Held-out light fields (V, U, size, size, 1): luma, 99.5th percentile at 0.9."""
+    from lfsim.apps.data import TEST, real_lightfield
+    from lfsim.metrics import luma
+
+    out = {}
+    s = c["size"]
+    for name in c["scenes"]:
+        if name == TEST:
+            out[name] = real_lightfield(TEST, c["views"], c["scale"], size=(s, s)).data
+            continue
+        try:
+            from lfsim.render import render_lightfield
+
+            r = c["render_size"]
+            lf = render_lightfield(name, views=c["views"], size=(r, r), spp=c["spp"])
+        except Exception as e:  # a machine without a working Mitsuba still runs the real scene
+            log(f"  rendered scene {name!r} unavailable ({type(e).__name__}: {e}); skipped")
+            continue
+        a = luma(lf.data)[..., None] if lf.data.shape[-1] == 3 else lf.data
+        y0 = (a.shape[2] - s) // 2
+        x0 = (a.shape[3] - s) // 2
+        out[name] = _normalise(np.ascontiguousarray(a[:, :, y0:y0 + s, x0:x0 + s]))
+    return out
+
+
+def training_patches(c: dict, n: int | None = None, seed: int = 1) -> np.ndarray:
+    """Random (not coreset) training patches from the dictionary's training light fields."""
+    from lfsim.apps.data import TRAIN, real_lightfield
+    from lfsim.atoms.training import training_patches as tp
+
+    lfs = [real_lightfield(s, c["views"], c["scale"]) for s in TRAIN]
+    return tp(lfs, c["patch"], int(n or c["train_patches"]), None, np.random.default_rng(seed)).astype(np.float64)
+
+
+def cached_codes(path: Path, build, log=print):
+    """An :class:`OptimisationResult`-like dict saved as ``mask.npz`` (resumable studies)."""
+    from lfsim.design.optimise import load_mask
+
+    if path.exists():
+        return load_mask(str(path))
+    t0 = time.perf_counter()
+    res = build()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    res.save(str(path))
+    log(f"  {path.stem}: {res.note + '; ' if res.note else ''}objective {res.mu_initial:.5g} -> {res.mu:.5g} "
+        f"in {time.perf_counter() - t0:.1f} s")
+    return load_mask(str(path))
+
+
+def simulate(op, lf: np.ndarray, noise: float, seed: int = 0):
+    from lfsim.io.capture import Capture
+    from lfsim.sensor import SensorModel
+
+    sensor = SensorModel(read_noise=float(noise), saturate=True)
+    images = sensor.apply(op.forward(lf), np.random.default_rng(seed))
+    return Capture(images, op, {"sensor": sensor.to_dict(), "seed": seed})
+
+
+def score(lf, rec, border) -> dict:
+    from lfsim.metrics import lf_scores
+
+    s = lf_scores(lf, rec, border=border)
+    return {"psnr": s["psnr_y_mean_views"], "psnr_worst_view": s["psnr_worst_view"],
+            "psnr_centre_view": s["psnr_centre_view"], "ssim": s["ssim_y_mean_views"]}
+
+
+def sparse_reconstruct(cap, D, shots: int):
+    from lfsim.solve.reconstruct import reconstruct
+
+    p = D.p
+    K = sparsity_for(shots * p * p)
+    rec, rep = reconstruct(cap, D, solver="omp", sparsity=K, stride=1, merge="median")
+    return rec.data, K, rep
+
+
+def lenslet_upsample(images: np.ndarray, V: int, U: int, H: int, W: int) -> np.ndarray:
+    """Plain upsampling of a lenslet capture: decode the V x U low-resolution views and
+    interpolate each (cubic spline) at full resolution, respecting where under its lenslet
+    each view was sampled (view (v, u) at pixel offset (V-1-v, U-1-u))."""
+    from scipy.ndimage import map_coordinates
+
+    from lfsim.optics import Lenslet
+
+    low = Lenslet.decode(images[0], V, U)  # (V, U, h, w, C)
+    out = np.empty((V, U, H, W, low.shape[-1]), np.float32)
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
+    for v in range(V):
+        for u in range(U):
+            cy = (yy - (V - 1 - v)) / V
+            cx = (xx - (U - 1 - u)) / U
+            for ch in range(low.shape[-1]):
+                out[v, u, :, :, ch] = map_coordinates(low[v, u, :, :, ch].astype(np.float64), [cy, cx], order=3,
+                                                      mode="nearest")
+    return np.clip(out, 0, None)
+
+
+# ---------------------------------------------------------------------------------------
+# the study
+# ---------------------------------------------------------------------------------------
+
+@register
+class Designs(Study):
+    name = "designs"
+    description = "tau, mu and single-shot PSNR of light field camera designs (Sec. 4.6, Fig. 8)"
+    paper_claim = ("Lenslets have the best transmission but the worst mu; random and optimised masks have the best "
+                   "mu of all designs with tau >= 0.5; the dual layer has a lower mu but far less light (about 25 %); "
+                   "optimised masks give the best reconstructions (Fig. 6, 8).")
+    runtime = "about 10 minutes at the default size on 2 cores (dictionary learning ~80 s, cached)"
+
+    def grid(self, full):
+        c = config(full)
+        return [{"design": d, "scene": s, "noise": nz} for nz in c["noises"] for s in c["scenes"] for d in DESIGNS]
+
+    # -- setup: dictionary, light fields, optimised codes ------------------------------
+    def setup(self, ctx):
+        c = config(ctx.full)
+        ctx.shared["cfg"] = c
+        D, secs = load_dictionary(c, ctx.log)
+        ctx.shared["D"] = D
+        ctx.shared["lfs"] = test_lightfields(c, ctx.log)
+        ctx.shared["X"] = training_patches(c)
+        ctx.shared["codes"] = optimised_codes(c, D, ctx.shared["X"], ctx.outdir / "codes", ctx.log)
+        ctx.shared["mu"] = {}
+
+    def run_cell(self, cell, ctx):
+        from lfsim.design.coherence import design_mu
+        from lfsim.design.task import ridge_reconstruct_lightfield
+
+        c = ctx.shared["cfg"]
+        D = ctx.shared["D"]
+        lfs = ctx.shared["lfs"]
+        name = cell["design"]
+        if cell["scene"] not in lfs:
+            return {"skipped": "scene unavailable"}
+        lf = lfs[cell["scene"]]
+        shape = lf.shape[:4]
+        op = build_operator(name, shape, ctx.shared["codes"], c)
+        p = D.p
+        if name not in ctx.shared["mu"]:
+            t0 = time.perf_counter()
+            op_mu = build_operator(name, (c["views"], c["views"], max(64, 60 + p), max(64, 60 + p)),
+                                   ctx.shared["codes"], c)
+            ctx.shared["mu"][name] = (design_mu(op_mu, D.atoms, p, max_patches=128, zero_columns="drop"),
+                                      time.perf_counter() - t0)
+        mu, mu_s = ctx.shared["mu"][name]
+        cap = simulate(op, lf, cell["noise"], seed=7)
+        t0 = time.perf_counter()
+        rec, K, rep = sparse_reconstruct(cap, D, op.oshape[0])
+        t_rec = time.perf_counter() - t0
+        out = {"label": LABELS[name], "tau": op.tau(), "mu": mu, "shots": op.oshape[0], "sparsity": K,
+               **score(lf, rec, p), "solve_seconds": t_rec, "mu_seconds": mu_s}
+        sigma = max(float(cell["noise"]), 1e-3)
+        t0 = time.perf_counter()
+        rr = ridge_reconstruct_lightfield(op, cap.images, ctx.shared["X"], p, sigma=sigma)
+        out.update({"ridge_" + k: v for k, v in score(lf, rr, p).items()})
+        out["ridge_seconds"] = time.perf_counter() - t0
+        if name == "lenslet":
+            up = lenslet_upsample(cap.images, shape[0], shape[1], shape[2], shape[3])
+            out.update({"upsample_" + k: v for k, v in score(lf, up, p).items()})
+        if cell["scene"] == c["scenes"][0] and cell["noise"] == 0:
+            np.save(ctx.outdir / f"centre-{name}.npy", rec[shape[0] // 2, shape[1] // 2, :, :, 0])
+        return out
+
+    def finish(self, rows, ctx):
+        return finish_designs(rows, ctx)
+
+
+# ---------------------------------------------------------------------------------------
+# optimised codes and operators
+# ---------------------------------------------------------------------------------------
+
+def optimised_codes(c: dict, D, X: np.ndarray, folder: Path, log=print) -> dict:
+    """Optimised codes of the study (cached as mask files in ``folder``)."""
+    from lfsim.design import optimise as O
+    from lfsim.design.task import RidgeTaskObjective
+
+    ps = D.patch_shape
+    A = np.asarray(D.atoms, np.float64)
+    kw = {"restarts": c["restarts"], "max_iter": c["iterations"], "seed": 0}
+    tau, T = c["tau"], c["tile"]
+    sigma = max(c["noises"])
+    out = {}
+
+    def mask_opt(binary):
+        return O.optimise_codes(O.mask_model(ps, tile=T, tau=tau), A, binary=binary, provenance=_prov(D), **kw)
+
+    out["optimised"] = cached_codes(folder / "optimised.npz", lambda: mask_opt(False), log)
+    out["optimised-binary"] = cached_codes(folder / "optimised-binary.npz", lambda: mask_opt(True), log)
+
+    def task_opt():
+        model = O.mask_model(ps, tile=T, tau=tau)
+        obj = RidgeTaskObjective(model, X, sigma=sigma)
+        return O.optimise_codes(model, None, objective=obj, provenance={**_prov(D), "objective": "ridge MSE",
+                                                                         "sigma": sigma, "training": len(X)}, **kw)
+
+    out["optimised-task"] = cached_codes(folder / "optimised-task.npz", task_opt, log)
+    out["coded-aperture-opt"] = cached_codes(
+        folder / "coded-aperture-opt.npz",
+        lambda: O.optimise_codes(O.aperture_model(ps, tau=tau), A, provenance=_prov(D), **kw), log)
+    out["dual-layer-opt"] = cached_codes(
+        folder / "dual-layer-opt.npz",
+        lambda: O.optimise_codes(O.dual_layer_model(ps, tile=T, tau=tau, aperture_tau=0.5), A,
+                                 provenance=_prov(D), **kw), log)
+    return out
+
+
+def _prov(D) -> dict:
+    return {"dictionary": {"patch_shape": list(D.patch_shape), "atoms": D.d, **{k: v for k, v in D.meta.items()
+                                                                                 if k != "relative_error"}}}
+
+
+def build_operator(name: str, shape, codes: dict, c: dict):
+    """The single-shot operator of a study design for a light field shape (V, U, H, W)."""
+    from lfsim.optics import CodedAperture, DualLayer, get_design
+
+    if name in ("optimised", "optimised-binary", "optimised-task"):
+        return get_design("optimised", mask_tile=codes[name]["tile"]).build(shape)
+    if name == "coded-aperture-opt":
+        return CodedAperture(codes=codes[name]["aperture_codes"].tolist()).build(shape)
+    if name == "dual-layer-opt":
+        z = codes[name]
+        return DualLayer(pattern="custom", custom=z["tile"].tolist(), aperture_codes=z["aperture_codes"].tolist(),
+                         tile=int(z["tile"].shape[0])).build(shape)
+    return get_design(name).build(shape)
+
+
+def design_tile(name: str, codes: dict, c: dict) -> np.ndarray | None:
+    """The 2D code shown for a design in figures (mask tile or aperture code)."""
+    from lfsim.optics import get_design
+
+    if name in ("optimised", "optimised-binary", "optimised-task", "dual-layer-opt"):
+        return np.asarray(codes[name]["tile"])
+    if name == "coded-aperture-opt":
+        return np.asarray(codes[name]["aperture_codes"][0])
+    d = get_design(name)
+    if hasattr(d, "mask_tile") and getattr(d, "tile", None) is not None:
+        return d.mask_tile(0)
+    if name == "coded-aperture":
+        return d.code(c["views"], c["views"], 0)
+    return None
+
+
+# ---------------------------------------------------------------------------------------
+# tables, figures, findings
+# ---------------------------------------------------------------------------------------
+
+def _mean(vals):
+    v = [x for x in vals if x is not None and np.isfinite(x)]
+    return float(np.mean(v)) if v else float("nan")
+
+
+def summarise(rows: list[dict]) -> list[dict]:
+    """One row per design: tau, mu, and PSNR averaged over the scenes, per noise level."""
+    out = []
+    noises = sorted({r["noise"] for r in rows})
+    for d in DESIGNS:
+        rs = [r for r in rows if r["design"] == d and "psnr" in r]
+        if not rs:
+            continue
+        s = {"design": d, "label": LABELS[d], "tau": rs[0]["tau"], "mu": rs[0]["mu"]}
+        for nz in noises:
+            rn = [r for r in rs if r["noise"] == nz]
+            tag = "noiseless" if nz == 0 else f"noise{nz:g}"
+            s[f"psnr_{tag}"] = _mean([r["psnr"] for r in rn])
+            s[f"ridge_psnr_{tag}"] = _mean([r.get("ridge_psnr") for r in rn])
+            if d == "lenslet":
+                s[f"upsample_psnr_{tag}"] = _mean([r.get("upsample_psnr") for r in rn])
+        out.append(s)
+    return out
+
+
+def finish_designs(rows, ctx):
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    c = config(ctx.full)
+    summ = summarise(rows)
+    if not summ:
+        return ["no cells produced results"]
+    keys = list(dict.fromkeys(k for s in summ for k in s))
+    with open(ctx.outdir / "summary.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        for s in summ:
+            w.writerow(s)
+    codes = {}
+    for name in OPTIMISED:
+        pth = ctx.outdir / "codes" / f"{name}.npz"
+        if pth.exists():
+            from lfsim.design.optimise import load_mask
+
+            codes[name] = load_mask(str(pth))
+    opt_info = {k: {kk: v["meta"].get(kk) for kk in ("mu", "mu_initial", "mu_continuous", "seconds", "iterations",
+                                                      "transmission", "note")} for k, v in codes.items()}
+    with open(ctx.outdir / "summary.json", "w") as f:
+        json.dump({"config": {k: list(v) if isinstance(v, tuple) else v for k, v in c.items()}, "designs": summ,
+                   "optimisation": opt_info}, f, indent=2, default=str)
+    by = {s["design"]: s for s in summ}
+
+    # Fig. 8: tau-mu scatter
+    fig, ax = plt.subplots(figsize=(7.5, 5.2))
+    for s in summ:
+        opt = s["design"] in OPTIMISED
+        ax.scatter(s["tau"], s["mu"], s=60 if opt else 40, marker="*" if opt else "o",
+                   color="tab:red" if opt else "tab:blue", zorder=3)
+        ax.annotate(s["label"], (s["tau"], s["mu"]), fontsize=7, xytext=(4, 3), textcoords="offset points")
+    ax.axvline(0.5, color="0.7", ls="--", lw=0.8)
+    ax.set_xlabel("light transmission tau (higher is better)")
+    ax.set_ylabel("mu = ||I - G^T G||_F (lower is better)")
+    ax.set_title(f"Camera designs, {c['patch']}x{c['patch']}x{c['views']}x{c['views']} atoms "
+                 f"(cf. Marwah et al. 2013, Fig. 8)")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(ctx.outdir / "fig8_tau_mu.png", dpi=130)
+    plt.close(fig)
+
+    # PSNR bar chart
+    tags = [k[5:] for k in summ[0] if k.startswith("psnr_")]
+    fig, ax = plt.subplots(figsize=(11, 4.8))
+    xs = np.arange(len(summ))
+    wbar = 0.8 / max(len(tags), 1)
+    for i, t in enumerate(tags):
+        ax.bar(xs + (i - (len(tags) - 1) / 2) * wbar, [s[f"psnr_{t}"] for s in summ], wbar, label=f"OMP, {t}")
+    if "lenslet" in by:
+        for i, t in enumerate(tags):
+            v = by["lenslet"].get(f"upsample_psnr_{t}")
+            if v is not None:
+                j = [s["design"] for s in summ].index("lenslet")
+                ax.scatter(j + (i - (len(tags) - 1) / 2) * wbar, v, marker="v", color="k", zorder=4,
+                           label="lenslet, upsampling" if i == 0 else None)
+    ax.set_xticks(xs, [s["label"] for s in summ], rotation=40, ha="right", fontsize=8)
+    ax.set_ylabel("PSNR (dB, luma, mean of views and scenes)")
+    lo = min(s[f"psnr_{t}"] for s in summ for t in tags)
+    ax.set_ylim(max(0, lo - 3), None)
+    ax.legend(fontsize=8)
+    ax.grid(axis="y", alpha=0.3)
+    ax.set_title("Single-shot reconstruction on held-out light fields (same dictionary and solver)")
+    fig.tight_layout()
+    fig.savefig(ctx.outdir / "psnr_bars.png", dpi=130)
+    plt.close(fig)
+    return findings(summ, opt_info)
+
+
+def findings(summ: list[dict], opt_info: dict) -> list[str]:
+    by = {s["design"]: s for s in summ}
+    f = []
+
+    def fmt(d):
+        s = by[d]
+        return f"{d} (tau {s['tau']:.2f}, mu {s['mu']:.2f})"
+
+    hi_tau = max(summ, key=lambda s: s["tau"])["tau"]
+    worst = max(summ, key=lambda s: s["mu"])
+    if "lenslet" in by:
+        ok_tau = by["lenslet"]["tau"] >= hi_tau - 1e-9
+        ok_mu = worst["design"] == "lenslet"
+        f.append(("AGREES" if ok_tau and ok_mu else "DIFFERS") + f": lenslet has the highest tau "
+                 f"({by['lenslet']['tau']:.2f}{'' if ok_tau else ', not the highest'}) and "
+                 + ("the worst mu" if ok_mu else f"not the worst mu (worst: {fmt(worst['design'])})")
+                 + f"; {fmt('lenslet')}.")
+    half = [s for s in summ if s["tau"] >= 0.5 - 1e-6 and s["design"] != "open"]
+    if half:
+        ranked = sorted(half, key=lambda s: s["mu"])
+        top = [s["design"] for s in ranked[:3]]
+        ok = all(d in ("random", "random-binary", "optimised", "optimised-binary", "optimised-task") for d in top[:2])
+        f.append(("AGREES" if ok else "DIFFERS") + ": best mu among tau >= 0.5 designs: "
+                 + ", ".join(fmt(d) for d in top) + " (paper: random and optimised masks).")
+    if "dual-layer" in by and half:
+        best_half = min(s["mu"] for s in half)
+        dl = by["dual-layer"]
+        ok = dl["mu"] < best_half and dl["tau"] < 0.5
+        f.append(("AGREES" if ok else "DIFFERS") + f": dual layer {fmt('dual-layer')} vs best tau >= 0.5 mu "
+                 f"{best_half:.2f} (paper: lower mu, tau about 0.25).")
+    for tag in [k[5:] for k in summ[0] if k.startswith("psnr_")]:
+        cand = [s for s in half if np.isfinite(s[f"psnr_{tag}"])]
+        if not cand:
+            continue
+        best = max(cand, key=lambda s: s[f"psnr_{tag}"])
+        optd = [s for s in cand if s["design"] in ("optimised", "optimised-binary")]
+        bo = max(optd, key=lambda s: s[f"psnr_{tag}"]) if optd else None
+        ok = best["design"] in ("optimised", "optimised-binary")
+        msg = (f"best single-shot PSNR ({tag}) among tau >= 0.5 designs: {best['design']} "
+               f"{best[f'psnr_{tag}']:.2f} dB")
+        if bo is not None and not ok:
+            msg += f"; optimised (mu) {bo[f'psnr_{tag}']:.2f} dB"
+        if "random" in by:
+            msg += f"; random {by['random'][f'psnr_{tag}']:.2f} dB"
+        f.append(("AGREES" if ok else "DIFFERS") + ": " + msg + " (paper: the optimised mask).")
+        if "optimised-task" in by and "optimised" in by:
+            t, o = by["optimised-task"], by["optimised"]
+            f.append(f"task-driven vs coherence-optimised mask ({tag}, held-out): OMP {t[f'psnr_{tag}']:.2f} vs "
+                     f"{o[f'psnr_{tag}']:.2f} dB, ridge {t[f'ridge_psnr_{tag}']:.2f} vs {o[f'ridge_psnr_{tag}']:.2f} "
+                     f"dB; mu {t['mu']:.2f} vs {o['mu']:.2f}, tau {t['tau']:.2f} vs {o['tau']:.2f}.")
+        if "lenslet" in by and by["lenslet"].get(f"upsample_psnr_{tag}") is not None:
+            lz = by["lenslet"]
+            f.append(f"lenslet ({tag}): sparse reconstruction {lz[f'psnr_{tag}']:.2f} dB, plain upsampling "
+                     f"{lz[f'upsample_psnr_{tag}']:.2f} dB.")
+    if "open" in by:
+        f.append(f"reference: open camera (no angular code) {fmt('open')}; its PSNR ("
+                 + ", ".join(f"{k[5:]} {v:.2f} dB" for k, v in by["open"].items() if k.startswith("psnr_"))
+                 + ") is what the dictionary prior alone recovers from a conventional photo.")
+    for k, v in opt_info.items():
+        if v.get("mu") is not None:
+            f.append(f"optimisation {k}: objective {v['mu_initial']:.4g} -> {v['mu']:.4g} in {v['seconds']:.1f} s"
+                     + (f" ({v['note']})" if v.get("note") else ""))
+    return f
+
+
+if __name__ == "__main__":
+    import sys
+
+    from lfsim.study import run_study
+
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    run_study("designs", args[0] if args else None, full="--full" in sys.argv)

@@ -1,0 +1,256 @@
+"""Are more shots better? (paper Sec. 4.4, Fig. 6)
+
+Masks at an offset with 1, 2 and 5 shots, each shot a different pattern:
+
+* random: an independent i.i.d. uniform tile per shot,
+* broadband: MURA and sum-of-sinusoids tiles, cyclically shifted per shot (the catalogue's
+  multi-shot rule for structured patterns),
+* optimised: the shots' tiles optimised *jointly* for coherence (Eq. 8 with the stacked
+  patch matrix of all shots).
+
+Each capture is reconstructed from held-out light fields with the same learned dictionary
+and OMP (atoms per patch = a quarter of the measurements: 6, 12, 31 for 1, 2, 5 shots of
+5x5 pixels), stride 1, median merge; noiseless sensor.  Output: PSNR table and the Fig. 6
+plot with the first shot's tile of each pattern as insets.
+
+    python studies/shots.py            # or: lfsim study shots [--full]
+
+Default size: about 8 minutes on 2 cores (the dictionary is shared with ``designs``);
+``--full`` uses 11x11x5x5 atoms, 5000 atoms, 128x128 crops and adds a read-noise level.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from lfsim.study import Study, register
+
+PATTERNS = ("random", "mura", "sos", "optimised")
+SHOTS = (1, 2, 5)
+LABELS = {"random": "random", "mura": "MURA (broadband)", "sos": "sum of sinusoids (broadband)",
+          "optimised": "optimised (mu, joint)"}
+
+
+def _designs():
+    """The designs study module (shared data helpers)."""
+    name = "lfsim_studies.designs"
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name("designs.py"))
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def config(full: bool) -> dict:
+    c = dict(_designs().config(full))
+    c["noises"] = (0.0, 0.005) if full else (0.0,)
+    return c
+
+
+def build_operator(pattern: str, shots: int, shape, codes: dict):
+    from lfsim.optics import get_design
+
+    if pattern == "optimised":
+        tiles = codes[shots]
+        op = get_design("optimised", mask_tile=tiles[0]).build(shape)
+        for t in tiles[1:]:
+            op = op.stack(get_design("optimised", mask_tile=t).build(shape))
+        return op
+    return get_design(pattern, shots=shots).build(shape)
+
+
+def pattern_tiles(pattern: str, shots: int, codes: dict) -> list[np.ndarray]:
+    from lfsim.optics import get_design
+
+    if pattern == "optimised":
+        return [np.asarray(t) for t in codes[shots]]
+    d = get_design(pattern, shots=shots)
+    return [d.mask_tile(k) for k in range(shots)]
+
+
+def optimised_tiles(c: dict, D, folder: Path, log=print) -> dict:
+    from lfsim.design import optimise as O
+
+    dm = _designs()
+    A = np.asarray(D.atoms, np.float64)
+    out = {}
+    for S in SHOTS:
+        def build(S=S):
+            model = O.mask_model(D.patch_shape, tile=c["tile"], tau=c["tau"], shots=S)
+            return O.optimise_codes(model, A, restarts=c["restarts"], max_iter=c["iterations"], seed=0,
+                                    time_limit=120.0, provenance=dm._prov(D))
+
+        z = dm.cached_codes(folder / f"optimised-{S}shots.npz", build, log)
+        out[S] = list(z["tiles"]) if "tiles" in z else [z["tile"]]
+    return out
+
+
+@register
+class Shots(Study):
+    name = "shots"
+    description = "PSNR against the number of shots for random, broadband and optimised masks (Sec. 4.4, Fig. 6)"
+    paper_claim = ("Quality rises with the number of shots for every code, with little gain from two to five; "
+                   "optimised masks give single-shot quality that other patterns reach only with several shots; "
+                   "more shots with optimised masks add little (Fig. 6).")
+    runtime = "about 8 minutes at the default size on 2 cores (dictionary shared with the designs study)"
+
+    def grid(self, full):
+        c = config(full)
+        return [{"pattern": pt, "shots": s, "scene": sc, "noise": nz}
+                for nz in c["noises"] for sc in c["scenes"] for pt in PATTERNS for s in SHOTS]
+
+    def setup(self, ctx):
+        dm = _designs()
+        c = config(ctx.full)
+        ctx.shared["cfg"] = c
+        D, _ = dm.load_dictionary(c, ctx.log)
+        ctx.shared["D"] = D
+        ctx.shared["lfs"] = dm.test_lightfields(c, ctx.log)
+        ctx.shared["codes"] = optimised_tiles(c, D, ctx.outdir / "codes", ctx.log)
+        ctx.shared["mu"] = {}
+
+    def run_cell(self, cell, ctx):
+        from lfsim.design.coherence import design_mu
+
+        dm = _designs()
+        c = ctx.shared["cfg"]
+        D = ctx.shared["D"]
+        lfs = ctx.shared["lfs"]
+        if cell["scene"] not in lfs:
+            return {"skipped": "scene unavailable"}
+        lf = lfs[cell["scene"]]
+        key = (cell["pattern"], cell["shots"])
+        op = build_operator(cell["pattern"], cell["shots"], lf.shape[:4], ctx.shared["codes"])
+        p = D.p
+        if key not in ctx.shared["mu"]:
+            n = max(64, 60 + p)
+            op_mu = build_operator(cell["pattern"], cell["shots"], (c["views"], c["views"], n, n), ctx.shared["codes"])
+            ctx.shared["mu"][key] = design_mu(op_mu, D.atoms, p, max_patches=128, zero_columns="drop")
+        cap = dm.simulate(op, lf, cell["noise"], seed=7)
+        t0 = time.perf_counter()
+        rec, K, rep = dm.sparse_reconstruct(cap, D, cell["shots"])
+        return {"label": LABELS[cell["pattern"]], "tau": op.tau(), "mu": ctx.shared["mu"][key], "sparsity": K,
+                **dm.score(lf, rec, p), "solve_seconds": time.perf_counter() - t0}
+
+    def finish(self, rows, ctx):
+        import csv
+        import json
+
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        from lfsim.design.optimise import load_mask
+
+        rows = [r for r in rows if "psnr" in r]
+        if not rows:
+            return ["no cells produced results"]
+        noises = sorted({r["noise"] for r in rows})
+        table = []
+        for nz in noises:
+            for pt in PATTERNS:
+                for s in SHOTS:
+                    rs = [r for r in rows if r["pattern"] == pt and r["shots"] == s and r["noise"] == nz]
+                    if rs:
+                        table.append({"pattern": pt, "shots": s, "noise": nz, "psnr": float(np.mean([r["psnr"] for r in rs])),
+                                      "ssim": float(np.mean([r["ssim"] for r in rs])), "mu": rs[0]["mu"],
+                                      "tau": rs[0]["tau"], "scenes": len(rs)})
+        with open(ctx.outdir / "summary.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(table[0]))
+            w.writeheader()
+            for t in table:
+                w.writerow(t)
+        with open(ctx.outdir / "summary.json", "w") as f:
+            json.dump(table, f, indent=2)
+        # tiles for the insets (first shot of each pattern, and the optimised tiles of each S)
+        codes = {}
+        for S in SHOTS:
+            pth = ctx.outdir / "codes" / f"optimised-{S}shots.npz"
+            if pth.exists():
+                z = load_mask(str(pth))
+                codes[S] = list(z["tiles"]) if "tiles" in z else [z["tile"]]
+        for nz in noises:
+            fig = plt.figure(figsize=(8.5, 6.2))
+            ax = fig.add_axes([0.09, 0.33, 0.62, 0.6])
+            for pt in PATTERNS:
+                ts = [t for t in table if t["pattern"] == pt and t["noise"] == nz]
+                ax.plot([t["shots"] for t in ts], [t["psnr"] for t in ts], "o-", label=LABELS[pt],
+                        lw=2.2 if pt == "optimised" else 1.4)
+            ax.set_xticks(SHOTS)
+            ax.set_xlabel("number of shots")
+            ax.set_ylabel("PSNR (dB, luma, mean of views and scenes)")
+            ax.set_title("Multi-shot reconstruction (cf. Marwah et al. 2013, Fig. 6)"
+                         + ("" if nz == 0 else f", read noise {nz:g}"), fontsize=10)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8, loc="lower right")
+            # insets: one tile per pattern (first shot), then the jointly optimised 5-shot tiles
+            insets = [(LABELS[pt].split(" (")[0], pattern_tiles(pt, 1, codes)[0]) for pt in PATTERNS
+                      if pt != "optimised" or 1 in codes]
+            if 5 in codes:
+                insets += [(f"opt. 5 shots #{k + 1}", t) for k, t in enumerate(codes[5])]
+            n = len(insets)
+            for i, (title, tile) in enumerate(insets):
+                col, row = i % 5, i // 5
+                a = fig.add_axes([0.05 + col * 0.135, 0.12 - row * 0.13 + 0.0, 0.11, 0.11])
+                a.imshow(np.asarray(tile), cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+                a.set_xticks([])
+                a.set_yticks([])
+                a.set_title(title, fontsize=6)
+            side = fig.add_axes([0.75, 0.33, 0.23, 0.6])
+            side.axis("off")
+            lines = ["PSNR (dB)", ""] + [f"{LABELS[pt].split(' (')[0]:>10s}: " + "  ".join(
+                f"{t['psnr']:.2f}" for t in table if t["pattern"] == pt and t["noise"] == nz) for pt in PATTERNS]
+            side.text(0, 1, "\n".join(lines) + "\n\nshots: " + ", ".join(map(str, SHOTS)), va="top", family="monospace",
+                      fontsize=7)
+            fig.savefig(ctx.outdir / ("fig6_shots.png" if nz == 0 else f"fig6_shots_noise{nz:g}.png"), dpi=130)
+            plt.close(fig)
+        return shots_findings(table)
+
+
+def shots_findings(table: list[dict]) -> list[str]:
+    out = []
+    for nz in sorted({t["noise"] for t in table}):
+        tag = "noiseless" if nz == 0 else f"read noise {nz:g}"
+        P = {(t["pattern"], t["shots"]): t["psnr"] for t in table if t["noise"] == nz}
+        rising = {pt: all(P[(pt, a)] < P[(pt, b)] for a, b in zip(SHOTS, SHOTS[1:]) if (pt, a) in P and (pt, b) in P)
+                  for pt in PATTERNS}
+        out.append(("AGREES" if all(rising.values()) else "DIFFERS") + f" ({tag}): PSNR rises with shots for "
+                   + ", ".join(f"{pt} {'yes' if ok else 'no'} (" + " / ".join(f"{P[(pt, s)]:.2f}" for s in SHOTS
+                                                                          if (pt, s) in P) + " dB)"
+                               for pt, ok in rising.items()))
+        g12 = [P[(pt, 2)] - P[(pt, 1)] for pt in PATTERNS if (pt, 1) in P and (pt, 2) in P]
+        g25 = [P[(pt, 5)] - P[(pt, 2)] for pt in PATTERNS if (pt, 2) in P and (pt, 5) in P]
+        if g12 and g25:
+            ok = np.mean(g25) < np.mean(g12)
+            out.append(("AGREES" if ok else "DIFFERS") + f" ({tag}): mean gain 1->2 shots {np.mean(g12):+.2f} dB, "
+                       f"2->5 shots {np.mean(g25):+.2f} dB (paper: the gain from two to five shots is rather low).")
+        if ("optimised", 1) in P and ("random", 2) in P:
+            ok = P[("optimised", 1)] >= P[("random", 2)]
+            out.append(("AGREES" if ok else "DIFFERS") + f" ({tag}): optimised single shot {P[('optimised', 1)]:.2f} dB "
+                       f"vs random with two shots {P[('random', 2)]:.2f} dB (paper: optimised single shot matches "
+                       "multi-shot quality of other patterns).")
+        if ("optimised", 1) in P and ("random", 1) in P:
+            out.append(f"({tag}) single shot: optimised {P[('optimised', 1)]:.2f} dB, random {P[('random', 1)]:.2f} dB, "
+                       f"MURA {P.get(('mura', 1), float('nan')):.2f} dB, SoS {P.get(('sos', 1), float('nan')):.2f} dB.")
+        if ("optimised", 5) in P and ("optimised", 1) in P:
+            d = P[("optimised", 5)] - P[("optimised", 1)]
+            others = [P[(pt, 5)] - P[(pt, 1)] for pt in PATTERNS if pt != "optimised" and (pt, 5) in P and (pt, 1) in P]
+            out.append(("AGREES" if others and d < np.mean(others) else "DIFFERS")
+                       + f" ({tag}): optimised masks gain {d:+.2f} dB from 1 to 5 shots, the others "
+                       f"{np.mean(others):+.2f} dB on average (paper: more optimised shots add little).")
+    return out
+
+
+if __name__ == "__main__":
+    from lfsim.study import run_study
+
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    run_study("shots", args[0] if args else None, full="--full" in sys.argv)
