@@ -67,10 +67,16 @@ def training_patches(lightfields, p: int, n_random: int, n_coreset: int | None, 
     if not lfs:
         raise LfsimError("training: no light fields given")
     per = [n_random // len(lfs) + (1 if i < n_random % len(lfs) else 0) for i in range(len(lfs))]
-    X = np.concatenate([random_patches(lf.data if hasattr(lf, "data") else lf, p, k, rng) for lf, k in zip(lfs, per)])
-    if n_coreset is not None and n_coreset < len(X):
-        X = coreset(X, n_coreset)
-    return X
+    if n_coreset is None or n_coreset >= n_random:
+        return np.concatenate([random_patches(getattr(lf, "data", lf), p, k, rng) for lf, k in zip(lfs, per)])
+    from .coreset import StreamingCoreset
+
+    cs = StreamingCoreset(n_coreset)
+    chunk = 20000
+    for lf, k in zip(lfs, per):
+        for s in range(0, k, chunk):
+            cs.add(random_patches(getattr(lf, "data", lf), p, min(chunk, k - s), rng))
+    return cs.result()
 
 
 #: training and held-out sources of the demo dictionary (shared real light fields)

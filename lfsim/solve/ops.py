@@ -175,7 +175,7 @@ class KeyedMatrices:
         order = np.argsort(self.keys, kind="stable")
         ks = self.keys[order]
         cut = np.nonzero(np.diff(ks))[0] + 1
-        self._groups = [(int(ks[g[0]]), g) for g in (order[s] for s in np.split(np.arange(self.B), cut)) if len(g)] \
+        self._groups = [(int(self.keys[g[0]]), g) for g in (order[s] for s in np.split(np.arange(self.B), cut)) if len(g)] \
             if self.B else []
 
     def groups(self):

@@ -164,10 +164,11 @@ def _greedy_chunk(op, Y: np.ndarray, K: int, tol: float, ormp: bool):
             best = np.maximum(hi, lo)
         a = sop.cols(j[:, None])[:, 0, :].astype(np.float64)  # unit norm (or 0 if blocked)
         Qa = Q[sel, :k]
-        h = np.matmul(Qa, a[:, :, None])[..., 0]
-        v = a - np.matmul(h[:, None, :], Qa)[:, 0]
-        h2 = np.matmul(Qa, v[:, :, None])[..., 0]
-        v -= np.matmul(h2[:, None, :], Qa)[:, 0]
+        # (small per-patch products: einsum loops, no per-patch BLAS calls)
+        h = np.einsum("bkm,bm->bk", Qa, a)
+        v = a - np.einsum("bk,bkm->bm", h, Qa)
+        h2 = np.einsum("bkm,bm->bk", Qa, v)
+        v -= np.einsum("bk,bkm->bm", h2, Qa)
         h += h2
         nv = np.linalg.norm(v, axis=1)
         ok = (nv > 1e-6) & (best > thr * ynorm[act])
@@ -549,7 +550,9 @@ def sparse_code(A, Y, method: str = "omp", sparsity: int = 16, lam: float | None
                 max_iter: int = 300, batch: int | None = None) -> SparseResult:
     """Sparse codes of measurements ``Y`` (B, m) over ``A`` (m, d) by any of :data:`METHODS`.
 
-    ``lam`` is required by the L1 methods; ``sparsity`` and ``tol`` by the greedy ones.
+    ``lam`` is required by the L1 methods; ``sparsity`` by the greedy ones.  ``tol`` is the
+    residual norm at which greedy solvers stop, and FISTA's relative-change tolerance
+    (default 1e-4 there).
     """
     if method not in METHODS:
         raise LfsimError(f"unknown solver {method!r}; known: {', '.join(METHODS)}")
@@ -565,5 +568,5 @@ def sparse_code(A, Y, method: str = "omp", sparsity: int = 16, lam: float | None
     if method == "lasso":
         return lasso(op, Y, float(lam), **kw)
     if method == "fista":
-        return fista(op, Y, float(lam), max_iter=max_iter, **kw)
+        return fista(op, Y, float(lam), max_iter=max_iter, tol=tol if tol > 0 else 1e-4, **kw)
     return _reference(method, op, Y, sparsity, float(lam or 0.0), tol)
