@@ -113,3 +113,77 @@ def standard_dictionary(patch: int = 5, views: int = 5, atoms: int | None = None
                                 sources=sources or list(TRAIN))
 
     return cached("learned", cfg, build, log)
+
+
+def capture_and_reconstruct(lf, design, dictionary, sensor=None, seed: int = 0, **solve):
+    """Simulate the discrete capture of ``lf`` with ``design`` (and ``sensor``; noiseless by
+    default) and reconstruct it with :func:`lfsim.solve.reconstruct`.
+
+    Returns ``(reconstruction (V, U, H, W, C), report, capture)``; the report holds the
+    solver's own timings and counts plus ``time_capture_s``.
+    """
+    from ..commands import simulate_capture
+    from ..lightfield import LightField as LF
+    from ..sensor import IDEAL
+    from ..solve import reconstruct
+
+    L = lf if isinstance(lf, LF) else LF(lf)
+    t0 = time.perf_counter()
+    cap = simulate_capture(L, design, sensor or IDEAL, seed)
+    tc = time.perf_counter() - t0
+    rec, report = reconstruct(cap, dictionary, **solve)
+    report = {**report, "time_capture_s": tc}
+    return rec.data, report, cap
+
+
+def to_luma(a: np.ndarray) -> np.ndarray:
+    """(V, U, H, W, C) -> (V, U, H, W, 1) luma, float32."""
+    from ..metrics import luma
+
+    a = np.asarray(a, np.float32)
+    return np.ascontiguousarray(luma(a)[..., None] if a.shape[-1] == 3 else a, np.float32)
+
+
+class Lazy:
+    """A sequence whose items are made on first use (a cached dictionary then renders nothing)."""
+
+    def __init__(self, make):
+        self._make = make
+        self._items = None
+
+    def _get(self):
+        if self._items is None:
+            self._items = list(self._make())
+        return self._items
+
+    def __iter__(self):
+        return iter(self._get())
+
+    def __len__(self):
+        return len(self._get())
+
+    def __getitem__(self, i):
+        return self._get()[i]
+
+
+def rendered_dictionary(size: tuple[int, int], aperture: float, focus: float, depth_range: tuple[float, float],
+                        scenes: int = 12, spp: int = 16, patch: int = 5, atoms: int | None = None,
+                        coreset: int = 12000, epochs: int = 6, log=print):
+    """A dictionary learned from ``scenes`` renders of the ``training`` scene (luma) through a
+    camera of ``size = (W, H)``, ``aperture`` and ``focus``, with planes spanning
+    ``depth_range`` (m).  The renders come from the render cache; the dictionary is cached."""
+    from ..render import camera, disparity, get_scene, render_lightfield
+
+    man = camera(get_scene("training"))  # the scene states its parallax at its manifest camera
+    par = sorted(float(x) for x in disparity(man, [max(depth_range), min(depth_range)]))
+
+    def make():
+        for s in range(scenes):
+            lf = render_lightfield("training", views=5, size=tuple(size), spp=spp, focus=focus, aperture=aperture,
+                                   params={"seed": s, "parallax": par})
+            yield to_luma(lf.data)
+
+    tag = (f"training-w{size[0]}x{size[1]}-a{aperture:.5f}-f{focus:g}-z{depth_range[0]:g}-{depth_range[1]:g}"
+           f"-n{scenes}-spp{spp}")
+    return standard_dictionary(patch=patch, views=5, atoms=atoms, coreset=coreset, epochs=epochs,
+                               lightfields=Lazy(make), sources=[tag], tag=tag, log=log)

@@ -94,24 +94,36 @@ def test_divide_mask_recovers_in_focus_photo(rng):
     np.testing.assert_allclose(photo[..., 0][valid], img[valid], rtol=1e-4)
 
 
-def test_coupled_dictionary_reduces_dappling(rng):
-    # off-focus content: dividing the mask out leaves a pattern the coupled dictionary removes
-    def lfs(seed):
-        r = np.random.default_rng(seed)
-        return [layered_lf(r, V=5, H=28, W=28)[..., None] for _ in range(3)]
+def off_focus_lf(rng, H=28):
+    """Three textured layers at disparities -1.5, 0 and +1.5 px per view step (5x5 views)."""
+    V, c = 5, 2
+    lf = np.zeros((V, V, H, H), np.float32)
+    yy, xx = np.mgrid[0:H, 0:H]
+    for k, d in enumerate((-1.5, 0.0, 1.5)):
+        fx, fy, ph = rng.uniform(0.3, 0.9, 3)
+        for v in range(V):
+            for u in range(V):
+                x, y = xx + d * (u - c), yy + d * (v - c)
+                tex = 0.5 + 0.4 * np.sin(fx * x + ph) * np.cos(fy * y)
+                m = (x > k * H / 4) & (x < H - k * H / 6)
+                lf[v, u][m] = tex[m]
+    return lf[..., None]
 
+
+def test_coupled_dictionary_reduces_dappling():
+    # off-focus layers: dividing the mask out leaves a pattern the coupled dictionary removes
+    rng = np.random.default_rng(1)
     design = get_design("random", tile=7)
-    Xd, Xu = undappling.training_pairs(lfs(1), design, patch=5, max_pairs=3000, rng=rng)
-
-    def pca_learner(Z, n_atoms, sparsity, seed):  # a deterministic joint basis for the test
-        w, V = np.linalg.eigh(Z.T @ Z)
-        return V[:, ::-1][:, :n_atoms]
-
-    cd = undappling.CoupledDictionary(patch=5, n_atoms=30, sparsity=8, learner=pca_learner).fit(Xd, Xu)
-    test = lfs(7)[0]
+    Xd, Xu = undappling.training_pairs([off_focus_lf(rng) for _ in range(3)], design, patch=5, max_pairs=2500, rng=rng)
+    cd = undappling.CoupledDictionary(patch=5, n_atoms=60, sparsity=4).fit(Xd, Xu)
+    assert cd.D_dap_.shape == (25, 60) and cd.D_undap_.shape == (25, 60)
+    test = off_focus_lf(np.random.default_rng(9))
     op = design.build(test.shape)
     coded = op.forward(test)
     truth = test.mean(axis=(0, 1))[..., 0]
     step1 = undappling.undapple(coded, op)[..., 0]
     step2 = undappling.undapple(coded, op, cd, stride=1)[..., 0]
-    assert psnr(truth, step2) > psnr(truth, step1) + 1.0
+    assert psnr(truth, step2) > psnr(truth, step1) + 1.5
+    # round trip through arrays (the study caches coupled dictionaries this way)
+    cd2 = undappling.CoupledDictionary.from_arrays(cd.to_arrays())
+    np.testing.assert_array_equal(cd2.transform_image(step1, 2), cd.transform_image(step1, 2))

@@ -1,0 +1,125 @@
+"""An animated scene, one coded image per frame (paper Sec. 6, Fig. 12).
+
+Every frame of the ``carousel`` scene is rendered, captured with one coded image (random
+mask at an offset) and reconstructed (OMP, stride 1, median merge) with a dictionary
+learned from rendered training planes over the carousel's depth range.  Written as image
+sequences in ``frames/``: the coded sensor image, the reconstructed centre view, the
+ground-truth centre view and the reconstructed view grid, per frame; PSNR per frame.
+
+    python studies/animation.py            # or: lfsim study animation [--full]
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lfsim.study import Study, register
+
+APERTURE = 0.05
+FOCUS = 1.1  # the carousel manifest's focal distance
+
+
+def _config(full: bool) -> dict:
+    if full:
+        return {"frames": 8, "render": (240, 136), "spp": 64, "patch": 7, "atoms": 2450, "coreset": 30000,
+                "epochs": 8, "K": 10, "train_scenes": 16}
+    return {"frames": 8, "render": (96, 64), "spp": 16, "patch": 5, "atoms": 1250, "coreset": 12000,
+            "epochs": 6, "K": 8, "train_scenes": 8}
+
+
+def _png(path, img, white=1.0):
+    from PIL import Image
+
+    from lfsim.viz import to_display
+
+    a = to_display(img, white)
+    Image.fromarray(np.round(np.clip(a, 0, 1) * 255).astype(np.uint8)).save(path)
+
+
+@register
+class Animation(Study):
+    name = "animation"
+    description = "Every frame of the animated carousel captured with one coded image and reconstructed (Fig. 12)"
+    paper_claim = ("Dynamic events can be recovered because a 4D light field is reconstructed from a single 2D "
+                   "sensor image per frame (Fig. 12, qualitative).")
+    runtime = "about 1.5 min at the default size on 2 cores (renders and dictionary cached)"
+
+    def grid(self, full):
+        return [{"frame": k} for k in range(_config(full)["frames"])]
+
+    def setup(self, ctx):
+        from lfsim.apps.data import rendered_dictionary
+
+        c = _config(ctx.full)
+        ctx.shared["cfg"] = c
+        D, _, _ = rendered_dictionary(c["render"], APERTURE, FOCUS, (0.8, 2.2), scenes=c["train_scenes"], spp=c["spp"],
+                                      patch=c["patch"], atoms=c["atoms"], coreset=c["coreset"], epochs=c["epochs"],
+                                      log=ctx.log)
+        ctx.shared["D"] = D
+
+    def run_cell(self, cell, ctx):
+        from lfsim.apps.data import capture_and_reconstruct, to_luma
+        from lfsim.lightfield import LightField
+        from lfsim.metrics import lf_scores
+        from lfsim.optics import get_design
+        from lfsim.render import render_lightfield
+
+        c = ctx.shared["cfg"]
+        k = cell["frame"]
+        lf = render_lightfield("carousel", views=5, size=c["render"], spp=c["spp"], aperture=APERTURE, frame=k,
+                               params={"frames": c["frames"]})
+        gt = to_luma(lf.data)
+        gt = np.clip(gt / max(float(np.percentile(gt, 99.5)), 1e-6) * 0.9, 0, 1).astype(np.float32)
+        rec, rep, cap = capture_and_reconstruct(LightField(gt), get_design("random"), ctx.shared["D"], solver="omp",
+                                                sparsity=c["K"], stride=1, merge="median")
+        d = ctx.outdir / "frames"
+        d.mkdir(exist_ok=True)
+        tau = cap.operator.tau()
+        _png(d / f"coded_{k:02d}.png", cap.images[0] / tau)
+        _png(d / f"reconstructed_{k:02d}.png", rec[2, 2])
+        _png(d / f"truth_{k:02d}.png", gt[2, 2])
+        _png(d / f"views_{k:02d}.png", LightField(rec, check=False).view_grid(gap=2))
+        s = lf_scores(gt, rec, border=c["patch"])
+        return {"psnr": s["psnr_rgb"], "psnr_worst_view": s["psnr_worst_view"], "ssim": s["ssim_y_mean_views"],
+                "reconstruct_seconds": rep["time_total_s"], "border_px": c["patch"]}
+
+    def finish(self, rows, ctx):
+        from PIL import Image
+
+        from lfsim import viz
+
+        rows = sorted(rows, key=lambda r: r["frame"])
+        d = ctx.outdir / "frames"
+        imgs, titles = [], []
+        for r in rows:
+            for kind in ("coded", "reconstructed"):
+                f = d / f"{kind}_{r['frame']:02d}.png"
+                if f.exists():
+                    from lfsim.io.importers import srgb_to_linear
+
+                    imgs.append(srgb_to_linear(np.asarray(Image.open(f), np.float32) / 255.0))
+                    titles.append(f"frame {r['frame']} {kind}" + (f": {r['psnr']:.1f} dB" if kind == "reconstructed" else ""))
+        figs = []
+        if imgs:
+            viz.image_panels(ctx.outdir / "animation_frames.png", imgs, titles, ncols=4, white=1.0, size=1.8)
+            figs.append("animation_frames.png")
+        viz.line_plot(ctx.outdir / "animation_psnr.png", {"reconstruction": ([r["frame"] for r in rows],
+                                                                            [r["psnr"] for r in rows])},
+                      "frame", "PSNR (dB)", "Carousel, one coded image per frame")
+        figs.append("animation_psnr.png")
+        if not rows:
+            return []
+        p = [r["psnr"] for r in rows]
+        return [f"{len(rows)} frames reconstructed from one coded image each: PSNR {min(p):.2f}-{max(p):.2f} dB "
+                f"(mean {np.mean(p):.2f}), {np.mean([r['reconstruct_seconds'] for r in rows]):.1f} s per frame; "
+                f"{'agrees' if min(p) > 25 else 'differs'} with 'dynamic scenes recovered frame by frame' "
+                f"(threshold 25 dB). Image sequences in frames/ (coded_*, reconstructed_*, truth_*, views_*). "
+                f"Figures: {', '.join(figs)}."]
+
+
+if __name__ == "__main__":
+    import sys
+
+    from lfsim.study import run_study
+
+    run_study("animation", sys.argv[1] if len(sys.argv) > 1 else None, full="--full" in sys.argv)

@@ -1,0 +1,156 @@
+"""Synthetic refocus of reconstructed light fields (paper Sec. 6, Fig. 10).
+
+Two light fields are captured with one coded image each (random mask at an offset) and
+reconstructed (OMP, stride 1, median merge): the rendered ``cards`` scene (cards at 0.75,
+1.0 and 1.4 m, background at 2.5 m; dictionary learned from rendered training planes over
+the same depth range) and the held-out real light field HCI "antinous" (dictionary learned
+from the real training light fields).  Each is refocused by shear-and-add at several
+depths, next to the ground truth refocused the same way; PSNR per refocused photo.
+
+    python studies/refocus.py              # or: lfsim study refocus [--full]
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lfsim.study import Study, register
+
+CARD_DEPTHS = (0.75, 1.0, 1.4, 2.5)
+HCI_DISPARITIES = (-0.5, 0.0, 0.5)
+APERTURE = 0.05  # cards: larger than the scene default so refocus is visible at this size
+
+
+def _config(full: bool) -> dict:
+    if full:
+        return {"render": (240, 136), "spp": 64, "scale": 0.5, "size": (192, 192), "patch": 7, "atoms": 2450,
+                "coreset": 30000, "epochs": 8, "K": 10, "train_scenes": 16}
+    return {"render": (128, 72), "spp": 16, "scale": 0.5, "size": (96, 96), "patch": 5, "atoms": 1250,
+            "coreset": 12000, "epochs": 6, "K": 8, "train_scenes": 8}
+
+
+def _cards_lf(c):
+    from lfsim.apps.data import to_luma
+    from lfsim.render import render_lightfield
+
+    lf = render_lightfield("cards", views=5, size=c["render"], spp=c["spp"], aperture=APERTURE)
+    a = to_luma(lf.data)
+    return np.clip(a * (0.9 / max(float(np.percentile(a, 99.5)), 1e-6)), 0, 1).astype(np.float32), lf.geometry
+
+
+def _targets(scene: str, c: dict):
+    """(label, disparity) pairs to refocus at."""
+    if scene == "cards":
+        from lfsim.render import camera, disparity, get_scene
+
+        cam = camera(get_scene("cards"), views=5, size=c["render"], aperture=APERTURE)
+        return [(f"{z:g} m", float(disparity(cam, z))) for z in CARD_DEPTHS]
+    return [(f"d={d:+g}", d) for d in HCI_DISPARITIES]
+
+
+@register
+class Refocus(Study):
+    name = "refocus"
+    description = "Synthetic refocus of light fields reconstructed from one coded image vs ground truth (Fig. 10)"
+    paper_claim = ("A 4D light field reconstructed from a single coded projection shows parallax and allows "
+                   "post-capture refocus by shearing and averaging the views (Fig. 10, qualitative).")
+    runtime = "about 1.5 min at the default size on 2 cores (renders and dictionaries cached)"
+
+    def grid(self, full):
+        c = _config(full)
+        return [{"scene": s, "target": lab, "disparity": round(d, 4)} for s in ("cards", "hci-antinous")
+                for lab, d in _targets(s, c)]
+
+    def setup(self, ctx):
+        ctx.shared["cfg"] = _config(ctx.full)
+        ctx.shared["rec"] = {}
+
+    def _pair(self, scene, ctx):
+        """(ground truth, reconstruction), solved once per scene (kept in the output folder)."""
+        from lfsim.apps.data import TEST, capture_and_reconstruct, real_lightfield, rendered_dictionary, standard_dictionary
+        from lfsim.lightfield import LightField
+        from lfsim.optics import get_design
+
+        c = ctx.shared["cfg"]
+        if scene in ctx.shared["rec"]:
+            return ctx.shared["rec"][scene]
+        if scene == "cards":
+            gt, geo = _cards_lf(c)
+            D, _, _ = rendered_dictionary(c["render"], APERTURE, 1.0, (0.75, 2.5), scenes=c["train_scenes"],
+                                          spp=c["spp"], patch=c["patch"], atoms=c["atoms"], coreset=c["coreset"],
+                                          epochs=c["epochs"], log=ctx.log)
+        else:
+            gt = real_lightfield(TEST, 5, c["scale"], size=c["size"]).data
+            D, _, _ = standard_dictionary(patch=c["patch"], views=5, atoms=c["atoms"], coreset=c["coreset"],
+                                          epochs=c["epochs"], scale=0.25 if not ctx.full else c["scale"], log=ctx.log)
+        f = ctx.outdir / f"recon-{scene}.npy"
+        if f.exists():
+            rec = np.load(f)
+            secs = float(np.load(ctx.outdir / f"recon-{scene}-seconds.npy"))
+        else:
+            rec, rep, _ = capture_and_reconstruct(LightField(gt), get_design("random"), D, solver="omp",
+                                                  sparsity=c["K"], stride=1, merge="median")
+            secs = rep["time_total_s"]
+            np.save(f, rec)
+            np.save(ctx.outdir / f"recon-{scene}-seconds.npy", np.array(secs))
+        ctx.shared["rec"][scene] = (gt, rec, secs)
+        return gt, rec, secs
+
+    def run_cell(self, cell, ctx):
+        from lfsim.lightfield import refocus
+        from lfsim.metrics import lf_scores, psnr, ssim
+
+        gt, rec, secs = self._pair(cell["scene"], ctx)
+        a = refocus(gt, cell["disparity"])[..., 0]
+        b = refocus(rec, cell["disparity"])[..., 0]
+        bd = 5
+        crop = (slice(bd, -bd), slice(bd, -bd))
+        np.save(ctx.outdir / f"refocus-{cell['scene']}-{cell['target']}.npy", np.stack([a, b]))
+        return {"psnr_refocused": psnr(a[crop], b[crop]), "ssim_refocused": ssim(a[crop], b[crop]),
+                "psnr_lightfield": lf_scores(gt, rec, border=bd)["psnr_rgb"], "border_px": bd,
+                "reconstruct_seconds": secs}
+
+    def finish(self, rows, ctx):
+        from lfsim import viz
+
+        out, figs = [], []
+        for scene in ("cards", "hci-antinous"):
+            rs = [r for r in rows if r["scene"] == scene]
+            imgs, titles = [], []
+            for r in rs:
+                f = ctx.outdir / f"refocus-{scene}-{r['target']}.npy"
+                if f.exists():
+                    a, b = np.load(f)
+                    imgs += [a, b]
+                    titles += [f"truth, focus {r['target']}", f"reconstructed: {r['psnr_refocused']:.1f} dB"]
+            if imgs:
+                name = f"refocus_{scene}.png"
+                viz.image_panels(ctx.outdir / name, imgs, titles, ncols=2, white=1.0,
+                                 suptitle=f"{scene}: shear-and-add refocus, ground truth vs reconstruction")
+                figs.append(name)
+            f = ctx.outdir / f"recon-{scene}.npy"
+            if f.exists() and rs:
+                rec = np.load(f)
+                gt = ctx.shared["rec"][scene][0] if scene in ctx.shared.get("rec", {}) else None
+                if gt is not None:
+                    viz.epis(ctx.outdir / f"refocus_epi_{scene}.png", [gt, rec], ["truth", "reconstructed"])
+                    figs.append(f"refocus_epi_{scene}.png")
+            if rs:
+                lo = min(rs, key=lambda r: r["psnr_refocused"])
+                out.append(f"{scene}: light field {rs[0]['psnr_lightfield']:.2f} dB; refocused photos "
+                           + ", ".join(f"{r['target']} {r['psnr_refocused']:.2f} dB" for r in rs)
+                           + f" (lowest {lo['psnr_refocused']:.2f} dB; "
+                           f"{'agrees' if lo['psnr_refocused'] > 25 else 'differs'}: refocus "
+                           f"{'matches' if lo['psnr_refocused'] > 25 else 'departs from'} the ground truth's "
+                           f"at every depth, threshold 25 dB).")
+        if out:
+            out.append(f"Figures: {', '.join(figs)}.")
+        return out
+
+
+if __name__ == "__main__":
+    import sys
+
+    from lfsim.study import run_study
+
+    run_study("refocus", sys.argv[1] if len(sys.argv) > 1 else None, full="--full" in sys.argv)

@@ -1,0 +1,141 @@
+"""The ten parameter studies: registration, grids, cell logic on tiny inputs, resumption."""
+
+import json
+
+import numpy as np
+import pytest
+
+from lfsim.study import cell_key, load_studies, run_study
+
+MINE = ("dof", "overcompleteness", "bases", "compression", "denoising", "undappling", "refocus", "animation",
+        "runtime", "stability")
+
+
+@pytest.fixture(scope="module")
+def studies():
+    return load_studies()
+
+
+@pytest.mark.parametrize("name", MINE)
+def test_registered_with_grid_claim_and_runtime(studies, name):
+    cls = studies[name]
+    st = cls()
+    assert cls.description and cls.paper_claim and "min" in cls.runtime
+    for full in (False, True):
+        g = st.grid(full)
+        assert g, name
+        json.dumps(g)  # cells are JSON-able configurations
+        keys = [cell_key(c) for c in g]
+        assert len(set(keys)) == len(keys), f"{name}: duplicate cells"
+        assert len({tuple(sorted(c)) for c in g}) >= 1
+
+
+def _mod(studies, name):
+    import sys
+
+    return sys.modules[studies[name].__module__]
+
+
+def test_dof_lenslet_decodes_each_view(studies):
+    m = _mod(studies, "dof")
+    V = 5
+    lf = np.zeros((V, V, 20, 20, 1), np.float32)
+    for v in range(V):
+        for u in range(V):
+            lf[v, u] = 0.1 + 0.03 * (v * V + u)
+    out = m.lenslet_views(lf)
+    np.testing.assert_allclose(out, lf, atol=1e-6)  # a constant view is recovered exactly
+    # a horizontal ramp is resolved only at the lenslet pitch: the upsampled view is smooth
+    ramp = np.broadcast_to(np.sin(np.arange(20) * 2.5)[None, None, None, :, None], lf.shape).copy()
+    err = np.abs(m.lenslet_views(ramp) - ramp).mean()
+    assert err > 0.1
+
+
+def test_dof_training_aperture_gives_the_stated_disparity(studies):
+    from lfsim.render import disparity
+
+    m = _mod(studies, "dof")
+    cam, a = m._camera(m._config(False))
+    d = disparity({**cam, "aperture": a}, min(m.DISTANCES))
+    assert d == pytest.approx(m.TRAIN_DISPARITY)
+    assert abs(disparity({**cam, "aperture": 2 * a}, min(m.DISTANCES))) > m.TRAIN_DISPARITY
+
+
+def test_flatland_patches_and_reconstruction(studies, rng):
+    m = _mod(studies, "overcompleteness")
+    lf = rng.uniform(0, 1, (5, 5, 3, 30, 1)).astype(np.float32)
+    E = m.epis(lf)
+    assert E.shape == (3, 5, 30)
+    np.testing.assert_array_equal(E[1], lf[2, :, 1, :, 0])
+    P = m.flat_patches(E, 20)
+    assert P.shape == (3 * 11, 100)
+    np.testing.assert_array_equal(P[12].reshape(20, 5), E[1, :, 1:21].T)  # rows ordered (x, u)
+    # a light field that is constant along angle lies in the span of "constant in u" atoms
+    flat = np.repeat(rng.uniform(0.2, 0.8, (4, 1, 30)), 5, axis=1).astype(np.float32)
+    D = np.kron(np.eye(20), np.ones((5, 1)) / np.sqrt(5)).astype(np.float32)  # (100, 20)
+    rec = m.flat_reconstruct(flat, D, 20, 20)
+    np.testing.assert_allclose(rec, flat, atol=1e-4)
+    use = m.usage(D, m.flat_patches(flat, 20), 20)
+    assert use.shape == (20,) and use.sum() > 0
+    assert m._gini(np.ones(10)) == pytest.approx(0.0)
+    assert m._gini([0, 0, 0, 10]) > 0.7
+
+
+def test_runtime_grid_varies_one_factor_around_the_base(studies):
+    g = studies["runtime"]().grid(False)
+    groups = {c["group"] for c in g}
+    assert {"omp K", "lasso lambda", "stride (omp)", "patch size", "dictionary size"} <= groups
+    assert any(c["solver"] == "omp" and c["sparsity"] == 8 and c["stride"] == 1 and c["patch"] == 5 for c in g)
+    for c in g:
+        assert (c["lam"] is None) == (c["solver"] in ("omp", "ormp"))
+
+
+def test_stability_covers_every_extreme(studies):
+    fams = {c["family"] for c in studies["stability"]().grid(False)}
+    assert {"shear", "tau", "noise", "scene", "lambda", "K", "singular", "invalid"} <= fams
+    cases = studies["stability"]().grid(False)
+    shears = [c["shear"] for c in cases if c["family"] == "shear"]
+    taus = [c["tau"] for c in cases if c["family"] == "tau"]
+    assert min(shears) == 0 and max(shears) == 1 and min(taus) <= 0.05 and max(taus) == 1
+
+
+def test_pareto_front():
+    from lfsim.viz import pareto_front
+
+    t = [1.0, 2.0, 3.0, 0.5, 2.5]
+    q = [20.0, 25.0, 24.0, 10.0, 30.0]
+    assert list(pareto_front(t, q)) == [3, 0, 1, 4]
+
+
+def test_resumes_from_finished_cells(studies, shared_lf_dir, tmp_path, monkeypatch):
+    """Run a tiny compression study, delete one cell, rerun: only that cell is recomputed."""
+    import lfsim.apps.data as data
+    from lfsim.atoms.bases import dct4
+    from lfsim.atoms.dictionary import Dictionary
+
+    m = _mod(studies, "compression")
+    monkeypatch.setattr(m, "KAPPAS", (1, 4))
+    monkeypatch.setattr(m, "_config", lambda full: {"patch": 9, "views": 5, "scale": 0.25, "size": (18, 18),
+                                                     "atoms": 2025, "coreset": 10, "epochs": 1, "sparsity": 2})
+    ps = (9, 9, 5, 5)
+    monkeypatch.setattr(data, "standard_dictionary",
+                        lambda **kw: (Dictionary(dct4(ps), ps, {"kind": "dct"}), 0.0, True))
+    calls = []
+    orig = m.Compression.run_cell
+    monkeypatch.setattr(m.Compression, "run_cell", lambda self, cell, ctx: calls.append(cell) or orig(self, cell, ctx))
+    out = tmp_path / "c"
+    rows = run_study("compression", out, log=lambda *a: None)
+    assert len(rows) == 4 and len(calls) == 4
+    assert (out / "results.csv").exists() and (out / "findings.md").exists()
+    assert (out / "compression_psnr_kappa.png").stat().st_size > 1000
+    victim = sorted((out / "cells").glob("*.json"))[0]
+    gone = json.loads(victim.read_text())
+    victim.unlink()
+    calls.clear()
+    rows2 = run_study("compression", out, log=lambda *a: None)
+    assert len(calls) == 1 and calls[0]["basis"] == gone["basis"] and calls[0]["kappa"] == gone["kappa"]
+    assert len(rows2) == 4
+    again = next(r for r in rows2 if r["basis"] == gone["basis"] and r["kappa"] == gone["kappa"])
+    assert again["psnr"] == pytest.approx(gone["psnr"])
+    text = (out / "findings.md").read_text()
+    assert "Paper:" in text and "dB" in text
