@@ -54,6 +54,33 @@ def test_every_design_renders_physically_and_matches_its_operator(name, referenc
     assert 0.8 < e / mc < 1.25, (e, mc)
 
 
+@pytest.mark.parametrize("name", ["random", "mura", "coded-aperture", "dual-layer"])
+def test_multi_shot_designs_render_every_shot(name, reference):
+    d = get_design(name, shots=2)
+    e, mc, cap = _errors(d, reference[0], 16)
+    assert cap.images.shape[0] == 2 and cap.operator.oshape[0] == 2
+    assert np.abs(cap.images[0] - cap.images[1]).mean() > 0.05 * cap.images.mean()   # different codes
+    assert 0.8 < e / mc < 1.25, (e, mc)
+
+
+def test_lenslet_footprint_option_integrates_the_whole_lenslet(reference):
+    """With the physical lenslet footprint each pixel averages its lenslet's V x U pixel
+    block of its view: the view mosaic of a box-filtered light field."""
+    cap = render_capture(SCENE, "lenslet", size=SIZE, spp=64, lenslet_footprint="lenslet")
+    pin = reference[0].data
+    V, U, H, W, C = pin.shape
+    ys, xs = np.arange(H), np.arange(W)
+    # block means of each view over lenslets (edges: partial blocks)
+    pred = np.zeros((H, W, C))
+    for y in ys:
+        for x in xs:
+            by, bx = (y // V) * V, (x // U) * U
+            pred[y, x] = pin[V - 1 - y % V, U - 1 - x % U, by:by + V, bx:bx + U].mean(axis=(0, 1))
+    err = rel_rms(cap.images[0], pred, pred)
+    naive = rel_rms(cap.images[0], cap.operator.forward(pin)[0], pred)
+    assert err < 0.5 * naive
+
+
 def test_open_mask_renders_the_conventional_photo(reference):
     """Open mask and open aperture: the capture is the full-aperture photo (mean of box views)."""
     cap = render_capture(SCENE, "open", size=SIZE, spp=256, aperture_model="open")
