@@ -53,11 +53,11 @@ def config(full: bool) -> dict:
     if full:
         return {"patch": 11, "views": 5, "atoms": 5000, "coreset": 50000, "scale": 0.5, "size": 128,
                 "render_size": 192, "epochs": 10, "dict_sparsity": 8, "tile": 11, "tau": 0.5, "restarts": 3,
-                "iterations": 150, "train_patches": 40000, "noises": (0.0, 0.005), "spp": 64,
+                "iterations": 150, "train_patches": 40000, "noises": (0.0, 0.005), "spp": 64, "swaps": 200,
                 "scenes": ("hci-antinous", "cards", "occluded")}
     return {"patch": 5, "views": 5, "atoms": None, "coreset": 12000, "scale": 0.25, "size": 64, "render_size": 96,
             "epochs": 6, "dict_sparsity": 6, "tile": 11, "tau": 0.5, "restarts": 3, "iterations": 150,
-            "train_patches": 20000, "noises": (0.0, 0.005), "spp": 16,
+            "train_patches": 20000, "noises": (0.0, 0.005), "spp": 16, "swaps": 40,
             "scenes": ("hci-antinous", "cards", "occluded")}
 
 
@@ -133,13 +133,22 @@ def cached_codes(path: Path, build, log=print):
     return load_mask(str(path))
 
 
-def simulate(op, lf: np.ndarray, noise: float, seed: int = 0):
-    from lfsim.io.capture import Capture
+def evaluate_design(lf: np.ndarray, design, D, noise: float, seed: int = 7):
+    """Capture, reconstruct and score with the project's loop (:func:`lfsim.solve.evaluate`):
+    OMP with a quarter of the measurements as atoms per patch, stride 1, median merge,
+    border of one patch.  Returns (report, reconstruction (V, U, H, W, C), capture)."""
+    from lfsim.commands import simulate_capture
+    from lfsim.lightfield import Geometry, LightField
     from lfsim.sensor import SensorModel
+    from lfsim.solve.evaluate import evaluate
 
-    sensor = SensorModel(read_noise=float(noise), saturate=True)
-    images = sensor.apply(op.forward(lf), np.random.default_rng(seed))
-    return Capture(images, op, {"sensor": sensor.to_dict(), "seed": seed})
+    L = LightField(lf, Geometry(source={"study": "designs/shots"}), check=False)
+    K = sparsity_for(design.shots * D.p * D.p)
+    rep, rec = evaluate(L, design=design, dictionary=D, noise=float(noise), sparsity=K, stride=1, merge="median",
+                        seed=seed)
+    # the same capture evaluate made (same sensor, same seed), for the linear baselines
+    cap = simulate_capture(L, design, SensorModel(read_noise=float(noise)), seed=seed)
+    return rep, rec.data, cap
 
 
 def score(lf, rec, border) -> dict:
@@ -148,15 +157,6 @@ def score(lf, rec, border) -> dict:
     s = lf_scores(lf, rec, border=border)
     return {"psnr": s["psnr_y_mean_views"], "psnr_worst_view": s["psnr_worst_view"],
             "psnr_centre_view": s["psnr_centre_view"], "ssim": s["ssim_y_mean_views"]}
-
-
-def sparse_reconstruct(cap, D, shots: int):
-    from lfsim.solve.reconstruct import reconstruct
-
-    p = D.p
-    K = sparsity_for(shots * p * p)
-    rec, rep = reconstruct(cap, D, solver="omp", sparsity=K, stride=1, merge="median")
-    return rec.data, K, rep
 
 
 def lenslet_upsample(images: np.ndarray, V: int, U: int, H: int, W: int) -> np.ndarray:
@@ -209,6 +209,13 @@ class Designs(Study):
         ctx.shared["mu"] = {}
 
     def run_cell(self, cell, ctx):
+        from threadpoolctl import threadpool_limits
+
+        # the per-patch matrices are small: one BLAS thread is faster than two fighting
+        with threadpool_limits(1):
+            return self._run_cell(cell, ctx)
+
+    def _run_cell(self, cell, ctx):
         from lfsim.design.coherence import design_mu
         from lfsim.design.task import ridge_reconstruct_lightfield
 
@@ -220,24 +227,23 @@ class Designs(Study):
             return {"skipped": "scene unavailable"}
         lf = lfs[cell["scene"]]
         shape = lf.shape[:4]
-        op = build_operator(name, shape, ctx.shared["codes"], c)
+        design = build_design(name, ctx.shared["codes"])
         p = D.p
         if name not in ctx.shared["mu"]:
             t0 = time.perf_counter()
-            op_mu = build_operator(name, (c["views"], c["views"], max(64, 60 + p), max(64, 60 + p)),
-                                   ctx.shared["codes"], c)
+            n = max(64, 60 + p)
+            op_mu = design.build((c["views"], c["views"], n, n))
             ctx.shared["mu"][name] = (design_mu(op_mu, D.atoms, p, max_patches=128, zero_columns="drop"),
                                       time.perf_counter() - t0)
         mu, mu_s = ctx.shared["mu"][name]
-        cap = simulate(op, lf, cell["noise"], seed=7)
-        t0 = time.perf_counter()
-        rec, K, rep = sparse_reconstruct(cap, D, op.oshape[0])
-        t_rec = time.perf_counter() - t0
-        out = {"label": LABELS[name], "tau": op.tau(), "mu": mu, "shots": op.oshape[0], "sparsity": K,
-               **score(lf, rec, p), "solve_seconds": t_rec, "mu_seconds": mu_s}
+        rep, rec, cap = evaluate_design(lf, design, D, cell["noise"])
+        out = {"label": LABELS[name], "tau": rep["tau"], "mu": mu, "shots": rep["shots"], "sparsity": rep["sparsity"],
+               "psnr": rep["psnr_y_mean_views"], "psnr_worst_view": rep["psnr_worst_view"],
+               "psnr_centre_view": rep["psnr_centre_view"], "ssim": rep["ssim_y_mean_views"],
+               "solve_seconds": rep["time_reconstruct_s"], "mu_seconds": mu_s}
         sigma = max(float(cell["noise"]), 1e-3)
         t0 = time.perf_counter()
-        rr = ridge_reconstruct_lightfield(op, cap.images, ctx.shared["X"], p, sigma=sigma)
+        rr = ridge_reconstruct_lightfield(cap.operator, cap.images, ctx.shared["X"], p, sigma=sigma)
         out.update({"ridge_" + k: v for k, v in score(lf, rr, p).items()})
         out["ridge_seconds"] = time.perf_counter() - t0
         if name == "lenslet":
@@ -268,13 +274,16 @@ def optimised_codes(c: dict, D, X: np.ndarray, folder: Path, log=print) -> dict:
     out = {}
 
     def mask_opt(binary):
-        return O.optimise_codes(O.mask_model(ps, tile=T, tau=tau), A, binary=binary, provenance=_prov(D), **kw)
+        return O.optimise_codes(O.mask_model(ps, tile=T, tau=tau), A, binary=binary, swaps=c["swaps"],
+                                provenance=_prov(D), **kw)
 
     out["optimised"] = cached_codes(folder / "optimised.npz", lambda: mask_opt(False), log)
     out["optimised-binary"] = cached_codes(folder / "optimised-binary.npz", lambda: mask_opt(True), log)
 
     def task_opt():
-        model = O.mask_model(ps, tile=T, tau=tau)
+        # fixed transmission (tau <= mean <= tau): the linear estimator's error alone would
+        # favour the open mask (more light), which codes nothing
+        model = O.mask_model(ps, tile=T, tau=tau, tau_max=tau)
         obj = RidgeTaskObjective(model, X, sigma=sigma)
         return O.optimise_codes(model, None, objective=obj, provenance={**_prov(D), "objective": "ridge MSE",
                                                                          "sigma": sigma, "training": len(X)}, **kw)
@@ -295,19 +304,18 @@ def _prov(D) -> dict:
                                                                                  if k != "relative_error"}}}
 
 
-def build_operator(name: str, shape, codes: dict, c: dict):
-    """The single-shot operator of a study design for a light field shape (V, U, H, W)."""
+def build_design(name: str, codes: dict):
+    """The single-shot :class:`CameraDesign` of a study design name."""
     from lfsim.optics import CodedAperture, DualLayer, get_design
 
     if name in ("optimised", "optimised-binary", "optimised-task"):
-        return get_design("optimised", mask_tile=codes[name]["tile"]).build(shape)
+        return get_design("optimised", mask_tile=codes[name]["tile"])
     if name == "coded-aperture-opt":
-        return CodedAperture(codes=codes[name]["aperture_codes"].tolist()).build(shape)
+        return CodedAperture(codes=codes[name]["aperture_codes"].tolist())
     if name == "dual-layer-opt":
         z = codes[name]
-        return DualLayer(pattern="custom", custom=z["tile"].tolist(), aperture_codes=z["aperture_codes"].tolist(),
-                         tile=int(z["tile"].shape[0])).build(shape)
-    return get_design(name).build(shape)
+        return DualLayer(pattern="custom", custom=z["tile"].tolist(), aperture_codes=z["aperture_codes"].tolist())
+    return get_design(name)
 
 
 def design_tile(name: str, codes: dict, c: dict) -> np.ndarray | None:

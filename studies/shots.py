@@ -23,11 +23,14 @@ from __future__ import annotations
 
 import importlib.util
 import sys
-import time
 from pathlib import Path
+
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
+from lfsim.optics import CameraDesign, MaskAtOffset
 from lfsim.study import Study, register
 
 PATTERNS = ("random", "mura", "sos", "optimised")
@@ -54,16 +57,31 @@ def config(full: bool) -> dict:
     return c
 
 
-def build_operator(pattern: str, shots: int, shape, codes: dict):
+@dataclass(frozen=True)
+class JointMasks(CameraDesign):
+    """Masks at an offset with one given tile per shot (jointly optimised tiles)."""
+
+    kind: ClassVar[str] = "joint-masks"
+    tiles: tuple = ()
+
+    def __post_init__(self):
+        object.__setattr__(self, "tiles", tuple(tuple(tuple(float(v) for v in r) for r in t) for t in self.tiles))
+        object.__setattr__(self, "shots", len(self.tiles))
+        super().__post_init__()
+
+    def _build_shot(self, shape, k):
+        return MaskAtOffset(pattern="custom", custom=self.tiles[k]).build(shape)
+
+    def label(self) -> str:
+        return f"optimised x{self.shots}"
+
+
+def build_design(pattern: str, shots: int, codes: dict) -> CameraDesign:
     from lfsim.optics import get_design
 
     if pattern == "optimised":
-        tiles = codes[shots]
-        op = get_design("optimised", mask_tile=tiles[0]).build(shape)
-        for t in tiles[1:]:
-            op = op.stack(get_design("optimised", mask_tile=t).build(shape))
-        return op
-    return get_design(pattern, shots=shots).build(shape)
+        return JointMasks(tiles=tuple(np.asarray(t).tolist() for t in codes[shots]))
+    return get_design(pattern, shots=shots)
 
 
 def pattern_tiles(pattern: str, shots: int, codes: dict) -> list[np.ndarray]:
@@ -117,6 +135,12 @@ class Shots(Study):
         ctx.shared["mu"] = {}
 
     def run_cell(self, cell, ctx):
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(1):  # small per-patch matrices: one BLAS thread is faster
+            return self._run_cell(cell, ctx)
+
+    def _run_cell(self, cell, ctx):
         from lfsim.design.coherence import design_mu
 
         dm = _designs()
@@ -127,17 +151,16 @@ class Shots(Study):
             return {"skipped": "scene unavailable"}
         lf = lfs[cell["scene"]]
         key = (cell["pattern"], cell["shots"])
-        op = build_operator(cell["pattern"], cell["shots"], lf.shape[:4], ctx.shared["codes"])
+        design = build_design(cell["pattern"], cell["shots"], ctx.shared["codes"])
         p = D.p
         if key not in ctx.shared["mu"]:
             n = max(64, 60 + p)
-            op_mu = build_operator(cell["pattern"], cell["shots"], (c["views"], c["views"], n, n), ctx.shared["codes"])
-            ctx.shared["mu"][key] = design_mu(op_mu, D.atoms, p, max_patches=128, zero_columns="drop")
-        cap = dm.simulate(op, lf, cell["noise"], seed=7)
-        t0 = time.perf_counter()
-        rec, K, rep = dm.sparse_reconstruct(cap, D, cell["shots"])
-        return {"label": LABELS[cell["pattern"]], "tau": op.tau(), "mu": ctx.shared["mu"][key], "sparsity": K,
-                **dm.score(lf, rec, p), "solve_seconds": time.perf_counter() - t0}
+            ctx.shared["mu"][key] = design_mu(design.build((c["views"], c["views"], n, n)), D.atoms, p,
+                                              max_patches=128, zero_columns="drop")
+        rep, rec, cap = dm.evaluate_design(lf, design, D, cell["noise"])
+        return {"label": LABELS[cell["pattern"]], "tau": rep["tau"], "mu": ctx.shared["mu"][key],
+                "sparsity": rep["sparsity"], "psnr": rep["psnr_y_mean_views"], "psnr_worst_view": rep["psnr_worst_view"],
+                "ssim": rep["ssim_y_mean_views"], "solve_seconds": rep["time_reconstruct_s"]}
 
     def finish(self, rows, ctx):
         import csv

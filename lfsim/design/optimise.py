@@ -88,8 +88,12 @@ def check_feasible_tau(tau: float, what: str = "tau") -> float:
     return t
 
 
-def project_box_mean(f: np.ndarray, tau: float) -> np.ndarray:
+def project_box_mean(f: np.ndarray, tau: float, tau_max: float | None = None) -> np.ndarray:
     """Exact Euclidean projection of ``f`` onto ``{0 <= x <= 1, mean(x) >= tau}`` (float64).
+
+    With ``tau_max`` the set is ``{0 <= x <= 1, tau <= mean(x) <= tau_max}`` (``tau_max = tau``
+    fixes the transmission); the upper side is the same problem for ``1 - x`` and is held
+    to float rounding (1e-12), the lower side exactly.
 
     The set is a box cut by a half-space; its projection is ``clip(f + lam, 0, 1)`` with
     ``lam = 0`` if that is feasible, else the unique ``lam > 0`` with
@@ -104,14 +108,26 @@ def project_box_mean(f: np.ndarray, tau: float) -> np.ndarray:
         raise LfsimError("projection: the code contains NaN or Inf")
     shape = x.shape
     x = x.ravel()
-    n = x.size
-    if n == 0:
+    if x.size == 0:
         raise LfsimError("projection: empty code")
+    if tau_max is not None:
+        tmax = float(tau_max)
+        if not (np.isfinite(tmax) and tau <= tmax <= 1.0):
+            raise LfsimError(f"projection: tau_max must lie in [tau, 1] = [{tau:g}, 1], got {tau_max}")
+        if tmax < 1.0 and np.clip(x, 0.0, 1.0).mean() > tmax:
+            # shift down: the lower-bound projection of the complement
+            x = 1.0 - _raise_mean(1.0 - x, 1.0 - tmax)
+    return _raise_mean(x, tau).reshape(shape)
+
+
+def _raise_mean(x: np.ndarray, tau: float) -> np.ndarray:
+    """Projection of a flat ``x`` onto ``{0 <= y <= 1, mean(y) >= tau}`` (see above)."""
+    n = x.size
     y = np.clip(x, 0.0, 1.0)
     if y.mean() >= tau:
-        return y.reshape(shape)
+        return y
     if tau >= 1.0:
-        return np.ones(shape)
+        return np.ones(n)
     target = tau * n
 
     def total(lam):
@@ -133,17 +149,18 @@ def project_box_mean(f: np.ndarray, tau: float) -> np.ndarray:
     lam = min(max(lam, lo), hi)
     y = np.clip(x + lam, 0.0, 1.0)
     # float rounding: nudge until the constraint holds exactly as evaluated in float64
+    # (steps of at least one ulp of the values, doubling)
+    step = 1e-16
     for _ in range(200):
         if y.mean() >= tau:
             break
-        free = np.count_nonzero(y < 1.0)
-        deficit = target - y.sum()
-        lam = lam + max(deficit / max(free, 1), abs(lam) * 4e-16 + 1e-300) * 1.0000001
-        lam = np.nextafter(lam, np.inf)
+        free = max(int(np.count_nonzero(y < 1.0)), 1)
+        step = max(step * 2.0, (target - y.sum()) / free)
+        lam = lam + step
         y = np.clip(x + lam, 0.0, 1.0)
     if y.mean() < tau:  # pragma: no cover - the loop above converges in a few steps
         raise LfsimError(f"projection: could not reach mean >= {tau} (got {y.mean()!r})")
-    return y.reshape(shape)
+    return y
 
 
 # ---------------------------------------------------------------------------------------
@@ -153,11 +170,12 @@ def project_box_mean(f: np.ndarray, tau: float) -> np.ndarray:
 
 @dataclass
 class Block:
-    """One group of free codes with its own constraint: 0 <= x <= 1, mean(x) >= tau."""
+    """One group of free codes with its own constraint: 0 <= x <= 1, tau <= mean(x) [<= tau_max]."""
 
     name: str
     shape: tuple
     tau: float
+    tau_max: float | None = None
 
 
 def _onehot(shape, i) -> np.ndarray:
@@ -212,14 +230,14 @@ class CodeModel:
 
     # -- codes ------------------------------------------------------------------------
     def project(self, codes: list[np.ndarray]) -> list[np.ndarray]:
-        return [project_box_mean(c, b.tau) for c, b in zip(codes, self.blocks)]
+        return [project_box_mean(c, b.tau, b.tau_max) for c, b in zip(codes, self.blocks)]
 
     def random_codes(self, rng: np.random.Generator) -> list[np.ndarray]:
         """Uniform random codes with mean about each block's tau, projected to feasibility."""
         out = []
         for b in self.blocks:
             lo, hi = max(0.0, 2 * b.tau - 1), min(1.0, 2 * b.tau)
-            out.append(project_box_mean(rng.uniform(lo, hi, b.shape), b.tau))
+            out.append(project_box_mean(rng.uniform(lo, hi, b.shape), b.tau, b.tau_max))
         return out
 
     def _aperture(self, codes, s):
@@ -342,12 +360,14 @@ def _ref_geometry(design: MaskAtOffset, views, p, positions, rng):
 
 
 def mask_model(dictionary_shape, tile=11, tau=0.5, shots: int = 1, shared: bool = False,
-               template: MaskAtOffset | None = None, positions="all", seed: int = 0) -> CodeModel:
+               template: MaskAtOffset | None = None, positions="all", seed: int = 0,
+               tau_max: float | None = None) -> CodeModel:
     """Mask at an offset: one free tile per shot (or one tile shared by all shots when
     ``shared``, each shot then using the design's own shifted copy).
 
     ``dictionary_shape`` is the patch shape ``(p, p, V, U)``; ``template`` carries the geometry
-    (shear, pitches; default: the catalogue's aligned mask).
+    (shear, pitches; default: the catalogue's aligned mask); ``tau_max`` caps the mean
+    transmission (``tau_max = tau`` fixes it).
     """
     p, p2, V, U = _patch_shape(dictionary_shape)
     tau = check_feasible_tau(tau)
@@ -361,12 +381,12 @@ def mask_model(dictionary_shape, tile=11, tau=0.5, shots: int = 1, shared: bool 
     if shared:
         tplS = tpl.replace(shots=shots)
         basis = [_mask_basis(tplS, ref, s) for s in range(shots)]
-        blocks = [Block("tile", (Ty, Tx), tau)]
+        blocks = [Block("tile", (Ty, Tx), tau, tau_max)]
         mblock = [0] * shots
     else:
         b0 = _mask_basis(tpl, ref, 0)
         basis = [b0] * shots
-        blocks = [Block(f"tile_{s}" if shots > 1 else "tile", (Ty, Tx), tau) for s in range(shots)]
+        blocks = [Block(f"tile_{s}" if shots > 1 else "tile", (Ty, Tx), tau, tau_max) for s in range(shots)]
         mblock = list(range(shots))
     ones = np.ones((V, U))
     return CodeModel("mask", tpl.replace(shots=shots if shared else 1), blocks, (V, U), p, shots, pos, ref,
@@ -455,6 +475,9 @@ class CoherenceObjective:
                              "norm for every mask; remove them or use zero_columns='drop'")
         self.n_evals = 0
         self.chunk_bytes = 64 * 2**20
+        # the per-position products are small (m x d): one BLAS thread avoids the
+        # oversubscription that makes them several times slower on a busy machine
+        self.threads = 1 if model.S * model.p * model.p < 256 else None
 
     def _project(self, Wc):
         """Wc (Kc, S, pp, V, U) -> R (pp, Kc*S, d): one GEMM per patch pixel for a chunk of
@@ -498,6 +521,12 @@ class CoherenceObjective:
         return self._evaluate(codes, False, per_position=True)
 
     def _evaluate(self, codes, want_grad, per_position=False):
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(self.threads):
+            return self._evaluate_body(codes, want_grad, per_position)
+
+    def _evaluate_body(self, codes, want_grad, per_position):
         self.n_evals += 1
         model = self.model
         W = model.weights(codes)
@@ -700,6 +729,9 @@ def binarise(obj: CoherenceObjective, codes: list[np.ndarray], swaps: int = 200,
         flat = np.asarray(c, np.float64).ravel()
         k = int(math.ceil(b.tau * flat.size - 1e-9))
         k = min(max(k, 1), flat.size)
+        if b.tau_max is not None and k / flat.size > b.tau_max + 1e-12:
+            raise LfsimError(f"binarisation: no binary {b.name} of {flat.size} pixels has a mean in "
+                             f"[{b.tau:g}, {b.tau_max:g}] (the nearest is {k}/{flat.size})")
         order = np.argsort(-flat, kind="stable")
         z = np.zeros_like(flat)
         z[order[:k]] = 1

@@ -72,13 +72,18 @@ class RidgeTaskObjective:
         self.model = model
         self.n = n
         self.N = X.shape[0]
-        _, s, Vt = np.linalg.svd(X / np.sqrt(self.N), full_matrices=False)
+        # eigen-factor of the second-moment matrix Sigma = X^T X / N (n x n; cheaper than an SVD of X)
+        Sig = X.T @ X / self.N
+        evals, evecs = np.linalg.eigh(Sig)
+        order = np.argsort(evals)[::-1]
+        evals, evecs = np.clip(evals[order], 0.0, None), evecs[:, order]
+        s = np.sqrt(evals)
         keep = s > 1e-5 * s[0] if s.size and s[0] > 0 else np.zeros_like(s, bool)
         if rank is not None:
             keep[int(rank):] = False
         if not keep.any():
             raise LfsimError("task objective: the training patches are all zero")
-        s, U = s[keep], Vt[keep].T  # U (n, r)
+        s, U = s[keep], evecs[:, keep]  # U (n, r)
         self.F = U * s  # (n, r)
         self.q = s ** 2  # diag of Q = F^T F
         self.trace = float(np.sum(X * X) / self.N)  # tr Sigma (all components)
@@ -109,6 +114,12 @@ class RidgeTaskObjective:
         return float(10 * np.log10(1.0 / max(self.value(codes), 1e-300)))
 
     def _evaluate(self, codes, want_grad, per_position=False):
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(1):  # small per-position products: avoid BLAS oversubscription
+            return self._evaluate_body(codes, want_grad, per_position)
+
+    def _evaluate_body(self, codes, want_grad, per_position):
         self.n_evals += 1
         model = self.model
         W = model.weights(codes)  # (K, S, pp, V, U)

@@ -246,3 +246,24 @@ def test_mask_file_round_trip(tmp_path, D_small):
 def test_optimise_codes_needs_a_restart(D_small):
     with pytest.raises(LfsimError, match="restarts"):
         optimise_codes(mask_model(PS, tile=3, tau=0.5), D_small, restarts=0)
+
+
+def test_projection_with_an_upper_bound_fixes_the_transmission(rng):
+    for _ in range(200):
+        n = int(rng.integers(2, 50))
+        tau = float(rng.uniform(0.05, 0.95))
+        tmax = float(rng.uniform(tau, 1.0)) if rng.random() < 0.5 else tau
+        y = project_box_mean(rng.normal(rng.uniform(-1, 2), 1.0, n), tau, tmax)
+        assert y.min() >= 0 and y.max() <= 1 and y.mean() >= tau and y.mean() <= tmax + 1e-12
+    with pytest.raises(LfsimError, match="tau_max"):
+        project_box_mean(np.zeros(3), 0.5, 0.4)
+    # a bright mask is shifted down to exactly the fixed transmission
+    y = project_box_mean(np.full(10, 0.9), 0.5, 0.5)
+    assert np.allclose(y, 0.5)
+
+
+def test_binarisation_refuses_an_unreachable_fixed_transmission():
+    D = np.random.default_rng(0).standard_normal((81, 20))
+    model = mask_model(PS, tile=3, tau=0.5, tau_max=0.5)  # 9 pixels: no binary mean of exactly 0.5
+    with pytest.raises(LfsimError, match="no binary tile"):
+        optimise_codes(model, D, max_iter=5, binary=True)
