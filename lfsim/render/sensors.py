@@ -153,14 +153,24 @@ def register() -> None:
         def __init__(self, props):
             super().__init__(props)
             c = self.cfg
+            self.scalar = mi.variant().startswith("scalar")
             if c.mask is not None:
                 m = np.asarray(c.mask, np.float32)
                 self.my, self.mx = m.shape
-                self.mask = mi.Float(m.ravel())
+                self.mask = self._buffer(m)
             if c.aperture_code is not None:
-                self.code = mi.Float(np.asarray(c.aperture_code, np.float32).ravel())
+                self.code = self._buffer(c.aperture_code)
             if c.pixel_code is not None:
-                self.pcode = mi.Float(np.asarray(c.pixel_code, np.float32).ravel())
+                self.pcode = self._buffer(c.pixel_code)
+
+        def _buffer(self, a):
+            flat = np.ascontiguousarray(np.asarray(a, np.float32).ravel())
+            return flat if self.scalar else mi.Float(flat)
+
+        def _lookup(self, buf, index, active):
+            if self.scalar:  # one ray at a time
+                return float(buf[int(index)])
+            return dr.gather(mi.Float, buf, mi.UInt32(index), active)
 
         def _mask_index(self, coord, n, offset):
             k = mi.Int32(dr.floor(coord)) + offset
@@ -203,11 +213,11 @@ def register() -> None:
                 # mask plane crossing xi = (1 - s) x + s nu, in mask pixels
                 ky = self._mask_index(c.px_step * y + c.view_shift * tv, self.my, c.mask_offset[0])
                 kx = self._mask_index(c.px_step * x + c.view_shift * tu, self.mx, c.mask_offset[1])
-                w = w * dr.gather(mi.Float, self.mask, mi.UInt32(ky * self.mx + kx), active)
+                w = w * self._lookup(self.mask, ky * self.mx + kx, active)
             if c.aperture_code is not None:
-                w = w * dr.gather(mi.Float, self.code, mi.UInt32(mi.Int32(v) * U + mi.Int32(u)), active)
+                w = w * self._lookup(self.code, mi.Int32(v) * U + mi.Int32(u), active)
             if c.pixel_code is not None:
-                w = w * dr.gather(mi.Float, self.pcode, mi.UInt32(mi.Int32(iy) * c.width + mi.Int32(ix)), active)
+                w = w * self._lookup(self.pcode, mi.Int32(iy) * c.width + mi.Int32(ix), active)
             return self._ray(time, wav, x, y, tv, tu), ww * w
 
         def to_string(self):

@@ -41,3 +41,27 @@ def test_thread_count_from_environment(monkeypatch):
         setup._threads()
     monkeypatch.setenv("LFSIM_THREADS", "3")
     assert setup._threads() == 3
+
+
+@pytest.mark.render
+def test_scalar_fallback_renders_the_same_capture(tmp_path):
+    """The scalar variant (one ray at a time through the Python sensor) agrees with the JIT one."""
+    import json
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    from lfsim.render import render_capture
+
+    code = ("import json, lfsim\nfrom lfsim.render import render_capture\n"
+            "c = render_capture('cards', 'dual-layer', views=3, size=(8, 6), spp=16, cache=False)\n"
+            "print('OUT', json.dumps({'v': c.meta['variant'], 'img': c.images.tolist()}))\n")
+    env = dict(os.environ, LFSIM_VARIANT="scalar_rgb", LFSIM_CACHE=str(tmp_path))
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    out = json.loads([ln for ln in r.stdout.splitlines() if ln.startswith("OUT ")][0][4:])
+    assert out["v"] == "scalar_rgb"
+    jit = render_capture("cards", "dual-layer", views=3, size=(8, 6), spp=1024).images
+    scalar = np.asarray(out["img"], np.float32)
+    assert scalar.shape == jit.shape
+    assert abs(scalar.mean() / jit.mean() - 1) < 0.15
