@@ -44,6 +44,7 @@ def test_thread_count_from_environment(monkeypatch):
 
 
 @pytest.mark.render
+@pytest.mark.slow
 def test_scalar_fallback_renders_the_same_capture(tmp_path):
     """The scalar variant (one ray at a time through the Python sensor) agrees with the JIT one."""
     import json
