@@ -1,0 +1,60 @@
+"""``lfsim optimise-mask``: runs end to end, writes a mask the capture path reads, refuses bad input."""
+
+import numpy as np
+import pytest
+
+from lfsim.atoms.dictionary import Dictionary
+from lfsim.cli import main
+from lfsim.optics import get_design
+
+
+@pytest.fixture
+def dict_file(tmp_path):
+    rng = np.random.default_rng(0)
+    D = Dictionary(rng.standard_normal((81, 30)).astype(np.float32), (3, 3, 3, 3), {"kind": "test", "sources": ["x"]})
+    path = tmp_path / "dict.npz"
+    D.save(str(path))
+    return path
+
+
+def test_optimise_mask_command(tmp_path, dict_file, capsys):
+    out = tmp_path / "mask.npz"
+    rc = main(["optimise-mask", str(dict_file), "-o", str(out), "--tau", "0.5", "--tile", "4", "--binary",
+               "--seed", "3", "--restarts", "2", "--iterations", "20"])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "binarised" in text and "restart 1" in text and "wrote" in text
+    z = np.load(out)
+    tile = z["tile"]
+    assert tile.shape == (4, 4) and set(np.unique(tile)) <= {0.0, 1.0} and tile.mean() >= 0.5
+    assert float(z["tau"]) == 0.5 and z["history"].shape[1] == 4
+    op = get_design("optimised", mask_tile=tile).build((3, 3, 8, 8))
+    assert op.tau() == pytest.approx(tile.mean(), rel=1e-6)
+
+
+@pytest.mark.parametrize("design", ["coded-aperture", "dual-layer"])
+def test_optimise_other_designs(tmp_path, dict_file, design):
+    out = tmp_path / f"{design}.npz"
+    assert main(["optimise-mask", str(dict_file), "-o", str(out), "--design", design, "--tile", "3",
+                 "--shots", "2", "--restarts", "1", "--iterations", "10"]) == 0
+    z = np.load(out)
+    assert z["aperture_codes"].shape == (2, 3, 3)
+
+
+def test_tau_one_reports_the_open_mask(tmp_path, dict_file, capsys):
+    assert main(["optimise-mask", str(dict_file), "-o", str(tmp_path / "m.npz"), "--tau", "1", "--tile", "3"]) == 0
+    assert "only the open mask" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args,msg", [(["--tau", "1.5"], "infeasible"), (["--tau", "0"], "infeasible"),
+                                      (["--tile", "0"], "tile")])
+def test_bad_input_exits_with_a_reason(tmp_path, dict_file, capsys, args, msg):
+    rc = main(["optimise-mask", str(dict_file), "-o", str(tmp_path / "m.npz")] + args)
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert msg in err and err.count("\n") == 1
+
+
+def test_missing_dictionary(tmp_path, capsys):
+    assert main(["optimise-mask", str(tmp_path / "none.npz"), "-o", str(tmp_path / "m.npz")]) == 2
+    assert "no such dictionary" in capsys.readouterr().err
