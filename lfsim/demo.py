@@ -1,32 +1,134 @@
-"""``lfsim demo``: the main job on the embedded default scene."""
+"""``lfsim demo``: the main job, end to end, on the embedded default scene.
+
+1. render the ``cards`` scene's 5x5 light field with Mitsuba (ground truth, cached);
+2. render the coded sensor image *physically*: every ray weighted by a random mask at shear
+   s = 0.5 in front of the sensor (no Phi involved), plus a 12-bit sensor with read noise;
+3. learn (first run, then cached) a dictionary of 7x7x5x5 light field atoms;
+4. reconstruct the 4D light field from the one coded image, patch by patch (OMP);
+5. score it against the ground truth, and against the 4D DCT under the same solver;
+6. write the ground truth, capture, reconstruction and a figure to the output folder.
+"""
 
 from __future__ import annotations
 
+import json
 import os
 import time
 
 import numpy as np
 
+from .errors import LfsimError
+
+
+def _dictionary(verbose=True):
+    from .atoms.training import demo_dictionary, learn_dictionary
+
+    try:
+        return demo_dictionary(verbose=verbose)
+    except LfsimError:
+        # the real light fields are not on this machine: learn from rendered training scenes
+        from .render import render_lightfield
+
+        print("real light fields not found; learning atoms from rendered 'training' scenes instead")
+        lfs = [render_lightfield("training", size=(160, 120), spp=16, params={"seed": k}) for k in range(3)]
+        return learn_dictionary(lfs, patch=7, views=5, atoms=1225, coreset_size=20_000, random_count=200_000,
+                                sparsity=8, epochs=8, seed=0, verbose=int(verbose))
+
+
+def figure(path: str, gt, coded, rec, rec_dct, scores: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .io.importers import linear_to_srgb
+
+    V = gt.shape[0]
+    c = V // 2
+    disp = lambda a: linear_to_srgb(np.clip(a / max(float(np.percentile(gt, 99.5)), 1e-6), 0, 1))  # noqa: E731
+    fig, ax = plt.subplots(2, 3, figsize=(13, 6.2))
+    ax[0, 0].imshow(disp(gt[c, c]))
+    ax[0, 0].set_title("ground truth, centre view (Mitsuba)")
+    ax[0, 1].imshow(disp(coded / max(coded.mean() / gt.mean(), 1e-6)))
+    ax[0, 1].set_title("coded sensor image (physical render)")
+    ax[0, 2].imshow(disp(rec[c, c]))
+    ax[0, 2].set_title(f"atoms: {scores['atoms']['psnr_y_mean_views']:.1f} dB (Y, mean of views)")
+    row = gt.shape[2] // 2
+    epi = lambda a: np.repeat(a[c, :, row], 6, axis=0)  # noqa: E731  (U rows, stretched for display)
+    ax[1, 0].imshow(disp(epi(gt)), interpolation="nearest")
+    ax[1, 0].set_title("EPI (ground truth)")
+    ax[1, 1].imshow(disp(epi(rec)), interpolation="nearest")
+    ax[1, 1].set_title("EPI (atoms)")
+    ax[1, 2].imshow(disp(rec_dct[c, c]))
+    ax[1, 2].set_title(f"4D DCT: {scores['dct']['psnr_y_mean_views']:.1f} dB")
+    for a in ax.ravel():
+        a.set_xticks([])
+        a.set_yticks([])
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
 
 
 def run_demo(outdir: str = "demo-out", quick: bool = False) -> int:
-    from .commands import describe_lightfield, simulate_capture
-    from .io import import_lightfield, write_lightfield
+    from .atoms.training import analytic_dictionary
+    from .io import write_lightfield
+    from .metrics import lf_scores
     from .optics import get_design
+    from .render import render_capture, render_lightfield
     from .sensor import SensorModel
+    from .solve.reconstruct import reconstruct
 
     os.makedirs(outdir, exist_ok=True)
+    t_all = time.perf_counter()
+    size = (160, 90) if quick else (240, 135)
+    spp = 64
     t0 = time.perf_counter()
-    from .data import shared_lightfield
+    gt = render_lightfield("cards", views=5, size=size, spp=spp, progress=True)
+    t_render = time.perf_counter() - t0
+    write_lightfield(os.path.join(outdir, "groundtruth.exr"), gt)
+    print(f"1. ground truth: 'cards' scene, {gt.V}x{gt.U} views of {gt.W}x{gt.H} px at {spp} spp "
+          f"in {t_render:.1f} s -> {outdir}/groundtruth.exr")
 
-    lf = import_lightfield(str(shared_lightfield("hci-antinous")), views=5, scale=0.25 if quick else 0.5)
-    print(f"ground truth: {describe_lightfield(lf)}")
-    write_lightfield(os.path.join(outdir, "groundtruth.exr"), lf)
-    design = get_design("random")
-    cap = simulate_capture(lf, design, SensorModel(read_noise=0.002, bits=12), seed=0)
+    design = get_design("random", shear=0.5)
+    sensor = SensorModel(exposure=1.0 / max(float(gt.data.max()), 1e-6), read_noise=0.002, bits=12)
+    t0 = time.perf_counter()
+    cap = render_capture("cards", design, views=5, size=size, spp=4 * spp, seed=1, sensor=sensor, progress=True)
+    t_cap = time.perf_counter() - t0
     cap.save(os.path.join(outdir, "capture"))
-    st = cap.stats()
-    print(f"captured with {design.label()}: tau = {st['tau']:.3f}, sensor mean {st['mean']:.4f}, "
-          f"range [{st['min']:.4f}, {st['max']:.4f}]")
-    print(f"demo finished in {time.perf_counter() - t0:.1f} s; outputs in {outdir}/")
+    print(f"2. coded capture rendered physically: mask at s = 0.5, {design.label()} tile {design.tile}, "
+          f"tau = {cap.operator.tau():.3f}, 12-bit sensor, in {t_cap:.1f} s -> {outdir}/capture/")
+
+    t0 = time.perf_counter()
+    D = _dictionary()
+    print(f"3. dictionary: {D.atoms.shape[1]} atoms of {'x'.join(map(str, D.patch_shape))} ready in {time.perf_counter() - t0:.1f} s")
+
+    scores, recs, times = {}, {}, {}
+    for name, dic in (("atoms", D), ("dct", analytic_dictionary("dct", D.patch_shape))):
+        t0 = time.perf_counter()
+        rec, rep = reconstruct(cap, dic, solver="omp", sparsity=8, stride=1, merge="median", progress=True)
+        times[name] = time.perf_counter() - t0
+        recs[name] = rec.data
+        scores[name] = lf_scores(gt.data, rec.data, border=D.patch_shape[0])
+        scores[name]["time_reconstruct_s"] = times[name]
+        scores[name]["patches"] = rep.get("patches") if isinstance(rep, dict) else None
+    write_lightfield(os.path.join(outdir, "reconstruction.exr"), LightFieldLike(recs["atoms"], gt))
+    s = scores["atoms"]
+    print(f"4. reconstructed 5x5 views from one coded image with OMP (K = 8, stride 1, median merge) in "
+          f"{times['atoms']:.1f} s -> {outdir}/reconstruction.exr")
+    print(f"5. PSNR (linear, border {s['border_px']} px): {s['psnr_y_mean_views']:.2f} dB Y mean of views, "
+          f"{s['psnr_rgb']:.2f} dB RGB, worst view {s['psnr_worst_view']:.2f} dB, SSIM {s['ssim_y_mean_views']:.3f}; "
+          f"4D DCT under the same solver: {scores['dct']['psnr_y_mean_views']:.2f} dB")
+    figure(os.path.join(outdir, "demo.png"), gt.data, cap.images[0], recs["atoms"], recs["dct"], scores)
+    with open(os.path.join(outdir, "report.json"), "w") as f:
+        json.dump({"scene": "cards", "size": size, "design": design.to_dict(), "tau": cap.operator.tau(),
+                   "scores": scores, "time_render_s": t_render, "time_capture_s": t_cap}, f, indent=2)
+    print(f"6. figure {outdir}/demo.png, report {outdir}/report.json; demo finished in {time.perf_counter() - t_all:.1f} s")
     return 0
+
+
+def LightFieldLike(data, like):
+    from .lightfield import Geometry, LightField
+
+    src = dict(like.geometry.source)
+    src["reconstructed"] = True
+    return LightField(data, Geometry(like.geometry.focus, like.geometry.aperture, like.geometry.pixel_pitch, src))
