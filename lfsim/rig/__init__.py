@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import Protocol, runtime_checkable
 
 from .calibrate import Calibration
+from .compare import compare, solver_reconstructor
 from .folder import FolderRig, MemoryRecording, Recording
 from .prototype import Prototype
 from .simulated import SimulatedRig, bin_lightfield, write_recording
@@ -34,4 +35,4 @@ class Rig(Protocol):
 
 
 __all__ = ["Rig", "FolderRig", "SimulatedRig", "Prototype", "Calibration", "Recording", "MemoryRecording",
-           "bin_lightfield", "write_recording"]
+           "bin_lightfield", "write_recording", "compare", "solver_reconstructor"]

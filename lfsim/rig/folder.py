@@ -322,7 +322,8 @@ class Recording:
                     raise LfsimError(f"{self._describe(frame['file'])}: taken at {key} {val:g}, its dark set "
                                      f"{frame['dark']!r} at {dset[key]:g}")
             dark = self.dark(frame["dark"])
-            if dark.mean() > dn.mean():
+            diff = dn - dark
+            if diff.mean() < -(0.5 + 3 * diff.std() / np.sqrt(diff.size)):
                 raise LfsimError(f"dark set {frame['dark']!r} (mean {dark.mean():.1f} DN) is brighter than the signal "
                                  f"of {self._describe(frame['file'])} (mean {dn.mean():.1f} DN): dark frames taken "
                                  f"with light, or frames swapped?")
