@@ -277,3 +277,21 @@ def test_cli_capture_export_loads_as_a_capture(good, tmp_path):
     np.testing.assert_array_equal(cap.operator.weights, ref.operator.weights)
     assert cap.meta["forward_model"] == "calibrated"
     assert main(["rig", "capture", good, "-o", str(out)]) == 2
+
+
+def test_cli_reconstruct_a_recorded_capture(good, tmp_path, capsys):
+    pytest.importorskip("lfsim.solve")
+    from lfsim.atoms import Dictionary
+    from lfsim.atoms.bases import dct4
+    from lfsim.cli import main
+    from lfsim.io import read_lightfield
+
+    ps = (3, 3, 5, 5)
+    Dictionary(dct4(ps), ps, {"kind": "dct"}).save(str(tmp_path / "dct.npz"))
+    out = tmp_path / "rec.exr"
+    args = ["rig", "reconstruct", good, str(tmp_path / "dct.npz"), "-o", str(out), "--sparsity", "4", "--stride", "3"]
+    assert main(args) == 0
+    lf = read_lightfield(str(out))
+    assert lf.shape == (5, 5, 12, 12, 1)
+    assert "PSNR against the recorded ground truth" in capsys.readouterr().out
+    assert main(args) == 2
