@@ -257,7 +257,7 @@ class Prototype:
         cy, cx = b * origin[0] + (Hr - 1) / 2, b * origin[1] + (Wr - 1) / 2
         th = math.radians(self.rotation)
         c, s = self.scale * math.cos(th), self.scale * math.sin(th)
-        coords = np.empty((2, V, U, Hr, Wr), np.float64)
+        coords = np.empty((2, V, U, Hr, Wr), np.float32)
         for v in range(V):
             zy = b * origin[0] + yy + b * d * (v - cv) - cy
             for u in range(U):
@@ -268,7 +268,7 @@ class Prototype:
         R = math.hypot((Hr - 1) / 2, (Wr - 1) / 2) or 1.0
         ry, rx = (yy - (Hr - 1) / 2) / R, (xx - (Wr - 1) / 2) / R
         radial = 1 - self.vignetting * (ry ** 2 + rx ** 2)
-        att = np.empty((V, U, Hr, Wr), np.float64)
+        att = np.empty((V, U, Hr, Wr), np.float32)
         norm = max(cv, 1.0)
         for v in range(V):
             for u in range(U):
