@@ -54,6 +54,21 @@ def test_every_design_renders_physically_and_matches_its_operator(name, referenc
     assert 0.8 < e / mc < 1.25, (e, mc)
 
 
+@pytest.mark.parametrize("label", ["custom-tile", "untiled", "shear-0.25", "mask-on-sensor", "mask-in-aperture"])
+def test_mask_geometries_match_their_operator(label, reference):
+    """User tiles, an untiled mask, other integer-aligned shears, s = 0 and s = 1."""
+    tile = np.random.default_rng(3).uniform(0, 1, (7, 9))
+    d = {"custom-tile": get_design("custom", mask_tile=tile),
+         "untiled": MaskAtOffset(pattern="random", tile=None),
+         "shear-0.25": MaskAtOffset(pattern="random", shear=0.25, aperture_cell=6.0),   # view shift 2
+         "mask-on-sensor": MaskAtOffset(pattern="random", shear=0.0),
+         "mask-in-aperture": MaskAtOffset(pattern="random", shear=1.0)}[label]
+    # s = 1: every pixel sees the same mask pixel per view, an exact lookup as well
+    assert d.aligned or label == "mask-in-aperture", (d.px_step, d.view_shift)
+    e, mc, cap = _errors(d, reference[0], 16)
+    assert 0.8 < e / mc < 1.25, (e, mc)
+
+
 @pytest.mark.parametrize("name", ["random", "mura", "coded-aperture", "dual-layer"])
 def test_multi_shot_designs_render_every_shot(name, reference):
     d = get_design(name, shots=2)
