@@ -19,7 +19,6 @@ import json
 import os
 import time
 
-import numpy as np
 
 from ..errors import LfsimError
 

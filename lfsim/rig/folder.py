@@ -308,7 +308,7 @@ class Recording:
             self._dark_cache[name] = np.mean(frames, axis=0)
         return self._dark_cache[name]
 
-    def decode(self, frame: dict, what: str) -> tuple[np.ndarray, int]:
+    def decode(self, frame: dict) -> tuple[np.ndarray, int]:
         """A frame entry -> (signal (H, W, C) at raw resolution, saturated pixel count)."""
         codes = self.codes(frame["file"])
         dn = self.linear_dn(codes)
@@ -335,8 +335,8 @@ class Recording:
         sig = (dn - dark) / ((self.white_level - self.black_level) * exposure * gain)
         return sig.astype(np.float32), sat
 
-    def binned(self, frame: dict, what: str) -> tuple[np.ndarray, int]:
-        sig, sat = self.decode(frame, what)
+    def binned(self, frame: dict) -> tuple[np.ndarray, int]:
+        sig, sat = self.decode(frame)
         return bin_image(sig, self.binning), sat
 
     # -- patterns ------------------------------------------------------------------------
@@ -398,7 +398,7 @@ class Recording:
         out, sats = {}, []
         for key in need:
             f = frames[seen[key]]
-            img, sat = self.binned(f, what)
+            img, sat = self.binned(f)
             out[key] = img
             sats.append((sat, f["file"]))
         if check_saturation:
@@ -493,7 +493,7 @@ class Recording:
         shots = caps[name]["shots"]
         imgs, sats = [], []
         for i, sh in enumerate(shots):
-            img, sat = self.binned(sh, f"captures.{name}.shots[{i}]")
+            img, sat = self.binned(sh)
             imgs.append(img)
             sats.append(sat)
         patterns = [sh["pattern"] for sh in shots]

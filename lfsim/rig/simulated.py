@@ -21,11 +21,11 @@ import zlib
 import numpy as np
 
 from ..errors import LfsimError
-from ..lightfield import Geometry, LightField
-from ..optics.designs import CameraDesign, MaskAtOffset
+from ..lightfield import LightField
+from ..optics.designs import MaskAtOffset
 from ..optics.pixelwise import PixelwiseOperator
 from . import calibrate as C
-from .folder import MemoryRecording, SPEC_FILE, bin_image
+from .folder import MemoryRecording, SPEC_FILE
 from .prototype import Prototype
 
 PATTERN_BITS = 16
