@@ -1,4 +1,3 @@
-import numpy as np
 import pytest
 
 
@@ -10,8 +9,3 @@ def _render_cache(tmp_path_factory):
     yield
     mp.undo()
 
-
-def rel_rms(a, b, norm):
-    """RMS of a - b relative to the RMS of ``norm``."""
-    a, b, norm = (np.asarray(x, np.float64) for x in (a, b, norm))
-    return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(norm ** 2)))

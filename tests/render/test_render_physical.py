@@ -6,7 +6,12 @@ import pytest
 from lfsim.optics.designs import CATALOGUE, MaskAtOffset, get_design
 from lfsim.render import render_capture, render_lightfield
 
-from .conftest import rel_rms
+
+
+def rel_rms(a, b, norm):
+    """RMS of a - b relative to the RMS of ``norm``."""
+    a, b, norm = (np.asarray(x, np.float64) for x in (a, b, norm))
+    return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(norm ** 2)))
 
 pytestmark = pytest.mark.render
 
