@@ -207,6 +207,7 @@ class Designs(Study):
         ctx.shared["X"] = training_patches(c)
         ctx.shared["codes"] = optimised_codes(c, D, ctx.shared["X"], ctx.outdir / "codes", ctx.log)
         ctx.shared["mu"] = {}
+        random_seed_check(c, D, ctx.shared["codes"], ctx.outdir / "random_masks_mu.json", ctx.log)
 
     def run_cell(self, cell, ctx):
         from threadpoolctl import threadpool_limits
@@ -249,6 +250,9 @@ class Designs(Study):
         if name == "lenslet":
             up = lenslet_upsample(cap.images, shape[0], shape[1], shape[2], shape[3])
             out.update({"upsample_" + k: v for k, v in score(lf, up, p).items()})
+        if name == "open":  # the conventional photo copied to every view: no angular information at all
+            rep_lf = np.broadcast_to(cap.images[0][None, None] * 1.0, lf.shape)
+            out.update({"replicate_" + k: v for k, v in score(lf, np.ascontiguousarray(rep_lf), p).items()})
         if cell["scene"] == c["scenes"][0] and cell["noise"] == 0:
             np.save(ctx.outdir / f"centre-{name}.npy", rec[shape[0] // 2, shape[1] // 2, :, :, 0])
         return out
@@ -296,6 +300,31 @@ def optimised_codes(c: dict, D, X: np.ndarray, folder: Path, log=print) -> dict:
         folder / "dual-layer-opt.npz",
         lambda: O.optimise_codes(O.dual_layer_model(ps, tile=T, tau=tau, aperture_tau=0.5), A,
                                  provenance=_prov(D), **kw), log)
+    return out
+
+
+def random_seed_check(c: dict, D, codes: dict, path: Path, log=print, seeds: int = 20) -> dict:
+    """mu (the optimiser's objective: mean over all distinct patch positions) of the optimised
+    tiles and of ``seeds`` random tiles of the same tau: i.i.d. uniform tiles made feasible by
+    the projection, and binary tiles with ceil(tau N) open pixels."""
+    from lfsim.design import optimise as O
+    from lfsim.optics import patterns
+
+    if path.exists():
+        return json.loads(path.read_text())
+    model = O.mask_model(D.patch_shape, tile=c["tile"], tau=c["tau"])
+    obj = O.CoherenceObjective(model, np.asarray(D.atoms, np.float64))
+    T = c["tile"]
+    k = int(np.ceil(c["tau"] * T * T))
+    uni = [obj.value([O.project_box_mean(np.random.default_rng([s, 5]).uniform(0, 1, (T, T)), c["tau"])])
+           for s in range(seeds)]
+    binr = [obj.value([patterns.random_binary(T, k / (T * T), np.random.default_rng([s, 6]))]) for s in range(seeds)]
+    out = {"seeds": seeds, "random_uniform": uni, "random_binary": binr,
+           "optimised": obj.value([np.asarray(codes["optimised"]["tile"], np.float64)]),
+           "optimised_binary": obj.value([np.asarray(codes["optimised-binary"]["tile"], np.float64)])}
+    path.write_text(json.dumps(out, indent=2))
+    log(f"  mu over all patch positions: optimised {out['optimised']:.3f}, binary {out['optimised_binary']:.3f}; "
+        f"{seeds} random uniform min {min(uni):.3f}, binary min {min(binr):.3f}")
     return out
 
 
@@ -359,6 +388,8 @@ def summarise(rows: list[dict]) -> list[dict]:
             s[f"ridge_psnr_{tag}"] = _mean([r.get("ridge_psnr") for r in rn])
             if d == "lenslet":
                 s[f"upsample_psnr_{tag}"] = _mean([r.get("upsample_psnr") for r in rn])
+            if d == "open":
+                s[f"replicate_psnr_{tag}"] = _mean([r.get("replicate_psnr") for r in rn])
         out.append(s)
     return out
 
@@ -388,6 +419,8 @@ def finish_designs(rows, ctx):
             from lfsim.design.optimise import load_mask
 
             codes[name] = load_mask(str(pth))
+    rpath = ctx.outdir / "random_masks_mu.json"
+    rand = json.loads(rpath.read_text()) if rpath.exists() else None
     opt_info = {k: {kk: v["meta"].get(kk) for kk in ("mu", "mu_initial", "mu_continuous", "seconds", "iterations",
                                                       "transmission", "note")} for k, v in codes.items()}
     with open(ctx.outdir / "summary.json", "w") as f:
@@ -436,12 +469,20 @@ def finish_designs(rows, ctx):
     fig.tight_layout()
     fig.savefig(ctx.outdir / "psnr_bars.png", dpi=130)
     plt.close(fig)
-    return findings(summ, opt_info)
+    return findings(summ, opt_info, rand)
 
 
-def findings(summ: list[dict], opt_info: dict) -> list[str]:
+def findings(summ: list[dict], opt_info: dict, rand: dict | None = None) -> list[str]:
     by = {s["design"]: s for s in summ}
     f = []
+    if rand:
+        lo = min(min(rand["random_uniform"]), min(rand["random_binary"]))
+        ok = rand["optimised"] < lo
+        f.append(("AGREES" if ok else "DIFFERS") + f": the optimised tile's mu {rand['optimised']:.3f} (binarised "
+                 f"{rand['optimised_binary']:.3f}) vs {rand['seeds']} random tiles of the same tau: uniform min "
+                 f"{min(rand['random_uniform']):.3f} / mean {np.mean(rand['random_uniform']):.3f}, binary min "
+                 f"{min(rand['random_binary']):.3f} / mean {np.mean(rand['random_binary']):.3f} (paper: optimised "
+                 "codes lower mu than random ones).")
 
     def fmt(d):
         s = by[d]
@@ -450,7 +491,7 @@ def findings(summ: list[dict], opt_info: dict) -> list[str]:
     hi_tau = max(summ, key=lambda s: s["tau"])["tau"]
     worst = max(summ, key=lambda s: s["mu"])
     if "lenslet" in by:
-        ok_tau = by["lenslet"]["tau"] >= hi_tau - 1e-9
+        ok_tau = by["lenslet"]["tau"] >= hi_tau - 1e-4  # float32 weights: 1 - 1e-7 counts as 1
         ok_mu = worst["design"] == "lenslet"
         f.append(("AGREES" if ok_tau and ok_mu else "DIFFERS") + f": lenslet has the highest tau "
                  f"({by['lenslet']['tau']:.2f}{'' if ok_tau else ', not the highest'}) and "
@@ -494,9 +535,20 @@ def findings(summ: list[dict], opt_info: dict) -> list[str]:
             f.append(f"lenslet ({tag}): sparse reconstruction {lz[f'psnr_{tag}']:.2f} dB, plain upsampling "
                      f"{lz[f'upsample_psnr_{tag}']:.2f} dB.")
     if "open" in by:
+        o = by["open"]
         f.append(f"reference: open camera (no angular code) {fmt('open')}; its PSNR ("
-                 + ", ".join(f"{k[5:]} {v:.2f} dB" for k, v in by["open"].items() if k.startswith("psnr_"))
-                 + ") is what the dictionary prior alone recovers from a conventional photo.")
+                 + ", ".join(f"{k[5:]} {v:.2f} dB" for k, v in o.items() if k.startswith("psnr_"))
+                 + ") is what the dictionary prior alone recovers from a conventional photo; the photo copied to "
+                 "every view scores " + ", ".join(f"{k[15:]} {v:.2f} dB" for k, v in o.items()
+                                                 if k.startswith("replicate_psnr_") and v == v) + ".")
+        half_codes = [s for s in summ if s["tau"] >= 0.5 - 1e-6 and s["design"] not in ("open", "lenslet")]
+        for tag in [k[5:] for k in summ[0] if k.startswith("psnr_")]:
+            if half_codes:
+                b = max(half_codes, key=lambda s: s[f"psnr_{tag}"])
+                gain = b[f"psnr_{tag}"] - o[f"psnr_{tag}"]
+                f.append(f"angular coding gain ({tag}): best coded design {b['design']} is {gain:+.2f} dB over the open "
+                         "camera" + (" -- the held-out scenes' parallax is not recovered beyond the prior at this atom "
+                                     "size (m = p^2 measurements per patch)" if gain < 0.5 else "") + ".")
     for k, v in opt_info.items():
         if v.get("mu") is not None:
             f.append(f"optimisation {k}: objective {v['mu_initial']:.4g} -> {v['mu']:.4g} in {v['seconds']:.1f} s"
