@@ -447,7 +447,7 @@ class Recording:
                 better = {p: c for p, c in others.items() if c > corr + 0.1}
                 if corr < MATCH_MIN or per_view.min() < MATCH_MIN or better:
                     hint = (f"; pattern {max(better, key=better.get)!r} matches better "
-                            f"({max(better.values()):.2f})") if better else ""
+                            f"({max(better.values()):.2f})") if better else self._origin_hint(name, sc, per_view.min())
                     raise LfsimError(f"{what} do not match the displayed pattern {self.spec['patterns'][name]} "
                                      f"(correlation {corr:.2f} with its nominal weights, worst view "
                                      f"{tuple(int(i) for i in worst)} {per_view.min():.2f}, needs >= {MATCH_MIN}{hint}): "
@@ -462,6 +462,27 @@ class Recording:
             "white_radiance": self.white_radiance, "source": self.where, "stats": stats,
             "pattern_hashes": {p: _hash(self.pattern(p)) for p in weights}})
         return self._calibration
+
+    def _origin_hint(self, name: str, scans: dict, current: float) -> str:
+        """Suggest a mask origin within 2 macropixels under which the scans match ``name``."""
+        V, U, H, W = self.shape
+        best = (current, None)
+        for dy in range(-2, 3):
+            for dx in range(-2, 3):
+                o = (self.origin[0] + dy, self.origin[1] + dx)
+                if (dy, dx) == (0, 0):
+                    continue
+                try:
+                    nom = C.nominal_weights(self.pattern(name), self.views, self.view_shift, o, H, W)
+                    ray = C.assemble(scans, self.views, self.view_shift, o, self.spacing).mean(axis=-1)
+                except LfsimError:
+                    continue
+                score = min(C.correlation(ray[v, u], nom[v, u]) for v in range(V) for u in range(U))
+                if score > best[0]:
+                    best = (score, o)
+        if best[1] is None or best[0] < MATCH_MIN:
+            return ""
+        return f"; with mask.origin {list(best[1])} they match (worst view {best[0]:.2f})"
 
     def use_calibration(self, cal: C.Calibration) -> None:
         """Use a saved calibration instead of calibrating from this folder's scans."""

@@ -3,6 +3,7 @@
 import hashlib
 import json
 import os
+import re
 import shutil
 
 import numpy as np
@@ -158,9 +159,11 @@ def test_mask_pattern_of_the_wrong_size(copy):
 
 def test_mask_origin_off_by_one_macropixel(copy):
     spec = _spec(copy)
+    good_origin = list(spec["mask"]["origin"])
     spec["mask"]["origin"][1] += 1
     _write_spec(copy, spec)
-    with pytest.raises(LfsimError, match=r"do not match the displayed pattern"):
+    with pytest.raises(LfsimError, match=r"do not match the displayed pattern.*with mask.origin "
+                                         + re.escape(str(good_origin)) + " they match"):
         FolderRig(copy).calibrate()
 
 
