@@ -319,7 +319,10 @@ def random_seed_check(c: dict, D, codes: dict, path: Path, log=print, seeds: int
     uni = [obj.value([O.project_box_mean(np.random.default_rng([s, 5]).uniform(0, 1, (T, T)), c["tau"])])
            for s in range(seeds)]
     binr = [obj.value([patterns.random_binary(T, k / (T * T), np.random.default_rng([s, 6]))]) for s in range(seeds)]
+    from lfsim.design.coherence import coherence
+
     out = {"seeds": seeds, "random_uniform": uni, "random_binary": binr,
+           "mu_identity": coherence(np.eye(D.n), np.asarray(D.atoms, np.float64)),
            "optimised": obj.value([np.asarray(codes["optimised"]["tile"], np.float64)]),
            "optimised_binary": obj.value([np.asarray(codes["optimised-binary"]["tile"], np.float64)])}
     path.write_text(json.dumps(out, indent=2))
@@ -483,6 +486,10 @@ def findings(summ: list[dict], opt_info: dict, rand: dict | None = None) -> list
                  f"{min(rand['random_uniform']):.3f} / mean {np.mean(rand['random_uniform']):.3f}, binary min "
                  f"{min(rand['random_binary']):.3f} / mean {np.mean(rand['random_binary']):.3f} (paper: optimised "
                  "codes lower mu than random ones).")
+        if "mu_identity" in rand:
+            f.append(f"floor: mu of the dictionary itself (Phi = I, every ray measured) is {rand['mu_identity']:.3f}; the "
+                     f"designs' mu ({min(s['mu'] for s in summ):.2f} to {max(s['mu'] for s in summ):.2f}) differ only "
+                     "in the part above it, so the design differences in mu are a few per cent at most.")
 
     def fmt(d):
         s = by[d]

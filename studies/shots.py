@@ -201,8 +201,8 @@ class Shots(Study):
                 z = load_mask(str(pth))
                 codes[S] = list(z["tiles"]) if "tiles" in z else [z["tile"]]
         for nz in noises:
-            fig = plt.figure(figsize=(8.5, 6.2))
-            ax = fig.add_axes([0.09, 0.33, 0.62, 0.6])
+            fig = plt.figure(figsize=(9.0, 7.6))
+            ax = fig.add_axes([0.08, 0.45, 0.6, 0.5])
             for pt in PATTERNS:
                 ts = [t for t in table if t["pattern"] == pt and t["noise"] == nz]
                 ax.plot([t["shots"] for t in ts], [t["psnr"] for t in ts], "o-", label=LABELS[pt],
@@ -213,26 +213,28 @@ class Shots(Study):
             ax.set_title("Multi-shot reconstruction (cf. Marwah et al. 2013, Fig. 6)"
                          + ("" if nz == 0 else f", read noise {nz:g}"), fontsize=10)
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=8, loc="lower right")
-            # insets: one tile per pattern (first shot), then the jointly optimised 5-shot tiles
+            ax.legend(fontsize=8, loc="upper left")
+            # insets: the first shot's tile of each pattern, then the jointly optimised 5-shot tiles
             insets = [(LABELS[pt].split(" (")[0], pattern_tiles(pt, 1, codes)[0]) for pt in PATTERNS
                       if pt != "optimised" or 1 in codes]
             if 5 in codes:
-                insets += [(f"opt. 5 shots #{k + 1}", t) for k, t in enumerate(codes[5])]
-            n = len(insets)
+                insets += [(f"optimised, 5 shots: #{k + 1}", t) for k, t in enumerate(codes[5])]
             for i, (title, tile) in enumerate(insets):
                 col, row = i % 5, i // 5
-                a = fig.add_axes([0.05 + col * 0.135, 0.12 - row * 0.13 + 0.0, 0.11, 0.11])
+                a = fig.add_axes([0.04 + col * 0.19, 0.2 - row * 0.18, 0.13, 0.13])
                 a.imshow(np.asarray(tile), cmap="gray", vmin=0, vmax=1, interpolation="nearest")
                 a.set_xticks([])
                 a.set_yticks([])
-                a.set_title(title, fontsize=6)
-            side = fig.add_axes([0.75, 0.33, 0.23, 0.6])
+                a.set_title(title, fontsize=7)
+            side = fig.add_axes([0.71, 0.42, 0.28, 0.52])
             side.axis("off")
-            lines = ["PSNR (dB)", ""] + [f"{LABELS[pt].split(' (')[0]:>10s}: " + "  ".join(
-                f"{t['psnr']:.2f}" for t in table if t["pattern"] == pt and t["noise"] == nz) for pt in PATTERNS]
-            side.text(0, 1, "\n".join(lines) + "\n\nshots: " + ", ".join(map(str, SHOTS)), va="top", family="monospace",
-                      fontsize=7)
+            lines = ["PSNR (dB) at " + ", ".join(map(str, SHOTS)) + " shots", ""]
+            for pt in PATTERNS:
+                vals = [t for t in table if t["pattern"] == pt and t["noise"] == nz]
+                lines.append(LABELS[pt].split(" (")[0])
+                lines.append("   " + "  ".join(f"{t['psnr']:.2f}" for t in vals))
+                lines.append("   tau " + "  ".join(f"{t['tau']:.2f}" for t in vals))
+            side.text(0, 1, "\n".join(lines), va="top", family="monospace", fontsize=7)
             fig.savefig(ctx.outdir / ("fig6_shots.png" if nz == 0 else f"fig6_shots_noise{nz:g}.png"), dpi=130)
             plt.close(fig)
         return shots_findings(table)
