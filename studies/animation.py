@@ -23,7 +23,7 @@ def _config(full: bool) -> dict:
     if full:
         return {"frames": 8, "render": (240, 136), "spp": 64, "patch": 7, "atoms": 2450, "coreset": 30000,
                 "epochs": 8, "K": 10, "train_scenes": 16}
-    return {"frames": 8, "render": (96, 64), "spp": 16, "patch": 5, "atoms": 1250, "coreset": 12000,
+    return {"frames": 8, "render": (192, 108), "spp": 16, "patch": 5, "atoms": 1250, "coreset": 12000,
             "epochs": 6, "K": 8, "train_scenes": 8}
 
 
@@ -80,7 +80,12 @@ class Animation(Study):
         _png(d / f"truth_{k:02d}.png", gt[2, 2])
         _png(d / f"views_{k:02d}.png", LightField(rec, check=False).view_grid(gap=2))
         s = lf_scores(gt, rec, border=c["patch"])
-        return {"psnr": s["psnr_rgb"], "psnr_worst_view": s["psnr_worst_view"], "ssim": s["ssim_y_mean_views"],
+        # baseline: the coded image with the mask divided out, as every view (no angular information)
+        from lfsim.apps.undappling import divide_mask
+
+        flat = np.broadcast_to(divide_mask(cap.images, cap.operator)[None, None], gt.shape)
+        base = lf_scores(gt, np.clip(flat, 0, 1), border=c["patch"])["psnr_rgb"]
+        return {"psnr": s["psnr_rgb"], "psnr_baseline_2d": base, "psnr_worst_view": s["psnr_worst_view"], "ssim": s["ssim_y_mean_views"],
                 "reconstruct_seconds": rep["time_total_s"], "border_px": c["patch"]}
 
     def finish(self, rows, ctx):
@@ -110,8 +115,10 @@ class Animation(Study):
         if not rows:
             return []
         p = [r["psnr"] for r in rows]
+        b = [r.get("psnr_baseline_2d", float("nan")) for r in rows]
         return [f"{len(rows)} frames reconstructed from one coded image each: PSNR {min(p):.2f}-{max(p):.2f} dB "
-                f"(mean {np.mean(p):.2f}), {np.mean([r['reconstruct_seconds'] for r in rows]):.1f} s per frame; "
+                f"(mean {np.mean(p):.2f}; the mask-divided coded image as every view: mean {np.mean(b):.2f} dB), "
+                f"{np.mean([r['reconstruct_seconds'] for r in rows]):.1f} s per frame; "
                 f"{'agrees' if min(p) > 25 else 'differs'} with 'dynamic scenes recovered frame by frame' "
                 f"(threshold 25 dB). Image sequences in frames/ (coded_*, reconstructed_*, truth_*, views_*). "
                 f"Figures: {', '.join(figs)}."]

@@ -106,14 +106,18 @@ class Overcompleteness(Study):
 
         c = ctx.shared["cfg"]["flat"]
         if "flat" not in ctx.shared:
-            tr = np.concatenate([epis(real_lightfield(s, c["views"], c["scale"]).data) for s in TRAIN])
             rng = np.random.default_rng(0)
             n = 10 * c["coreset"]
-            rows = rng.integers(0, tr.shape[0], n)
-            starts = rng.integers(0, tr.shape[2] - c["px"] + 1, n)
+            parts = []
+            for s in TRAIN:  # EPIs of different widths: sample patches light field by light field
+                tr = epis(real_lightfield(s, c["views"], c["scale"]).data)
+                k = n // len(TRAIN)
+                rows = rng.integers(0, tr.shape[0], k)
+                starts = rng.integers(0, tr.shape[2] - c["px"] + 1, k)
+                parts.append(flat_patches(tr, c["px"], starts, rows))
             from lfsim.atoms.coreset import coreset
 
-            X = coreset(flat_patches(tr, c["px"], starts, rows), c["coreset"])
+            X = coreset(np.concatenate(parts), c["coreset"])
             te = epis(real_lightfield(TEST, c["views"], c["scale"]).data)
             mid = te.shape[0] // 2
             sel = np.arange(mid - c["rows"], mid + c["rows"], 2)

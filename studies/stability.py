@@ -23,7 +23,9 @@ from lfsim.study import Study, register
 def _cases() -> list[dict]:
     c = [{"case": "base", "family": "base"}]
     c += [{"case": f"shear s={s:g}", "family": "shear", "shear": s} for s in (0.0, 0.05, 0.25, 0.75, 0.95, 1.0)]
-    c += [{"case": f"tau={t:g}", "family": "tau", "tau": t} for t in (0.05, 0.15, 0.3, 0.75, 1.0)]
+    # with read noise, so that light efficiency matters (noise-free, a scaled mask is equivalent)
+    c += [{"case": f"tau={t:g}, read noise 0.01", "family": "tau", "tau": t, "noise": 0.01}
+          for t in (0.05, 0.15, 0.3, 0.5, 0.75, 1.0)]
     c += [{"case": f"read noise {n:g}", "family": "noise", "noise": n} for n in (0.001, 0.01, 0.05, 0.2, 1.0)]
     c += [{"case": "dark scene (x1e-3)", "family": "scene", "gain": 1e-3},
           {"case": "very dark scene (x1e-7)", "family": "scene", "gain": 1e-7},
@@ -150,7 +152,8 @@ class Stability(Study):
                    f"{len(refused)} refused with a message, {len(bad)} crashed or produced NaN/Inf"
                    + (": " + ", ".join(r["case"] for r in bad) if bad else "") + ".")
         if base:
-            out.append(f"Base (random mask, s=0.5, tau=0.5, no noise, OMP K=8): {base['psnr']:.2f} dB.")
+            out.append(f"Base (random mask, s=0.5, tau=0.5, no noise, OMP K=8, 48x48 held-out HCI antinous): "
+                       f"{base['psnr']:.2f} dB.")
         for fam in ("shear", "tau", "noise", "scene", "lambda", "K", "singular"):
             rs = fams.get(fam, [])
             if rs:

@@ -3,9 +3,10 @@
 The coded image is divided by the known projection of the mask (c_i = 1 / sum_j phi_ij,
 safe where the sum is small), then the remaining pattern of out-of-focus regions is
 cleaned with a coupled 2D dictionary (D_dap, D_undap) learned from real training light
-fields projected with and without the mask (Yang et al. 2012).  Scored: PSNR of the
-recovered conventional photo (the mean of the views) on a held-out real light field and
-on a rendered scene with cards off the focal plane.
+fields projected with and without the mask (Yang et al. 2012): the real training light
+fields for the held-out real light field, rendered training planes over the same depth
+range and camera for the rendered ``cards`` scene.  Scored: PSNR of the recovered
+conventional photo (the mean of the views).
 
     python studies/undappling.py            # or: lfsim study undappling [--full]
 """
@@ -18,6 +19,7 @@ from lfsim.study import Study, register
 
 DESIGNS = ("random", "random-binary")
 SCENES = ("hci-antinous", "cards")
+APERTURE = 0.08  # cards: larger than the scene default, so the cards off the focal plane dapple
 
 
 def _config(full: bool) -> dict:
@@ -36,7 +38,7 @@ def _test_lf(scene: str, c: dict):
         from lfsim.render import render_lightfield
 
         # a larger aperture than the scene's default, so the cards off the focal plane dapple
-        lf = render_lightfield("cards", views=5, size=c["render"], spp=c["spp"], aperture=0.08)
+        lf = render_lightfield("cards", views=5, size=c["render"], spp=c["spp"], aperture=APERTURE)
         a = luma(lf.data)[..., None]
         return np.clip(a * (0.9 / max(float(np.percentile(a, 99.5)), 1e-6)), 0, 1).astype(np.float32)
     return real_lightfield(scene, 5, c["scale"], size=c["size"]).data
@@ -57,16 +59,18 @@ class Undappling(Study):
         ctx.shared["cfg"] = _config(ctx.full)
         ctx.shared["coupled"] = {}
 
-    def _coupled(self, design_name, ctx):
+    def _coupled(self, design_name, scene, ctx):
         from lfsim.apps.data import TRAIN, real_lightfield
         from lfsim.apps.undappling import CoupledDictionary, training_pairs
         from lfsim.optics import get_design
         from lfsim.study import cache_dir
 
         c = ctx.shared["cfg"]
-        if design_name in ctx.shared["coupled"]:
-            return ctx.shared["coupled"][design_name]
-        key = f"{design_name}-p{c['patch']}-a{c['atoms']}-k{c['sparsity']}-n{c['pairs']}-s{c['scale']}"
+        train = "rendered" if scene == "cards" else "real"
+        if (design_name, train) in ctx.shared["coupled"]:
+            return ctx.shared["coupled"][(design_name, train)]
+        rs = f"-w{c['render'][0]}x{c['render'][1]}-spp{c['spp']}" if train == "rendered" else ""
+        key = f"residual-balanced-{train}{rs}-{design_name}-p{c['patch']}-a{c['atoms']}-k{c['sparsity']}-n{c['pairs']}-s{c['scale']}"
         path = cache_dir() / "undappling" / f"coupled-{key}.npz"
         if path.exists():
             cd = CoupledDictionary.from_arrays(np.load(path))
@@ -74,7 +78,12 @@ class Undappling(Study):
             import time
 
             t0 = time.perf_counter()
-            lfs = [real_lightfield(s, 5, c["scale"]) for s in TRAIN]
+            if train == "rendered":
+                from lfsim.apps.data import rendered_training
+
+                lfs = rendered_training(c["render"], APERTURE, 1.0, (0.75, 2.5), scenes=8, spp=c["spp"])
+            else:
+                lfs = [real_lightfield(s, 5, c["scale"]) for s in TRAIN]
             Xd, Xu = training_pairs(lfs, get_design(design_name), c["patch"], max_pairs=c["pairs"],
                                     rng=np.random.default_rng(0))
             cd = CoupledDictionary(c["patch"], c["atoms"], c["sparsity"]).fit(Xd, Xu)
@@ -84,7 +93,7 @@ class Undappling(Study):
             tmp.replace(path)
             ctx.log(f"  learned coupled dictionary for {design_name} from {len(Xd)} pairs in "
                     f"{time.perf_counter() - t0:.1f} s")
-        ctx.shared["coupled"][design_name] = cd
+        ctx.shared["coupled"][(design_name, train)] = cd
         return cd
 
     def run_cell(self, cell, ctx):
@@ -109,7 +118,7 @@ class Undappling(Study):
         t0 = time.perf_counter()
         step1 = divide_mask(cap.images, op)[..., 0]
         t1 = time.perf_counter() - t0
-        cd = self._coupled(cell["design"], ctx)
+        cd = self._coupled(cell["design"], cell["scene"], ctx)
         t0 = time.perf_counter()
         step2 = cd.transform_image(step1, stride=2)
         t2 = time.perf_counter() - t0
@@ -137,10 +146,10 @@ class Undappling(Study):
                 figs.append(name)
         out = []
         ok1 = sum(r["psnr_divided"] > r["psnr_coded_over_tau"] for r in rows)
-        ok2 = sum(r["psnr_coupled"] > r["psnr_divided"] for r in rows)
+        ok2 = sum(r["psnr_coupled"] > r["psnr_divided"] + 0.1 for r in rows)
         out.append(f"Dividing the mask projection out improves on the raw coded image in {ok1} of {len(rows)} cases "
                    f"({'agrees' if ok1 == len(rows) else 'partly agrees' if ok1 else 'differs'}).")
-        out.append(f"The coupled dictionary further improves PSNR in {ok2} of {len(rows)} cases "
+        out.append(f"The coupled dictionary further improves PSNR (by > 0.1 dB) in {ok2} of {len(rows)} cases "
                    f"({'agrees' if ok2 == len(rows) else 'partly agrees' if ok2 else 'differs'}): " + "; ".join(
                        f"{r['scene']}/{r['design']}: {r['psnr_coded_over_tau']:.2f} -> {r['psnr_divided']:.2f} -> "
                        f"{r['psnr_coupled']:.2f} dB ({r['gain_coupled_db']:+.2f})" for r in rows))

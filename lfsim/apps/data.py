@@ -166,12 +166,11 @@ class Lazy:
         return self._get()[i]
 
 
-def rendered_dictionary(size: tuple[int, int], aperture: float, focus: float, depth_range: tuple[float, float],
-                        scenes: int = 12, spp: int = 16, patch: int = 5, atoms: int | None = None,
-                        coreset: int = 12000, epochs: int = 6, log=print):
-    """A dictionary learned from ``scenes`` renders of the ``training`` scene (luma) through a
-    camera of ``size = (W, H)``, ``aperture`` and ``focus``, with planes spanning
-    ``depth_range`` (m).  The renders come from the render cache; the dictionary is cached."""
+def rendered_training(size: tuple[int, int], aperture: float, focus: float, depth_range: tuple[float, float],
+                      scenes: int = 12, spp: int = 16):
+    """``scenes`` renders (luma arrays) of the ``training`` scene through a camera of
+    ``size = (W, H)``, ``aperture`` and ``focus``, with planes spanning ``depth_range`` (m);
+    a lazy sequence: nothing renders until it is read (renders come from the render cache)."""
     from ..render import camera, disparity, get_scene, render_lightfield
 
     man = camera(get_scene("training"))  # the scene states its parallax at its manifest camera
@@ -183,7 +182,15 @@ def rendered_dictionary(size: tuple[int, int], aperture: float, focus: float, de
                                    params={"seed": s, "parallax": par})
             yield to_luma(lf.data)
 
+    return Lazy(make)
+
+
+def rendered_dictionary(size: tuple[int, int], aperture: float, focus: float, depth_range: tuple[float, float],
+                        scenes: int = 12, spp: int = 16, patch: int = 5, atoms: int | None = None,
+                        coreset: int = 12000, epochs: int = 6, log=print):
+    """A dictionary learned from :func:`rendered_training` light fields; cached."""
     tag = (f"training-w{size[0]}x{size[1]}-a{aperture:.5f}-f{focus:g}-z{depth_range[0]:g}-{depth_range[1]:g}"
            f"-n{scenes}-spp{spp}")
     return standard_dictionary(patch=patch, views=5, atoms=atoms, coreset=coreset, epochs=epochs,
-                               lightfields=Lazy(make), sources=[tag], tag=tag, log=log)
+                               lightfields=rendered_training(size, aperture, focus, depth_range, scenes, spp),
+                               sources=[tag], tag=tag, log=log)

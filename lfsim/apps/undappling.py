@@ -9,12 +9,14 @@ disagree and a residual "dappling" pattern remains.  Pixels whose ``P_i`` falls 
 amplify noise without bound, so ``c_i = 0`` marks them as missing and step 2 fills them in.
 
 Step 2 - a coupled 2D dictionary (Yang et al. 2010, 2012).  From training light fields,
-pairs of 2D patches are made: the divided coded image ``(Phi l) * c`` ("dappled") and the
-conventional photo ``mean_j l_j`` ("undappled") at the same place.  Both have their
-dappled patch's mean removed, are stacked and a joint dictionary
-``[D_dap; D_undap]`` is learned with a shared sparse code.  A new image is undappled patch
-by patch: ``alpha`` = sparse code of the dappled patch over ``D_dap`` (paper Eq. 9),
-estimate ``D_undap alpha`` plus the patch mean; overlapping patches are averaged.
+pairs of 2D patches are made: the divided coded image ``(Phi l) * c`` ("dappled", its
+patch mean removed) and the correction that turns it into the conventional photo
+``mean_j l_j - (Phi l) * c`` ("undappled" half; the residual form, as Yang et al. predict
+only the missing detail, so in-focus patches that need no correction map to ~0).  They
+are stacked and a joint dictionary ``[D_dap; D_undap]`` is learned with a shared sparse
+code.  A new image is undappled patch by patch: ``alpha`` = sparse code of the dappled
+patch over ``D_dap`` (paper Eq. 9), estimate = dappled patch ``+ D_undap alpha``;
+overlapping patches are averaged.
 """
 
 from __future__ import annotations
@@ -76,7 +78,8 @@ def training_pairs(lightfields, design, patch: int, rel_floor: float = REL_FLOOR
                    rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(dappled, undappled) patch pairs (N, p p) each, from light fields (V, U, H, W[, C]) and a design.
 
-    Every channel is a separate training image; both halves have the dappled patch mean removed.
+    Every channel is a separate training image.  The dappled half has its patch mean
+    removed; the undappled half is the correction ``photo - dappled``.
     """
     rng = rng if rng is not None else np.random.default_rng(0)
     dap, und = [], []
@@ -91,9 +94,8 @@ def training_pairs(lightfields, design, patch: int, rel_floor: float = REL_FLOOR
         for ch in range(a.shape[-1]):
             _, Pd = _patches2d(d[..., ch], patch, 1)
             _, Pu = _patches2d(u[..., ch], patch, 1)
-            m = Pd.mean(1, keepdims=True)
-            dap.append(Pd - m)
-            und.append(Pu - m)
+            dap.append(Pd - Pd.mean(1, keepdims=True))
+            und.append(Pu - Pd)
     Xd = np.concatenate(dap)
     Xu = np.concatenate(und)
     if len(Xd) > max_pairs:
@@ -134,13 +136,17 @@ class CoupledDictionary:
         n = self.patch * self.patch
         if Xd.shape != Xu.shape or Xd.shape[1] != n:
             raise LfsimError(f"coupled dictionary: pairs must both be (N, {n}), got {Xd.shape} and {Xu.shape}")
-        Z = np.concatenate([Xd, Xu], axis=1)
+        # balance the halves' energy so the joint code fits the (small) correction as well
+        # as the dappled patch; the scale is undone on D_undap
+        w = float(np.linalg.norm(Xd) / max(np.linalg.norm(Xu), 1e-30))
+        Z = np.concatenate([Xd, Xu * w], axis=1)
         learn = self.learner or _default_learner
         D = np.asarray(learn(Z, int(self.n_atoms), int(self.sparsity), int(self.random_state)), np.float32)
         if D.shape != (2 * n, self.n_atoms):
             raise LfsimError(f"coupled dictionary: learner returned {D.shape}, expected {(2 * n, self.n_atoms)}")
+        self.balance_ = w
         self.D_dap_ = np.ascontiguousarray(D[:n])
-        self.D_undap_ = np.ascontiguousarray(D[n:])
+        self.D_undap_ = np.ascontiguousarray(D[n:] / w)
         return self
 
     def transform_image(self, dappled: np.ndarray, stride: int = 2) -> np.ndarray:
@@ -153,7 +159,7 @@ class CoupledDictionary:
         ex, P = _patches2d(img, self.patch, stride)
         m = P.mean(1, keepdims=True)
         res = sparse_code(self.D_dap_, (P - m).astype(np.float32), method="omp", sparsity=int(self.sparsity))
-        est = np.asarray(res.codes @ self.D_undap_.T, np.float32) + m
+        est = np.asarray(res.codes @ self.D_undap_.T, np.float32) + P
         ones = ex.adjoint(np.ones_like(est))
         return (ex.adjoint(est) / ones)[0, 0]
 
