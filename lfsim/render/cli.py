@@ -37,17 +37,27 @@ def cmd_render(a) -> int:
     if not a.output.lower().endswith(".exr"):
         raise LfsimError(f"output must be an .exr file, got {a.output!r}")
     t0 = time.perf_counter()
-    lf = render_lightfield(a.scene, views=a.views, size=tuple(a.size) if a.size else None, spp=a.spp,
-                           focus=a.focus, aperture=a.aperture, fov=a.fov, frame=a.frame, params=_params(a.set),
-                           view_model=a.view_model, seed=a.seed, cache=not a.no_cache, progress=True)
-    write_lightfield(a.output, lf)
-    g = lf.geometry
-    src = g.source
-    how = "from the cache" if src.get("from_cache") else f"in {src.get('render_seconds', 0):.1f} s"
-    print(f"rendered {a.scene} frame {src['frame']}: {lf.V}x{lf.U} {src['view_model']} views of {lf.W}x{lf.H}, "
-          f"{lf.C} channel(s), {src['spp']} spp, max_depth {src['max_depth']}, {src['variant']} ({how})")
-    print(f"camera: focus {g.focus:g} m, aperture {g.aperture:g} m, pixel footprint {g.pixel_pitch:.4g} m")
-    print(f"wrote {a.output} ({time.perf_counter() - t0:.1f} s)")
+    params = _params(a.set)
+    if a.all_frames:
+        sc = get_scene(a.scene)
+        frames = list(range(sc.n_frames(sc.params(params))))
+        stem = a.output[:-4]
+        outputs = [f"{stem}_f{k:03d}.exr" for k in frames]
+    else:
+        frames, outputs = [a.frame], [a.output]
+    for frame, out in zip(frames, outputs):
+        lf = render_lightfield(a.scene, views=a.views, size=tuple(a.size) if a.size else None, spp=a.spp,
+                               focus=a.focus, aperture=a.aperture, fov=a.fov, frame=frame, params=params,
+                               view_model=a.view_model, seed=a.seed, cache=not a.no_cache, progress=True)
+        write_lightfield(out, lf)
+        g = lf.geometry
+        src = g.source
+        how = "from the cache" if src.get("from_cache") else f"in {src.get('render_seconds', 0):.1f} s"
+        print(f"rendered {a.scene} frame {src['frame']}: {lf.V}x{lf.U} {src['view_model']} views of {lf.W}x{lf.H}, "
+              f"{lf.C} channel(s), {src['spp']} spp, max_depth {src['max_depth']}, {src['variant']} ({how})")
+        print(f"wrote {out}")
+    print(f"camera: focus {g.focus:g} m, aperture {g.aperture:g} m, pixel footprint {g.pixel_pitch:.4g} m "
+          f"({time.perf_counter() - t0:.1f} s in all)")
     return 0
 
 
@@ -76,6 +86,7 @@ def register(sub) -> None:
     p.add_argument("--aperture", type=float, help="aperture side in metres")
     p.add_argument("--fov", type=float, help="horizontal field of view in degrees")
     p.add_argument("--frame", type=int, default=0, help="frame of an animated scene")
+    p.add_argument("--all-frames", action="store_true", help="render every frame to OUTPUT_fNNN.exr")
     p.add_argument("--view-model", choices=("pinhole", "box"), default="pinhole")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="scene parameter (repeatable)")

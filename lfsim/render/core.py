@@ -103,7 +103,8 @@ def _to_world():
 def _passes(spp: int, pixels: int, sampler: str | None) -> tuple[int, int, str]:
     """(passes, spp per pass, sampler type)."""
     cap = max(1, PASS_SAMPLES // max(pixels, 1))
-    divs = [d for d in range(1, spp + 1) if spp % d == 0 and d <= cap] or [1]
+    small = [d for d in range(1, math.isqrt(spp) + 1) if spp % d == 0]
+    divs = [d for d in set(small + [spp // d for d in small]) if d <= cap] or [1]
     best = max(divs)
     squares = [d for d in divs if int(math.isqrt(d)) ** 2 == d]
     per = max(squares) if squares and max(squares) * 4 >= best else best
@@ -350,6 +351,11 @@ def render_capture(scene, design, *, views=None, size=None, spp: int = 64, seed:
     lenslet_footprint : {'pixel', 'lenslet'}
         Lenslet designs: each pixel records its own spatial footprint (the discrete model's
         view mosaic) or the whole lenslet's.
+
+    Notes
+    -----
+    With the stratified sampler, ``spp = (k V)^2`` (25, 100, 400, ... for 5 x 5 views) puts
+    the same number of samples in every aperture cell and converges fastest.
 
     Returns
     -------

@@ -177,6 +177,14 @@ def test_cli_render_writes_a_light_field(tmp_path, capsys):
 
 
 @pytest.mark.render
+def test_cli_renders_every_frame_of_an_animation(tmp_path):
+    out = tmp_path / "car.exr"
+    assert main(["render", "carousel", "-o", str(out), "--views", "3", "--size", "16", "12", "--spp", "1",
+                 "--set", "frames=3", "--all-frames"]) == 0
+    assert sorted(os.listdir(tmp_path)) == ["car_f000.exr", "car_f001.exr", "car_f002.exr"]
+
+
+@pytest.mark.render
 def test_show_setup_draws_a_png(tmp_path):
     out = tmp_path / "setup.png"
     assert main(["show-setup", "cards", "-o", str(out), "--window", "400", "300"]) == 0
