@@ -81,8 +81,8 @@ def training_patches(lightfields, p: int, n_random: int, n_coreset: int | None, 
 
 #: training and held-out sources of the demo dictionary (shared real light fields)
 DEMO_TRAIN = ("illum-bikes_4_eslf", "illum-IMG_0288_eslf", "lytro1-img0001")
-DEMO_SETTINGS = {"patch": 7, "views": 5, "atoms": 1225, "sparsity": 8, "random": 200_000, "coreset": 20_000,
-                 "epochs": 8, "seed": 0}
+DEMO_SETTINGS = {"patch": 7, "views": 5, "atoms": 1225, "sparsity": 8, "random": 200_000, "coreset": 16_000,
+                 "epochs": 4, "seed": 0}
 
 
 def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000, coreset_size: int = 50_000,

@@ -256,9 +256,12 @@ def reconstruct(capture, dictionary: Dictionary, solver: str = "omp", sparsity: 
     tiles = [(r, min(ny, r + tr)) for r in range(0, ny, tr)]
     t0 = time.perf_counter()
     if pb.period is not None:  # build the shared effective dictionaries once, before the tiles
-        for y in range(min(pb.period[0], H - p + 1)):
-            for x in range(min(pb.period[1], W - p + 1)):
-                pb.shared_op(pb.key(y, x), y, x)
+        first = {}
+        for y in grid.ys:
+            for x in grid.xs:
+                first.setdefault(pb.key(y, x), (int(y), int(x)))
+        for k, (y, x) in first.items():
+            pb.shared_op(k, y, x)
     t_setup = time.perf_counter() - t0
     # Small per-key batches make small GEMMs, for which multi-threaded BLAS only adds
     # synchronisation: then BLAS runs single-threaded and the tiles run in parallel threads.
