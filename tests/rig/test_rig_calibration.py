@@ -63,7 +63,7 @@ def test_misaligned_vignetted_rig_calibrated_beats_ideal(planted, subspace, scor
     rec_al = SimulatedRig("random", proto.aligned(), size=(24, 24)).record(captures={"scene": lf})
     aligned = score(truth, subspace(rec_al.capture("scene", operator="ideal"), 4))
     assert cal > ideal + 8            # measured: ~28 vs ~15 dB
-    assert cal > aligned - 10         # measured: ~35 dB aligned
+    assert cal > aligned - 8          # measured: ~34.5 dB aligned
     assert aligned > cal              # the non-idealities still cost something
 
 
