@@ -64,3 +64,28 @@ def test_box_views_share_the_pinhole_views_disparity():
                            params={"distance": z, "period": PERIOD})
     dx, _ = view_shifts(lf)
     assert np.abs(dx[2] - float(disparity(cam, z)) * (np.arange(5) - 2)).max() < 0.05
+
+
+def test_centre_view_equals_mitsubas_own_perspective_camera():
+    """A 1 x 1 light field is a pinhole camera: it must match Mitsuba's built-in perspective
+    sensor with the same field of view, pose and film (independent ray generation)."""
+    import mitsuba as mi
+
+    from lfsim.render import core
+
+    size, spp = (48, 32), 256
+    lf = render_lightfield("cards", views=1, size=size, spp=spp)
+    sc = get_scene("cards")
+    cam = camera(sc, size=size)
+    d = {"type": "scene", "integrator": {"type": "path", "max_depth": 1},
+         "sensor": {"type": "perspective", "fov": cam["fov"], "fov_axis": "x", "to_world": core._to_world(),
+                    "film": core._film(size[0], size[1], False),
+                    "sampler": {"type": "stratified", "sample_count": spp}}}
+    d.update(sc.build(sc.params(), 0))
+    scene = mi.load_dict(d)
+    ref = np.array(mi.render(scene, spp=spp), np.float64)
+    ref2 = np.array(mi.render(scene, spp=spp, seed=5), np.float64)
+    ours = lf.data[0, 0].astype(np.float64)
+    err = np.sqrt(np.mean((ours - ref) ** 2))
+    mc = np.sqrt(np.mean((ref - ref2) ** 2))   # = sqrt(2) sigma; ours - ref has the same spread
+    assert err < 1.3 * mc
