@@ -86,6 +86,8 @@ def test_centre_view_equals_mitsubas_own_perspective_camera():
     ref = np.array(mi.render(scene, spp=spp), np.float64)
     ref2 = np.array(mi.render(scene, spp=spp, seed=5), np.float64)
     ours = lf.data[0, 0].astype(np.float64)
-    err = np.sqrt(np.mean((ours - ref) ** 2))
-    mc = np.sqrt(np.mean((ref - ref2) ** 2))   # = sqrt(2) sigma; ours - ref has the same spread
-    assert err < 1.3 * mc
+    rms = np.sqrt(np.mean(ref ** 2))
+    mc = np.sqrt(np.mean((ref - ref2) ** 2)) / rms
+    # same sampler seed: the same rays up to float rounding, far below the Monte Carlo error
+    # (a shift of 0.01 px would already show at ~1e-3)
+    assert np.sqrt(np.mean((ours - ref) ** 2)) / rms < 1e-4 < 0.01 * mc
