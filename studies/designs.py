@@ -439,6 +439,12 @@ def finish_designs(rows, ctx):
                    color="tab:red" if opt else "tab:blue", zorder=3)
         ax.annotate(s["label"], (s["tau"], s["mu"]), fontsize=7, xytext=(4, 3), textcoords="offset points")
     ax.axvline(0.5, color="0.7", ls="--", lw=0.8)
+    rpath = ctx.outdir / "random_masks_mu.json"
+    if rpath.exists() and "mu_identity" in json.loads(rpath.read_text()):
+        floor = json.loads(rpath.read_text())["mu_identity"]
+        ax.axhline(floor, color="tab:green", ls=":", lw=1)
+        ax.annotate("dictionary floor (Phi = I)", (0.02, floor), fontsize=7, color="tab:green",
+                    xytext=(0, 3), textcoords="offset points")
     ax.set_xlabel("light transmission tau (higher is better)")
     ax.set_ylabel("mu = ||I - G^T G||_F (lower is better)")
     ax.set_title(f"Camera designs, {c['patch']}x{c['patch']}x{c['views']}x{c['views']} atoms "
@@ -462,11 +468,16 @@ def finish_designs(rows, ctx):
                 j = [s["design"] for s in summ].index("lenslet")
                 ax.scatter(j + (i - (len(tags) - 1) / 2) * wbar, v, marker="v", color="k", zorder=4,
                            label="lenslet, upsampling" if i == 0 else None)
+    if "open" in by:
+        for i, t in enumerate(tags):
+            v = by["open"].get(f"replicate_psnr_{t}")
+            if v is not None and v == v:
+                ax.axhline(v, color=f"C{i}", ls="--", lw=1, label=f"photo copied to all views, {t}")
     ax.set_xticks(xs, [s["label"] for s in summ], rotation=40, ha="right", fontsize=8)
     ax.set_ylabel("PSNR (dB, luma, mean of views and scenes)")
     lo = min(s[f"psnr_{t}"] for s in summ for t in tags)
     ax.set_ylim(max(0, lo - 3), None)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, loc="lower right", framealpha=0.9)
     ax.grid(axis="y", alpha=0.3)
     ax.set_title("Single-shot reconstruction on held-out light fields (same dictionary and solver)")
     fig.tight_layout()
