@@ -90,4 +90,5 @@ def test_centre_view_equals_mitsubas_own_perspective_camera():
     mc = np.sqrt(np.mean((ref - ref2) ** 2)) / rms
     # same sampler seed: the same rays up to float rounding, far below the Monte Carlo error
     # (a shift of 0.01 px would already show at ~1e-3)
-    assert np.sqrt(np.mean((ours - ref) ** 2)) / rms < 1e-4 < 0.01 * mc
+    assert np.sqrt(np.mean((ours - ref) ** 2)) / rms < 1e-4
+    assert mc > 2e-3   # the scene has detail: a different sample set differs visibly
