@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -637,8 +638,6 @@ class OptimisationResult:
         arrays["meta"] = np.array(json.dumps(meta, default=_json_default))
         tmp = str(path) + ".tmp.npz"
         np.savez_compressed(tmp, **arrays)
-        import os
-
         os.replace(tmp, path)
 
 
@@ -652,8 +651,6 @@ def _json_default(o):
 
 def load_mask(path: str) -> dict:
     """Read a ``mask.npz``: arrays plus the decoded ``meta`` dict."""
-    import os
-
     if not os.path.exists(path):
         raise LfsimError(f"{path}: no such mask file")
     try:
