@@ -255,7 +255,9 @@ class SimulatedRig:
         return np.random.default_rng([self.seed] + [zlib.crc32(str(k).encode()) for k in key])
 
     def _exposure(self, irr: list) -> float:
-        return min(self.prototype.auto_exposure(i) for i in irr)
+        """One exposure for a set of frames, set by the brightest (some scans may be black)."""
+        hi = [float(np.percentile(i, 99.9)) for i in irr]
+        return self.prototype.auto_exposure(irr[int(np.argmax(hi))])
 
     def _pinholes(self, a: int, b: int) -> np.ndarray:
         Hm, Wm = self.mask_size

@@ -147,3 +147,23 @@ def test_compare_reports_all_four_cases(planted, subspace):
     assert rep["calibrated"]["model_residual"] < rep["ideal"]["model_residual"] / 4
     # on an aligned prototype the calibration changes nothing that matters
     assert abs(rep["aligned_calibrated"]["psnr_rgb"] - rep["aligned"]["psnr_rgb"]) < 1.5
+
+
+@pytest.mark.parametrize("name", ["random", "random-binary", "mura", "ura", "sos", "pinhole", "untiled"])
+def test_every_mask_design_calibrates_to_its_ideal_operator(name):
+    from lfsim.optics import MaskAtOffset, get_design
+
+    d = MaskAtOffset(pattern="random", tile=None) if name == "untiled" else get_design(name)
+    rig = SimulatedRig(d, Prototype.ideal(bits=16), size=(12, 14), dark_frames=0)
+    np.testing.assert_allclose(rig.calibrated_operator().weights, rig.ideal_operator().weights, atol=2e-5)
+
+
+@pytest.mark.parametrize("name", ["lenslet", "coded-aperture", "dual-layer"])
+def test_designs_the_lcos_prototype_cannot_emulate(name):
+    from lfsim.errors import LfsimError
+    from lfsim.optics import get_design
+
+    with pytest.raises(LfsimError, match="emulates a mask at an offset"):
+        SimulatedRig(name)
+    with pytest.raises(LfsimError, match="not integer-aligned"):
+        SimulatedRig(get_design("random", shear=0.3, mask_pitch=0.5))
