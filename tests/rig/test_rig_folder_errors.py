@@ -298,3 +298,24 @@ def test_cli_reconstruct_a_recorded_capture(good, tmp_path, capsys):
     assert lf.shape == (5, 5, 12, 12, 1)
     assert "PSNR against the recorded ground truth" in capsys.readouterr().out
     assert main(args) == 2
+
+
+def test_exposure_and_gain_scale_the_decoded_signal(copy):
+    ref = FolderRig(copy).capture(scene="s").images
+    spec = _spec(copy)
+    shot = spec["captures"]["s"]["shots"][0]
+    del shot["dark"]                     # the dark set was taken at the original settings
+    shot["gain"] = 2.0
+    shot["exposure"] *= 0.5
+    _write_spec(copy, spec)
+    got = FolderRig(copy).capture(scene="s").images
+    # without the dark frames the per-pixel offsets (4 DN rms) come back; compare means
+    assert abs(got.mean() / ref.mean() - 1) < 0.01
+
+
+def test_dark_set_at_another_exposure_is_refused(copy):
+    spec = _spec(copy)
+    spec["captures"]["s"]["shots"][0]["exposure"] *= 2
+    _write_spec(copy, spec)
+    with pytest.raises(LfsimError, match=r"shot_00.png: taken at exposure [\d.]+, its dark set 'dark_\d+' at [\d.]+"):
+        FolderRig(copy).capture(scene="s")
