@@ -19,7 +19,8 @@ Captures are simulated noiselessly and with Gaussian read noise, so light effici
 
     python studies/designs.py            # or: lfsim study designs [--full]
 
-Default size (5x5x5x5 atoms, 1250 atoms, 64x64 crops): about 10 minutes on 2 cores,
+Default size (5x5x5x5 atoms, 1250 atoms, 64x64 crops): about 10 minutes on 2 cores (measured
+6 min 45 s on a busy machine, 96 cells of about 3 s),
 including learning the dictionary once (about 80 s, cached); ``--full`` uses 11x11x5x5
 atoms, 5000 atoms and 128x128 crops (the paper's atom size; hours, dominated by learning).
 """

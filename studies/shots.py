@@ -15,7 +15,8 @@ plot with the first shot's tile of each pattern as insets.
 
     python studies/shots.py            # or: lfsim study shots [--full]
 
-Default size: about 8 minutes on 2 cores (the dictionary is shared with ``designs``);
+Default size: about 10 minutes on 2 cores (measured 9 min 58 s on a busy machine, of which
+5 min optimising the 5-shot tiles; the dictionary is shared with ``designs``);
 ``--full`` uses 11x11x5x5 atoms, 5000 atoms, 128x128 crops and adds a read-noise level.
 """
 
@@ -117,7 +118,7 @@ class Shots(Study):
     paper_claim = ("Quality rises with the number of shots for every code, with little gain from two to five; "
                    "optimised masks give single-shot quality that other patterns reach only with several shots; "
                    "more shots with optimised masks add little (Fig. 6).")
-    runtime = "about 8 minutes at the default size on 2 cores (dictionary shared with the designs study)"
+    runtime = "about 10 minutes at the default size on 2 cores (dictionary shared with the designs study)"
 
     def grid(self, full):
         c = config(full)
