@@ -119,7 +119,12 @@ def cmd_check(a) -> int:
     for p, st in cal.meta["stats"].items():
         corr = st.get("correlation_with_nominal")
         print(f"  calibration {p}: mean transmission {st['mean_weight_x_views']:.3f}"
-              + (f", correlation with the nominal pattern {corr:.3f}" if corr is not None else ""))
+              + (f", correlation with the nominal pattern {corr:.3f} (worst view {st['worst_view_correlation']:.3f})"
+                 if corr is not None else ""))
+        if "flat_centroid_views" in st:
+            cy, cx = st["flat_centroid_views"]
+            print(f"  angular flat field centred {cy:+.2f}, {cx:+.2f} views off the centre view"
+                  + ("  <- check mask.origin" if max(abs(cy), abs(cx)) > 0.5 else ""))
     for n in rig.capture_names():
         cap = rig.capture(scene=n)
         print(f"  capture {n}: {cap.images.shape[0]} shot(s), saturated pixels {cap.meta['saturated_pixels']}")

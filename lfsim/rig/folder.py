@@ -438,6 +438,13 @@ class Recording:
                 if w.mean() * V * U < 0.02:
                     raise LfsimError(f"{what}: the flat field is nearly black (mean transmission "
                                      f"{w.mean() * V * U:.3g}); pinholes closed or lens capped?")
+                # the angular flat field: how much light each view brings; its centroid should sit
+                # on the centre view (a whole-macropixel error in mask.origin moves it by a view)
+                pv = w.mean(axis=(2, 3)) * V * U
+                cy = float((pv.sum(axis=1) * np.arange(V)).sum() / pv.sum() - (V - 1) / 2)
+                cx = float((pv.sum(axis=0) * np.arange(U)).sum() / pv.sum() - (U - 1) / 2)
+                st["flat_per_view"] = np.round(pv, 4).tolist()
+                st["flat_centroid_views"] = [cy, cx]
             else:
                 corr = C.correlation(w, nominal[name])
                 per_view = np.array([[C.correlation(w[v, u], nominal[name][v, u]) for u in range(U)]
