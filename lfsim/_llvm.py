@@ -12,7 +12,9 @@ Order of preference:
    interpreter, ``<prefix>/lib``);
 3. a system ``libLLVM`` of major version >= 17.
 
-If none is found, :data:`STATUS` says so and :mod:`lfsim.render.setup` uses ``scalar_rgb``.
+If none is found, :data:`STATUS` says so.  Whether the chosen library really works is checked
+by :func:`lfsim.render.setup.probe_backends` (in a subprocess); without it Mitsuba uses
+``scalar_rgb``.
 """
 
 from __future__ import annotations
@@ -20,7 +22,6 @@ from __future__ import annotations
 import glob
 import os
 import re
-import subprocess
 import sys
 
 MIN_MAJOR = 17
@@ -68,29 +69,6 @@ def configure() -> str | None:
         return None
     os.environ["DRJIT_LIBLLVM_PATH"] = found[0]
     return found[0]
-
-
-_PROBE = (
-    "import drjit as dr\n"
-    "from drjit.llvm import Float\n"
-    "x = dr.minimum(Float(1, 2, 3), Float(2, 1, 0)) + 1\n"
-    "dr.eval(x)\n"
-    "assert abs(float(dr.sum(x)[0] if hasattr(dr.sum(x), '__len__') else dr.sum(x)) - 4.0) < 1e-6\n"
-    "print('ok')\n"
-)
-
-
-def probe(timeout: float = 60.0) -> tuple[bool, str]:
-    """Run a tiny LLVM kernel in a subprocess; ``(ok, message)``. Never aborts this process."""
-    try:
-        r = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True,
-                           timeout=timeout, env=dict(os.environ))
-    except (OSError, subprocess.TimeoutExpired) as e:  # pragma: no cover - machine specific
-        return False, f"LLVM probe failed to run: {e}"
-    if r.returncode == 0 and "ok" in r.stdout:
-        return True, f"LLVM backend works ({os.environ.get('DRJIT_LIBLLVM_PATH', 'system default')})"
-    tail = (r.stderr.strip().splitlines() or ["exit code %d" % r.returncode])[-1]
-    return False, f"LLVM backend unusable ({tail})"
 
 
 STATUS: str | None = None

@@ -29,3 +29,28 @@ def shared_lightfield(name: str) -> Path:
     if d is None or not (d / name).is_dir():
         raise LfsimError(f"real light field {name!r} not found (set LFSIM_SHARED_LIGHTFIELDS to the folder holding it)")
     return d / name
+
+
+def cache_dir() -> Path:
+    """Root of every lfsim cache (renders, dictionaries, probes): ``$LFSIM_CACHE`` or ``~/.cache/lfsim``."""
+    p = Path(os.environ.get("LFSIM_CACHE") or Path.home() / ".cache" / "lfsim").expanduser().resolve()
+    p.mkdir(parents=True, exist_ok=True)
+    return p
+
+
+def atomic_write(dest, write) -> None:
+    """``write(tmp_path)`` then rename onto ``dest``; on any failure (Ctrl-C included) nothing stays."""
+    import tempfile
+
+    dest = os.fspath(dest)
+    d = os.path.dirname(os.path.abspath(dest))
+    os.makedirs(d, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(dest)[1], dir=d)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, dest)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise

@@ -36,6 +36,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .data import cache_dir  # noqa: F401  (studies import it from here)
 from .errors import LfsimError
 
 STUDIES: dict[str, type["Study"]] = {}
@@ -43,13 +44,6 @@ STUDIES: dict[str, type["Study"]] = {}
 
 def studies_dir() -> Path:
     return Path(os.environ.get("LFSIM_STUDIES", Path(__file__).resolve().parent.parent / "studies"))
-
-
-def cache_dir() -> Path:
-    """Shared cache root for renders, dictionaries and solves (``LFSIM_CACHE`` overrides)."""
-    p = Path(os.environ.get("LFSIM_CACHE", Path.home() / ".cache" / "lfsim"))
-    p.mkdir(parents=True, exist_ok=True)
-    return p
 
 
 def register(cls: type["Study"]) -> type["Study"]:

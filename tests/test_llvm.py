@@ -33,7 +33,7 @@ def test_missing_llvm_warns_once_and_does_not_abort():
 @pytest.mark.skipif(not glob.glob("/usr/lib/x86_64-linux-gnu/libLLVM-15.so*"), reason="no LLVM 15 here")
 def test_broken_llvm_is_detected_in_a_subprocess():
     lib = sorted(glob.glob("/usr/lib/x86_64-linux-gnu/libLLVM-15.so*"))[0]
-    r = _run("import lfsim\nfrom lfsim import _llvm\nok, msg = _llvm.probe()\nprint(ok, msg)\nprint('alive')",
-             DRJIT_LIBLLVM_PATH=lib)
+    r = _run("import lfsim\nfrom lfsim.render.setup import probe_backends\n"
+             "print(probe_backends(refresh=True)['llvm'])\nprint('alive')", DRJIT_LIBLLVM_PATH=lib)
     assert r.returncode == 0 and "alive" in r.stdout
     assert r.stdout.startswith("False")

@@ -10,29 +10,15 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 
 import numpy as np
 
+from ..data import atomic_write as _atomic_write
 from ..errors import LfsimError
 from ..lightfield import Geometry, LightField
 
 ATTR = "lfsim"
 _CH = {1: ("Y",), 3: ("R", "G", "B")}
-
-
-def _atomic_write(path: str, write) -> None:
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1], dir=d)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
 
 
 def _write_channels(path: str, channels: dict, meta: dict) -> None:

@@ -13,11 +13,10 @@ import glob
 import hashlib
 import json
 import os
-import tempfile
 
 import numpy as np
 
-from .setup import cache_dir
+from ..data import atomic_write, cache_dir
 
 
 def _code_hash() -> str:
@@ -59,21 +58,6 @@ def _default(o):
 def path(kind: str, scene: str, k: str, ext: str) -> str:
     safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in scene)
     return os.path.join(cache_dir(), "renders", safe, f"{kind}-{k}{ext}")
-
-
-def atomic_write(dest: str, write) -> None:
-    """``write(tmp_path)`` then rename to ``dest``; on any failure (also Ctrl-C) nothing stays."""
-    d = os.path.dirname(os.path.abspath(dest))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(dest)[1], dir=d)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, dest)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
 
 
 def save_array(dest: str, arr: np.ndarray, meta: dict) -> None:

@@ -28,6 +28,7 @@ import sys
 import warnings
 from dataclasses import dataclass
 
+from ..data import cache_dir
 from ..errors import LfsimError
 
 _PROBE = r"""
@@ -50,12 +51,6 @@ except Exception as e:
     out["cuda_error"] = str(e).splitlines()[0] if str(e) else type(e).__name__
 print("LFSIM_PROBE " + json.dumps(out))
 """
-
-
-def cache_dir() -> str:
-    """Root of lfsim's caches: ``$LFSIM_CACHE`` or ``~/.cache/lfsim``."""
-    d = os.environ.get("LFSIM_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "lfsim")
-    return os.path.abspath(d)
 
 
 def _probe_key() -> str:

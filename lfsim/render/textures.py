@@ -12,8 +12,8 @@ import os
 import numpy as np
 
 from ..errors import LfsimError
+from ..io.importers import srgb_to_linear
 
-SHARED = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "data", "lightfields"))
 
 #: centre-view files of the shared real light fields, with their licences
 REAL = {
@@ -22,11 +22,6 @@ REAL = {
     "illum-bikes": ("illum-bikes_4_eslf/lf_5_5.png", "research use, Kalantari et al. 2016 / Stanford Lytro archive"),
     "illum-0288": ("illum-IMG_0288_eslf/lf_5_5.png", "research use, Kalantari et al. 2016 / Stanford Lytro archive"),
 }
-
-
-def srgb_to_linear(a: np.ndarray) -> np.ndarray:
-    a = np.asarray(a, np.float32)
-    return np.where(a <= 0.04045, a / 12.92, ((a + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
 def _blur(img: np.ndarray, sigma: float) -> np.ndarray:
@@ -121,7 +116,10 @@ def real_centre_view(name: str, max_size: int | None = 512) -> np.ndarray:
     """Linear centre view of one of :data:`REAL` (read at run time from the shared folder)."""
     if name not in REAL:
         raise LfsimError(f"unknown real texture {name!r}; known: {', '.join(REAL)}")
-    path = os.path.join(SHARED, REAL[name][0])
+    from ..data import shared_lightfields_dir
+
+    root = shared_lightfields_dir()
+    path = os.path.join(str(root or "shared/data/lightfields"), REAL[name][0])
     if not os.path.exists(path):
         raise LfsimError(f"real texture {name!r}: {path} not found")
     from PIL import Image
