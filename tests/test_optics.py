@@ -239,3 +239,10 @@ def test_bad_inputs():
         op.patch_matrix(25, 0, 7)
     with pytest.raises(LfsimError, match="shape"):
         get_design("random").build((5, 5, 10))
+
+
+def test_alignment_flag():
+    assert get_design("random", shear=0.5).aligned
+    assert get_design("random", shear=1.0, mask_pitch=1.0).aligned  # point footprint, whole-pixel view shifts
+    assert get_design("random", shear=0.0).aligned
+    assert not get_design("random", shear=0.5, mask_pitch=0.7).aligned

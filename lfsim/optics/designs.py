@@ -206,8 +206,11 @@ class MaskAtOffset(CameraDesign):
 
     @property
     def aligned(self) -> bool:
-        """True when the discrete model is an exact lookup (integer alignment)."""
-        return abs(self.px_step - 1) < 1e-9 and abs(self.view_shift - round(self.view_shift)) < 1e-9
+        """True when the discrete model is an exact lookup: each pixel footprint is one whole
+        mask pixel (``px_step = 1``) or a point (``px_step = 0``, mask in the aperture), and
+        views shift by whole mask pixels."""
+        step_ok = abs(self.px_step - 1) < 1e-9 or abs(self.px_step) < 1e-12
+        return step_ok and abs(self.view_shift - round(self.view_shift)) < 1e-9
 
     def mask_tile(self, k: int = 0, shape=None) -> np.ndarray:
         """The pattern used in shot ``k`` (the whole mask when untiled; needs ``shape``)."""

@@ -69,7 +69,7 @@ def test_mask_geometries_match_their_operator(label, reference):
          "mask-on-sensor": MaskAtOffset(pattern="random", shear=0.0),
          "mask-in-aperture": MaskAtOffset(pattern="random", shear=1.0)}[label]
     # s = 1: every pixel sees the same mask pixel per view, an exact lookup as well
-    assert d.aligned or label == "mask-in-aperture", (d.px_step, d.view_shift)
+    assert d.aligned, (d.px_step, d.view_shift)
     e, mc, cap = _errors(d, reference[0], 16)
     assert 0.8 < e / mc < 1.25, (e, mc)
 
