@@ -58,6 +58,10 @@ class DictionaryLearner(TransformerMixin, BaseEstimator):
         Epochs (coding + atom sweep) of :meth:`fit`.
     batch_size : int
         Patches per OMP batch (memory only; the result does not depend on it).
+    init : ndarray (n_features, k) or None
+        Initial atoms (columns, e.g. an analytic basis); the remaining ``n_atoms - k``
+        atoms start as random training patches.  ``None``: a constant atom plus random
+        training patches.
     random_state : int, Generator or None
     verbose : int
         Print one line per epoch when > 0.
@@ -73,8 +77,9 @@ class DictionaryLearner(TransformerMixin, BaseEstimator):
     """
 
     def __init__(self, n_atoms: int = 256, sparsity: int = 8, n_iter: int = 10, batch_size: int = 512,
-                 random_state=None, verbose: int = 0):
+                 init=None, random_state=None, verbose: int = 0):
         self.n_atoms = n_atoms
+        self.init = init
         self.sparsity = sparsity
         self.n_iter = n_iter
         self.batch_size = batch_size
@@ -106,15 +111,24 @@ class DictionaryLearner(TransformerMixin, BaseEstimator):
         N, n = X.shape
         d = int(self.n_atoms)
         D = np.empty((n, d), np.float32)
-        D[:, 0] = 1.0 / np.sqrt(n)
+        if self.init is not None:
+            I0 = check_array(self.init, "initial atoms", 2)
+            if I0.shape[0] != n:
+                raise LfsimError(f"initial atoms have {I0.shape[0]} rows, the patches {n} features")
+            I0 = I0[:, :d]
+            k0 = I0.shape[1]
+            D[:, :k0] = I0 / np.maximum(np.linalg.norm(I0, axis=0), 1e-30)
+        else:
+            D[:, 0] = 1.0 / np.sqrt(n)
+            k0 = 1
         norms = np.linalg.norm(X, axis=1)
         good = np.nonzero(norms > 1e-8 * max(norms.max(initial=0), 1e-30))[0]
-        take = rng.permutation(good)[: d - 1]
-        D[:, 1:1 + len(take)] = (X[take] / norms[take, None]).T
-        rest = d - 1 - len(take)
+        take = rng.permutation(good)[: d - k0]
+        D[:, k0:k0 + len(take)] = (X[take] / norms[take, None]).T
+        rest = d - k0 - len(take)
         if rest > 0:
             G = rng.standard_normal((n, rest)).astype(np.float32)
-            D[:, 1 + len(take):] = G / np.linalg.norm(G, axis=0)
+            D[:, k0 + len(take):] = G / np.linalg.norm(G, axis=0)
         return D
 
     def _epoch(self, X, D, rng):

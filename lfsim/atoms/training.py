@@ -87,7 +87,7 @@ DEMO_SETTINGS = {"patch": 7, "views": 5, "atoms": 1225, "sparsity": 8, "random":
 
 def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000, coreset_size: int = 50_000,
                      random_count: int | None = None, sparsity: int = 8, epochs: int = 10, seed: int = 0,
-                     verbose: int = 0, scale: float | None = None) -> Dictionary:
+                     verbose: int = 0, scale: float | None = None, init: str = "dct") -> Dictionary:
     """Learn a :class:`Dictionary` from light field files/folders (or LightField objects)."""
     from .learn import DictionaryLearner
 
@@ -110,10 +110,13 @@ def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000
     if verbose:
         print(f"training set: {len(X)} patches of {patch}x{patch}x{V}x{U} (coreset of {nr} random) "
               f"in {time.perf_counter() - t0:.1f} s", flush=True)
+    from .bases import dct4
+
+    # start from the 4D DCT (plus training patches beyond n atoms): the sweeps only improve on it
     est = DictionaryLearner(n_atoms=atoms, sparsity=sparsity, n_iter=epochs, random_state=seed,
-                            verbose=verbose).fit(X)
+                            init=dct4((patch, patch, V, U)) if init == "dct" else None, verbose=verbose).fit(X)
     meta = {"kind": "learned", "sources": names,
-            "learner": {"algorithm": "approximate K-SVD + batched OMP", "sparsity": sparsity, "epochs": epochs,
+            "learner": {"algorithm": "approximate K-SVD + batched OMP", "init": init, "sparsity": sparsity, "epochs": epochs,
                         "random_patches": nr, "coreset": len(X), "seed": seed},
             "train_error": est.error_[-1] if est.error_ else None, "learn_time_s": time.perf_counter() - t0}
     return Dictionary(est.atoms_, (patch, patch, V, U), meta)
@@ -129,7 +132,7 @@ def demo_dictionary(verbose: bool = True, refresh: bool = False) -> Dictionary:
     from ..data import shared_lightfield
 
     s = DEMO_SETTINGS
-    tag = "demo-{patch}x{patch}x{views}x{views}-{atoms}-k{sparsity}-r{random}-c{coreset}-e{epochs}-s{seed}".format(**s)
+    tag = "demo-dctinit-{patch}x{patch}x{views}x{views}-{atoms}-k{sparsity}-r{random}-c{coreset}-e{epochs}-s{seed}".format(**s)
     path = os.path.join(cache_dir(), "dictionaries", tag + ".npz")
     if os.path.isfile(path) and not refresh:
         return Dictionary.load(path)

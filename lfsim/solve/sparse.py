@@ -263,6 +263,7 @@ def _lars_chunk(op, Y: np.ndarray, lam: float, max_steps: int, kmax: int):
     idx = np.full((B, kmax), -1, np.int64)
     x = np.zeros((B, kmax))
     cols = np.zeros((B, kmax, m))
+    Gm = np.zeros((B, kmax, kmax))  # Gram of the active columns, kept up to date
     nact = np.zeros(B, np.int64)
     steps = np.zeros(B, np.int64)
     converged = np.zeros(B, bool)
@@ -271,6 +272,7 @@ def _lars_chunk(op, Y: np.ndarray, lam: float, max_steps: int, kmax: int):
     start = np.nonzero(~done)[0]
     if start.size and kmax > 0:
         cols[start, 0] = op.sub(start).cols(j0[start, None])[:, 0]
+        Gm[start, 0, 0] = np.einsum("bm,bm->b", cols[start, 0], cols[start, 0])
         idx[start, 0] = j0[start]
         inset[start, j0[start]] = True
         nact[start] = 1
@@ -287,7 +289,7 @@ def _lars_chunk(op, Y: np.ndarray, lam: float, max_steps: int, kmax: int):
         rb = np.arange(b)
         k = int(nact[act].max())
         AS = cols[act, :k]
-        G = np.matmul(AS, AS.transpose(0, 2, 1))
+        G = Gm[act, :k, :k]
         n_a = nact[act]
         ia = idx[act, :k]
         sgn = np.sign(np.take_along_axis(c[act], np.maximum(ia, 0), 1)).astype(np.float64)
@@ -342,6 +344,11 @@ def _lars_chunk(op, Y: np.ndarray, lam: float, max_steps: int, kmax: int):
                 idx[g, s_] = idx[g, last]
                 x[g, s_] = x[g, last]
                 cols[g, s_] = cols[g, last]
+                Gm[g, s_, :] = Gm[g, last, :]
+                Gm[g, :, s_] = Gm[g, :, last]
+                Gm[g, s_, s_] = Gm[g, last, last]
+            Gm[g, last, :] = 0.0
+            Gm[g, :, last] = 0.0
             idx[g, last] = -1
             x[g, last] = 0.0
             cols[g, last] = 0.0
@@ -364,6 +371,11 @@ def _lars_chunk(op, Y: np.ndarray, lam: float, max_steps: int, kmax: int):
             idx[ga, s_] = ja
             x[ga, s_] = 0.0
             cols[ga, s_] = newc[add]
+            ha = h[add]
+            kk = ha.shape[1]
+            Gm[ga, s_, :kk] = ha
+            Gm[ga, :kk, s_] = ha
+            Gm[ga, s_, s_] = np.einsum("bm,bm->b", newc[add], newc[add])
             inset[ga, ja] = True
             nact[ga] = s_ + 1
     # exact coefficients on the final active set: A_S^T A_S x = A_S^T y - lam_end * sign
