@@ -1,0 +1,74 @@
+"""Regression floors: capture and reconstruct rendered and real light fields.
+
+Each floor sits safely below the PSNR measured when it was set (both written next to it).
+PSNR is the mean per-view luma PSNR on linear values clipped to [0, 1], one patch width of
+border excluded.
+"""
+
+import numpy as np
+import pytest
+
+from lfsim.atoms import analytic_dictionary
+from lfsim.commands import simulate_capture
+from lfsim.metrics import lf_scores
+from lfsim.optics import get_design
+from lfsim.sensor import SensorModel
+from lfsim.solve import reconstruct
+
+
+def _score(lf, rec, p):
+    return lf_scores(lf.data, rec.data, border=p)["psnr_y_mean_views"]
+
+
+@pytest.mark.render
+def test_rendered_cards_random_mask_dct_floor():
+    render = pytest.importorskip("lfsim.render")
+    lf = render.render_lightfield("cards", views=5, size=(64, 64), spp=16)
+    cap = simulate_capture(lf, get_design("random"), SensorModel(), seed=0)
+    D = analytic_dictionary("dct", (7, 7, 5, 5))
+    rec, rep = reconstruct(cap, D, solver="omp", sparsity=8, stride=2)
+    psnr = _score(lf, rec, 7)
+    assert psnr > 15.0, psnr  # measured 16.74 dB
+    assert rep["patches"] == 3 * 30 * 30
+
+
+def test_real_lightfield_crop_floor(shared_lf_dir):
+    from lfsim.atoms.training import load_lightfield
+    from lfsim.lightfield import LightField
+
+    lf = load_lightfield(f"{shared_lf_dir}/hci-antinous", views=5, scale=0.25)
+    lf = LightField(lf.data[:, :, 32:96, 32:96], lf.geometry)
+    cap = simulate_capture(lf, get_design("random"), SensorModel(), seed=0)
+    D = analytic_dictionary("dct", (7, 7, 5, 5))
+    rec, _ = reconstruct(cap, D, solver="omp", sparsity=8, stride=2)
+    psnr = _score(lf, rec, 7)
+    assert psnr > 24.5, psnr  # measured 26.36 dB
+
+
+@pytest.mark.slow
+def test_learned_dictionary_beats_dct_by_3db_on_held_out_real_lightfield(shared_lf_dir):
+    """The demo dictionary is learned on the Illum and Lytro light fields, never on HCI."""
+    from lfsim.atoms.training import load_lightfield
+    from lfsim.solve import demo_dictionary
+    from lfsim.solve.evaluate import evaluate
+
+    lf = load_lightfield(f"{shared_lf_dir}/hci-antinous", views=5, scale=0.25)
+    D = demo_dictionary(verbose=False)
+    learned, _ = evaluate(lf, design="random", dictionary=D, solver="omp", sparsity=8, stride=2)
+    dct, _ = evaluate(lf, design="random", dictionary="dct", patch=7, solver="omp", sparsity=8, stride=2)
+    gain = learned["psnr_y_mean_views"] - dct["psnr_y_mean_views"]
+    assert gain >= 3.0, (learned["psnr_y_mean_views"], dct["psnr_y_mean_views"])  # measured 30.8 vs 26.0 dB
+    assert learned["psnr_y_mean_views"] > 29.0  # measured 30.8 dB
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_rendered_cards_learned_dictionary_floor():
+    render = pytest.importorskip("lfsim.render")
+    from lfsim.solve import demo_dictionary
+
+    lf = render.render_lightfield("cards", views=5, size=(64, 64), spp=16)
+    cap = simulate_capture(lf, get_design("random"), SensorModel(), seed=0)
+    rec, _ = reconstruct(cap, demo_dictionary(verbose=False), solver="omp", sparsity=8, stride=2)
+    psnr = _score(lf, rec, 7)
+    assert psnr > 24.0, psnr  # measured 26.2 dB (the 4D DCT gives 16.7 dB on the same capture)
