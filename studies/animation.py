@@ -15,7 +15,7 @@ import numpy as np
 
 from lfsim.study import Study, register
 
-APERTURE = 0.05
+APERTURE = 0.02  # the scene default: at most ~0.65 px per view step at 192 px wide
 FOCUS = 1.1  # the carousel manifest's focal distance
 
 
@@ -42,7 +42,7 @@ class Animation(Study):
     description = "Every frame of the animated carousel captured with one coded image and reconstructed (Fig. 12)"
     paper_claim = ("Dynamic events can be recovered because a 4D light field is reconstructed from a single 2D "
                    "sensor image per frame (Fig. 12, qualitative).")
-    runtime = "about 1.5 min at the default size on 2 cores (renders and dictionary cached)"
+    runtime = "3 min cold on 2 cores shared with other jobs (16 renders + dictionary learning), about 1 min cached"
 
     def grid(self, full):
         return [{"frame": k} for k in range(_config(full)["frames"])]

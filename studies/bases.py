@@ -33,7 +33,7 @@ class Bases(Study):
     description = "Compressibility in DCT / Haar / PCA / learned atoms and single-shot reconstruction with each (Fig. 2, 14)"
     paper_claim = ("Light field atoms give better compression quality than DCT, Haar or PCA bases, and combined "
                    "with sparse coding give the best reconstruction from a single coded 2D projection (Fig. 2).")
-    runtime = "about 1.5 min at the default size on 2 cores (dictionary shared with other studies, cached)"
+    runtime = "3 min on 2 cores shared with other jobs (5x5x5x5 dictionary cached)"
 
     def grid(self, full):
         return ([{"task": "compress", "basis": b, "kappa": k} for b in BASES for k in KAPPAS]

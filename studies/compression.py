@@ -31,7 +31,7 @@ class Compression(Study):
     description = "4D light field compression: kappa coefficients per 9x9x5x5 patch, atoms vs DCT (Sec. 7.2, Fig. 14)"
     paper_claim = ("Light field atoms allow high image quality with a low number of coefficients; "
                    "atoms achieve a higher quality than DCT coefficients (Fig. 14).")
-    runtime = "about 2 min at the default size on 2 cores (dictionary learning ~1 min, cached)"
+    runtime = "3.5 min cold on 2 cores shared with other jobs (2.6 min learning the 9x9x5x5 dictionary), under 1 min with it cached"
 
     def grid(self, full):
         return [{"basis": b, "kappa": k} for b in ("dct", "atoms") for k in KAPPAS]

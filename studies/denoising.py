@@ -32,7 +32,7 @@ class Denoising(Study):
     description = "4D light field denoising by sparse coding with atoms vs a 2D per-view baseline (Sec. 7.3, Fig. 15)"
     paper_claim = ("Sparse coding with 4D dictionaries removes noise from 4D light fields, a nonlinear 4D "
                    "denoising filter (Fig. 15, qualitative).")
-    runtime = "about 2 min at the default size on 2 cores (4D dictionary shared with other studies, cached)"
+    runtime = "5 min on 2 cores shared with other jobs (low-noise OMP needs many atoms; 4D dictionary cached)"
 
     def grid(self, full):
         return [{"sigma": s, "method": m} for s in SIGMAS for m in METHODS]

@@ -93,7 +93,7 @@ class Overcompleteness(Study):
     paper_claim = ("Reconstruction quality is best for 1-2x overcomplete dictionaries and drops below and above; "
                    "in 10x dictionaries most atoms are rarely used, while a 0.5x dictionary uses all atoms about "
                    "equally (Fig. 5).")
-    runtime = "about 4 min at the default size on 2 cores (10 dictionaries learned once, cached)"
+    runtime = "12 min cold on 2 cores shared with other jobs (ten dictionaries learned), about 2 min cached"
 
     def grid(self, full):
         return [{"case": c, "overcompleteness": r} for c in ("flatland", "4d") for r in RATIOS]

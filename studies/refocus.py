@@ -54,7 +54,7 @@ class Refocus(Study):
     description = "Synthetic refocus of light fields reconstructed from one coded image vs ground truth (Fig. 10)"
     paper_claim = ("A 4D light field reconstructed from a single coded projection shows parallax and allows "
                    "post-capture refocus by shearing and averaging the views (Fig. 10, qualitative).")
-    runtime = "about 1.5 min at the default size on 2 cores (renders and dictionaries cached)"
+    runtime = "5 min cold on 2 cores shared with other jobs (renders, two dictionaries), about 1 min cached"
 
     def grid(self, full):
         c = _config(full)

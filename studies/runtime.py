@@ -56,7 +56,7 @@ class Runtime(Study):
     description = "PSNR against wall time across solvers, K / lambda, stride, patch and dictionary size, Pareto front"
     paper_claim = ("Reconstruction solves many small independent problems; the paper's exact L1 homotopy took ~18 h "
                    "per colour light field on 8 cores. No error-vs-time trade-off is reported.")
-    runtime = "about 3 min at the default size on 2 cores (dictionaries shared with other studies, cached)"
+    runtime = "17 min cold on 2 cores shared with other jobs (5 dictionaries learned), about 4 min with dictionaries cached"
 
     def grid(self, full):
         return _grid()

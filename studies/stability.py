@@ -52,7 +52,7 @@ class Stability(Study):
     description = "Numerical stability across extremes: shear, tau, noise, dark/saturated/HDR scenes, lambda/K, singular masks"
     paper_claim = ("No claim in the paper; required behaviour: every case either gives a finite light field or stops "
                    "with a one-line reason, never NaN/Inf or a traceback.")
-    runtime = "about 1.5 min at the default size on 2 cores (dictionary shared with other studies, cached)"
+    runtime = "3.5 min on 2 cores shared with other jobs (dictionary cached)"
 
     def grid(self, full):
         return _cases()

@@ -50,7 +50,7 @@ class Undappling(Study):
     description = "Conventional photo from a coded image: divide the mask out, clean with a coupled 2D dictionary (Sec. 7.1, Fig. 13)"
     paper_claim = ("The known projection of the mask can be divided out; remaining noise patterns in out-of-focus "
                    "regions are further reduced using a coupled dictionary method (Fig. 13, qualitative).")
-    runtime = "about 1.5 min at the default size on 2 cores (coupled dictionaries cached)"
+    runtime = "4.5 min cold on 2 cores shared with other jobs (renders, coupled dictionaries), under 1 min cached"
 
     def grid(self, full):
         return [{"scene": s, "design": d} for s in SCENES for d in DESIGNS]
