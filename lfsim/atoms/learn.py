@@ -94,14 +94,15 @@ class DictionaryLearner(TransformerMixin, BaseEstimator):
                 raise LfsimError(f"DictionaryLearner: {name} must be a positive integer, got {v!r}")
 
     def _validate(self, X, reset: bool):
-        X = check_array(X, "training patches", 2)
-        if X.shape[0] < 1 or X.shape[1] < 1:
-            raise LfsimError(f"training patches: need at least one patch of one feature, got {X.shape}")
-        if not reset and X.shape[1] != self.n_features_in_:
-            raise LfsimError(f"training patches have {X.shape[1]} features, the dictionary {self.n_features_in_}")
-        if reset:
-            self.n_features_in_ = X.shape[1]
-        return X
+        """scikit-learn's input validation (dense, finite, 2D, consistent features), as float32."""
+        from sklearn.utils.validation import validate_data
+
+        try:
+            Xv = validate_data(self, X, reset=reset, dtype=[np.float64, np.float32], ensure_min_samples=1)
+        except ValueError as e:
+            raise LfsimError(str(e)) from None
+        self._in_dtype = Xv.dtype
+        return np.ascontiguousarray(Xv, dtype=np.float32)
 
     def _rng(self):
         rs = self.random_state
@@ -209,6 +210,11 @@ class DictionaryLearner(TransformerMixin, BaseEstimator):
         self.n_iter_ += 1
         return self
 
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.transformer_tags.preserves_dtype = ["float64", "float32"]
+        return tags
+
     @property
     def components_(self) -> np.ndarray:
         if not hasattr(self, "atoms_"):
@@ -222,7 +228,7 @@ class DictionaryLearner(TransformerMixin, BaseEstimator):
         check_is_fitted(self, "atoms_")
         X = self._validate(X, reset=False)
         idx, val, _ = _code(self.atoms_, X, int(sparsity or self.sparsity), int(self.batch_size))
-        out = np.zeros((X.shape[0], self.atoms_.shape[1]), np.float32)
+        out = np.zeros((X.shape[0], self.atoms_.shape[1]), self._in_dtype)
         np.add.at(out, (np.repeat(np.arange(X.shape[0]), idx.shape[1]), idx.ravel()), val.ravel())
         return out
 

@@ -120,3 +120,11 @@ def test_atom_mosaic(tmp_path, rng):
     # 5 x 4 atoms, each (2*3) x (4*3) plus 1-pixel gaps
     assert img.shape == (4 * 7 + 1, 5 * 13 + 1) and img.min() >= 0 and img.max() <= 1
     assert plot_atoms(D, str(tmp_path / "a.png")) and (tmp_path / "a.png").stat().st_size > 1000
+
+
+def test_sklearn_check_estimator():
+    from sklearn.utils.estimator_checks import check_estimator
+
+    res = check_estimator(DictionaryLearner(n_atoms=5, sparsity=2, n_iter=2, random_state=0), on_fail=None)
+    failed = [(r["check_name"], str(r["exception"])[:100]) for r in res if r["status"] == "failed"]
+    assert not failed, failed
