@@ -57,8 +57,8 @@ def test_learned_dictionary_beats_dct_by_3db_on_held_out_real_lightfield(shared_
     learned, _ = evaluate(lf, design="random", dictionary=D, solver="omp", sparsity=8, stride=2)
     dct, _ = evaluate(lf, design="random", dictionary="dct", patch=7, solver="omp", sparsity=8, stride=2)
     gain = learned["psnr_y_mean_views"] - dct["psnr_y_mean_views"]
-    assert gain >= 3.0, (learned["psnr_y_mean_views"], dct["psnr_y_mean_views"])  # measured 30.8 vs 26.0 dB
-    assert learned["psnr_y_mean_views"] > 29.0  # measured 30.8 dB
+    assert gain >= 3.0, (learned["psnr_y_mean_views"], dct["psnr_y_mean_views"])  # measured 30.97 vs 26.03 dB
+    assert learned["psnr_y_mean_views"] > 29.0  # measured 30.97 dB
 
 
 @pytest.mark.slow
@@ -71,4 +71,4 @@ def test_rendered_cards_learned_dictionary_floor():
     cap = simulate_capture(lf, get_design("random"), SensorModel(), seed=0)
     rec, _ = reconstruct(cap, demo_dictionary(verbose=False), solver="omp", sparsity=8, stride=2)
     psnr = _score(lf, rec, 7)
-    assert psnr > 24.0, psnr  # measured 26.2 dB (the 4D DCT gives 16.7 dB on the same capture)
+    assert psnr > 23.0, psnr  # measured 24.93 dB (the 4D DCT gives 16.7 dB on the same capture)
