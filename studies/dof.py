@@ -111,17 +111,23 @@ class DepthOfField(Study):
         gt = _mono(lf.data)
         gt = gt / max(float(gt.max()), 1e-6) * 0.9
         t0 = time.perf_counter()
-        rec, rep, _ = capture_and_reconstruct(gt, get_design("random"), ctx.shared["D"], solver="omp",
-                                              sparsity=c["K"], stride=1, merge="median")
+        rec, rep, cap = capture_and_reconstruct(gt, get_design("random"), ctx.shared["D"], solver="omp",
+                                                sparsity=c["K"], stride=1, merge="median")
         t_rec = time.perf_counter() - t0
+        # no angular information: the coded image with the mask divided out, as every view
+        from lfsim.apps.undappling import divide_mask
+
+        flat = np.clip(np.broadcast_to(divide_mask(cap.images, cap.operator)[None, None], gt.shape), 0, 1)
         len_lf = lenslet_views(gt)
         b = c["patch"]
         sc, sl = lf_scores(gt, rec, border=b), lf_scores(gt, len_lf, border=b)
+        s2 = lf_scores(gt, flat, border=b)
         d = float(abs(disparity({**cam, "aperture": A}, cell["distance"])))
         tag = f"a{cell['aperture']:g}-z{cell['distance']:g}"
         np.save(ctx.outdir / f"centre-{tag}.npy", np.stack([gt[2, 2, :, :, 0], rec[2, 2, :, :, 0], len_lf[2, 2, :, :, 0]]))
         return {"aperture_m": A, "disparity_px": d, "in_training_range": bool(d <= TRAIN_DISPARITY + 1e-6),
                 "psnr_compressive": sc["psnr_rgb"], "psnr_lenslet": sl["psnr_rgb"],
+                "psnr_2d_baseline": s2["psnr_rgb"],
                 "ssim_compressive": sc["ssim_y_mean_views"], "ssim_lenslet": sl["ssim_y_mean_views"],
                 "border_px": b, "reconstruct_seconds": t_rec}
 
@@ -138,6 +144,9 @@ class DepthOfField(Study):
         ls = [r for r in rows if r["aperture"] == 1.0]
         if ls:
             series["lenslet (upsampled), training aperture"] = ([r["distance"] for r in ls], [r["psnr_lenslet"] for r in ls])
+            if all("psnr_2d_baseline" in r for r in ls):
+                series["no angle: mask divided out, every view"] = ([r["distance"] for r in ls],
+                                                                   [r["psnr_2d_baseline"] for r in ls])
         viz.line_plot(ctx.outdir / "dof_psnr.png", series, "chart distance (m), focal plane at 1 m", "PSNR (dB)",
                       "Depth of field (dictionary trained at the middle aperture)", vlines=[FOCUS])
         figs.append("dof_psnr.png")
@@ -178,6 +187,11 @@ class DepthOfField(Study):
             dec = all(get[(1.0, FOCUS)]["psnr_compressive"] >= get[(1.0, z)]["psnr_compressive"] for z in near)
             out.append(f"Quality decreases away from the focal plane at the training aperture: {'yes' if dec else 'no'} "
                        f"({'agrees' if dec else 'differs'}).")
+            if all("psnr_2d_baseline" in get[(1.0, z)] for z in near):
+                gain = [get[(1.0, z)]["psnr_compressive"] - get[(1.0, z)]["psnr_2d_baseline"] for z in near]
+                out.append("Against a reconstruction without angular information (mask divided out, used as every "
+                           "view), training aperture: " + ", ".join(f"{z:g} m {g:+.1f}" for z, g in zip(near, gain))
+                           + " dB (beyond the paper: how much parallax the reconstruction actually recovers).")
             out.append(f"Parallax beyond the training range (2x aperture, {len(out_of)} distances with disparity > "
                        f"{TRAIN_DISPARITY:g} px): mean drop vs the training aperture {drop:.2f} dB "
                        f"({'agrees' if drop > 0.5 else 'differs'} with 'a drop when parallax exceeds the training data'); "

@@ -87,26 +87,34 @@ class Refocus(Study):
         if f.exists():
             rec = np.load(f)
             secs = float(np.load(ctx.outdir / f"recon-{scene}-seconds.npy"))
+            flat = np.load(ctx.outdir / f"recon-{scene}-divided.npy")
         else:
-            rec, rep, _ = capture_and_reconstruct(LightField(gt), get_design("random"), D, solver="omp",
-                                                  sparsity=c["K"], stride=1, merge="median")
+            from lfsim.apps.undappling import divide_mask
+
+            rec, rep, cap = capture_and_reconstruct(LightField(gt), get_design("random"), D, solver="omp",
+                                                    sparsity=c["K"], stride=1, merge="median")
             secs = rep["time_total_s"]
+            flat = divide_mask(cap.images, cap.operator)
             np.save(f, rec)
             np.save(ctx.outdir / f"recon-{scene}-seconds.npy", np.array(secs))
-        ctx.shared["rec"][scene] = (gt, rec, secs)
-        return gt, rec, secs
+            np.save(ctx.outdir / f"recon-{scene}-divided.npy", flat)
+        ctx.shared["rec"][scene] = (gt, rec, secs, flat)
+        return gt, rec, secs, flat
 
     def run_cell(self, cell, ctx):
         from lfsim.lightfield import refocus
         from lfsim.metrics import lf_scores, psnr, ssim
 
-        gt, rec, secs = self._pair(cell["scene"], ctx)
+        gt, rec, secs, flat = self._pair(cell["scene"], ctx)
         a = refocus(gt, cell["disparity"])[..., 0]
         b = refocus(rec, cell["disparity"])[..., 0]
         bd = 5
         crop = (slice(bd, -bd), slice(bd, -bd))
         np.save(ctx.outdir / f"refocus-{cell['scene']}-{cell['target']}.npy", np.stack([a, b]))
+        # no angular information: refocusing identical views gives the mask-divided image itself
+        f2 = np.clip(flat[..., 0], 0, 1)
         return {"psnr_refocused": psnr(a[crop], b[crop]), "ssim_refocused": ssim(a[crop], b[crop]),
+                "psnr_refocused_2d_baseline": psnr(a[crop], f2[crop]),
                 "psnr_lightfield": lf_scores(gt, rec, border=bd)["psnr_rgb"], "border_px": bd,
                 "reconstruct_seconds": secs}
 
@@ -142,7 +150,9 @@ class Refocus(Study):
                            + f" (lowest {lo['psnr_refocused']:.2f} dB; "
                            f"{'agrees' if lo['psnr_refocused'] > 25 else 'differs'}: refocus "
                            f"{'matches' if lo['psnr_refocused'] > 25 else 'departs from'} the ground truth's "
-                           f"at every depth, threshold 25 dB).")
+                           f"at every depth, threshold 25 dB); without angular information (mask divided out): "
+                           + ", ".join(f"{r['target']} {r.get('psnr_refocused_2d_baseline', float('nan')):.2f}" for r in rs)
+                           + " dB.")
         if out:
             out.append(f"Figures: {', '.join(figs)}.")
         return out
