@@ -264,6 +264,7 @@ def _lars_chunk(op, Y: np.ndarray, lam: float, max_steps: int, kmax: int):
     x = np.zeros((B, kmax))
     cols = np.zeros((B, kmax, m))
     Gm = np.zeros((B, kmax, kmax))  # Gram of the active columns, kept up to date
+    Gi = np.zeros((B, kmax, kmax))  # its inverse, updated by bordering / Schur downdates
     nact = np.zeros(B, np.int64)
     steps = np.zeros(B, np.int64)
     converged = np.zeros(B, bool)
@@ -273,6 +274,7 @@ def _lars_chunk(op, Y: np.ndarray, lam: float, max_steps: int, kmax: int):
     if start.size and kmax > 0:
         cols[start, 0] = op.sub(start).cols(j0[start, None])[:, 0]
         Gm[start, 0, 0] = np.einsum("bm,bm->b", cols[start, 0], cols[start, 0])
+        Gi[start, 0, 0] = 1.0 / np.maximum(Gm[start, 0, 0], 1e-30)
         idx[start, 0] = j0[start]
         inset[start, j0[start]] = True
         nact[start] = 1
@@ -289,12 +291,11 @@ def _lars_chunk(op, Y: np.ndarray, lam: float, max_steps: int, kmax: int):
         rb = np.arange(b)
         k = int(nact[act].max())
         AS = cols[act, :k]
-        G = Gm[act, :k, :k]
         n_a = nact[act]
         ia = idx[act, :k]
         sgn = np.sign(np.take_along_axis(c[act], np.maximum(ia, 0), 1)).astype(np.float64)
         sgn[ia < 0] = 0.0
-        w = _solve_padded(G, sgn, n_a)
+        w = np.einsum("bkl,bl->bk", Gi[act, :k, :k], sgn)
         u = np.matmul(w[:, None, :], AS)[:, 0]
         a = sop.corr(u.astype(np.float32))
         Cb = lam_cur[act]
@@ -349,6 +350,14 @@ def _lars_chunk(op, Y: np.ndarray, lam: float, max_steps: int, kmax: int):
                 Gm[g, s_, s_] = Gm[g, last, last]
             Gm[g, last, :] = 0.0
             Gm[g, :, last] = 0.0
+            if s_ != last:  # the same permutation on the inverse: swap s_ and last
+                Gi[g, [s_, last], :] = Gi[g, [last, s_], :]
+                Gi[g, :, [s_, last]] = Gi[g, :, [last, s_]]
+            f = Gi[g, :last, last].copy()
+            gg = Gi[g, last, last]
+            Gi[g, :last, :last] -= np.outer(f, f) / (gg if abs(gg) > 1e-300 else 1e-300)
+            Gi[g, last, :] = 0.0
+            Gi[g, :, last] = 0.0
             idx[g, last] = -1
             x[g, last] = 0.0
             cols[g, last] = 0.0
@@ -357,8 +366,9 @@ def _lars_chunk(op, Y: np.ndarray, lam: float, max_steps: int, kmax: int):
         if jr.size:
             newc = sop.sub(jr).cols(jj[jr, None])[:, 0].astype(np.float64)  # (nj, m)
             h = np.matmul(AS[jr], newc[:, :, None])[..., 0]
-            t = _solve_padded(G[jr], h, n_a[jr])
-            resid = 1.0 - np.einsum("bk,bk->b", h, t)
+            t = np.einsum("bkl,bl->bk", Gi[act[jr], :k, :k], h)
+            cn = np.einsum("bm,bm->b", newc, newc)
+            resid = cn - np.einsum("bk,bk->b", h, t)
             g = act[jr]
             j = jj[jr]
             full_ = nact[g] >= kmax
@@ -375,7 +385,14 @@ def _lars_chunk(op, Y: np.ndarray, lam: float, max_steps: int, kmax: int):
             kk = ha.shape[1]
             Gm[ga, s_, :kk] = ha
             Gm[ga, :kk, s_] = ha
-            Gm[ga, s_, s_] = np.einsum("bm,bm->b", newc[add], newc[add])
+            Gm[ga, s_, s_] = cn[add]
+            # bordered inverse: [[Mi + t t^T / q, -t / q], [-t^T / q, 1 / q]], q = Schur complement
+            ta = t[add]
+            q = resid[add]
+            Gi[ga, :kk, :kk] += np.einsum("bk,bl->bkl", ta, ta) / q[:, None, None]
+            Gi[ga, s_, :kk] = -ta / q[:, None]
+            Gi[ga, :kk, s_] = -ta / q[:, None]
+            Gi[ga, s_, s_] = 1.0 / q
             inset[ga, ja] = True
             nact[ga] = s_ + 1
     # exact coefficients on the final active set: A_S^T A_S x = A_S^T y - lam_end * sign
