@@ -80,7 +80,7 @@ class DepthOfField(Study):
     paper_claim = ("The compressive camera preserves most of the image resolution at the focal plane, unlike a lenslet "
                    "array; quality decreases with distance to the focal plane, and drops when parallax exceeds that "
                    "of the training data (Fig. 7, green plot).")
-    runtime = "10 min cold on 2 cores shared with other jobs (33 renders + dictionary learning), about 3.5 min cached"
+    runtime = "10 min cold on 2 cores shared with other jobs (33 renders + dictionary learning), about 1 min cached"
 
     def grid(self, full):
         return [{"aperture": a, "distance": z} for a in APERTURES for z in DISTANCES]
