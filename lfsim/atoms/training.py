@@ -13,7 +13,6 @@ import time
 import numpy as np
 
 from ..errors import LfsimError
-from .coreset import coreset
 from .dictionary import Dictionary
 
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
 
 from ..atoms.dictionary import Dictionary
 from ..errors import LfsimError
