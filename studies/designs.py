@@ -19,9 +19,9 @@ Captures are simulated noiselessly and with Gaussian read noise, so light effici
 
     python studies/designs.py            # or: lfsim study designs [--full]
 
-Default size (5x5x5x5 atoms, 1250 atoms, 64x64 crops): about 10 minutes on 2 cores (measured
-6 min 45 s on a busy machine, 96 cells of about 3 s),
-including learning the dictionary once (about 80 s, cached); ``--full`` uses 11x11x5x5
+Default size (5x5x5x5 atoms, 1250 atoms, 64x64 crops): 2 minutes on 2 free cores (measured
+2 min 3 s; 6 min 45 s on a busy machine), plus learning the dictionary and rendering the two
+scenes once (about 80 s and 6 s, cached); ``--full`` uses 11x11x5x5
 atoms, 5000 atoms and 128x128 crops (the paper's atom size; hours, dominated by learning).
 """
 
@@ -192,7 +192,7 @@ class Designs(Study):
     paper_claim = ("Lenslets have the best transmission but the worst mu; random and optimised masks have the best "
                    "mu of all designs with tau >= 0.5; the dual layer has a lower mu but far less light (about 25 %); "
                    "optimised masks give the best reconstructions (Fig. 6, 8).")
-    runtime = "about 10 minutes at the default size on 2 cores (dictionary learning ~80 s, cached)"
+    runtime = "2 min at the default size on 2 free cores, 7 min on a busy one (+ dictionary learning ~80 s, cached)"
 
     def grid(self, full):
         c = config(full)

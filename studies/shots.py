@@ -15,8 +15,9 @@ plot with the first shot's tile of each pattern as insets.
 
     python studies/shots.py            # or: lfsim study shots [--full]
 
-Default size: about 10 minutes on 2 cores (measured 9 min 58 s on a busy machine, of which
-5 min optimising the 5-shot tiles; the dictionary is shared with ``designs``);
+Default size: 3.5 minutes on 2 cores when they are free (measured 3 min 33 s, of which 2 min
+optimise the 5-shot tiles), up to 10 minutes on a busy machine; the dictionary is shared with
+``designs``;
 ``--full`` uses 11x11x5x5 atoms, 5000 atoms, 128x128 crops and adds a read-noise level.
 """
 
@@ -104,7 +105,7 @@ def optimised_tiles(c: dict, D, folder: Path, log=print) -> dict:
         def build(S=S):
             model = O.mask_model(D.patch_shape, tile=c["tile"], tau=c["tau"], shots=S)
             return O.optimise_codes(model, A, restarts=c["restarts"], max_iter=c["iterations"], seed=0,
-                                    time_limit=120.0, provenance=dm._prov(D))
+                                    provenance=dm._prov(D))
 
         z = dm.cached_codes(folder / f"optimised-{S}shots.npz", build, log)
         out[S] = list(z["tiles"]) if "tiles" in z else [z["tile"]]
@@ -118,7 +119,7 @@ class Shots(Study):
     paper_claim = ("Quality rises with the number of shots for every code, with little gain from two to five; "
                    "optimised masks give single-shot quality that other patterns reach only with several shots; "
                    "more shots with optimised masks add little (Fig. 6).")
-    runtime = "about 10 minutes at the default size on 2 cores (dictionary shared with the designs study)"
+    runtime = "3.5 min at the default size on 2 free cores, up to 10 min on a busy machine (dictionary shared with designs)"
 
     def grid(self, full):
         c = config(full)
@@ -269,9 +270,10 @@ def shots_findings(table: list[dict]) -> list[str]:
         if ("optimised", 5) in P and ("optimised", 1) in P:
             d = P[("optimised", 5)] - P[("optimised", 1)]
             others = [P[(pt, 5)] - P[(pt, 1)] for pt in PATTERNS if pt != "optimised" and (pt, 5) in P and (pt, 1) in P]
-            out.append(("AGREES" if others and d < np.mean(others) else "DIFFERS")
+            out.append(("AGREES" if d < 1.0 else "DIFFERS")
                        + f" ({tag}): optimised masks gain {d:+.2f} dB from 1 to 5 shots, the others "
-                       f"{np.mean(others):+.2f} dB on average (paper: more optimised shots add little).")
+                       f"{np.mean(others):+.2f} dB on average (paper: more shots with optimised masks do not "
+                       "improve quality significantly; taken here as a gain below 1 dB).")
     return out
 
 
