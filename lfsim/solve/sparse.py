@@ -167,10 +167,15 @@ def _greedy_chunk(op, Y: np.ndarray, K: int, tol: float, ormp: bool):
         # (small per-patch products: einsum loops, no per-patch BLAS calls)
         h = np.einsum("bkm,bm->bk", Qa, a)
         v = a - np.einsum("bk,bkm->bm", h, Qa)
-        h2 = np.einsum("bkm,bm->bk", Qa, v)
-        v -= np.einsum("bk,bkm->bm", h2, Qa)
-        h += h2
         nv = np.linalg.norm(v, axis=1)
+        # second Gram-Schmidt pass where the first one cancelled (Kahan-Parlett: twice is enough)
+        need = np.nonzero(nv < 0.7 * np.linalg.norm(a, axis=1))[0] if k else np.zeros(0, np.int64)
+        if need.size:
+            Qn = Qa[need]
+            h2 = np.einsum("bkm,bm->bk", Qn, v[need])
+            v[need] -= np.einsum("bk,bkm->bm", h2, Qn)
+            h[need] += h2
+            nv[need] = np.linalg.norm(v[need], axis=1)
         ok = (nv > 1e-6) & (best > thr * ynorm[act])
         if not ok.all():
             active[act[~ok]] = False
