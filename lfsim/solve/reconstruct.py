@@ -144,10 +144,16 @@ def _solve_tile(pb: _Problem, images: np.ndarray, r0: int, r1: int):
     py = np.repeat(grid.ys[rows], nx)
     px = np.tile(xs, len(rows))
     d = pb.D.shape[1]
+    per_key = False
     if pb.period is not None:
         kid = np.array([pb.shared_ops[pb.key(y, x)] for y, x in zip(py, px)], np.int64)
         order = np.argsort(kid, kind="stable")
-        chunks = [order]
+        cut = np.nonzero(np.diff(kid[order]))[0] + 1
+        groups = np.split(order, cut)
+        # large groups: one shared matrix per group (whole-group GEMMs); small ones: one keyed batch
+        per_key = np.median([len(g) for g in groups]) >= 256
+        chunks = groups if per_key else [order]
+        order = np.concatenate(chunks)
     else:
         order = np.arange(Nt)
         chunks = [order[s:s + pb.batch] for s in range(0, Nt, pb.batch)]
@@ -156,7 +162,10 @@ def _solve_tile(pb: _Problem, images: np.ndarray, r0: int, r1: int):
     out = []
     ops = []
     for g in chunks:
-        if pb.period is not None:
+        if pb.period is not None and per_key:
+            k = int(kid[g[0]])
+            ops.append((pb.mats[k], np.broadcast_to(pb.tvecs[k], (len(g), len(pb.tvecs[k])))))
+        elif pb.period is not None:
             ops.append((KeyedMatrices(pb.mats, kid[g]), np.stack(pb.tvecs)[kid[g]]))
         else:
             w = pb.patch_w(py[g], px[g])
@@ -250,8 +259,8 @@ def reconstruct(capture, dictionary: Dictionary, solver: str = "omp", sparsity: 
     pb = _Problem(op.weights, op.period, D, p, grid, solver, int(sparsity), None if lam is None else float(lam),
                   float(tol), float(flat_tol), float(dark_level), int(batch), int(max_iter), {}, [], [])
     ny, nx = grid.shape
-    if tile_patches is None:  # about 64k patches per tile, and at least 2 tiles per core for small jobs
-        tile_patches = min(65536, max(256, grid.n_patches // (2 * (os.cpu_count() or 1))))
+    if tile_patches is None:  # at most 128k patches per tile, and at least 2 tiles per core for small jobs
+        tile_patches = min(131072, max(256, grid.n_patches // (2 * (os.cpu_count() or 1))))
     tr = max(1, int(math.ceil(tile_patches / nx)))
     tiles = [(r, min(ny, r + tr)) for r in range(0, ny, tr)]
     t0 = time.perf_counter()

@@ -147,3 +147,15 @@ def test_bad_input_errors(rng):
         reconstruct(cap, D)
     with pytest.raises(LfsimError, match="scheduler"):
         reconstruct(capture(lf), D, scheduler="tcp://127.0.0.1:1")
+
+
+def test_large_tiled_capture_per_key_batches_equal_untiled_path(rng):
+    """Enough patches per key (>= 256) switch the tiled path to one GEMM batch per key."""
+    lf = smooth_lf(rng, V=3, H=180, W=180)
+    cap = capture(lf)
+    cap2 = Capture(cap.images, PixelwiseOperator(cap.operator.weights, None, "untiled copy"), {})
+    D = analytic_dictionary("dct", (4, 4, 3, 3))
+    a, ra = reconstruct(cap, D, sparsity=4, stride=1, merge="mean", tile_patches=10 ** 6)
+    b, _ = reconstruct(cap2, D, sparsity=4, stride=1, merge="mean", tile_patches=10 ** 6)
+    assert ra["patches"] / ra["distinct_patch_matrices"] >= 256
+    assert np.allclose(a.data, b.data, atol=1e-4)
