@@ -225,6 +225,26 @@ def merge_median(decode: RowDecoder, grid: PatchGrid, V: int, U: int, band: int 
     cache: dict[int, np.ndarray] = {}
     band = max(1, int(band))
     buf = np.empty((band, W, maxc, VU), np.float32)
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    workers = int(min(4, os.cpu_count() or 1))
+    pool = ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
+    try:
+        _median_bands(decode, grid, V, U, band, buf, cache, out, pool, workers)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    return out
+
+
+def _median_bands(decode, grid, V, U, band, buf, cache, out, pool, workers):
+    p = grid.p
+    ys, xs = grid.ys, grid.xs
+    nx = len(xs)
+    VU = V * U
+    H, W = grid.H, grid.W
+    maxc = buf.shape[2]
     for r0 in range(0, H, band):
         r1 = min(H, r0 + band)
         rows = [i for i, y in enumerate(ys) if y <= r1 - 1 and y + p - 1 >= r0]
@@ -232,6 +252,10 @@ def merge_median(decode: RowDecoder, grid: PatchGrid, V: int, U: int, band: int 
             if i not in rows:
                 del cache[i]
         slot = np.zeros((r1 - r0, W), np.int64)
+        new = [i for i in rows if i not in cache]
+        if len(new) > 1 and workers > 1:  # decoding (sparse x dense products) releases the GIL
+            for i, P in zip(new, pool.map(decode, new)):
+                cache[i] = np.asarray(P, np.float32).reshape(nx, p, p, VU)
         for i in rows:
             if i not in cache:
                 cache[i] = np.asarray(decode(i), np.float32).reshape(nx, p, p, VU)
@@ -255,4 +279,3 @@ def merge_median(decode: RowDecoder, grid: PatchGrid, V: int, U: int, band: int 
             part = np.partition(vals, sorted({k0, k1}), axis=1)
             res[sel] = 0.5 * (part[:, k0] + part[:, k1])
         out[:, :, r0:r1] = res.reshape(h, W, V, U).transpose(2, 3, 0, 1)
-    return out
