@@ -21,18 +21,6 @@ def _grid(s: str | None):
         raise LfsimError(f"--grid must look like 9x9, got {s!r}") from None
 
 
-def load_lightfield_arg(path: str, views: int | None = None, scale: float | None = None):
-    """An EXR light field or any folder ``lfsim import`` reads."""
-    from .io import import_lightfield, read_lightfield
-
-    if os.path.isdir(path):
-        return import_lightfield(path, views=views, scale=scale)
-    lf = read_lightfield(path)
-    if views is not None and views != lf.V:
-        lf = lf.crop_views(views)
-    return lf
-
-
 def describe_lightfield(lf) -> str:
     d = lf.data
     src = lf.geometry.source
@@ -111,7 +99,9 @@ def cmd_capture(a) -> int:
     else:
         if not a.lightfield:
             raise LfsimError("give a light field (EXR or folder) or --physical SCENE")
-        lf = load_lightfield_arg(a.lightfield, views=a.views)
+        from .io import load_lightfield
+
+        lf = load_lightfield(a.lightfield, views=a.views)
         print(f"light field {describe_lightfield(lf)}")
         cap = simulate_capture(lf, design, sensor, a.seed)
     cap.save(a.output)

@@ -36,7 +36,7 @@ def test_designs_lists_every_design(capsys):
 
 
 @pytest.mark.parametrize("args,msg", [
-    (["capture", "missing.exr", "-o", "x", "--design", "random"], "no such file"),
+    (["capture", "missing.exr", "-o", "x", "--design", "random"], "no such light field"),
     (["capture", "LF", "-o", "x", "--design", "nope"], "unknown design"),
     (["capture", "LF", "-o", "x", "--design", "random", "--tau", "1.5"], "tau"),
     (["capture", "LF", "-o", "x", "--design", "optimised"], "mask"),

@@ -12,32 +12,10 @@ import time
 
 import numpy as np
 
+from ..data import cache_dir  # noqa: F401
 from ..errors import LfsimError
+from ..io import load_lightfield  # noqa: F401  (re-exported for the studies)
 from .dictionary import Dictionary
-
-
-def cache_dir() -> str:
-    """``$LFSIM_CACHE`` or ``~/.cache/lfsim``."""
-    return os.environ.get("LFSIM_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "lfsim")
-
-
-def load_lightfield(path: str, views: int | None = 5, scale: float | None = None):
-    """A :class:`LightField` from an EXR file or any folder ``lfsim import`` reads."""
-    from ..io import import_lightfield, read_lightfield
-
-    if os.path.isdir(path):
-        return import_lightfield(path, views=views, scale=scale)
-    if not os.path.isfile(path):
-        raise LfsimError(f"{path}: no such light field (EXR file or folder of views)")
-    lf = read_lightfield(path)
-    if views is not None and (lf.shape[0] != views or lf.shape[1] != views):
-        V, U = lf.shape[:2]
-        if V < views or U < views:
-            raise LfsimError(f"{path}: has {V}x{U} views, {views}x{views} requested")
-        v0, u0 = (V - views) // 2, (U - views) // 2
-        from ..lightfield import LightField
-        lf = LightField(lf.data[v0:v0 + views, u0:u0 + views], lf.geometry)
-    return lf
 
 
 def random_patches(data: np.ndarray, p: int, count: int, rng: np.random.Generator) -> np.ndarray:

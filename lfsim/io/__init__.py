@@ -7,3 +7,24 @@ __all__ = ["read_image", "read_lightfield", "write_image", "write_lightfield", "
 from .importers import import_lightfield, detect_layout, srgb_to_linear, linear_to_srgb  # noqa: E402
 
 __all__ += ["import_lightfield", "detect_layout", "srgb_to_linear", "linear_to_srgb"]
+
+
+def load_lightfield(path, views: int | None = None, scale: float | None = None):
+    """A :class:`~lfsim.lightfield.LightField` from an EXR file or any folder ``lfsim import`` reads;
+    ``views`` keeps the central ``views x views`` views, ``scale`` resamples imported folders."""
+    import os
+
+    from ..errors import LfsimError
+
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        return import_lightfield(path, views=views, scale=scale)
+    if not os.path.isfile(path):
+        raise LfsimError(f"{path}: no such light field (EXR file or folder of views)")
+    lf = read_lightfield(path)
+    if views is not None and (lf.V, lf.U) != (views, views):
+        lf = lf.crop_views(views)
+    return lf
+
+
+__all__ += ["load_lightfield"]
