@@ -18,7 +18,7 @@ demo: $(STAMP)
 	$(BIN)/lfsim demo
 
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -q
 
 test-render: $(STAMP)
 	$(BIN)/python -m pytest -m render
