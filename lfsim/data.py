@@ -54,3 +54,14 @@ def atomic_write(dest, write) -> None:
         if os.path.exists(tmp):
             os.remove(tmp)
         raise
+
+
+def json_default(o):
+    """``json.dump(default=...)`` for numpy scalars and arrays (anything else: ``str``)."""
+    import numpy as np
+
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .data import cache_dir  # noqa: F401  (studies import it from here)
+from .data import json_default as _json_default
 from .errors import LfsimError
 
 STUDIES: dict[str, type["Study"]] = {}
@@ -61,16 +62,6 @@ def atomic_json(path: Path, obj) -> None:
     with open(tmp, "w") as f:
         json.dump(obj, f, indent=2, default=_json_default)
     os.replace(tmp, path)
-
-
-def _json_default(o):
-    import numpy as np
-
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
 
 
 @dataclass

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -77,15 +76,10 @@ class Dictionary:
         if not path.endswith(".npz"):
             raise LfsimError(f"{path}: a dictionary file must end in .npz")
         os.makedirs(os.path.dirname(path), exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".tmp-dict-", suffix=".npz", dir=os.path.dirname(path))
-        os.close(fd)
-        try:
-            np.savez(tmp, atoms=self.atoms, header=np.array(json.dumps(self.header())))
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.remove(tmp)
-            raise
+        from ..data import atomic_write
+
+        header = np.array(json.dumps(self.header()))
+        atomic_write(path, lambda tmp: np.savez(tmp, atoms=self.atoms, header=header))
 
     @classmethod
     def load(cls, path: str) -> "Dictionary":

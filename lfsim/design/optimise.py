@@ -61,6 +61,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..data import atomic_write, json_default as _json_default
 from ..errors import LfsimError
 from ..optics.designs import CameraDesign, CodedAperture, DualLayer, MaskAtOffset
 from ..optics.pixelwise import PixelwiseOperator
@@ -615,6 +616,8 @@ class OptimisationResult:
         ``tiles`` (S, Ty, Tx) when several, ``aperture_codes`` (S, V, U) when any, ``tau``, ``mu``,
         ``mu_continuous``, ``history`` (rows: iteration, mu, step, seconds), ``meta`` (JSON:
         summary, patch geometry, dictionary provenance)."""
+        if not str(path).endswith(".npz"):
+            raise LfsimError(f"{path}: a mask file must end in .npz")
         arrays: dict = {}
         tiles = [self.codes[k] for k in sorted(self.codes) if k.startswith("tile")]
         aps = [self.codes[k] for k in sorted(self.codes) if k.startswith("aperture")]
@@ -636,17 +639,7 @@ class OptimisationResult:
         meta = {**self.summary(), "patch": [m.p, m.p, m.V, m.U] if m else None,
                 "template": m.template.to_dict() if m else None, "provenance": self.provenance}
         arrays["meta"] = np.array(json.dumps(meta, default=_json_default))
-        tmp = str(path) + ".tmp.npz"
-        np.savez_compressed(tmp, **arrays)
-        os.replace(tmp, path)
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
+        atomic_write(path, lambda tmp: np.savez_compressed(tmp, **arrays))
 
 
 def load_mask(path: str) -> dict:

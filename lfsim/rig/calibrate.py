@@ -161,22 +161,14 @@ class Calibration:
 
     def save(self, path: str, overwrite: bool = False) -> None:
         import os
-        import tempfile
 
         if os.path.exists(path) and not overwrite:
             raise LfsimError(f"{path} exists; not overwriting it")
-        d = os.path.dirname(os.path.abspath(path))
-        os.makedirs(d, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=d)
-        os.close(fd)
-        try:
-            arrays = {f"w__{k}": w for k, w in self.weights.items()}
-            np.savez_compressed(tmp, meta=np.array(json.dumps({**self.meta, "patterns": self.patterns})), **arrays)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.remove(tmp)
-            raise
+        from ..data import atomic_write
+
+        arrays = {f"w__{k}": w for k, w in self.weights.items()}
+        meta = np.array(json.dumps({**self.meta, "patterns": self.patterns}))
+        atomic_write(path, lambda tmp: np.savez_compressed(tmp, meta=meta, **arrays))
 
     @classmethod
     def load(cls, path: str) -> "Calibration":
