@@ -5,7 +5,8 @@
    s = 0.5 in front of the sensor (no Phi involved), plus a 12-bit sensor with read noise;
 3. learn (first run, then cached) a dictionary of 7x7x5x5 light field atoms;
 4. reconstruct the 4D light field from the one coded image, patch by patch (OMP);
-5. score it against the ground truth, and against the 4D DCT under the same solver;
+5. score it against the ground truth, beside the 4D DCT under the same solver and the
+   no-angle baseline (the mask divided out of the coded image, copied to every view);
 6. write the ground truth, capture, reconstruction and a figure to the output folder.
 """
 
@@ -111,13 +112,19 @@ def run_demo(outdir: str = "demo-out", quick: bool = False) -> int:
         scores[name] = lf_scores(gt.data, rec.data, border=D.patch_shape[0])
         scores[name]["time_reconstruct_s"] = times[name]
         scores[name]["patches"] = rep.get("patches") if isinstance(rep, dict) else None
+    # the no-angle baseline: the mask divided out of the coded image, copied to every view
+    from .apps.undappling import divide_mask
+
+    photo = divide_mask(cap.images[0], cap.operator)
+    scores["no-angle"] = lf_scores(gt.data, np.broadcast_to(photo, gt.data.shape), border=D.patch_shape[0])
     write_lightfield(os.path.join(outdir, "reconstruction.exr"), LightFieldLike(recs["atoms"], gt))
     s = scores["atoms"]
     print(f"4. reconstructed 5x5 views from one coded image with OMP (K = 8, stride 1, median merge) in "
           f"{times['atoms']:.1f} s -> {outdir}/reconstruction.exr")
     print(f"5. PSNR (linear, border {s['border_px']} px): {s['psnr_y_mean_views']:.2f} dB Y mean of views, "
           f"{s['psnr_rgb']:.2f} dB RGB, worst view {s['psnr_worst_view']:.2f} dB, SSIM {s['ssim_y_mean_views']:.3f}; "
-          f"4D DCT under the same solver: {scores['dct']['psnr_y_mean_views']:.2f} dB")
+          f"4D DCT under the same solver: {scores['dct']['psnr_y_mean_views']:.2f} dB; "
+          f"no-angle baseline (mask divided out, copied to every view): {scores['no-angle']['psnr_y_mean_views']:.2f} dB")
     figure(os.path.join(outdir, "demo.png"), gt.data, cap.images[0], recs["atoms"], recs["dct"], scores)
     with open(os.path.join(outdir, "report.json"), "w") as f:
         json.dump({"scene": "cards", "size": size, "design": design.to_dict(), "tau": cap.operator.tau(),
