@@ -438,7 +438,25 @@ def _patch_shape(ps) -> tuple[int, int, int, int]:
 # ---------------------------------------------------------------------------------------
 
 
-class CoherenceObjective:
+class Objective:
+    """What the optimiser needs of an objective: ``_evaluate(codes, want_grad, per_position)``
+    returning ``(value, gradient or None)`` or the per-position values."""
+
+    def value(self, codes) -> float:
+        return self._evaluate(codes, False)[0]
+
+    def value_and_grad(self, codes):
+        return self._evaluate(codes, True)
+
+    def per_position(self, codes) -> np.ndarray:
+        """The objective at every patch position (the objective is their mean)."""
+        return self._evaluate(codes, False, per_position=True)
+
+    def _evaluate(self, codes, want_grad, per_position=False):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class CoherenceObjective(Objective):
     """``J(codes) = mean_k mu_k`` for a :class:`CodeModel` and a dictionary ``(n, d)``.
 
     Parameters
@@ -511,16 +529,6 @@ class CoherenceObjective:
         dot = np.einsum("ij,ij->j", G, gG)
         gR = (gG - G * dot) * inv
         return mu, gR
-
-    def value(self, codes) -> float:
-        return self._evaluate(codes, False)[0]
-
-    def value_and_grad(self, codes):
-        return self._evaluate(codes, True)
-
-    def per_position(self, codes) -> np.ndarray:
-        """mu of every patch position (the objective is their mean)."""
-        return self._evaluate(codes, False, per_position=True)
 
     def _evaluate(self, codes, want_grad, per_position=False):
         from threadpoolctl import threadpool_limits

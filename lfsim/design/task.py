@@ -36,10 +36,10 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 
 from ..errors import LfsimError
-from .optimise import CodeModel, optimise_codes
+from .optimise import CodeModel, Objective, optimise_codes
 
 
-class RidgeTaskObjective:
+class RidgeTaskObjective(Objective):
     """Mean training-set MSE of the ridge reconstruction through the code model's cameras.
 
     Parameters
@@ -99,15 +99,6 @@ class RidgeTaskObjective:
     @property
     def rank(self) -> int:
         return self.F.shape[1]
-
-    def value(self, codes) -> float:
-        return self._evaluate(codes, False)[0]
-
-    def value_and_grad(self, codes):
-        return self._evaluate(codes, True)
-
-    def per_position(self, codes) -> np.ndarray:
-        return self._evaluate(codes, False, per_position=True)
 
     def psnr(self, codes) -> float:
         """The objective as a PSNR (peak 1) of the training patches."""

@@ -61,7 +61,7 @@ def test_denoising_improves_psnr(rng):
     p = 4
     out, info = denoising.denoise_lightfield(noisy, dct4((p, p, 3, 3)), sigma, patch=p, stride=2)
     assert psnr(lf, out) > psnr(lf, noisy) + 4
-    assert 1 <= info["atoms_per_patch"] < p * p * 9 / 4
+    assert info["atoms_per_patch"] >= 1 and info["atoms_per_patch"] < p * p * 9 / 4
     out2, _ = denoising.denoise_views_2d(noisy, dct4((p, p, 1, 1)), sigma, patch=p, stride=2)
     assert psnr(lf, out2) > psnr(lf, noisy)
     # the 4D prior uses the redundancy between views: it beats per-view denoising
