@@ -28,12 +28,19 @@ def _dictionary(verbose=True):
         return demo_dictionary(verbose=verbose)
     except LfsimError:
         # the real light fields are not on this machine: learn from rendered training scenes
+        from .atoms.dictionary import Dictionary
+        from .data import cache_dir
         from .render import render_lightfield
 
-        print("real light fields not found; learning atoms from rendered 'training' scenes instead")
+        path = cache_dir() / "dictionaries" / "demo-rendered-7x7x5x5-1225-k8-c20000-e8-s0.npz"
+        if path.is_file():
+            return Dictionary.load(str(path))
+        print(f"real light fields not found; learning atoms from rendered 'training' scenes (cached at {path})")
         lfs = [render_lightfield("training", size=(160, 120), spp=16, params={"seed": k}) for k in range(3)]
-        return learn_dictionary(lfs, patch=7, views=5, atoms=1225, coreset_size=20_000, random_count=200_000,
-                                sparsity=8, epochs=8, seed=0, verbose=int(verbose))
+        D = learn_dictionary(lfs, patch=7, views=5, atoms=1225, coreset_size=20_000, random_count=200_000,
+                             sparsity=8, epochs=8, seed=0, verbose=int(verbose))
+        D.save(str(path))
+        return D
 
 
 def figure(path: str, gt, coded, rec, rec_dct, scores: dict) -> None:
