@@ -65,3 +65,18 @@ def json_default(o):
     if isinstance(o, np.ndarray):
         return o.tolist()
     return str(o)
+
+
+def read_json(path):
+    """A JSON file's content; a missing or corrupt file is a one-line :class:`LfsimError`."""
+    import json
+
+    from .errors import LfsimError
+
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except FileNotFoundError:
+        raise LfsimError(f"{path}: no such file") from None
+    except ValueError as e:
+        raise LfsimError(f"{path}: corrupt JSON ({e})") from None

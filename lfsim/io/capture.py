@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..data import read_json
 from ..errors import LfsimError
 from ..optics.pixelwise import PixelwiseOperator
 from .exr import read_image, write_image
@@ -87,11 +88,7 @@ class Capture:
         for p in (jpath, opath):
             if not os.path.exists(p):
                 raise LfsimError(f"{folder}: not a capture folder (missing {os.path.basename(p)})")
-        try:
-            with open(jpath) as f:
-                meta = json.load(f)
-        except ValueError as e:
-            raise LfsimError(f"{jpath}: corrupt JSON ({e})") from None
+        meta = read_json(jpath)
         try:
             z = np.load(opath)
             w, per, name = z["weights"], z["period"], str(z["name"])

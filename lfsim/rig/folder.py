@@ -619,11 +619,9 @@ class FolderRig(Recording):
         path = os.path.join(folder, SPEC_FILE)
         if not os.path.exists(path):
             raise LfsimError(f"{folder}: not a rig folder (no {SPEC_FILE})")
-        try:
-            with open(path) as f:
-                spec = json.load(f)
-        except ValueError as e:
-            raise LfsimError(f"{path}: corrupt JSON ({e})") from None
+        from ..data import read_json
+
+        spec = read_json(path)
         self.where = folder.rstrip("/")
         super().__init__(spec, path)
         missing = [r for r in self.referenced_files() if not os.path.exists(os.path.join(folder, r))]
