@@ -170,3 +170,12 @@ def _write_table(out: Path, name: str, rows: list[dict], study: Study, full: boo
     os.replace(tmp, out / "results.csv")
     atomic_json(out / "results.json", {"study": name, "description": study.description,
                                         "paper_claim": study.paper_claim, "full": full, "rows": rows})
+
+
+def main(name: str, argv: list[str] | None = None) -> None:
+    """Run one study as a script: ``python studies/NAME.py [OUTDIR] [--full]``."""
+    import sys
+
+    args = sys.argv[1:] if argv is None else argv
+    out = next((a for a in args if not a.startswith("--")), None)
+    run_study(name, out, full="--full" in args)

@@ -128,8 +128,6 @@ class Bases(Study):
 
 
 if __name__ == "__main__":
-    import sys
+    from lfsim.study import main
 
-    from lfsim.study import run_study
-
-    run_study("bases", sys.argv[1] if len(sys.argv) > 1 else None, full="--full" in sys.argv)
+    main("bases")

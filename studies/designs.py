@@ -576,9 +576,6 @@ def findings(summ: list[dict], opt_info: dict, rand: dict | None = None) -> list
 
 
 if __name__ == "__main__":
-    import sys
+    from lfsim.study import main
 
-    from lfsim.study import run_study
-
-    args = [a for a in sys.argv[1:] if not a.startswith("--")]
-    run_study("designs", args[0] if args else None, full="--full" in sys.argv)
+    main("designs")

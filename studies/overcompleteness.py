@@ -232,8 +232,6 @@ def _gini(use) -> float:
 
 
 if __name__ == "__main__":
-    import sys
+    from lfsim.study import main
 
-    from lfsim.study import run_study
-
-    run_study("overcompleteness", sys.argv[1] if len(sys.argv) > 1 else None, full="--full" in sys.argv)
+    main("overcompleteness")

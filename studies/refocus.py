@@ -159,8 +159,6 @@ class Refocus(Study):
 
 
 if __name__ == "__main__":
-    import sys
+    from lfsim.study import main
 
-    from lfsim.study import run_study
-
-    run_study("refocus", sys.argv[1] if len(sys.argv) > 1 else None, full="--full" in sys.argv)
+    main("refocus")

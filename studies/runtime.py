@@ -12,7 +12,6 @@ the reconstruction's own (capture excluded), measured on this machine; the Paret
 
 from __future__ import annotations
 
-import numpy as np
 
 from lfsim.study import Study, register
 
@@ -140,8 +139,6 @@ class Runtime(Study):
 
 
 if __name__ == "__main__":
-    import sys
+    from lfsim.study import main
 
-    from lfsim.study import run_study
-
-    run_study("runtime", sys.argv[1] if len(sys.argv) > 1 else None, full="--full" in sys.argv)
+    main("runtime")

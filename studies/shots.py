@@ -278,7 +278,6 @@ def shots_findings(table: list[dict]) -> list[str]:
 
 
 if __name__ == "__main__":
-    from lfsim.study import run_study
+    from lfsim.study import main
 
-    args = [a for a in sys.argv[1:] if not a.startswith("--")]
-    run_study("shots", args[0] if args else None, full="--full" in sys.argv)
+    main("shots")

@@ -57,29 +57,17 @@ def denoise_lightfield(noisy, D: np.ndarray, sigma: float, patch: int, stride: i
 
 def denoise_views_2d(noisy, D2: np.ndarray, sigma: float, patch: int, stride: int = 1, gain: float = GAIN,
                      max_atoms: int | None = None) -> tuple[np.ndarray, dict]:
-    """The 2D baseline: each view denoised on its own with a dictionary of p x p image patches."""
+    """The 2D baseline: each view denoised on its own with a dictionary of p x p image patches
+    (the 4D denoiser applied to every view and channel as a 1 x 1-view light field)."""
     a = check_array(noisy, "noisy light field", (4, 5))
     squeeze = a.ndim == 4
     if squeeze:
         a = a[..., None]
     V, U, H, W, C = a.shape
-    D2 = check_array(D2, "2D dictionary", 2)
-    ex = LightFieldPatches((1, 1, H, W), patch, stride)
-    if D2.shape[0] != ex.n:
-        raise LfsimError(f"denoising: 2D dictionary rows {D2.shape[0]} != {patch}x{patch}")
-    ones = ex.adjoint(np.ones((ex.grid.n_patches, ex.n), np.float32))
-    out = np.empty_like(a)
-    atoms = []
-    for c in range(C):
-        # all views' patches in one batch: (V U N, p p)
-        Y = np.concatenate([ex.forward(a[v, u, :, :, c][None, None]) for v in range(V) for u in range(U)])
-        est, k = _code_patches(Y, D2, sigma, gain, max_atoms)
-        N = ex.grid.n_patches
-        for i, (v, u) in enumerate((v, u) for v in range(V) for u in range(U)):
-            out[v, u, :, :, c] = (ex.adjoint(est[i * N:(i + 1) * N]) / ones)[0, 0]
-        atoms.append(k)
-    info = {"atoms_per_patch": float(np.mean(atoms)), "patches": ex.grid.n_patches * V * U * C}
-    return (out[..., 0] if squeeze else out), info
+    views = np.ascontiguousarray(a.transpose(2, 3, 0, 1, 4)).reshape(1, 1, H, W, V * U * C)
+    out, info = denoise_lightfield(views, D2, sigma, patch, stride, gain, max_atoms)
+    out = out.reshape(H, W, V, U, C).transpose(2, 3, 0, 1, 4)
+    return (out[..., 0] if squeeze else np.ascontiguousarray(out)), info
 
 
 def add_noise(lf, sigma: float, rng: np.random.Generator) -> np.ndarray:

@@ -214,9 +214,6 @@ def merge_median(decode: RowDecoder, grid: PatchGrid, V: int, U: int, band: int 
     decoded and kept, so memory is ``band * W * V * U * max_overlap`` floats plus ``p`` rows
     of decoded patches, independent of the image height.
     """
-    p = grid.p
-    ys, xs = grid.ys, grid.xs
-    nx = len(xs)
     VU = V * U
     H, W = grid.H, grid.W
     cnt_full = grid.counts()

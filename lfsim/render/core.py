@@ -363,7 +363,6 @@ def render_capture(scene, design, *, views=None, size=None, spp: int = 64, seed:
         ``images`` of shape (S, H, W, C), ``operator = design.build((V, V, H, W))``, and
         ``meta`` with the design, scene, settings and the physical layout.
     """
-    from ..io.capture import Capture
     from ..optics.designs import CameraDesign, get_design
 
     if isinstance(design, str):

@@ -18,7 +18,6 @@ signal is in radiance-equivalent units (white target radiance x weight); binning
 
 from __future__ import annotations
 
-import json
 import os
 
 import numpy as np

@@ -89,6 +89,16 @@ class SparseResult:
 # ---------------------------------------------------------------------------------------
 # helpers
 # ---------------------------------------------------------------------------------------
+def _check_problem(op, Y, lam=None, name=""):
+    """Measurements (N, m) matching the operator, and a finite lambda >= 0 when given."""
+    Y = check_array(Y, "measurements", 2)
+    if Y.shape[1] != op.m:
+        raise LfsimError(f"measurements have {Y.shape[1]} entries per patch, the dictionary {op.m}")
+    if lam is not None and not (np.isfinite(lam) and lam >= 0):
+        raise LfsimError(f"{name}: lambda must be finite and >= 0, got {lam}")
+    return Y
+
+
 def _as_op(A):
     if isinstance(A, (SharedMatrix, PixelwiseBatch, KeyedMatrices)):
         return A
@@ -125,7 +135,6 @@ def _solve_padded(G: np.ndarray, rhs: np.ndarray, n: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------------
 def _greedy_chunk(op, Y: np.ndarray, K: int, tol: float, ormp: bool):
     B, m = Y.shape
-    d = op.d
     K = int(max(0, min(K, m)))
     R = Y.astype(np.float64)
     ynorm = np.linalg.norm(R, axis=1)
@@ -222,9 +231,7 @@ def omp(A, Y, sparsity: int, tol: float = 0.0, ormp: bool = False, batch: int = 
         Stop a patch when its residual norm is ``<= tol``.
     """
     op = _as_op(A)
-    Y = check_array(Y, "measurements", 2)
-    if Y.shape[1] != op.m:
-        raise LfsimError(f"measurements have {Y.shape[1]} entries per patch, the dictionary {op.m}")
+    Y = _check_problem(op, Y)
     if int(sparsity) != sparsity or sparsity < 0:
         raise LfsimError(f"sparsity must be a non-negative integer, got {sparsity}")
     t0 = time.perf_counter()
@@ -432,11 +439,7 @@ def lasso(A, Y, lam: float, max_steps: int | None = None, max_active: int | None
     (default ``4 m + 50``).  Patches stopped by a cap are reported as not converged.
     """
     op = _as_op(A)
-    Y = check_array(Y, "measurements", 2)
-    if Y.shape[1] != op.m:
-        raise LfsimError(f"measurements have {Y.shape[1]} entries per patch, the dictionary {op.m}")
-    if not (np.isfinite(lam) and lam >= 0):
-        raise LfsimError(f"lasso: lambda must be finite and >= 0, got {lam}")
+    Y = _check_problem(op, Y, lam, "lasso")
     ms = int(max_steps) if max_steps is not None else 4 * op.m + 50
     ka = int(max_active) if max_active is not None else op.m
     t0 = time.perf_counter()
@@ -470,11 +473,7 @@ def fista(A, Y, lam: float, max_iter: int = 300, tol: float = 1e-4, batch: int =
     below ``tol`` or after ``max_iter`` iterations.
     """
     op = _as_op(A)
-    Y = check_array(Y, "measurements", 2)
-    if Y.shape[1] != op.m:
-        raise LfsimError(f"measurements have {Y.shape[1]} entries per patch, the dictionary {op.m}")
-    if not (np.isfinite(lam) and lam >= 0):
-        raise LfsimError(f"fista: lambda must be finite and >= 0, got {lam}")
+    Y = _check_problem(op, Y, lam, "fista")
     t0 = time.perf_counter()
     B = Y.shape[0]
     rows_codes, its_all, res_all, obj_all, conv_all = [], [], [], [], []
@@ -591,9 +590,7 @@ def sparse_code(A, Y, method: str = "omp", sparsity: int = 16, lam: float | None
     if method not in METHODS:
         raise LfsimError(f"unknown solver {method!r}; known: {', '.join(METHODS)}")
     op = _as_op(A)
-    Y = check_array(Y, "measurements", 2)
-    if Y.shape[1] != op.m:
-        raise LfsimError(f"measurements have {Y.shape[1]} entries per patch, the dictionary {op.m}")
+    Y = _check_problem(op, Y)
     if method in L1 and lam is None:
         raise LfsimError(f"solver {method!r} needs lam (the L1 weight)")
     kw = {} if batch is None else {"batch": int(batch)}
