@@ -2,11 +2,18 @@
 
 Importing lfsim points drjit at a usable LLVM (>= 17) before drjit is loaded; when none
 exists, one warning says so and rendering falls back to Mitsuba's ``scalar_rgb`` variant.
+It also asks OpenMP threads to sleep, not spin, between parallel regions
+(``OMP_WAIT_POLICY=PASSIVE`` unless set): the solvers alternate compiled parallel loops
+with multi-threaded BLAS calls, and spinning threads of one steal the cores of the other
+(measured: the homotopy LASSO runs 2-3x slower on 2 cores with spinning threads).
 """
 
 from __future__ import annotations
 
+import os as _os
 import warnings as _warnings
+
+_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from . import _llvm
 

@@ -122,7 +122,7 @@ def _solve_rows(pb: _Problem, op, Yg: np.ndarray, yn: np.ndarray, solve: np.ndar
     s_op = op.sub(solve)
     Ys = (Yg[solve] / yn[solve, None]).astype(np.float32)
     r = sparse_code(s_op, Ys, pb.solver, sparsity=pb.sparsity, lam=pb.lam, tol=pb.tol, max_iter=pb.max_iter,
-                    batch=pb.batch if pb.solver in ("omp", "ormp", "lasso", "fista") else None)
+                    batch=pb.batch if pb.solver in ("omp", "ormp", "fista") else None)
     cs = r.codes.tocsr()
     cs = sp.csr_matrix((cs.data * np.repeat(yn[solve], np.diff(cs.indptr)).astype(np.float32),
                         (np.repeat(solve, np.diff(cs.indptr)), cs.indices)), shape=(B, d), dtype=np.float32)

@@ -14,7 +14,9 @@ Problems solved (``a_j`` the normalised columns, ``x`` the normalised coefficien
   iteration costs one ``(B, m) x (m, d)`` GEMM for the whole batch.  No ``d x d`` Gram.
 * ``lasso`` (paper Eq. 6 in its penalised form, BPDN):
   ``min_x 0.5 ||y - A x||_2^2 + lam ||x||_1`` by the exact homotopy (LARS with the lasso
-  modification) path, batched: each step costs one GEMM ``(B, m) x (m, d)``; the final
+  modification) path, batched: each step costs one GEMM ``(B, m) x (m, d)``; the
+  per-patch bookkeeping (step lengths over the ``d`` atoms, bordered / downdated inverse
+  Gram of the active set) runs in compiled loops (:mod:`lfsim.solve._kernels`).  The final
   coefficients are the exact solution of the KKT system on the active set.
 * ``fista``: the same problem by FISTA (Beck & Teboulle 2009), two GEMMs per iteration.
 * ``sklearn-omp``, ``sklearn-lars``, ``spams-omp``, ``spams-lasso``: reference solvers
@@ -32,6 +34,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import LfsimError, check_array
+from . import _kernels as _k
 from .ops import KeyedMatrices, PixelwiseBatch, SharedMatrix
 
 METHODS = ("omp", "ormp", "lasso", "fista", "sklearn-omp", "sklearn-lars", "spams-omp", "spams-lasso")
@@ -265,154 +268,67 @@ def _lars_chunk(op, Y: np.ndarray, lam: float, max_steps: int, kmax: int):
     B, m = Y.shape
     kmax = int(min(kmax, m))
     rowsB = np.arange(B)
-    banned = ~op.valid_mask(B).copy()
+    blocked = ~op.valid_mask(B)  # atoms that may not join: invalid, active or banned
     c = op.corr(Y.astype(np.float32))
-    c[banned] = 0.0
-    inset = np.zeros((B, op.d), bool)
+    c[blocked] = 0.0
     ac = np.abs(c)
     j0 = np.argmax(ac, 1)
     lam_cur = ac[rowsB, j0].astype(np.float64)
-    idx = np.full((B, kmax), -1, np.int64)
-    x = np.zeros((B, kmax))
-    cols = np.zeros((B, kmax, m))
-    Gm = np.zeros((B, kmax, kmax))  # Gram of the active columns, kept up to date
-    Gi = np.zeros((B, kmax, kmax))  # its inverse, updated by bordering / Schur downdates
+    del ac
+    kc = max(kmax, 1)
+    idx = np.full((B, kc), -1, np.int64)
+    x = np.zeros((B, kc))
+    cols = np.zeros((B, kc, m), np.float32)  # active columns (exact: the operator's are float32)
+    Gi = np.zeros((B, kc, kc))  # inverse Gram of the active columns, bordered / downdated
     nact = np.zeros(B, np.int64)
     steps = np.zeros(B, np.int64)
-    converged = np.zeros(B, bool)
-    done = lam_cur <= lam
-    converged[done] = True
+    converged = lam_cur <= lam
+    done = converged.copy()
     start = np.nonzero(~done)[0]
     if start.size and kmax > 0:
         cols[start, 0] = op.sub(start).cols(j0[start, None])[:, 0]
-        Gm[start, 0, 0] = np.einsum("bm,bm->b", cols[start, 0], cols[start, 0])
-        Gi[start, 0, 0] = 1.0 / np.maximum(Gm[start, 0, 0], 1e-30)
+        c0 = cols[start, 0].astype(np.float64)
+        Gi[start, 0, 0] = 1.0 / np.maximum(np.einsum("bm,bm->b", c0, c0), 1e-30)
         idx[start, 0] = j0[start]
-        inset[start, j0[start]] = True
+        blocked[start, j0[start]] = True
         nact[start] = 1
     elif kmax == 0:
         done[:] = True
     last_drop = np.full(B, -1, np.int64)
-    big = np.float32(np.inf)
+    w = np.zeros((B, kc))
+    w_ok = np.zeros(B, bool)
+    u = np.zeros((B, m))
+    T = np.empty((B, op.d), np.float32)
+    event = np.zeros(B, np.int64)
     for _ in range(max_steps):
         act = np.nonzero(~done)[0]
-        if act.size == 0:
-            break
-        sop = op.sub(act)
         b = act.size
-        rb = np.arange(b)
-        k = int(nact[act].max())
-        AS = cols[act, :k]
-        n_a = nact[act]
-        ia = idx[act, :k]
-        sgn = np.sign(np.take_along_axis(c[act], np.maximum(ia, 0), 1)).astype(np.float64)
-        sgn[ia < 0] = 0.0
-        w = np.einsum("bkl,bl->bk", Gi[act, :k, :k], sgn)
-        u = np.matmul(w[:, None, :], AS)[:, 0]
-        a = sop.corr(u.astype(np.float32))
-        Cb = lam_cur[act]
-        g_stop = Cb - lam
-        cb = c[act]
-        cand = ~(banned[act] | inset[act])
-        ld = last_drop[act]
-        cand[rb[ld >= 0], ld[ld >= 0]] = False
-        Cf = Cb.astype(np.float32)[:, None]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            d1 = 1.0 - a
-            d2 = 1.0 + a
-            g1 = np.where(d1 > 1e-6, (Cf - cb) / d1, big)
-            g2 = np.where(d2 > 1e-6, (Cf + cb) / d2, big)
-        g1[(g1 <= 0) | ~cand] = big
-        g2[(g2 <= 0) | ~cand] = big
-        np.minimum(g1, g2, out=g1)
-        jj = np.argmin(g1, 1)
-        g_join = g1[rb, jj].astype(np.float64)
-        xs = x[act, :k]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            gd = np.where((np.arange(k)[None, :] < n_a[:, None]) & (xs != 0) & (w != 0), -xs / w, np.inf)
-        gd[gd <= 1e-12 * np.maximum(Cb, 1e-30)[:, None]] = np.inf
-        sd = np.argmin(gd, 1) if k else np.zeros(b, np.int64)
-        g_drop = gd[rb, sd] if k else np.full(b, np.inf)
-        gamma = np.minimum(g_stop, np.minimum(g_join, g_drop))
-        gamma = np.maximum(gamma, 0.0)
-        x[act, :k] = xs + gamma[:, None] * w
-        c[act] = cb - gamma.astype(np.float32)[:, None] * a
-        lam_cur[act] = Cb - gamma
+        if b == 0:
+            break
+        _k.lars_direction(act, Gi, idx, c, cols, nact, w, w_ok, u[:b])
+        a = op.sub(act).corr(u[:b].astype(np.float32))
+        _k.lars_candidates(act, a, c, blocked, last_drop, lam_cur, T[:b])
+        jj = np.argmin(T[:b], 1)
+        _k.lars_step(act, a, c, lam_cur, float(lam), x, w, nact, T[np.arange(b), jj], last_drop, event[:b])
         steps[act] += 1
-        last_drop[act] = -1
-        ev_stop = g_stop <= np.minimum(g_join, g_drop)
-        ev_drop = ~ev_stop & (g_drop <= g_join)
-        ev_join = ~ev_stop & ~ev_drop & np.isfinite(g_join)
-        stuck = ~ev_stop & ~ev_drop & ~ev_join  # no event left: lam_cur cannot decrease further
-        done[act[ev_stop]] = True
-        converged[act[ev_stop]] = True
-        done[act[stuck]] = True
-        for r in np.nonzero(ev_drop)[0]:
-            g = act[r]
-            s_ = sd[r]
-            last = nact[g] - 1
-            inset[g, idx[g, s_]] = False
-            last_drop[g] = idx[g, s_]
-            if s_ != last:
-                idx[g, s_] = idx[g, last]
-                x[g, s_] = x[g, last]
-                cols[g, s_] = cols[g, last]
-                Gm[g, s_, :] = Gm[g, last, :]
-                Gm[g, :, s_] = Gm[g, :, last]
-                Gm[g, s_, s_] = Gm[g, last, last]
-            Gm[g, last, :] = 0.0
-            Gm[g, :, last] = 0.0
-            if s_ != last:  # the same permutation on the inverse: swap s_ and last
-                Gi[g, [s_, last], :] = Gi[g, [last, s_], :]
-                Gi[g, :, [s_, last]] = Gi[g, :, [last, s_]]
-            f = Gi[g, :last, last].copy()
-            gg = Gi[g, last, last]
-            Gi[g, :last, :last] -= np.outer(f, f) / (gg if abs(gg) > 1e-300 else 1e-300)
-            Gi[g, last, :] = 0.0
-            Gi[g, :, last] = 0.0
-            idx[g, last] = -1
-            x[g, last] = 0.0
-            cols[g, last] = 0.0
-            nact[g] = last
-        jr = np.nonzero(ev_join)[0]
+        ev = event[:b]
+        fin = act[ev == 0]
+        done[fin] = True
+        converged[fin] = True
+        done[act[ev == 3]] = True  # no event left: lam_cur cannot decrease further
+        dr = np.nonzero(ev == 1)[0]
+        if dr.size:
+            _k.lars_drop(act[dr], idx, x, cols, Gi, nact, blocked, last_drop, w_ok)
+        jr = np.nonzero(ev == 2)[0]
         if jr.size:
-            newc = sop.sub(jr).cols(jj[jr, None])[:, 0].astype(np.float64)  # (nj, m)
-            h = np.matmul(AS[jr], newc[:, :, None])[..., 0]
-            t = np.einsum("bkl,bl->bk", Gi[act[jr], :k, :k], h)
-            cn = np.einsum("bm,bm->b", newc, newc)
-            resid = cn - np.einsum("bk,bk->b", h, t)
-            g = act[jr]
-            j = jj[jr]
-            full_ = nact[g] >= kmax
-            dep = resid < 1e-8
-            ban = dep | full_
-            banned[g[ban], j[ban]] = True
-            done[g[full_ & ~dep]] = True  # active set cap reached
-            add = ~ban
-            ga, ja, s_ = g[add], j[add], nact[g[add]]
-            idx[ga, s_] = ja
-            x[ga, s_] = 0.0
-            cols[ga, s_] = newc[add]
-            ha = h[add]
-            kk = ha.shape[1]
-            Gm[ga, s_, :kk] = ha
-            Gm[ga, :kk, s_] = ha
-            Gm[ga, s_, s_] = cn[add]
-            # bordered inverse: [[Mi + t t^T / q, -t / q], [-t^T / q, 1 / q]], q = Schur complement
-            ta = t[add]
-            q = resid[add]
-            Gi[ga, :kk, :kk] += np.einsum("bk,bl->bkl", ta, ta) / q[:, None, None]
-            Gi[ga, s_, :kk] = -ta / q[:, None]
-            Gi[ga, :kk, s_] = -ta / q[:, None]
-            Gi[ga, s_, s_] = 1.0 / q
-            inset[ga, ja] = True
-            nact[ga] = s_ + 1
+            newc = np.ascontiguousarray(op.sub(act[jr]).cols(jj[jr, None])[:, 0], np.float32)
+            _k.lars_join(act[jr], jj[jr], newc, idx, x, cols, Gi, nact, blocked, done, kmax, c, w, w_ok)
     # exact coefficients on the final active set: A_S^T A_S x = A_S^T y - lam_end * sign
     lam_end = np.where(converged, lam, lam_cur)
     k = int(nact.max()) if B else 0
     Y64 = Y.astype(np.float64)
     if k:
-        AS = cols[:, :k]
+        AS = cols[:, :k].astype(np.float64)
         G = np.matmul(AS, AS.transpose(0, 2, 1))
         sgn = np.sign(x[:, :k])
         sgn[idx[:, :k] < 0] = 0.0
@@ -431,12 +347,14 @@ def _lars_chunk(op, Y: np.ndarray, lam: float, max_steps: int, kmax: int):
 
 
 def lasso(A, Y, lam: float, max_steps: int | None = None, max_active: int | None = None,
-          batch: int = 512) -> SparseResult:
+          batch: int = 128) -> SparseResult:
     """Exact batched LASSO ``min 0.5||y - A x||^2 + lam ||x||_1`` by the homotopy path.
 
     ``lam`` is in the units of the normalised columns (``lam >= max|A^T y|`` gives 0).
     ``max_active`` caps the active set (default ``m``); ``max_steps`` caps path steps
     (default ``4 m + 50``).  Patches stopped by a cap are reported as not converged.
+    ``batch`` patches share each step's GEMM; small batches keep the per-patch state
+    (inverse Gram and active columns) in cache (128 was fastest at the paper size).
     """
     op = _as_op(A)
     Y = _check_problem(op, Y, lam, "lasso")

@@ -1,0 +1,275 @@
+"""Compiled inner loops of the batched solvers (numba).
+
+The solvers spend their arithmetic in one batched GEMM per iteration (BLAS); what remains
+is per-patch bookkeeping over the ``d`` correlations (the homotopy's step length, the
+greedy pick) and small ``k x k`` updates of each patch's active set.  In numpy that
+bookkeeping is a dozen passes over ``(B, d)`` temporaries per iteration and costs several
+times the GEMM; here it is one fused pass per patch, parallel over patches.
+
+Every kernel works in place on the solver's state arrays and is compiled on first use
+(cached on disk next to this file when it is writable).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+_INF = np.inf
+#: reassociation for dot products and rank-1 updates only (never for comparisons)
+_SUMS = {"reassoc", "contract"}
+
+
+# ---------------------------------------------------------------------------------------
+# homotopy (LARS-lasso)
+# ---------------------------------------------------------------------------------------
+@njit(cache=True, parallel=True, fastmath=_SUMS, error_model="numpy")
+def lars_direction(act, Gi, idx, c, cols, nact, w, w_ok, u):
+    """Equiangular direction of each active patch: ``w = G_S^-1 sign(c_S)``, ``u = A_S w``.
+
+    ``w`` (B, kmax) is per patch and kept up to date by ``lars_join``; it is recomputed
+    from ``Gi`` where ``w_ok`` is False (after a drop, and periodically).  ``u`` (b, m) is
+    an output, row ``r`` for patch ``act[r]``.
+    """
+    m = cols.shape[2]
+    for r in prange(act.shape[0]):
+        g = act[r]
+        k = nact[g]
+        wr = w[g]
+        if not w_ok[g]:
+            sg = np.empty(k)
+            for q in range(k):
+                cq = c[g, idx[g, q]]
+                sg[q] = 1.0 if cq > 0 else (-1.0 if cq < 0 else 0.0)
+            wr[:] = 0.0
+            for l in range(k):
+                gl = Gi[g, l]
+                s = 0.0
+                for q in range(k):
+                    s += gl[q] * sg[q]
+                wr[l] = s
+            w_ok[g] = True
+        ur = u[r]
+        ur[:] = 0.0
+        for l in range(k):
+            wl = wr[l]
+            cl = cols[g, l]
+            for i in range(m):
+                ur[i] += wl * cl[i]
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def lars_candidates(act, a, c, blocked, last_drop, lam_cur, T):
+    """Step length at which each inactive atom would join, ``T`` (b, d) float32 (inf: never).
+
+    Atom ``j`` of patch ``g`` joins when ``|c_j - gamma a_j| = C - gamma`` for the smallest
+    ``gamma > 0``: ``(C - c_j) / (1 - a_j)`` or ``(C + c_j) / (1 + a_j)``.  Written
+    compare-and-select so that it vectorises (the signs of ``c`` and ``a`` are
+    unpredictable); the row minimum is then one SIMD ``argmin``.
+    """
+    d = a.shape[1]
+    inf = np.float32(np.inf)
+    eps = np.float32(1e-6)
+    zero = np.float32(0.0)
+    one = np.float32(1.0)
+    for r in prange(act.shape[0]):
+        g = act[r]
+        Cf = np.float32(lam_cur[g])
+        cr = c[g]
+        ar = a[r]
+        br = blocked[g]
+        tr = T[r]
+        for j in range(d):
+            aj = ar[j]
+            cj = cr[j]
+            d1 = one - aj
+            n1 = Cf - cj
+            d2 = one + aj
+            n2 = Cf + cj
+            t1 = n1 / d1
+            t2 = n2 / d2
+            t1 = t1 if (d1 > eps) & (n1 > zero) else inf
+            t2 = t2 if (d2 > eps) & (n2 > zero) else inf
+            t = t1 if t1 < t2 else t2
+            tr[j] = inf if br[j] else t
+        if last_drop[g] >= 0:  # the atom just dropped may not rejoin at once
+            tr[last_drop[g]] = inf
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def lars_step(act, a, c, lam_cur, lam, x, w, nact, g_join, last_drop, event):
+    """Move every active patch to its next event, in place.
+
+    ``g_join`` is the smallest join step of each patch (inf: none).  The step ``gamma``
+    goes to the first event - a join, an active coefficient crossing zero (drop), or
+    ``lam`` reached (stop) - and moves ``x`` and the correlations ``c`` by it.  ``event``
+    gets 0 stop, 1 drop, 2 join, 3 no event left; for drops ``last_drop`` (otherwise
+    reset to -1) gets the slot that crosses zero (turned into the atom by ``lars_drop``).
+    """
+    d = a.shape[1]
+    for r in prange(act.shape[0]):
+        g = act[r]
+        C = lam_cur[g]
+        g_stop = C - lam
+        best = np.float64(g_join[r])
+        g_drop = _INF
+        sbest = -1
+        tiny = 1e-12 * max(C, 1e-30)
+        for l in range(nact[g]):
+            xl = x[g, l]
+            wl = w[g, l]
+            if xl != 0.0 and wl != 0.0:
+                td = -xl / wl
+                if td > tiny and td < g_drop:
+                    g_drop = td
+                    sbest = l
+        gamma = min(g_stop, min(best, g_drop))
+        if gamma < 0.0:
+            gamma = 0.0
+        for l in range(nact[g]):
+            x[g, l] += gamma * w[g, l]
+        gf = np.float32(gamma)
+        cr = c[g]
+        ar = a[r]
+        for j in range(d):
+            cr[j] -= gf * ar[j]
+        lam_cur[g] = C - gamma
+        last_drop[g] = -1
+        if g_stop <= min(best, g_drop):
+            event[r] = 0
+        elif g_drop <= best:
+            event[r] = 1
+            last_drop[g] = sbest
+        elif best < _INF:
+            event[r] = 2
+        else:
+            event[r] = 3
+
+
+@njit(cache=True, error_model="numpy")
+def lars_drop(rows, idx, x, cols, Gi, nact, blocked, last_drop, w_ok):
+    """Remove active slot ``last_drop[g]`` of each patch ``g`` in ``rows`` (swap with the
+    last, Schur downdate); ``last_drop[g]`` becomes the dropped atom."""
+    m = cols.shape[2]
+    for i in range(rows.shape[0]):
+        g = rows[i]
+        s = last_drop[g]
+        w_ok[g] = False
+        last = nact[g] - 1
+        j = idx[g, s]
+        blocked[g, j] = False
+        last_drop[g] = j
+        if s != last:
+            idx[g, s] = idx[g, last]
+            x[g, s] = x[g, last]
+            for q in range(m):
+                cols[g, s, q] = cols[g, last, q]
+            for q in range(last + 1):  # swap rows s and last, then columns
+                t = Gi[g, s, q]
+                Gi[g, s, q] = Gi[g, last, q]
+                Gi[g, last, q] = t
+            for q in range(last + 1):
+                t = Gi[g, q, s]
+                Gi[g, q, s] = Gi[g, q, last]
+                Gi[g, q, last] = t
+        gg = Gi[g, last, last]
+        if abs(gg) < 1e-300:
+            gg = 1e-300
+        for p in range(last):
+            fp = Gi[g, p, last] / gg
+            for q in range(last):
+                Gi[g, p, q] -= fp * Gi[g, q, last]
+        for q in range(last + 1):
+            Gi[g, last, q] = 0.0
+            Gi[g, q, last] = 0.0
+        idx[g, last] = -1
+        x[g, last] = 0.0
+        for q in range(m):
+            cols[g, last, q] = 0.0
+        nact[g] = last
+
+
+@njit(cache=True, parallel=True, fastmath=_SUMS, error_model="numpy")
+def lars_join(rows, atoms, newc, idx, x, cols, Gi, nact, blocked, done, kmax, c, w, w_ok):
+    """Add atom ``atoms[i]`` (column ``newc[i]``) to patch ``rows[i]`` by a bordered inverse.
+
+    An atom (numerically) dependent on the active set, or one arriving when the active set
+    is full, stays blocked for the patch; a full active set also ends the patch's path.
+    The direction ``w`` is bordered too: ``w' = [w - beta t, beta]`` with
+    ``beta = (s - h^T w) / q``, ``s`` the new atom's sign (recomputed in full every 16 atoms).
+    """
+    m = cols.shape[2]
+    for i in prange(rows.shape[0]):
+        g = rows[i]
+        k = nact[g]
+        nc = newc[i]
+        h = np.empty(k)
+        for l in range(k):
+            cl = cols[g, l]
+            s = 0.0
+            for q in range(m):
+                s += np.float64(cl[q]) * nc[q]
+            h[l] = s
+        t = np.empty(k)
+        for l in range(k):
+            gl = Gi[g, l]
+            s = 0.0
+            for q in range(k):
+                s += gl[q] * h[q]
+            t[l] = s
+        cn = 0.0
+        for q in range(m):
+            cn += np.float64(nc[q]) * nc[q]
+        ht = 0.0
+        for l in range(k):
+            ht += h[l] * t[l]
+        resid = cn - ht
+        j = atoms[i]
+        blocked[g, j] = True
+        if resid < 1e-8 or k >= kmax:  # dependent on the active set, or the set is full
+            if resid >= 1e-8:
+                done[g] = True
+            continue
+        inv = 1.0 / resid
+        wg = w[g]
+        hw = 0.0
+        for l in range(k):
+            hw += h[l] * wg[l]
+        cj = c[g, j]
+        beta = ((1.0 if cj > 0 else (-1.0 if cj < 0 else 0.0)) - hw) * inv
+        for l in range(k):
+            wg[l] -= beta * t[l]
+        wg[k] = beta
+        if (k + 1) % 16 == 0:
+            w_ok[g] = False
+        for p in range(k):
+            gp = Gi[g, p]
+            tp = t[p] * inv
+            for q in range(k):
+                gp[q] += tp * t[q]
+            gp[k] = -tp
+            Gi[g, k, p] = -tp
+        Gi[g, k, k] = inv
+        idx[g, k] = j
+        x[g, k] = 0.0
+        cols[g, k, :] = nc
+        nact[g] = k + 1
+
+
+# ---------------------------------------------------------------------------------------
+# greedy pick
+# ---------------------------------------------------------------------------------------
+@njit(cache=True, parallel=True, error_model="numpy")
+def abs_argmax(C, j, best):
+    """Row-wise ``argmax |C|`` (first maximum) and its value."""
+    d = C.shape[1]
+    for r in prange(C.shape[0]):
+        bj = 0
+        bv = -1.0
+        for q in range(d):
+            v = abs(np.float64(C[r, q]))
+            if v > bv:
+                bv = v
+                bj = q
+        j[r] = bj
+        best[r] = bv
