@@ -207,72 +207,48 @@ def merge_mean(decode: RowDecoder, grid: PatchGrid, V: int, U: int) -> np.ndarra
     return acc
 
 
+def _covering(pos: np.ndarray, p: int, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """For every pixel 0..size-1, the first and last window (starting at ``pos``) covering it."""
+    px = np.arange(size)
+    lo = np.searchsorted(pos + p - 1, px, side="left")
+    hi = np.searchsorted(pos, px, side="right") - 1
+    return lo.astype(np.int64), hi.astype(np.int64)
+
+
 def merge_median(decode: RowDecoder, grid: PatchGrid, V: int, U: int, band: int = 8) -> np.ndarray:
     """Per-ray median of the overlapping estimates (the paper's merge); returns (V, U, H, W).
 
-    Works in bands of ``band`` output rows: only the grid rows overlapping the band are
-    decoded and kept, so memory is ``band * W * V * U * max_overlap`` floats plus ``p`` rows
-    of decoded patches, independent of the image height.
+    Works in bands of ``band`` output rows: each grid row is decoded once, in pixel order,
+    into a ring of the rows that overlap the current band, so memory is about ``(band + p
+    - 1) * p * W * (p / stride) * V * U`` floats, independent of the image height.  The medians are order statistics
+    found by selection in compiled loops (:func:`lfsim._kernels.median_band`), parallel
+    over pixels.
     """
+    from .. import _kernels
+
     VU = V * U
-    H, W = grid.H, grid.W
-    cnt_full = grid.counts()
-    maxc = int(cnt_full.max())
-    out = np.empty((V, U, H, W), np.float32)
-    cache: dict[int, np.ndarray] = {}
-    band = max(1, int(band))
-    buf = np.empty((band, W, maxc, VU), np.float32)
-    import os
-    from concurrent.futures import ThreadPoolExecutor
-
-    workers = int(min(4, os.cpu_count() or 1))
-    pool = ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
-    try:
-        _median_bands(decode, grid, V, U, band, buf, cache, out, pool, workers)
-    finally:
-        if pool is not None:
-            pool.shutdown()
-    return out
-
-
-def _median_bands(decode, grid, V, U, band, buf, cache, out, pool, workers):
-    p = grid.p
-    ys, xs = grid.ys, grid.xs
+    H, W, p = grid.H, grid.W, grid.p
+    ys, xs = grid.ys.astype(np.int64), grid.xs.astype(np.int64)
     nx = len(xs)
-    VU = V * U
-    H, W = grid.H, grid.W
-    maxc = buf.shape[2]
-    for r0 in range(0, H, band):
-        r1 = min(H, r0 + band)
-        rows = [i for i, y in enumerate(ys) if y <= r1 - 1 and y + p - 1 >= r0]
-        for i in list(cache):
-            if i not in rows:
-                del cache[i]
-        slot = np.zeros((r1 - r0, W), np.int64)
-        new = [i for i in rows if i not in cache]
-        if len(new) > 1 and workers > 1:  # decoding (sparse x dense products) releases the GIL
-            for i, P in zip(new, pool.map(decode, new)):
-                cache[i] = np.asarray(P, np.float32).reshape(nx, p, p, VU)
-        for i in rows:
-            if i not in cache:
-                cache[i] = np.asarray(decode(i), np.float32).reshape(nx, p, p, VU)
-            P = cache[i]
-            y = ys[i]
-            for dy in range(max(0, r0 - y), min(p, r1 - y)):
-                rr = y + dy - r0
-                for dx in range(p):
-                    cols = xs + dx
-                    s = slot[rr, cols]
-                    buf[rr, cols, s] = P[:, dy, dx]
-                    slot[rr, cols] = s + 1
+    band = max(1, int(band))
+    i_lo, i_hi = _covering(ys, p, H)
+    j_lo, j_hi = _covering(xs, p, W)
+    bands = [(r0, min(H, r0 + band)) for r0 in range(0, H, band)]
+    need = [(int(i_lo[r0]), int(i_hi[r1 - 1])) for r0, r1 in bands]
+    nring = max(b - a + 1 for a, b in need)
+    ring = np.empty((nring, p, W, int((j_hi - j_lo).max()) + 1, VU), np.float32)
+    out = np.empty((V, U, H, W), np.float32)
+    res = np.empty((band, W, VU), np.float32)
+    maxc = int(((i_hi - i_lo).max() + 1) * ((j_hi - j_lo).max() + 1))
+    len_net = 1 << max(0, (maxc - 1).bit_length())
+    net = _kernels.sorting_network(len_net)
+    done = -1  # last grid row decoded into the ring
+    for (r0, r1), (a, b) in zip(bands, need):
+        for i in range(max(a, done + 1), b + 1):
+            P = np.ascontiguousarray(decode(i), np.float32).reshape(nx, p, p, VU)
+            _kernels.scatter_row(P, xs, j_lo, ring[i % nring])
+        done = max(done, b)
         h = r1 - r0
-        flat = buf[:h].reshape(h * W, maxc, VU)
-        res = np.empty((h * W, VU), np.float32)
-        cflat = slot.reshape(-1)
-        for c in np.unique(cflat):
-            sel = np.nonzero(cflat == c)[0]
-            vals = flat[sel, :c]
-            k0, k1 = (c - 1) // 2, c // 2
-            part = np.partition(vals, sorted({k0, k1}), axis=1)
-            res[sel] = 0.5 * (part[:, k0] + part[:, k1])
-        out[:, :, r0:r1] = res.reshape(h, W, V, U).transpose(2, 3, 0, 1)
+        _kernels.median_band(ring, i_lo, i_hi, ys, j_lo, j_hi, r0, net, len_net, res[:h])
+        out[:, :, r0:r1] = res[:h].reshape(h, W, V, U).transpose(2, 3, 0, 1)
+    return out

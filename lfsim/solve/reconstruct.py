@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .. import _kernels
 from ..atoms.dictionary import Dictionary
 from ..atoms.patches import PatchGrid, SensorPatches, merge_mean, merge_median
 from ..errors import LfsimError
@@ -283,7 +284,8 @@ def reconstruct(capture, dictionary: Dictionary, solver: str = "omp", sparsity: 
             if small:
                 from concurrent.futures import ThreadPoolExecutor
                 with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as ex:
-                    results = list(ex.map(lambda ab: _solve_tile(pb, images, ab[0], ab[1]), tiles))
+                    results = list(ex.map(lambda ab: _kernels.one_thread(_solve_tile, pb, images, ab[0], ab[1]),
+                                          tiles))
             else:
                 results = []
                 for i, (a, b) in enumerate(tiles):
@@ -310,7 +312,8 @@ def reconstruct(capture, dictionary: Dictionary, solver: str = "omp", sparsity: 
 
         def decode(i, codes=codes, flat=flat):
             sl = slice(i * nx, (i + 1) * nx)
-            P = np.asarray(codes[sl] @ DT, np.float32)
+            P = np.empty((nx, DT.shape[1]), np.float32)
+            _kernels.csr_rows_dot(codes.indptr, codes.indices, codes.data, DT, i * nx, P)
             f = flat[sl]
             fm = ~np.isnan(f)
             if fm.any():
@@ -346,7 +349,7 @@ def reconstruct(capture, dictionary: Dictionary, solver: str = "omp", sparsity: 
 def _run_dask(pb: _Problem, images: np.ndarray, tiles, scheduler: str):
     import dask
 
-    tasks = [dask.delayed(_solve_tile, pure=False)(pb, images, a, b) for a, b in tiles]
+    tasks = [dask.delayed(_kernels.one_thread, pure=False)(_solve_tile, pb, images, a, b) for a, b in tiles]
     if scheduler in ("threads", "sync", "synchronous", "processes"):
         return list(dask.compute(*tasks, scheduler=scheduler))
     try:

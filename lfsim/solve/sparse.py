@@ -16,7 +16,7 @@ Problems solved (``a_j`` the normalised columns, ``x`` the normalised coefficien
   ``min_x 0.5 ||y - A x||_2^2 + lam ||x||_1`` by the exact homotopy (LARS with the lasso
   modification) path, batched: each step costs one GEMM ``(B, m) x (m, d)``; the
   per-patch bookkeeping (step lengths over the ``d`` atoms, bordered / downdated inverse
-  Gram of the active set) runs in compiled loops (:mod:`lfsim.solve._kernels`).  The final
+  Gram of the active set) runs in compiled loops (:mod:`lfsim._kernels`).  The final
   coefficients are the exact solution of the KKT system on the active set.
 * ``fista``: the same problem by FISTA (Beck & Teboulle 2009), two GEMMs per iteration.
 * ``sklearn-omp``, ``sklearn-lars``, ``spams-omp``, ``spams-lasso``: reference solvers
@@ -34,7 +34,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import LfsimError, check_array
-from . import _kernels as _k
+from .. import _kernels as _k
 from .ops import KeyedMatrices, PixelwiseBatch, SharedMatrix
 
 METHODS = ("omp", "ormp", "lasso", "fista", "sklearn-omp", "sklearn-lars", "spams-omp", "spams-lasso")

@@ -70,10 +70,10 @@ def test_mean_merge_is_normalised_adjoint(rng, stride):
     assert np.allclose(merge_mean(dec, E.grid, 2, 3), ref, atol=1e-5)
 
 
-@pytest.mark.parametrize("band", [1, 3, 64])
-def test_median_merge_equals_dense_median(rng, band):
+@pytest.mark.parametrize("band,stride", [(1, 1), (3, 1), (64, 1), (3, 3), (2, 2)])
+def test_median_merge_equals_dense_median(rng, band, stride):
     lf = rng.random((2, 2, 13, 10)).astype(np.float32)
-    E, P, dec = _estimates(rng, lf, 4, 1, 0.3)
+    E, P, dec = _estimates(rng, lf, 4, stride, 0.3)  # stride > 1: odd and even counts
     # the definition: stack every estimate of each ray, take the median
     g = E.grid
     stacks = [[[] for _ in range(g.W)] for _ in range(g.H)]

@@ -13,11 +13,26 @@ Every kernel works in place on the solver's state arrays and is compiled on firs
 from __future__ import annotations
 
 import numpy as np
+import numba
 from numba import njit, prange
 
 _INF = np.inf
 #: reassociation for dot products and rank-1 updates only (never for comparisons)
 _SUMS = {"reassoc", "contract"}
+
+
+def one_thread(fn, *args):
+    """``fn(*args)`` with the compiled loops of this thread single-threaded.
+
+    For callers that already run one task per core (tiles in a thread pool): nested
+    parallel loops would only oversubscribe the cores.  The setting is thread-local.
+    """
+    prev = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        return fn(*args)
+    finally:
+        numba.set_num_threads(prev)
 
 
 # ---------------------------------------------------------------------------------------
@@ -257,19 +272,95 @@ def lars_join(rows, atoms, newc, idx, x, cols, Gi, nact, blocked, done, kmax, c,
 
 
 # ---------------------------------------------------------------------------------------
-# greedy pick
+# merging patch estimates
 # ---------------------------------------------------------------------------------------
-@njit(cache=True, parallel=True, error_model="numpy")
-def abs_argmax(C, j, best):
-    """Row-wise ``argmax |C|`` (first maximum) and its value."""
-    d = C.shape[1]
-    for r in prange(C.shape[0]):
-        bj = 0
-        bv = -1.0
-        for q in range(d):
-            v = abs(np.float64(C[r, q]))
-            if v > bv:
-                bv = v
-                bj = q
-        j[r] = bj
-        best[r] = bv
+@njit(cache=True, parallel=True, fastmath=_SUMS, error_model="numpy")
+def csr_rows_dot(indptr, indices, data, DT, r0, out):
+    """``out[b] = sum_k data[k] DT[indices[k]]`` over the entries of CSR row ``r0 + b``."""
+    n = DT.shape[1]
+    for b in prange(out.shape[0]):
+        o = out[b]
+        o[:] = 0.0
+        for k in range(indptr[r0 + b], indptr[r0 + b + 1]):
+            v = data[k]
+            row = DT[indices[k]]
+            for q in range(n):
+                o[q] += v * row[q]
+
+
+def sorting_network(n: int) -> np.ndarray:
+    """Compare-exchange pairs (k, 2) of Batcher's odd-even merge sort of ``n = 2^q`` keys.
+
+    Applied in order (``a[i], a[j] = min, max``) the pairs sort any input; a median merge
+    applies them to all views of a pixel at once, branch-free and vectorised, where a
+    selection algorithm would mispredict a branch on every comparison.
+    """
+    if n < 1 or n & (n - 1):
+        raise ValueError(f"sorting network size must be a power of two, got {n}")
+    pairs = []
+    p = 1
+    while p < n:
+        k = p
+        while k >= 1:
+            for j in range(k % p, n - k, 2 * k):
+                for i in range(min(k, n - j - k)):
+                    if (i + j) // (2 * p) == (i + j + k) // (2 * p):
+                        pairs.append((i + j, i + j + k))
+            k //= 2
+        p *= 2
+    return np.asarray(pairs, np.int64).reshape(-1, 2)
+
+
+@njit(cache=True, parallel=True)
+def scatter_row(P, xs, j_lo, dst):
+    """Estimates of one grid row, (nx, p, p, VU), into pixel order ``dst`` (p, W, c, VU).
+
+    ``dst[dy, x, s]`` is the estimate of the ``s``-th window covering column ``x``, so the
+    merge reads each pixel's estimates contiguously.
+    """
+    nx, p = P.shape[0], P.shape[1]
+    for dy in prange(p):
+        for j in range(nx):
+            for dx in range(p):
+                x = xs[j] + dx
+                dst[dy, x, j - j_lo[x], :] = P[j, dy, dx, :]
+
+
+@njit(cache=True, parallel=True, error_model="numpy", fastmath={"nnan", "nsz"})
+def median_band(ring, i_lo, i_hi, ys, j_lo, j_hi, r0, net, n_net, out):
+    """Per-ray median of the patch estimates covering output rows ``r0 .. r0 + h``.
+
+    ``ring[i % len(ring)]`` (p, W, c, VU) holds the estimates of grid row ``i`` in pixel
+    order (:func:`scatter_row`); ``i_lo[y]..i_hi[y]`` are the grid rows covering image row
+    ``y`` and ``j_lo[x]..j_hi[x]`` the windows covering column ``x`` (inclusive).  ``net``
+    is a :func:`sorting_network` of ``n_net`` >= the largest count.  ``out`` (h, W, VU)
+    gets the median (mean of the two middle values for an even count).
+    """
+    h, W, VU = out.shape
+    VP = (VU + 15) // 16 * 16  # whole SIMD registers per compare-exchange
+    nring = ring.shape[0]
+    inf = np.float32(np.inf)
+    for t in prange(h * W):
+        y = r0 + t // W
+        x = t % W
+        cx = j_hi[x] - j_lo[x] + 1
+        c = (i_hi[y] - i_lo[y] + 1) * cx
+        v = np.full((n_net, VP), inf, np.float32)
+        n = 0
+        for i in range(i_lo[y], i_hi[y] + 1):
+            src = ring[i % nring, y - ys[i], x]
+            for s in range(cx):
+                v[n, :VU] = src[s]
+                n += 1
+        for q in range(net.shape[0]):
+            i0 = net[q, 0]
+            i1 = net[q, 1]
+            for a in range(VP):
+                x0 = v[i0, a]
+                x1 = v[i1, a]
+                v[i0, a] = min(x0, x1)
+                v[i1, a] = max(x0, x1)
+        k0 = (c - 1) // 2
+        k1 = c // 2
+        for a in range(VU):
+            out[t // W, x, a] = np.float32(0.5) * (v[k0, a] + v[k1, a])
