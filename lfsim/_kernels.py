@@ -272,6 +272,89 @@ def lars_join(rows, atoms, newc, idx, x, cols, Gi, nact, blocked, done, kmax, c,
 
 
 # ---------------------------------------------------------------------------------------
+# greedy (OMP / ORMP) in residual form
+# ---------------------------------------------------------------------------------------
+@njit(cache=True, parallel=True, fastmath=_SUMS, error_model="numpy")
+def omp_update(act, a, j, best, k, Q, Rt, z, idx, R, nsel, active, ynorm, thr, tol, q_out, z_out, ok):
+    """Add the picked atom ``j[r]`` (unit column ``a[r]``) to patch ``act[r]``, in place.
+
+    Classical Gram-Schmidt against the patch's orthonormal basis ``Q[g, :k]`` - twice where
+    the first pass cancelled (Kahan-Parlett: twice is enough) - then the new basis vector
+    ``q``, its column of the triangular factor ``Rt``, its coefficient ``z = q^T r`` and
+    the residual update ``r -= z q``.  A patch whose new column is dependent, or whose best
+    correlation is negligible, or whose residual falls to ``tol``, stops (``active``).
+    ``q_out``, ``z_out`` and ``ok`` (added or not) are returned for the ORMP update.
+    """
+    m = a.shape[1]
+    for r in prange(act.shape[0]):
+        g = act[r]
+        ar = a[r]
+        h = np.zeros(k)
+        v = ar.copy()
+        na = 0.0
+        for i in range(m):
+            na += ar[i] * ar[i]
+        na = np.sqrt(na)
+        for l in range(k):
+            s = 0.0
+            ql = Q[g, l]
+            for i in range(m):
+                s += ql[i] * ar[i]
+            h[l] = s
+        for l in range(k):
+            hl = h[l]
+            ql = Q[g, l]
+            for i in range(m):
+                v[i] -= hl * ql[i]
+        nv = 0.0
+        for i in range(m):
+            nv += v[i] * v[i]
+        nv = np.sqrt(nv)
+        if k > 0 and nv < 0.7 * na:
+            h2 = np.zeros(k)
+            for l in range(k):
+                s = 0.0
+                ql = Q[g, l]
+                for i in range(m):
+                    s += ql[i] * v[i]
+                h2[l] = s
+            for l in range(k):
+                ql = Q[g, l]
+                for i in range(m):
+                    v[i] -= h2[l] * ql[i]
+                h[l] += h2[l]
+            nv = 0.0
+            for i in range(m):
+                nv += v[i] * v[i]
+            nv = np.sqrt(nv)
+        if not (nv > 1e-6 and best[r] > thr * ynorm[g]):
+            active[g] = False
+            ok[r] = False
+            continue
+        ok[r] = True
+        qk = Q[g, k]
+        rg = R[g]
+        zk = 0.0
+        for i in range(m):
+            qk[i] = v[i] / nv
+            zk += qk[i] * rg[i]
+        rn = 0.0
+        for i in range(m):
+            rg[i] -= zk * qk[i]
+            rn += rg[i] * rg[i]
+            q_out[r, i] = qk[i]
+        for l in range(k):
+            Rt[g, l, k] = h[l]
+        Rt[g, k, k] = nv
+        z[g, k] = zk
+        z_out[r] = zk
+        idx[g, k] = j[r]
+        nsel[g] += 1
+        if tol > 0 and np.sqrt(rn) <= tol:
+            active[g] = False
+
+
+# ---------------------------------------------------------------------------------------
 # merging patch estimates
 # ---------------------------------------------------------------------------------------
 @njit(cache=True, parallel=True, fastmath=_SUMS, error_model="numpy")

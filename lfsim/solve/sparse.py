@@ -10,8 +10,9 @@ Problems solved (``a_j`` the normalised columns, ``x`` the normalised coefficien
   ``||y - A x||_2 <= tol``).  OMP picks ``argmax_j |a_j^T r|``; ORMP (optimised OMP, order
   recursive matching pursuit) picks ``argmax_j |a_j^T r| / ||P_perp a_j||``, the atom that
   most reduces the residual.  Both run in *residual form*: an orthonormal basis ``Q`` of
-  the selected columns is kept per patch (classical Gram-Schmidt, twice), and each
-  iteration costs one ``(B, m) x (m, d)`` GEMM for the whole batch.  No ``d x d`` Gram.
+  the selected columns is kept per patch (classical Gram-Schmidt, twice, in one compiled
+  loop per iteration), and each iteration costs one ``(B, m) x (m, d)`` GEMM for the
+  whole batch.  No ``d x d`` Gram.
 * ``lasso`` (paper Eq. 6 in its penalised form, BPDN):
   ``min_x 0.5 ||y - A x||_2^2 + lam ||x||_1`` by the exact homotopy (LARS with the lasso
   modification) path, batched: each step costs one GEMM ``(B, m) x (m, d)``; the
@@ -152,12 +153,15 @@ def _greedy_chunk(op, Y: np.ndarray, K: int, tol: float, ormp: bool):
         C = op.corr(Y.astype(np.float32))
         pn = op.valid_mask(B).astype(np.float32).copy()
     thr = 1e-7
+    q_out = np.empty((B, m))
+    z_out = np.empty(B)
+    ok = np.empty(B, bool)
     for k in range(K):
         act = np.nonzero(active)[0]
         if act.size == 0:
             break
         full = act.size == B
-        sel = slice(None) if full else act  # views, not copies, while every patch is active
+        sel = slice(None) if full else act  # a view, not a copy, while every patch is active
         sop = op if full else op.sub(act)
         if ormp:
             Ca = C[sel]
@@ -174,43 +178,19 @@ def _greedy_chunk(op, Y: np.ndarray, K: int, tol: float, ormp: bool):
             hi, lo = Ca[ra, j], -Ca[ra, j2]
             j = np.where(hi >= lo, j, j2)
             best = np.maximum(hi, lo)
-        a = sop.cols(j[:, None])[:, 0, :].astype(np.float64)  # unit norm (or 0 if blocked)
-        Qa = Q[sel, :k]
-        # (small per-patch products: einsum loops, no per-patch BLAS calls)
-        h = np.einsum("bkm,bm->bk", Qa, a)
-        v = a - np.einsum("bk,bkm->bm", h, Qa)
-        nv = np.linalg.norm(v, axis=1)
-        # second Gram-Schmidt pass where the first one cancelled (Kahan-Parlett: twice is enough)
-        need = np.nonzero(nv < 0.7 * np.linalg.norm(a, axis=1))[0] if k else np.zeros(0, np.int64)
-        if need.size:
-            Qn = Qa[need]
-            h2 = np.einsum("bkm,bm->bk", Qn, v[need])
-            v[need] -= np.einsum("bk,bkm->bm", h2, Qn)
-            h[need] += h2
-            nv[need] = np.linalg.norm(v[need], axis=1)
-        ok = (nv > 1e-6) & (best > thr * ynorm[act])
-        if not ok.all():
-            active[act[~ok]] = False
-            if not ok.any():
-                continue
-        rows = act[ok]
-        q = v[ok] / nv[ok, None]
-        Q[rows, k] = q
-        Rt[rows, :k, k] = h[ok]
-        Rt[rows, k, k] = nv[ok]
-        idx[rows, k] = j[ok]
-        zk = np.einsum("bm,bm->b", q, R[rows])
-        z[rows, k] = zk
-        R[rows] -= zk[:, None] * q
-        nsel[rows] += 1
+        a = np.ascontiguousarray(sop.cols(j[:, None])[:, 0, :], np.float64)  # unit norm (or 0 if blocked)
+        b = act.size
+        _k.omp_update(act, a, j, best.astype(np.float64), k, Q, Rt, z, idx, R, nsel, active, ynorm, thr,
+                      float(tol), q_out[:b], z_out[:b], ok[:b])
         if ormp:
-            qA = (sop if ok.all() else sop.sub(np.nonzero(ok)[0])).corr(q.astype(np.float32))
-            C[rows] -= zk[:, None].astype(np.float32) * qA
+            okb = ok[:b]
+            if not okb.any():
+                continue
+            rows = act[okb]
+            qA = (sop if okb.all() else sop.sub(np.nonzero(okb)[0])).corr(q_out[:b][okb].astype(np.float32))
+            C[rows] -= z_out[:b][okb, None].astype(np.float32) * qA
             pn[rows] -= qA * qA
-            pn[rows, j[ok]] = 0.0
-        rn = np.linalg.norm(R[rows], axis=1)
-        if tol > 0:
-            active[rows[rn <= tol]] = False
+            pn[rows, j[okb]] = 0.0
     ii = np.arange(K)
     Rp = Rt.copy()
     pad = ii[None, :] >= nsel[:, None]
