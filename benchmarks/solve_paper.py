@@ -7,9 +7,12 @@ one channel.  Measures, in one process:
   (solve + median merge), with its peak memory (RSS high-water mark);
 * the GEMM-bound floor of that algorithm: K GEMMs of (patches x m) x (m x d), timed on
   this machine at the same shapes;
-* SPAMS' OMP and scikit-learn's ``orthogonal_mp`` on a random sample of the same patches
-  (same effective dictionaries), extrapolated to all patches (stated in the output);
-* optionally (``--lasso``) the exact-L1 homotopy path over all patches.
+* lfsim's ORMP the same way;
+* SPAMS' OMP (forward selection, the same algorithm as ORMP) and scikit-learn's
+  ``orthogonal_mp`` on a random sample of the same patches (same effective dictionaries),
+  extrapolated to all patches (stated in the output), with their support agreement;
+* optionally (``--lasso``) the exact-L1 homotopy path over all patches, with its GEMM floor
+  (path steps x one ``(1 x m) x (m x d)`` product per patch).
 
 The dictionary is a random unit-norm one by default (timing does not depend on the atoms;
 ``--dictionary`` takes a learned one).  Prints a table and writes JSON with ``--json``.
@@ -83,9 +86,14 @@ def main(argv=None) -> int:
           f"solve {rep['time_solve_s']:.1f} s + median merge {rep['time_merge_s']:.1f} s = {t_omp:.1f} s; "
           f"peak RSS {mem:.2f} GiB", flush=True)
 
+    t0 = time.perf_counter()
+    _, rep_o = reconstruct(cap, D, solver="ormp", sparsity=a.sparsity, stride=1, merge="median", flat_tol=0)
+    t_ormp = time.perf_counter() - t0
+    print(f"lfsim ormp: solve {rep_o['time_solve_s']:.1f} s + median merge {rep_o['time_merge_s']:.1f} s = "
+          f"{t_ormp:.1f} s", flush=True)
+
     # -- GEMM floor at the same shapes -----------------------------------------------------------
     m = p * p
-    per_key = int(np.ceil(N / rep["distinct_patch_matrices"]))
     A = rng.standard_normal((m, d)).astype(np.float32)
     R = rng.standard_normal((1024, m)).astype(np.float32)  # a full-size batch: the best rate
     R @ A
@@ -110,48 +118,66 @@ def main(argv=None) -> int:
     y0, x0 = pos[same[0]]
     Phi = op.patch_matrix(int(y0), int(x0), p)
     Aeff = SharedMatrix(Phi @ D.atoms)
-    rows = []
     extra = {}
     Ys = (Y[same] / np.linalg.norm(Y[same], axis=1, keepdims=True)).astype(np.float32)
-    ours = sparse_code(Aeff, Ys, "omp", sparsity=a.sparsity)
-    for name in ("spams-omp", "sklearn-omp"):
+    # SPAMS' omp is forward selection (ORMP): its supports are compared with lfsim's ormp
+    ours = {k: sparse_code(Aeff, Ys, k, sparsity=a.sparsity) for k in ("omp", "ormp")}
+    for name, same_as in (("spams-omp", "ormp"), ("sklearn-omp", "omp")):
         try:
             t = time.perf_counter()
             r = sparse_code(Aeff, Ys, name, sparsity=a.sparsity)
             per = (time.perf_counter() - t) / len(same)
-            agree = float(np.mean([(set(r.codes[i].indices) == set(ours.codes[i].indices)) for i in range(len(same))]))
-            extra[name] = {"per_patch_s": per, "extrapolated_s": per * N, "sample": len(same), "support_agreement": agree}
+            agree = float(np.mean([(set(r.codes[i].indices) == set(ours[same_as].codes[i].indices))
+                                   for i in range(len(same))]))
+            extra[name] = {"per_patch_s": per, "extrapolated_s": per * N, "sample": len(same),
+                           "support_agreement": agree, "compared_with": same_as}
             print(f"{name}: {per * 1e6:.0f} us/patch on {len(same)} patches -> extrapolated {per * N:.0f} s "
-                  f"for {N} patches ({per * N / t_omp:.1f}x lfsim); same support as lfsim on {agree:.0%}", flush=True)
+                  f"for {N} patches ({per * N / t_omp:.1f}x lfsim omp); same support as lfsim {same_as} on "
+                  f"{agree:.0%}", flush=True)
         except Exception as e:  # noqa: BLE001 - a missing optional solver is reported, not fatal
             extra[name] = {"error": str(e)}
             print(f"{name}: unavailable ({e})")
     res = {"problem": {"width": W, "height": H, "views": [V, U], "patch": p, "atoms": d, "sparsity": a.sparsity,
                        "patches": N, "distinct_patch_matrices": rep["distinct_patch_matrices"]},
            "cores": os.cpu_count(), "loadavg_start": load, "lfsim_omp_s": t_omp, "lfsim_omp_solve_s": rep["time_solve_s"],
-           "lfsim_omp_merge_s": rep["time_merge_s"], "gemm_gflops": gflops, "gemm_floor_s": floor,
+           "lfsim_omp_merge_s": rep["time_merge_s"], "lfsim_ormp_s": t_ormp, "gemm_gflops": gflops, "gemm_floor_s": floor,
            "peak_rss_gib": mem, "reference": extra}
+    def save():
+        if a.json:
+            from lfsim.data import atomic_write, json_default
+
+            def write(tmp):
+                with open(tmp, "w") as f:
+                    json.dump(res, f, indent=2, default=json_default)
+            atomic_write(a.json, write)
+
+    save()  # the OMP figures are kept even if the long L1 run is interrupted
     if a.lasso:
         t = time.perf_counter()
         rec2, rep2 = reconstruct(cap, D, solver="lasso", lam=a.lam, stride=1, merge="median", flat_tol=0)
         tl = time.perf_counter() - t
         res["lfsim_lasso_s"] = tl
-        res["lasso_steps_mean"] = rep2["solve"]["iterations_mean"]
-        print(f"lfsim lasso (exact homotopy, lam {a.lam}): {tl:.1f} s, {rep2['solve']['iterations_mean']:.1f} "
-              f"path steps per patch; peak RSS {rss_peak_gib():.2f} GiB", flush=True)
+        steps = rep2["solve"]["iterations_mean"]
+        res["lasso_steps_mean"] = steps
+        res["lasso_gemm_floor_s"] = steps * N * 2 * m * d / (gflops * 1e9)
+        print(f"lfsim lasso (exact homotopy, lam {a.lam}): solve {rep2['time_solve_s']:.1f} s + median merge "
+              f"{rep2['time_merge_s']:.1f} s = {tl:.1f} s, {steps:.1f} path steps per patch "
+              f"(GEMM floor {res['lasso_gemm_floor_s']:.1f} s); not converged {rep2['solve']['not_converged']}; "
+              f"peak RSS {rss_peak_gib():.2f} GiB", flush=True)
     res["loadavg_end"] = os.getloadavg()
     print("\n| solver | seconds (all patches) | vs lfsim omp |\n|---|---|---|")
     print(f"| lfsim omp (measured) | {t_omp:.1f} | 1.0x |")
-    print(f"| GEMM floor | {floor:.1f} | {floor / t_omp:.2f}x |")
+    print(f"| GEMM floor (omp) | {floor:.1f} | {floor / t_omp:.2f}x |")
+    print(f"| lfsim ormp (measured) | {t_ormp:.1f} | {t_ormp / t_omp:.1f}x |")
     for k, v in extra.items():
         if "extrapolated_s" in v:
             print(f"| {k} (extrapolated from {v['sample']} patches) | {v['extrapolated_s']:.0f} | "
                   f"{v['extrapolated_s'] / t_omp:.1f}x |")
     if "lfsim_lasso_s" in res:
         print(f"| lfsim lasso homotopy (measured) | {res['lfsim_lasso_s']:.1f} | {res['lfsim_lasso_s'] / t_omp:.1f}x |")
-    if a.json:
-        with open(a.json, "w") as f:
-            json.dump(res, f, indent=2)
+        print(f"| GEMM floor (lasso path) | {res['lasso_gemm_floor_s']:.1f} | "
+              f"{res['lasso_gemm_floor_s'] / t_omp:.1f}x |")
+    save()
     return 0
 
 

@@ -21,7 +21,8 @@ Problems solved (``a_j`` the normalised columns, ``x`` the normalised coefficien
   coefficients are the exact solution of the KKT system on the active set.
 * ``fista``: the same problem by FISTA (Beck & Teboulle 2009), two GEMMs per iteration.
 * ``sklearn-omp``, ``sklearn-lars``, ``spams-omp``, ``spams-lasso``: reference solvers
-  behind the same call (per signal, float64).
+  behind the same call (per signal, float64).  SPAMS' ``omp`` is forward selection, i.e.
+  the reference for ``ormp`` (same supports, tested); scikit-learn's is the one for ``omp``.
 
 Every solve reports per-patch iterations, residual norm and objective, and wall time.
 """

@@ -86,6 +86,19 @@ def test_spams_reference(rng):
     assert np.abs(a - b).max() < 1e-3
 
 
+def test_spams_omp_is_ormp(rng):
+    # SPAMS' ``omp`` is forward selection (ORMP): on dense signals it picks lfsim's ORMP
+    # supports, not OMP's
+    pytest.importorskip("spams")
+    A = rng.standard_normal((50, 300)).astype(np.float32)
+    A /= np.linalg.norm(A, axis=0)
+    Y = rng.standard_normal((40, 50)).astype(np.float32)
+    sup = {n: [set(sparse_code(A, Y, n, sparsity=8).codes[i].indices) for i in range(len(Y))]
+           for n in ("spams-omp", "ormp", "omp")}
+    assert sup["spams-omp"] == sup["ormp"]
+    assert sup["spams-omp"] != sup["omp"]
+
+
 def test_ormp_not_worse_than_omp_on_coherent_dictionary(rng):
     A = rng.standard_normal((30, 100)).astype(np.float32)
     A[:, 50:] = A[:, :50] + 0.3 * rng.standard_normal((30, 50)).astype(np.float32)
