@@ -357,7 +357,7 @@ def _run_dask(pb: _Problem, images: np.ndarray, tiles, scheduler: str):
     except Exception as e:  # pragma: no cover - depends on the install
         raise LfsimError(f"scheduler {scheduler!r}: dask.distributed is not installed ({e})") from None
     try:
-        client = Client(scheduler, timeout=10)
+        client = Client(scheduler, timeout=dask.config.get("lfsim.scheduler-timeout", 10))
     except Exception as e:
         raise LfsimError(f"cannot reach the Dask scheduler at {scheduler!r} ({type(e).__name__}: {e})") from None
     try:

@@ -72,6 +72,21 @@ def test_dask_tiles_give_the_in_process_result(rng, solver):
     assert np.array_equal(a.data, b.data) and np.array_equal(a.data, c.data)
 
 
+@pytest.mark.parametrize("processes", [False, pytest.param(True, marks=pytest.mark.slow)])
+def test_distributed_scheduler_gives_the_in_process_result(rng, processes):
+    distributed = pytest.importorskip("distributed")
+    lf = smooth_lf(rng, V=3, H=24, W=24)
+    cap = capture(lf)
+    D = analytic_dictionary("dct", (4, 4, 3, 3))
+    kw = dict(solver="omp", sparsity=6, stride=1, tile_patches=100)
+    a, _ = reconstruct(cap, D, **kw)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=processes,
+                                  dashboard_address=None) as cluster:
+        b, rb = reconstruct(cap, D, scheduler=cluster.scheduler_address, **kw)
+    assert rb["scheduler"] == cluster.scheduler_address and rb["tiles"] > 1
+    assert np.array_equal(a.data, b.data)
+
+
 def test_untiled_operator_equals_tiled_result(rng):
     lf = smooth_lf(rng, V=3, H=26, W=26)
     cap = capture(lf)
@@ -145,7 +160,9 @@ def test_bad_input_errors(rng):
     cap.images[0, 3, 3, 0] = np.nan  # corrupted after loading
     with pytest.raises(LfsimError, match="NaN"):
         reconstruct(cap, D)
-    with pytest.raises(LfsimError, match="scheduler"):
+    import dask
+
+    with dask.config.set({"lfsim.scheduler-timeout": 1}), pytest.raises(LfsimError, match="scheduler"):
         reconstruct(capture(lf), D, scheduler="tcp://127.0.0.1:1")
 
 
