@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lfsim.errors import LfsimError
-from lfsim.optics import (CATALOGUE, CodedAperture, Lenslet, MaskAtOffset, Stacked, design_from_dict, dottest,
+from lfsim.optics import (CATALOGUE, Lenslet, Stacked, design_from_dict, dottest,
                           get_design, patterns)
 
 SHAPE = (5, 5, 26, 29)

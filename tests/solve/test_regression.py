@@ -5,7 +5,6 @@ PSNR is the mean per-view luma PSNR on linear values clipped to [0, 1], one patc
 border excluded.
 """
 
-import numpy as np
 import pytest
 
 from lfsim.atoms import analytic_dictionary
