@@ -232,6 +232,12 @@ def reconstruct(capture, dictionary: Dictionary, solver: str = "omp", sparsity: 
         Patches per tile (the unit of Dask parallelism); results do not depend on the path.
     scheduler : None, 'threads', 'sync', 'processes' or a ``dask.distributed`` address
         ``None`` solves the tiles in-process.
+    batch : int
+        Patches per solver call for untiled operators and keyed batches; the greedy
+        solvers and FISTA also run their GEMMs on batches of this size, the homotopy
+        LASSO on its own smaller chunks (see :func:`lfsim.solve.sparse.lasso`).
+    max_iter : int
+        FISTA iterations.
     clip : bool
         Clip negative radiance to 0.
     """
