@@ -12,6 +12,8 @@ the reconstruction's own (capture excluded), measured on this machine; the Paret
 
 from __future__ import annotations
 
+import os
+
 
 from lfsim.study import Study, register
 
@@ -95,7 +97,8 @@ class Runtime(Study):
         s = lf_scores(lf.data, rec, border=7)
         return {"psnr": s["psnr_rgb"], "psnr_worst_view": s["psnr_worst_view"], "seconds": rep["time_total_s"],
                 "seconds_solve": rep["time_solve_s"], "atoms": D.d, "patches": rep["patches"],
-                "iterations_mean": rep["solve"]["iterations_mean"], "border_px": 7}
+                "iterations_mean": rep["solve"]["iterations_mean"], "border_px": 7,
+                "load_average": os.getloadavg()[0]}
 
     def finish(self, rows, ctx):
         from lfsim import viz
@@ -133,8 +136,11 @@ class Runtime(Study):
         if omp8 and las:
             out.append(f"Exact L1 (lasso, lambda=0.01) vs OMP K=8 at stride 1: {las['psnr'] - omp8['psnr']:+.2f} dB for "
                        f"{las['seconds'] / max(omp8['seconds'], 1e-9):.1f}x the time (prior measurement on this kind of "
-                       f"machine: L1 about +1 dB over OMP). Timings measured while other jobs shared the 2 cores. "
-                       f"Figure: runtime_pareto.png.")
+                       f"machine: L1 about +1 dB over OMP). Figure: runtime_pareto.png.")
+        la = [r.get("load_average") for r in rows if r.get("load_average") is not None]
+        if la:
+            out.append(f"Machine: {os.cpu_count()} cores, load average {min(la):.1f}-{max(la):.1f} while the cells ran "
+                       f"(timings are comparable only at similar load).")
         return out
 
 
