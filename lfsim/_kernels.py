@@ -354,6 +354,46 @@ def omp_update(act, a, j, best, k, Q, Rt, z, idx, R, nsel, active, ynorm, thr, t
             active[g] = False
 
 
+@njit(cache=True, parallel=True, error_model="numpy")
+def ormp_scores(rows, C, pn, S):
+    """ORMP pick scores ``S = c^2 / ||P_perp a||^2`` (0 where the projected norm vanishes)."""
+    d = C.shape[1]
+    lim = np.float32(1e-6)
+    zero = np.float32(0.0)
+    for r in prange(rows.shape[0]):
+        g = rows[r]
+        cg = C[g]
+        pg = pn[g]
+        sg = S[g]
+        for q in range(d):
+            p = pg[q]
+            sc = cg[q] * cg[q] / p
+            sg[q] = sc if p > lim else zero
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def ormp_downdate(rows, qA, zk, j, C, pn, S):
+    """After adding ``q`` to patch ``rows[r]``: ``c -= z q^T A``, ``||P_perp a||^2 -= (q^T a)^2``,
+    the chosen atom's projected norm set to 0, and the scores ``S`` refreshed in the same pass."""
+    d = C.shape[1]
+    lim = np.float32(1e-6)
+    zero = np.float32(0.0)
+    for r in prange(rows.shape[0]):
+        g = rows[r]
+        cg = C[g]
+        pg = pn[g]
+        sg = S[g]
+        qr = qA[r]
+        z = np.float32(zk[r])
+        for q in range(d):
+            c = cg[q] - z * qr[q]
+            p = pg[q] - qr[q] * qr[q] if q != j[r] else zero
+            cg[q] = c
+            pg[q] = p
+            sc = c * c / p
+            sg[q] = sc if p > lim else zero
+
+
 # ---------------------------------------------------------------------------------------
 # merging patch estimates
 # ---------------------------------------------------------------------------------------

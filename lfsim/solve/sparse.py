@@ -152,7 +152,9 @@ def _greedy_chunk(op, Y: np.ndarray, K: int, tol: float, ormp: bool):
     active &= ynorm > 0
     if ormp:
         C = op.corr(Y.astype(np.float32))
-        pn = op.valid_mask(B).astype(np.float32).copy()
+        pn = op.valid_mask(B).astype(np.float32)
+        S = np.empty_like(C)
+        _k.ormp_scores(np.arange(B), C, pn, S)
     thr = 1e-7
     q_out = np.empty((B, m))
     z_out = np.empty(B)
@@ -165,12 +167,9 @@ def _greedy_chunk(op, Y: np.ndarray, K: int, tol: float, ormp: bool):
         sel = slice(None) if full else act  # a view, not a copy, while every patch is active
         sop = op if full else op.sub(act)
         if ormp:
-            Ca = C[sel]
-            pa = pn[sel]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                score = np.where(pa > 1e-6, Ca * Ca / pa, 0.0)
-            j = np.argmax(score, 1)
-            best = np.sqrt(score[np.arange(act.size), j])
+            Sa = S[sel]
+            j = np.argmax(Sa, 1)
+            best = np.sqrt(Sa[np.arange(act.size), j])
         else:
             Ca = sop.corr(R[sel].astype(np.float32))
             j = np.argmax(Ca, 1)
@@ -189,9 +188,7 @@ def _greedy_chunk(op, Y: np.ndarray, K: int, tol: float, ormp: bool):
                 continue
             rows = act[okb]
             qA = (sop if okb.all() else sop.sub(np.nonzero(okb)[0])).corr(q_out[:b][okb].astype(np.float32))
-            C[rows] -= z_out[:b][okb, None].astype(np.float32) * qA
-            pn[rows] -= qA * qA
-            pn[rows, j[okb]] = 0.0
+            _k.ormp_downdate(rows, qA, z_out[:b][okb], j[okb], C, pn, S)
     ii = np.arange(K)
     Rp = Rt.copy()
     pad = ii[None, :] >= nsel[:, None]
