@@ -275,7 +275,7 @@ def lars_join(rows, atoms, newc, idx, x, cols, Gi, nact, blocked, done, kmax, c,
 # greedy (OMP / ORMP) in residual form
 # ---------------------------------------------------------------------------------------
 @njit(cache=True, parallel=True, fastmath=_SUMS, error_model="numpy")
-def omp_update(act, a, j, best, k, Q, Rt, z, idx, R, nsel, active, ynorm, thr, tol, q_out, z_out, ok):
+def omp_update(act, a, j, best, k, Q, Rt, z, idx, R, nsel, active, ynorm, thr, tol, q_out, z_out, ok, hbuf):
     """Add the picked atom ``j[r]`` (unit column ``a[r]``) to patch ``act[r]``, in place.
 
     Classical Gram-Schmidt against the patch's orthonormal basis ``Q[g, :k]`` - twice where
@@ -283,14 +283,17 @@ def omp_update(act, a, j, best, k, Q, Rt, z, idx, R, nsel, active, ynorm, thr, t
     ``q``, its column of the triangular factor ``Rt``, its coefficient ``z = q^T r`` and
     the residual update ``r -= z q``.  A patch whose new column is dependent, or whose best
     correlation is negligible, or whose residual falls to ``tol``, stops (``active``).
-    ``q_out``, ``z_out`` and ``ok`` (added or not) are returned for the ORMP update.
+    ``q_out``, ``z_out`` and ``ok`` (added or not) are returned for the ORMP update;
+    ``hbuf`` (b, 2 K) is scratch.
     """
     m = a.shape[1]
     for r in prange(act.shape[0]):
         g = act[r]
         ar = a[r]
-        h = np.zeros(k)
-        v = ar.copy()
+        h = hbuf[r, :k]
+        h2 = hbuf[r, k:2 * k]
+        v = q_out[r]
+        v[:] = ar
         na = 0.0
         for i in range(m):
             na += ar[i] * ar[i]
@@ -311,7 +314,6 @@ def omp_update(act, a, j, best, k, Q, Rt, z, idx, R, nsel, active, ynorm, thr, t
             nv += v[i] * v[i]
         nv = np.sqrt(nv)
         if k > 0 and nv < 0.7 * na:
-            h2 = np.zeros(k)
             for l in range(k):
                 s = 0.0
                 ql = Q[g, l]
@@ -342,7 +344,7 @@ def omp_update(act, a, j, best, k, Q, Rt, z, idx, R, nsel, active, ynorm, thr, t
         for i in range(m):
             rg[i] -= zk * qk[i]
             rn += rg[i] * rg[i]
-            q_out[r, i] = qk[i]
+            v[i] = qk[i]
         for l in range(k):
             Rt[g, l, k] = h[l]
         Rt[g, k, k] = nv

@@ -159,6 +159,7 @@ def _greedy_chunk(op, Y: np.ndarray, K: int, tol: float, ormp: bool):
     q_out = np.empty((B, m))
     z_out = np.empty(B)
     ok = np.empty(B, bool)
+    hbuf = np.empty((B, 2 * max(K, 1)))
     for k in range(K):
         act = np.nonzero(active)[0]
         if act.size == 0:
@@ -181,7 +182,7 @@ def _greedy_chunk(op, Y: np.ndarray, K: int, tol: float, ormp: bool):
         a = np.ascontiguousarray(sop.cols(j[:, None])[:, 0, :], np.float64)  # unit norm (or 0 if blocked)
         b = act.size
         _k.omp_update(act, a, j, best.astype(np.float64), k, Q, Rt, z, idx, R, nsel, active, ynorm, thr,
-                      float(tol), q_out[:b], z_out[:b], ok[:b])
+                      float(tol), q_out[:b], z_out[:b], ok[:b], hbuf[:b])
         if ormp:
             okb = ok[:b]
             if not okb.any():
