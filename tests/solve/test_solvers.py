@@ -56,6 +56,23 @@ def test_lasso_satisfies_kkt_conditions(rng):
         assert r.stats.converged.all()
 
 
+def test_lasso_long_paths_with_drops_on_a_coherent_dictionary(rng):
+    # pairs of near-parallel atoms and a small lambda: long paths (active sets beyond the
+    # 16 atoms after which the direction is recomputed in full) with atoms leaving them
+    A0 = rng.standard_normal((40, 100)).astype(np.float32)
+    A = np.concatenate([A0, A0 + 0.05 * rng.standard_normal(A0.shape).astype(np.float32)], 1)
+    Y = rng.standard_normal((60, 40)).astype(np.float32)
+    op = SharedMatrix(A)
+    lam = 0.02
+    r = sparse_code(A, Y, "lasso", lam=lam)
+    nnz = np.diff(r.codes.indptr)
+    assert nnz.max() > 16 and (r.stats.iterations > nnz).any()  # drops happened
+    off, on = kkt_violation(op.An, Y, r.codes.toarray() / op.scale, lam)
+    assert off < 1e-3 and on < 1e-3, (off, on)
+    ref = sparse_code(A, Y, "sklearn-lars", lam=lam)
+    assert np.allclose(r.stats.objective, ref.stats.objective, rtol=1e-4)
+
+
 def test_lasso_equals_reference_solvers(rng):
     A, X, Y = planted(rng, m=40, d=120, B=40, k=10)
     Y = Y + 0.05 * rng.standard_normal(Y.shape).astype(np.float32)
