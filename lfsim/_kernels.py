@@ -1,13 +1,18 @@
-"""Compiled inner loops of the batched solvers (numba).
+"""Compiled inner loops of the batched solvers and of the median merge (numba).
 
 The solvers spend their arithmetic in one batched GEMM per iteration (BLAS); what remains
-is per-patch bookkeeping over the ``d`` correlations (the homotopy's step length, the
-greedy pick) and small ``k x k`` updates of each patch's active set.  In numpy that
+is per-patch bookkeeping over the ``d`` correlations (the homotopy's step lengths, ORMP's
+scores) and small ``k x k`` / ``k x m`` updates of each patch's active set.  In numpy that
 bookkeeping is a dozen passes over ``(B, d)`` temporaries per iteration and costs several
-times the GEMM; here it is one fused pass per patch, parallel over patches.
+times the GEMM; here it is one fused pass per patch, parallel over patches.  The merge
+decodes sparse codes and takes per-ray medians with a branch-free sorting network.
 
-Every kernel works in place on the solver's state arrays and is compiled on first use
-(cached on disk next to this file when it is writable).
+Conventions: kernels work in place on the caller's state arrays; ``error_model="numpy"``
+(no Python division checks, so loops vectorise); ``fastmath`` only reassociates sums,
+never comparisons (the median's ``nnan`` is safe: its inputs are checked finite).  Each
+kernel is compiled on first use and cached on disk next to this file (or in numba's
+user cache when that is not writable).  Every kernel has a numpy reference it is tested
+against, directly or through the solver it serves (bit-identical codes for OMP / ORMP).
 """
 
 from __future__ import annotations
