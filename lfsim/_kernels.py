@@ -362,26 +362,14 @@ def omp_update(act, a, j, best, k, Q, Rt, z, idx, R, nsel, active, ynorm, thr, t
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def ormp_scores(rows, C, pn, S):
-    """ORMP pick scores ``S = c^2 / ||P_perp a||^2`` (0 where the projected norm vanishes)."""
-    d = C.shape[1]
-    lim = np.float32(1e-6)
-    zero = np.float32(0.0)
-    for r in prange(rows.shape[0]):
-        g = rows[r]
-        cg = C[g]
-        pg = pn[g]
-        sg = S[g]
-        for q in range(d):
-            p = pg[q]
-            sc = cg[q] * cg[q] / p
-            sg[q] = sc if p > lim else zero
+def ormp_downdate(rows, qA, zk, j, C, pn, S, update):
+    """ORMP state of patch ``rows[r]`` after adding ``q``, and its pick scores, in one pass.
 
-
-@njit(cache=True, parallel=True, error_model="numpy")
-def ormp_downdate(rows, qA, zk, j, C, pn, S):
-    """After adding ``q`` to patch ``rows[r]``: ``c -= z q^T A``, ``||P_perp a||^2 -= (q^T a)^2``,
-    the chosen atom's projected norm set to 0, and the scores ``S`` refreshed in the same pass."""
+    With ``update``: ``c -= z q^T A``, ``||P_perp a||^2 -= (q^T a)^2`` and the chosen atom
+    ``j[r]``'s projected norm set to 0.  Then (also without ``update``: the initial
+    scores) ``S = c^2 / ||P_perp a||^2``, 0 where the projected norm vanishes.  ``qA``,
+    ``zk`` and ``j`` need a row per entry of ``rows`` either way (unused without update).
+    """
     d = C.shape[1]
     lim = np.float32(1e-6)
     zero = np.float32(0.0)
@@ -392,11 +380,15 @@ def ormp_downdate(rows, qA, zk, j, C, pn, S):
         sg = S[g]
         qr = qA[r]
         z = np.float32(zk[r])
-        for q in range(d):
-            c = cg[q] - z * qr[q]
-            p = pg[q] - qr[q] * qr[q] if q != j[r] else zero
-            cg[q] = c
-            pg[q] = p
+        jr = j[r]
+        for q in range(d):  # (the loop-invariant branch is hoisted by the compiler)
+            c = cg[q]
+            p = pg[q]
+            if update:
+                c = c - z * qr[q]
+                p = p - qr[q] * qr[q] if q != jr else zero
+                cg[q] = c
+                pg[q] = p
             sc = c * c / p
             sg[q] = sc if p > lim else zero
 

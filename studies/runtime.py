@@ -57,7 +57,7 @@ class Runtime(Study):
     description = "PSNR against wall time across solvers, K / lambda, stride, patch and dictionary size, Pareto front"
     paper_claim = ("Reconstruction solves many small independent problems; the paper's exact L1 homotopy took ~18 h "
                    "per colour light field on 8 cores. No error-vs-time trade-off is reported.")
-    runtime = "17 min cold on 2 cores shared with other jobs (5 dictionaries learned), about 4 min with dictionaries cached"
+    runtime = "about 1.5 min on 2 idle cores, learning its 5 dictionaries included"
 
     def grid(self, full):
         return _grid()

@@ -150,14 +150,14 @@ def _greedy_chunk(op, Y: np.ndarray, K: int, tol: float, ormp: bool):
     nsel = np.zeros(B, np.int64)
     active = ynorm > max(tol, 0.0)
     active &= ynorm > 0
+    q_out = np.empty((B, m))
+    z_out = np.empty(B)
     if ormp:
         C = op.corr(Y.astype(np.float32))
         pn = op.valid_mask(B).astype(np.float32)
         S = np.empty_like(C)
-        _k.ormp_scores(np.arange(B), C, pn, S)
+        _k.ormp_downdate(np.arange(B), C, z_out, nsel, C, pn, S, False)  # initial scores only
     thr = 1e-7
-    q_out = np.empty((B, m))
-    z_out = np.empty(B)
     ok = np.empty(B, bool)
     hbuf = np.empty((B, 2 * max(K, 1)))
     for k in range(K):
@@ -189,7 +189,7 @@ def _greedy_chunk(op, Y: np.ndarray, K: int, tol: float, ormp: bool):
                 continue
             rows = act[okb]
             qA = (sop if okb.all() else sop.sub(np.nonzero(okb)[0])).corr(q_out[:b][okb].astype(np.float32))
-            _k.ormp_downdate(rows, qA, z_out[:b][okb], j[okb], C, pn, S)
+            _k.ormp_downdate(rows, qA, z_out[:b][okb], j[okb], C, pn, S, True)
     ii = np.arange(K)
     Rp = Rt.copy()
     pad = ii[None, :] >= nsel[:, None]
