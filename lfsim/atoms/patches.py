@@ -219,10 +219,10 @@ def merge_median(decode: RowDecoder, grid: PatchGrid, V: int, U: int, band: int 
     """Per-ray median of the overlapping estimates (the paper's merge); returns (V, U, H, W).
 
     Works in bands of ``band`` output rows: each grid row is decoded once, in pixel order,
-    into a ring of the rows that overlap the current band, so memory is about ``(band + p
-    - 1) * p * W * (p / stride) * V * U`` floats, independent of the image height.  The medians are order statistics
-    found by selection in compiled loops (:func:`lfsim._kernels.median_band`), parallel
-    over pixels.
+    into a ring of the rows that overlap the current band, so memory is about
+    ``(band + p - 1) * p * W * (p / stride) * V * U`` floats, independent of the image
+    height.  Each pixel's estimates are sorted by a branch-free sorting network applied to
+    all its views at once (:func:`lfsim._kernels.median_band`), parallel over pixels.
     """
     from .. import _kernels
 
@@ -236,10 +236,11 @@ def merge_median(decode: RowDecoder, grid: PatchGrid, V: int, U: int, band: int 
     bands = [(r0, min(H, r0 + band)) for r0 in range(0, H, band)]
     need = [(int(i_lo[r0]), int(i_hi[r1 - 1])) for r0, r1 in bands]
     nring = max(b - a + 1 for a, b in need)
-    ring = np.empty((nring, p, W, int((j_hi - j_lo).max()) + 1, VU), np.float32)
+    cx = int((j_hi - j_lo).max()) + 1  # most windows covering one column
+    ring = np.empty((nring, p, W, cx, VU), np.float32)
     out = np.empty((V, U, H, W), np.float32)
     res = np.empty((band, W, VU), np.float32)
-    maxc = int(((i_hi - i_lo).max() + 1) * ((j_hi - j_lo).max() + 1))
+    maxc = (int((i_hi - i_lo).max()) + 1) * cx
     len_net = 1 << max(0, (maxc - 1).bit_length())
     net = _kernels.sorting_network(len_net)
     done = -1  # last grid row decoded into the ring
