@@ -50,8 +50,9 @@ def main(argv=None) -> int:
     from lfsim.atoms import Dictionary
     from lfsim.io import Capture
     from lfsim.optics import get_design
-    from lfsim.solve import reconstruct, sparse_code
-    from lfsim.solve.ops import SharedMatrix
+    from lfsim.solve import reconstruct
+    from lfsim.sparse import sparse_code
+    from lfsim.sparse.ops import SharedMatrix
 
     rng = np.random.default_rng(0)
     V = U = 5

@@ -4,7 +4,7 @@ The capture: a shared real light field (HCI 'antinous', central 5 x 5 views, res
 random tiled mask, no noise.  The dictionary: the cached demo dictionary (learned on other
 light fields) unless ``--dictionary`` is given.  Writes a table (Markdown on stdout, CSV
 with ``--csv``) and a plot (``--plot``).  Each cell is one call of
-:func:`lfsim.solve.tradeoff.run_config`.
+:func:`lfsim.pipeline.run_config`.
 """
 
 from __future__ import annotations
@@ -28,12 +28,12 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
 
     from lfsim.atoms.training import load_lightfield, resolve_dictionary
-    from lfsim.commands import simulate_capture
+    from lfsim.capture import simulate_capture
     from lfsim.data import shared_lightfield
     from lfsim.lightfield import LightField
     from lfsim.optics import get_design
     from lfsim.sensor import SensorModel
-    from lfsim.solve.tradeoff import run_config
+    from lfsim.pipeline import run_config
 
     lf = load_lightfield(str(shared_lightfield(a.lightfield)), views=5, scale=a.scale)
     if a.channels == 1 and lf.shape[-1] == 3:

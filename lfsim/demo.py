@@ -18,18 +18,25 @@ import time
 
 import numpy as np
 
+from .apps.undappling import divide_mask
+from .atoms.dictionary import Dictionary
+from .atoms.training import analytic_dictionary, demo_dictionary, learn_dictionary
+from .data import cache_dir
 from .errors import LfsimError
+from .io import write_lightfield
+from .lightfield import Geometry, LightField
+from .optics import get_design
+from .pipeline import score
+from .sensor import SensorModel
+from .solve import reconstruct
+from .viz.demo import demo_figure
 
 
 def _dictionary(verbose=True):
-    from .atoms.training import demo_dictionary, learn_dictionary
-
     try:
         return demo_dictionary(verbose=verbose)
     except LfsimError:
         # the real light fields are not on this machine: learn from rendered training scenes
-        from .atoms.dictionary import Dictionary
-        from .data import cache_dir
         from .render import render_lightfield
 
         path = cache_dir() / "dictionaries" / "demo-rendered-7x7x5x5-1225-k8-c20000-e8-s0.npz"
@@ -43,48 +50,8 @@ def _dictionary(verbose=True):
         return D
 
 
-def figure(path: str, gt, coded, rec, rec_dct, scores: dict) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .io.importers import linear_to_srgb
-
-    V = gt.shape[0]
-    c = V // 2
-    disp = lambda a: linear_to_srgb(np.clip(a / max(float(np.percentile(gt, 99.5)), 1e-6), 0, 1))  # noqa: E731
-    fig, ax = plt.subplots(2, 3, figsize=(13, 6.2))
-    ax[0, 0].imshow(disp(gt[c, c]))
-    ax[0, 0].set_title("ground truth, centre view (Mitsuba)")
-    ax[0, 1].imshow(disp(coded / max(coded.mean() / gt.mean(), 1e-6)))
-    ax[0, 1].set_title("coded sensor image (physical render)")
-    ax[0, 2].imshow(disp(rec[c, c]))
-    ax[0, 2].set_title(f"atoms: {scores['atoms']['psnr_y_mean_views']:.1f} dB (Y, mean of views)")
-    row = gt.shape[2] // 2
-    epi = lambda a: np.repeat(a[c, :, row], 6, axis=0)  # noqa: E731  (U rows, stretched for display)
-    ax[1, 0].imshow(disp(epi(gt)), interpolation="nearest")
-    ax[1, 0].set_title("EPI (ground truth)")
-    ax[1, 1].imshow(disp(epi(rec)), interpolation="nearest")
-    ax[1, 1].set_title("EPI (atoms)")
-    ax[1, 2].imshow(disp(rec_dct[c, c]))
-    ax[1, 2].set_title(f"4D DCT: {scores['dct']['psnr_y_mean_views']:.1f} dB")
-    for a in ax.ravel():
-        a.set_xticks([])
-        a.set_yticks([])
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
-
-
 def run_demo(outdir: str = "demo-out", quick: bool = False) -> int:
-    from .atoms.training import analytic_dictionary
-    from .io import write_lightfield
-    from .metrics import lf_scores
-    from .optics import get_design
     from .render import render_capture, render_lightfield
-    from .sensor import SensorModel
-    from .solve.reconstruct import reconstruct
 
     os.makedirs(outdir, exist_ok=True)
     t_all = time.perf_counter()
@@ -116,14 +83,12 @@ def run_demo(outdir: str = "demo-out", quick: bool = False) -> int:
         rec, rep = reconstruct(cap, dic, solver="omp", sparsity=8, stride=1, merge="median", progress=True)
         times[name] = time.perf_counter() - t0
         recs[name] = rec.data
-        scores[name] = lf_scores(gt.data, rec.data, border=D.patch_shape[0])
+        scores[name] = score(gt.data, rec.data, border=D.patch_shape[0])
         scores[name]["time_reconstruct_s"] = times[name]
         scores[name]["patches"] = rep.get("patches") if isinstance(rep, dict) else None
     # the no-angle baseline: the mask divided out of the coded image, copied to every view
-    from .apps.undappling import divide_mask
-
     photo = divide_mask(cap.images[0], cap.operator)
-    scores["no-angle"] = lf_scores(gt.data, np.broadcast_to(photo, gt.data.shape), border=D.patch_shape[0])
+    scores["no-angle"] = score(gt.data, np.broadcast_to(photo, gt.data.shape), border=D.patch_shape[0])
     write_lightfield(os.path.join(outdir, "reconstruction.exr"), LightFieldLike(recs["atoms"], gt))
     s = scores["atoms"]
     print(f"4. reconstructed 5x5 views from one coded image with OMP (K = 8, stride 1, median merge) in "
@@ -132,7 +97,7 @@ def run_demo(outdir: str = "demo-out", quick: bool = False) -> int:
           f"{s['psnr_rgb']:.2f} dB RGB, worst view {s['psnr_worst_view']:.2f} dB, SSIM {s['ssim_y_mean_views']:.3f}; "
           f"4D DCT under the same solver: {scores['dct']['psnr_y_mean_views']:.2f} dB; "
           f"no-angle baseline (mask divided out, copied to every view): {scores['no-angle']['psnr_y_mean_views']:.2f} dB")
-    figure(os.path.join(outdir, "demo.png"), gt.data, cap.images[0], recs["atoms"], recs["dct"], scores)
+    demo_figure(os.path.join(outdir, "demo.png"), gt.data, cap.images[0], recs["atoms"], recs["dct"], scores)
     with open(os.path.join(outdir, "report.json"), "w") as f:
         json.dump({"scene": "cards", "size": size, "design": design.to_dict(), "tau": cap.operator.tau(),
                    "scores": scores, "time_render_s": t_render, "time_capture_s": t_cap}, f, indent=2)
@@ -141,8 +106,6 @@ def run_demo(outdir: str = "demo-out", quick: bool = False) -> int:
 
 
 def LightFieldLike(data, like):
-    from .lightfield import Geometry, LightField
-
     src = dict(like.geometry.source)
     src["reconstructed"] = True
     return LightField(data, Geometry(like.geometry.focus, like.geometry.aperture, like.geometry.pixel_pitch, src))

@@ -48,7 +48,7 @@ class Animation(Study):
         return [{"frame": k} for k in range(_config(full)["frames"])]
 
     def setup(self, ctx):
-        from lfsim.apps.data import rendered_dictionary
+        from lfsim.study.data import rendered_dictionary
 
         c = _config(ctx.full)
         ctx.shared["cfg"] = c
@@ -58,7 +58,8 @@ class Animation(Study):
         ctx.shared["D"] = D
 
     def run_cell(self, cell, ctx):
-        from lfsim.apps.data import capture_and_reconstruct, to_luma
+        from lfsim.pipeline import capture_and_reconstruct
+        from lfsim.study.data import to_luma
         from lfsim.lightfield import LightField
         from lfsim.metrics import lf_scores
         from lfsim.optics import get_design

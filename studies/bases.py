@@ -40,7 +40,7 @@ class Bases(Study):
                 + [{"task": "reconstruct", "basis": b, "kappa": 0} for b in BASES])
 
     def setup(self, ctx):
-        from lfsim.apps.data import TEST, TRAIN, real_lightfield, standard_dictionary
+        from lfsim.study.data import TEST, TRAIN, real_lightfield, standard_dictionary
         from lfsim.atoms.bases import dct4, haar4, pca_basis
         from lfsim.atoms.dictionary import Dictionary
         from lfsim.atoms.training import training_patches
@@ -74,7 +74,7 @@ class Bases(Study):
             rec = decompress(comp, D.atoms)
             extra = {"coefficients": comp.coefficients}
         else:
-            from lfsim.apps.data import capture_and_reconstruct
+            from lfsim.pipeline import capture_and_reconstruct
             from lfsim.optics import get_design
 
             rec, rep, _ = capture_and_reconstruct(lf, get_design("random"), D, solver="omp", sparsity=c["K"],

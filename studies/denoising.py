@@ -38,7 +38,7 @@ class Denoising(Study):
         return [{"sigma": s, "method": m} for s in SIGMAS for m in METHODS]
 
     def setup(self, ctx):
-        from lfsim.apps.data import TEST, TRAIN, cached, learn_dictionary, real_lightfield, standard_dictionary
+        from lfsim.study.data import TEST, TRAIN, cached, learn_dictionary, real_lightfield, standard_dictionary
         from lfsim.atoms.bases import dct4
 
         c = _config(ctx.full)
@@ -99,7 +99,7 @@ class Denoising(Study):
         try:
             imgs = [ctx.shared["test"][2, 2, :, :, 0]] if "test" in ctx.shared else []
             if not imgs:
-                from lfsim.apps.data import TEST, real_lightfield
+                from lfsim.study.data import TEST, real_lightfield
                 c = _config(ctx.full)
                 imgs = [real_lightfield(TEST, c["views"], c["scale"], size=c["size"]).data[2, 2, :, :, 0]]
             imgs += [np.load(ctx.outdir / f"centre-{m}.npy") for m in METHODS]

@@ -72,7 +72,7 @@ def sparsity_for(m: int) -> int:
 # ---------------------------------------------------------------------------------------
 
 def load_dictionary(c: dict, log=print):
-    from lfsim.apps.data import standard_dictionary
+    from lfsim.study.data import standard_dictionary
 
     D, secs, hit = standard_dictionary(patch=c["patch"], views=c["views"], atoms=c["atoms"], coreset=c["coreset"],
                                        sparsity=c["dict_sparsity"], epochs=c["epochs"], scale=c["scale"], log=log)
@@ -86,7 +86,7 @@ def _normalise(a: np.ndarray) -> np.ndarray:
 
 def test_lightfields(c: dict, log=print) -> dict:
     """Held-out light fields (V, U, size, size, 1): luma, 99.5th percentile at 0.9."""
-    from lfsim.apps.data import TEST, real_lightfield
+    from lfsim.study.data import TEST, real_lightfield
     from lfsim.metrics import luma
 
     out = {}
@@ -112,7 +112,7 @@ def test_lightfields(c: dict, log=print) -> dict:
 
 def training_patches(c: dict, n: int | None = None, seed: int = 1) -> np.ndarray:
     """Random (not coreset) training patches from the dictionary's training light fields."""
-    from lfsim.apps.data import TRAIN, real_lightfield
+    from lfsim.study.data import TRAIN, real_lightfield
     from lfsim.atoms.training import training_patches as tp
 
     lfs = [real_lightfield(s, c["views"], c["scale"]) for s in TRAIN]
@@ -135,20 +135,16 @@ def cached_codes(path: Path, build, log=print):
 
 
 def evaluate_design(lf: np.ndarray, design, D, noise: float, seed: int = 7):
-    """Capture, reconstruct and score with the project's loop (:func:`lfsim.solve.evaluate`):
+    """Capture, reconstruct and score with the project's loop (:func:`lfsim.pipeline.evaluate`):
     OMP with a quarter of the measurements as atoms per patch, stride 1, median merge,
     border of one patch.  Returns (report, reconstruction (V, U, H, W, C), capture)."""
-    from lfsim.commands import simulate_capture
     from lfsim.lightfield import Geometry, LightField
-    from lfsim.sensor import SensorModel
-    from lfsim.solve.evaluate import evaluate
+    from lfsim.pipeline import evaluate
 
     L = LightField(lf, Geometry(source={"study": "designs/shots"}), check=False)
     K = sparsity_for(design.shots * D.p * D.p)
-    rep, rec = evaluate(L, design=design, dictionary=D, noise=float(noise), sparsity=K, stride=1, merge="median",
-                        seed=seed)
-    # the same capture evaluate made (same sensor, same seed), for the linear baselines
-    cap = simulate_capture(L, design, SensorModel(read_noise=float(noise)), seed=seed)
+    rep, rec, cap = evaluate(L, design=design, dictionary=D, noise=float(noise),
+                             sparsity=K, stride=1, merge="median", seed=seed, return_capture=True)
     return rep, rec.data, cap
 
 

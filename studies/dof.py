@@ -43,7 +43,7 @@ def _camera(c):
 
 
 def _mono(a):
-    from lfsim.apps.data import to_luma
+    from lfsim.study.data import to_luma
 
     return to_luma(a)
 
@@ -86,7 +86,7 @@ class DepthOfField(Study):
         return [{"aperture": a, "distance": z} for a in APERTURES for z in DISTANCES]
 
     def setup(self, ctx):
-        from lfsim.apps.data import rendered_dictionary
+        from lfsim.study.data import rendered_dictionary
 
         c = _config(ctx.full)
         cam, a_train = _camera(c)
@@ -99,7 +99,7 @@ class DepthOfField(Study):
     def run_cell(self, cell, ctx):
         import time
 
-        from lfsim.apps.data import capture_and_reconstruct
+        from lfsim.pipeline import capture_and_reconstruct
         from lfsim.metrics import lf_scores
         from lfsim.optics import get_design
         from lfsim.render import disparity, render_lightfield

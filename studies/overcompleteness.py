@@ -58,7 +58,7 @@ def flat_mask(R: int, U: int, W: int) -> np.ndarray:
 
 def flat_reconstruct(E: np.ndarray, D: np.ndarray, px: int, K: int) -> np.ndarray:
     """Code every flatland patch of the coded EPIs E (R, U, W) with OMP; mean merge."""
-    from lfsim.solve import PixelwiseBatch, sparse_code
+    from lfsim.sparse import PixelwiseBatch, sparse_code
 
     R, U, W = E.shape
     M = flat_mask(R, U, W)
@@ -80,7 +80,7 @@ def flat_reconstruct(E: np.ndarray, D: np.ndarray, px: int, K: int) -> np.ndarra
 
 def usage(D: np.ndarray, X: np.ndarray, K: int) -> np.ndarray:
     """How often each atom is used when coding X (N, n) with K atoms (OMP)."""
-    from lfsim.solve import sparse_code
+    from lfsim.sparse import sparse_code
 
     res = sparse_code(D, X, method="omp", sparsity=K)
     return np.bincount(res.codes.tocsr().indices, minlength=D.shape[1])
@@ -102,7 +102,7 @@ class Overcompleteness(Study):
         ctx.shared["cfg"] = _config(ctx.full)
 
     def _flat_data(self, ctx):
-        from lfsim.apps.data import TEST, TRAIN, real_lightfield
+        from lfsim.study.data import TEST, TRAIN, real_lightfield
 
         c = ctx.shared["cfg"]["flat"]
         if "flat" not in ctx.shared:
@@ -127,7 +127,7 @@ class Overcompleteness(Study):
     def run_cell(self, cell, ctx):
         import time
 
-        from lfsim.apps.data import cached, learn_dictionary, standard_dictionary
+        from lfsim.study.data import cached, learn_dictionary, standard_dictionary
         from lfsim.metrics import psnr
 
         cfg = ctx.shared["cfg"]
@@ -150,7 +150,8 @@ class Overcompleteness(Study):
             K = c["K"]
         else:
             c = cfg["4d"]
-            from lfsim.apps.data import TEST, capture_and_reconstruct, real_lightfield
+            from lfsim.pipeline import capture_and_reconstruct
+            from lfsim.study.data import TEST, real_lightfield
             from lfsim.optics import get_design
 
             n = c["patch"] ** 2 * c["views"] ** 2
@@ -163,7 +164,7 @@ class Overcompleteness(Study):
             rec, rep, _ = capture_and_reconstruct(lf, get_design("random"), Dobj, solver="omp", sparsity=c["K"],
                                                   stride=1, merge="median")
             q = psnr(lf.data, rec)
-            from lfsim.apps.data import TRAIN
+            from lfsim.study.data import TRAIN
             from lfsim.atoms.training import training_patches
 
             Xs = training_patches([real_lightfield(s, c["views"], c["scale"]) for s in TRAIN], c["patch"], 60000, 6000,

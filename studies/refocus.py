@@ -30,7 +30,7 @@ def _config(full: bool) -> dict:
 
 
 def _cards_lf(c):
-    from lfsim.apps.data import to_luma
+    from lfsim.study.data import to_luma
     from lfsim.render import render_lightfield
 
     lf = render_lightfield("cards", views=5, size=c["render"], spp=c["spp"], aperture=APERTURE)
@@ -67,7 +67,8 @@ class Refocus(Study):
 
     def _pair(self, scene, ctx):
         """(ground truth, reconstruction), solved once per scene (kept in the output folder)."""
-        from lfsim.apps.data import TEST, capture_and_reconstruct, real_lightfield, rendered_dictionary, standard_dictionary
+        from lfsim.pipeline import capture_and_reconstruct
+        from lfsim.study.data import TEST, real_lightfield, rendered_dictionary, standard_dictionary
         from lfsim.lightfield import LightField
         from lfsim.optics import get_design
 

@@ -63,7 +63,7 @@ class Runtime(Study):
         return _grid()
 
     def setup(self, ctx):
-        from lfsim.apps.data import TEST, real_lightfield
+        from lfsim.study.data import TEST, real_lightfield
 
         c = _config(ctx.full)
         ctx.shared["cfg"] = c
@@ -71,7 +71,7 @@ class Runtime(Study):
         ctx.shared["dicts"] = {}
 
     def _dict(self, p, o, ctx):
-        from lfsim.apps.data import standard_dictionary
+        from lfsim.study.data import standard_dictionary
 
         c = ctx.shared["cfg"]
         key = (p, o)
@@ -82,7 +82,7 @@ class Runtime(Study):
         return ctx.shared["dicts"][key]
 
     def run_cell(self, cell, ctx):
-        from lfsim.apps.data import capture_and_reconstruct
+        from lfsim.pipeline import capture_and_reconstruct
         from lfsim.metrics import lf_scores
         from lfsim.optics import get_design
 

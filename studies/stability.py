@@ -58,7 +58,7 @@ class Stability(Study):
         return _cases()
 
     def setup(self, ctx):
-        from lfsim.apps.data import TEST, real_lightfield, standard_dictionary
+        from lfsim.study.data import TEST, real_lightfield, standard_dictionary
 
         size = (96, 96) if ctx.full else (48, 48)
         ctx.shared["test"] = real_lightfield(TEST, 5, 0.25, size=size)
@@ -68,7 +68,7 @@ class Stability(Study):
     def run_cell(self, cell, ctx):
         import time
 
-        from lfsim.commands import simulate_capture
+        from lfsim.capture import simulate_capture
         from lfsim.errors import LfsimError
         from lfsim.lightfield import LightField
         from lfsim.metrics import lf_scores

@@ -31,7 +31,7 @@ def _config(full: bool) -> dict:
 
 
 def _test_lf(scene: str, c: dict):
-    from lfsim.apps.data import real_lightfield
+    from lfsim.study.data import real_lightfield
 
     if scene == "cards":
         from lfsim.metrics import luma
@@ -60,7 +60,7 @@ class Undappling(Study):
         ctx.shared["coupled"] = {}
 
     def _coupled(self, design_name, scene, ctx):
-        from lfsim.apps.data import TRAIN, real_lightfield
+        from lfsim.study.data import TRAIN, real_lightfield
         from lfsim.apps.undappling import CoupledDictionary, training_pairs
         from lfsim.optics import get_design
         from lfsim.study import cache_dir
@@ -79,7 +79,7 @@ class Undappling(Study):
 
             t0 = time.perf_counter()
             if train == "rendered":
-                from lfsim.apps.data import rendered_training
+                from lfsim.study.data import rendered_training
 
                 lfs = rendered_training(c["render"], APERTURE, 1.0, (0.75, 2.5), scenes=8, spp=c["spp"])
             else:
@@ -100,7 +100,7 @@ class Undappling(Study):
         import time
 
         from lfsim.apps.undappling import divide_mask, safe_inverse, mask_projection
-        from lfsim.commands import simulate_capture
+        from lfsim.capture import simulate_capture
         from lfsim.lightfield import LightField
         from lfsim.metrics import psnr, ssim
         from lfsim.optics import get_design

@@ -71,7 +71,7 @@ def compress(lf, D: np.ndarray, patch: int, kappa: int, value_bits: int = 16, me
     ``D``'s rows are ordered like :class:`~lfsim.atoms.patches.LightFieldPatches` patches,
     ``(p, p, V, U)`` in C order; columns need not be normalised.
     """
-    from ..solve.sparse import sparse_code
+    from ..sparse.coders import sparse_code
 
     a = check_array(lf, "light field", (4, 5))
     if a.ndim == 4:

@@ -21,7 +21,7 @@ GAIN = 1.15
 
 
 def _code_patches(Y: np.ndarray, D: np.ndarray, sigma: float, gain: float, max_atoms: int | None):
-    from ..solve.sparse import sparse_code
+    from ..sparse.coders import sparse_code
 
     n = D.shape[0]
     tol = float(gain * sigma * np.sqrt(n))

@@ -151,7 +151,7 @@ class CoupledDictionary:
 
     def transform_image(self, dappled: np.ndarray, stride: int = 2) -> np.ndarray:
         """Undapple one (H, W) image: code over D_dap, synthesise with D_undap, average overlaps."""
-        from ..solve.sparse import sparse_code
+        from ..sparse.coders import sparse_code
 
         if not hasattr(self, "D_dap_"):
             raise LfsimError("coupled dictionary: call fit() first")

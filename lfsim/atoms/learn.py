@@ -4,7 +4,7 @@
 approximate K-SVD (Rubinstein, Zibulevsky & Elad 2008): alternate
 
 1. sparse coding of every training patch with at most ``sparsity`` atoms, by the batched
-   residual-form OMP of :mod:`lfsim.solve.sparse` (one GEMM per OMP iteration for all
+   residual-form OMP of :mod:`lfsim.sparse` (one GEMM per OMP iteration for all
    patches, no Gram matrix), and
 2. a sweep over the atoms: for atom ``j`` with users ``I`` and coefficients ``g``, the
    residual without it is ``E_I = Y_I - D X_I + g d_j^T``; one power step
@@ -22,13 +22,11 @@ import numpy as np
 from sklearn.base import BaseEstimator, TransformerMixin
 
 from ..errors import LfsimError, check_array
+from ..sparse import SharedMatrix, greedy_codes
 
 
 def _code(D: np.ndarray, Y: np.ndarray, K: int, batch: int = 512):
     """OMP codes of ``Y`` (N, n) over unit-norm atoms ``D`` (n, d): idx, val (N, K), residual (N, n)."""
-    from ..solve.ops import SharedMatrix
-    from ..solve.sparse import _greedy_chunk
-
     op = SharedMatrix(D)
     N = Y.shape[0]
     K = min(K, D.shape[0])
@@ -37,7 +35,7 @@ def _code(D: np.ndarray, Y: np.ndarray, K: int, batch: int = 512):
     E = np.empty_like(Y, dtype=np.float32)
     for s in range(0, N, batch):
         sl = slice(s, min(N, s + batch))
-        i, x, _, _, R = _greedy_chunk(op, Y[sl], K, 0.0, False)
+        i, x, _, _, R = greedy_codes(op, Y[sl], K, 0.0, False)
         kk = i.shape[1]
         idx[sl, :kk] = i
         val[sl, :kk] = x * op.scale[i]

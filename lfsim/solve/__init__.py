@@ -1,9 +1,6 @@
-"""Patchwise sparse coding and light field reconstruction."""
+"""Reconstructions of a :class:`~lfsim.io.Capture`: patchwise sparse coding over light field
+atoms (:func:`reconstruct`) and the linear MMSE (ridge) reconstructor (:mod:`~lfsim.solve.lmmse`)."""
 
-from .ops import PixelwiseBatch, SharedMatrix
-from .sparse import METHODS, SolveStats, SparseResult, fista, lasso, omp, sparse_code
 from .reconstruct import reconstruct
-from ..atoms.training import demo_dictionary
 
-__all__ = ["PixelwiseBatch", "SharedMatrix", "METHODS", "SolveStats", "SparseResult", "fista", "lasso", "omp",
-           "sparse_code", "reconstruct", "demo_dictionary"]
+__all__ = ["reconstruct"]

@@ -7,7 +7,7 @@ overlapping estimates are merged by the median (the paper's choice) or the mean.
 * Patches with equal patch keys share ``Phi_b`` (a tiled mask has T x T of them): their
   effective dictionary ``A = Phi D`` is built once and all of them are coded in one batch.
   Untiled or calibrated operators (every ``Phi_b`` distinct) use
-  :class:`~lfsim.solve.ops.PixelwiseBatch`, still one GEMM per iteration per batch.
+  :class:`~lfsim.sparse.ops.PixelwiseBatch`, still one GEMM per iteration per batch.
 * Each ``y_b`` is divided by its norm before the solve (and the codes multiplied back), so
   ``tol`` is a *relative* residual ``||y - A x|| / ||y||`` and ``lam`` is relative to the
   patch's own scale.
@@ -33,8 +33,8 @@ from .. import _kernels
 from ..atoms.dictionary import Dictionary
 from ..atoms.patches import PatchGrid, SensorPatches, merge_mean, merge_median
 from ..errors import LfsimError
-from .ops import KeyedMatrices, PixelwiseBatch, SharedMatrix
-from .sparse import GREEDY, L1, METHODS, SolveStats, sparse_code
+from ..sparse.ops import KeyedMatrices, PixelwiseBatch, SharedMatrix
+from ..sparse.coders import GREEDY, L1, METHODS, SolveStats, sparse_code
 
 MERGES = ("median", "mean")
 
@@ -215,7 +215,7 @@ def reconstruct(capture, dictionary: Dictionary, solver: str = "omp", sparsity: 
         Sensor images (S, H, W, C) and their operator (any number of shots).
     dictionary : Dictionary
         Atoms of patch shape (p, p, V, U) matching the capture's views.
-    solver : one of :data:`lfsim.solve.sparse.METHODS`
+    solver : one of :data:`lfsim.sparse.METHODS`
     sparsity : int
         Atoms per patch for the greedy solvers.
     lam : float
@@ -235,7 +235,7 @@ def reconstruct(capture, dictionary: Dictionary, solver: str = "omp", sparsity: 
     batch : int
         Patches per solver call for untiled operators and keyed batches; the greedy
         solvers and FISTA also run their GEMMs on batches of this size, the homotopy
-        LASSO on its own smaller chunks (see :func:`lfsim.solve.sparse.lasso`).
+        LASSO on its own smaller chunks (see :func:`lfsim.sparse.lasso`).
     max_iter : int
         FISTA iterations.
     clip : bool

@@ -6,7 +6,7 @@ import pytest
 from lfsim.atoms import Dictionary, DictionaryLearner, analytic_dictionary, dct4, haar4, pca_basis
 from lfsim.atoms.bases import haar_matrix
 from lfsim.atoms.learn import representation_error
-from lfsim.atoms.viz import atom_mosaic, plot_atoms
+from lfsim.viz.atoms import atom_mosaic, plot_atoms
 from lfsim.errors import LfsimError
 
 

@@ -8,7 +8,7 @@ border excluded.
 import pytest
 
 from lfsim.atoms import analytic_dictionary
-from lfsim.commands import simulate_capture
+from lfsim.capture import simulate_capture
 from lfsim.metrics import lf_scores
 from lfsim.optics import get_design
 from lfsim.sensor import SensorModel
@@ -48,8 +48,8 @@ def test_real_lightfield_crop_floor(shared_lf_dir):
 def test_learned_dictionary_beats_dct_by_3db_on_held_out_real_lightfield(shared_lf_dir):
     """The demo dictionary is learned on the Illum and Lytro light fields, never on HCI."""
     from lfsim.atoms.training import load_lightfield
-    from lfsim.solve import demo_dictionary
-    from lfsim.solve.evaluate import evaluate
+    from lfsim.atoms import demo_dictionary
+    from lfsim.pipeline import evaluate
 
     lf = load_lightfield(f"{shared_lf_dir}/hci-antinous", views=5, scale=0.25)
     D = demo_dictionary(verbose=False)
@@ -64,7 +64,7 @@ def test_learned_dictionary_beats_dct_by_3db_on_held_out_real_lightfield(shared_
 @pytest.mark.render
 def test_rendered_cards_learned_dictionary_floor():
     render = pytest.importorskip("lfsim.render")
-    from lfsim.solve import demo_dictionary
+    from lfsim.atoms import demo_dictionary
 
     lf = render.render_lightfield("cards", views=5, size=(64, 64), spp=16)
     cap = simulate_capture(lf, get_design("random"), SensorModel(), seed=0)

@@ -109,7 +109,7 @@ def test_pareto_front():
 
 def test_resumes_from_finished_cells(studies, shared_lf_dir, tmp_path, monkeypatch):
     """Run a tiny compression study, delete one cell, rerun: only that cell is recomputed."""
-    import lfsim.apps.data as data
+    import lfsim.study.data as data
     from lfsim.atoms.bases import dct4
     from lfsim.atoms.dictionary import Dictionary
 

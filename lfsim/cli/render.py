@@ -20,8 +20,8 @@ def _params(pairs) -> dict:
 
 def cmd_render(a) -> int:
     from ..io.exr import write_lightfield
-    from .core import render_lightfield
-    from .scenes import get_scene, scene_names
+    from ..render.core import render_lightfield
+    from ..render.scenes import get_scene, scene_names
 
     if a.list:
         for n in scene_names():
@@ -62,7 +62,7 @@ def cmd_render(a) -> int:
 
 
 def cmd_show_setup(a) -> int:
-    from ..viz_setup import show_setup
+    from ..viz.setup import show_setup
 
     if not a.output.lower().endswith(".png"):
         raise LfsimError(f"output must be a .png file, got {a.output!r}")

@@ -36,15 +36,15 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .data import cache_dir  # noqa: F401  (studies import it from here)
-from .data import json_default as _json_default
-from .errors import LfsimError
+from ..data import cache_dir  # noqa: F401  (studies import it from here)
+from ..data import json_default as _json_default
+from ..errors import LfsimError
 
 STUDIES: dict[str, type["Study"]] = {}
 
 
 def studies_dir() -> Path:
-    return Path(os.environ.get("LFSIM_STUDIES", Path(__file__).resolve().parent.parent / "studies"))
+    return Path(os.environ.get("LFSIM_STUDIES", Path(__file__).resolve().parents[2] / "studies"))
 
 
 def register(cls: type["Study"]) -> type["Study"]:

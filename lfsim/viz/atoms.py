@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .dictionary import Dictionary
+from ..atoms.dictionary import Dictionary
 
 
 def atom_mosaic(dictionary: Dictionary, n: int = 64, order: str = "variance", gap: int = 1) -> np.ndarray:

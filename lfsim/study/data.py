@@ -64,7 +64,7 @@ def cached(kind: str, cfg: dict, build, log=print):
     """``build()`` -> :class:`~lfsim.atoms.dictionary.Dictionary`, cached by ``cfg`` under
     ``cache_dir()/dictionaries``.  Returns (dictionary, seconds spent learning, from_cache)."""
     from ..atoms.dictionary import Dictionary
-    from ..study import cache_dir
+    from ..data import cache_dir
 
     path = Path(cache_dir()) / "dictionaries" / f"{kind}-{_key(cfg)}.npz"
     if path.exists():
@@ -113,27 +113,6 @@ def standard_dictionary(patch: int = 5, views: int = 5, atoms: int | None = None
                                 sources=sources or list(TRAIN))
 
     return cached("learned", cfg, build, log)
-
-
-def capture_and_reconstruct(lf, design, dictionary, sensor=None, seed: int = 0, **solve):
-    """Simulate the discrete capture of ``lf`` with ``design`` (and ``sensor``; noiseless by
-    default) and reconstruct it with :func:`lfsim.solve.reconstruct`.
-
-    Returns ``(reconstruction (V, U, H, W, C), report, capture)``; the report holds the
-    solver's own timings and counts plus ``time_capture_s``.
-    """
-    from ..commands import simulate_capture
-    from ..lightfield import LightField as LF
-    from ..sensor import IDEAL
-    from ..solve import reconstruct
-
-    L = lf if isinstance(lf, LF) else LF(lf)
-    t0 = time.perf_counter()
-    cap = simulate_capture(L, design, sensor or IDEAL, seed)
-    tc = time.perf_counter() - t0
-    rec, report = reconstruct(cap, dictionary, **solve)
-    report = {**report, "time_capture_s": tc}
-    return rec.data, report, cap
 
 
 def to_luma(a: np.ndarray) -> np.ndarray:

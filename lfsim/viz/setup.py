@@ -14,7 +14,7 @@ import os
 
 import numpy as np
 
-from .errors import LfsimError
+from ..errors import LfsimError
 
 
 def _xf(obj) -> np.ndarray:
@@ -43,10 +43,10 @@ def show_setup(scene, output: str, *, design="random", params=None, frame: int =
     os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
     import pyvista as pv
 
-    from .optics.designs import CameraDesign, MaskAtOffset, get_design
-    from .render.core import camera, physical_layout
-    from .render.scenes import get_scene
-    from .render.setup import init
+    from ..optics.designs import CameraDesign, MaskAtOffset, get_design
+    from ..render.core import camera, physical_layout
+    from ..render.scenes import get_scene
+    from ..render.setup import init
 
     sc = get_scene(scene)
     p = sc.params(params)

@@ -1,7 +1,7 @@
 """Batched sparse coding: OMP, ORMP, LASSO (exact homotopy and FISTA), reference solvers.
 
 All solvers take a batch of measurements ``Y`` (B, m) and an effective dictionary (one
-shared ``A`` or per-patch ``A_b``, see :mod:`lfsim.solve.ops`) whose columns are
+shared ``A`` or per-patch ``A_b``, see :mod:`lfsim.sparse.ops`) whose columns are
 normalised to unit norm, and return codes in the *original* column units.
 
 Problems solved (``a_j`` the normalised columns, ``x`` the normalised coefficients):
@@ -138,7 +138,19 @@ def _solve_padded(G: np.ndarray, rhs: np.ndarray, n: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------------
 # greedy: OMP / ORMP in residual form
 # ---------------------------------------------------------------------------------------
-def _greedy_chunk(op, Y: np.ndarray, K: int, tol: float, ormp: bool):
+def greedy_codes(op, Y: np.ndarray, K: int, tol: float = 0.0, ormp: bool = False):
+    """Batched OMP (or ORMP) of ``Y`` (B, m) over the unit-norm columns of ``op``.
+
+    The building block of :func:`omp` / :func:`ormp`, public for dictionary learning.
+
+    Returns
+    -------
+    idx : ndarray (B, K) int64, selected columns (the first ``nsel[b]`` of row ``b`` are valid)
+    coef : ndarray (B, K) float64, coefficients of the *normalised* columns
+    nsel : ndarray (B,) int64, atoms selected per row
+    residual_norm : ndarray (B,)
+    residual : ndarray (B, m) float64, ``Y - A x``
+    """
     B, m = Y.shape
     K = int(max(0, min(K, m)))
     R = Y.astype(np.float64)
@@ -205,7 +217,7 @@ def omp(A, Y, sparsity: int, tol: float = 0.0, ormp: bool = False, batch: int = 
 
     Parameters
     ----------
-    A : ndarray (m, d) or an effective dictionary from :mod:`lfsim.solve.ops`
+    A : ndarray (m, d) or an effective dictionary from :mod:`lfsim.sparse.ops`
     Y : ndarray (B, m)
     sparsity : int
         Maximum number of atoms K per patch (capped at m).
@@ -222,7 +234,7 @@ def omp(A, Y, sparsity: int, tol: float = 0.0, ormp: bool = False, batch: int = 
     for s in range(0, B, batch):
         rows = np.arange(s, min(B, s + batch))
         sop = op.sub(rows)
-        idx, xn, nsel, r, _ = _greedy_chunk(sop, Y[rows], int(sparsity), float(tol), ormp)
+        idx, xn, nsel, r, _ = greedy_codes(sop, Y[rows], int(sparsity), float(tol), ormp)
         scale = sop.col_scale(idx)
         parts_idx.append(idx)
         parts_val.append((xn * scale).astype(np.float32))

@@ -29,7 +29,7 @@ def load_dictionary(path: str):
 
 def reference_mu(model, D, tau: float, seeds: int = 5) -> float:
     """Mean mu of random tiles of the same tau under the same model (for the printout)."""
-    from .optimise import codes_mu, project_box_mean
+    from ..design.optimise import codes_mu, project_box_mean
 
     vals = []
     for s in range(seeds):
@@ -41,7 +41,7 @@ def reference_mu(model, D, tau: float, seeds: int = 5) -> float:
 
 
 def cmd_optimise_mask(a) -> int:
-    from . import optimise as O
+    from ..design import optimise as O
 
     t0 = time.perf_counter()
     D, ps, prov = load_dictionary(a.dictionary)

@@ -6,7 +6,7 @@ import json
 import os
 
 from ..errors import LfsimError
-from .sparse import METHODS
+from ..sparse.coders import METHODS
 
 
 def _solver_args(p):
@@ -28,7 +28,7 @@ def _dictionary(spec: str, patch: int, views):
 
 def cmd_reconstruct(a) -> int:
     from ..io import Capture, write_lightfield
-    from .reconstruct import reconstruct
+    from ..solve.reconstruct import reconstruct
 
     cap = Capture.load(a.capture)
     D = _dictionary(a.dictionary, a.patch, cap.operator.ishape[:2])
@@ -47,7 +47,7 @@ def cmd_reconstruct(a) -> int:
 
 
 def cmd_evaluate(a) -> int:
-    from .evaluate import evaluate
+    from ..pipeline import evaluate
 
     if not os.path.exists(a.lightfield):
         raise LfsimError(f"{a.lightfield}: no such light field (EXR file or folder)")

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from lfsim.errors import LfsimError
-from lfsim.solve import PixelwiseBatch, sparse_code
-from lfsim.solve.ops import KeyedMatrices, SharedMatrix
+from lfsim.sparse import PixelwiseBatch, sparse_code
+from lfsim.sparse.ops import KeyedMatrices, SharedMatrix
 
 
 def planted(rng, m=60, d=200, B=200, k=5):

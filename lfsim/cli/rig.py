@@ -55,7 +55,7 @@ def _misalign(s: str | None) -> dict:
 
 
 def _prototype(a):
-    from .prototype import Prototype
+    from ..rig.prototype import Prototype
 
     base = Prototype.typical if a.preset == "typical" else Prototype.ideal
     kw = {"views": a.views, "binning": a.binning, "seed": a.seed, **_misalign(a.misalign)}
@@ -79,7 +79,7 @@ def _scene_name(src: str) -> str:
 
 def cmd_simulate(a) -> int:
     from ..optics import get_design
-    from .simulated import SimulatedRig
+    from ..rig.simulated import SimulatedRig
 
     proto = _prototype(a)
     overrides = {"tile": a.tile, "shots": a.shots, "seed": a.design_seed}
@@ -109,7 +109,7 @@ def cmd_simulate(a) -> int:
 
 
 def cmd_check(a) -> int:
-    from .folder import FolderRig
+    from ..rig.folder import FolderRig
 
     rig = FolderRig(a.folder)
     V, U, H, W = rig.shape
@@ -135,7 +135,7 @@ def cmd_check(a) -> int:
 
 
 def cmd_calibrate(a) -> int:
-    from .folder import FolderRig
+    from ..rig.folder import FolderRig
 
     _refuse_existing(a.output, a.force)
     t0 = time.perf_counter()
@@ -156,7 +156,7 @@ def cmd_calibrate(a) -> int:
 
 def cmd_training(a) -> int:
     from ..io import write_lightfield
-    from .folder import FolderRig
+    from ..rig.folder import FolderRig
 
     rig = FolderRig(a.folder, calibration=a.calibration)
     names = rig.training_names()
@@ -176,7 +176,7 @@ def cmd_reconstruct(a) -> int:
     from ..atoms import Dictionary
     from ..io import write_lightfield
     from ..solve import reconstruct
-    from .folder import FolderRig
+    from ..rig.folder import FolderRig
 
     _refuse_existing(a.output, a.force)
     rig = FolderRig(a.folder, calibration=a.calibration)
@@ -218,7 +218,7 @@ def _add_prototype_args(p) -> None:
 
 
 def cmd_capture(a) -> int:
-    from .folder import FolderRig
+    from ..rig.folder import FolderRig
 
     _refuse_existing(a.output, a.force)
     rig = FolderRig(a.folder, calibration=a.calibration)
@@ -232,7 +232,7 @@ def cmd_capture(a) -> int:
 
 def cmd_compare(a) -> int:
     from ..atoms import Dictionary
-    from .compare import compare, solver_reconstructor
+    from ..rig.compare import compare, solver_reconstructor
 
     if a.json:
         _refuse_existing(a.json, a.force)

@@ -14,7 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .errors import LfsimError
+from ..errors import LfsimError
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -45,7 +45,7 @@ def white_level(img, q: float = 99.5) -> float:
 
 def to_display(img, white: float | None = None) -> np.ndarray:
     """Linear (H, W[, C]) -> sRGB-encoded float in [0, 1] after dividing by ``white``."""
-    from .io.importers import linear_to_srgb
+    from ..io.importers import linear_to_srgb
 
     a = np.nan_to_num(np.asarray(img, np.float32), nan=0.0, posinf=0.0, neginf=0.0)
     if a.ndim == 3 and a.shape[-1] == 1:
@@ -85,7 +85,7 @@ def image_panels(path, images: Sequence, titles: Sequence[str] | None = None, nc
 
 def view_grid(path, lf, title: str | None = None, gap: int = 2, white: float | None = None) -> str:
     """All views of a light field (LightField or (V, U, H, W, C) array) tiled as one image."""
-    from .lightfield import LightField
+    from ..lightfield import LightField
 
     L = lf if isinstance(lf, LightField) else LightField(np.clip(np.nan_to_num(np.asarray(lf)), 0, None), check=False)
     g = L.view_grid(gap=gap)

@@ -4,8 +4,8 @@ zero and saturated measurements.  No NaN may ever reach an output."""
 import numpy as np
 import pytest
 
-from lfsim.solve import sparse_code
-from lfsim.solve.ops import SharedMatrix
+from lfsim.sparse import sparse_code
+from lfsim.sparse.ops import SharedMatrix
 
 ALL = ["omp", "ormp", "lasso", "fista"]
 

@@ -11,20 +11,20 @@ import argparse
 import importlib
 import sys
 
-from .errors import LfsimError
+from ..errors import LfsimError
 
 COMMAND_MODULES = [
-    "lfsim.commands",          # import, capture, designs, info, study, demo
-    "lfsim.design.cli",        # optimise-mask
-    "lfsim.render.cli",        # render, show-setup
-    "lfsim.rig.cli",           # rig simulate, check, calibrate, training, reconstruct
-    "lfsim.atoms.cli",         # learn
-    "lfsim.solve.cli",         # reconstruct, evaluate
+    "lfsim.cli.core",           # import, capture, designs, info, study, demo
+    "lfsim.cli.design",        # optimise-mask
+    "lfsim.cli.render",        # render, show-setup
+    "lfsim.cli.rig",           # rig simulate, check, calibrate, training, reconstruct
+    "lfsim.cli.atoms",         # learn
+    "lfsim.cli.solve",         # reconstruct, evaluate
 ]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
+    from .. import __version__
 
     p = argparse.ArgumentParser(prog="lfsim", description="Compressive light field camera testbed")
     p.add_argument("--version", action="version", version=f"lfsim {__version__}")

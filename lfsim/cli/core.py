@@ -8,7 +8,8 @@ import time
 
 import numpy as np
 
-from .errors import LfsimError
+from ..capture import simulate_capture
+from ..errors import LfsimError
 
 
 def _grid(s: str | None):
@@ -31,7 +32,7 @@ def describe_lightfield(lf) -> str:
 
 # -- import ----------------------------------------------------------------------------
 def cmd_import(a) -> int:
-    from .io import import_lightfield, write_lightfield
+    from ..io import import_lightfield, write_lightfield
 
     t0 = time.perf_counter()
     lf = import_lightfield(a.folder, views=a.views, scale=a.scale, fmt=a.format, pattern=a.pattern,
@@ -46,7 +47,7 @@ def cmd_import(a) -> int:
 
 # -- capture ---------------------------------------------------------------------------
 def _design_from_args(a):
-    from .optics import get_design
+    from ..optics import get_design
 
     tile = None
     if getattr(a, "mask", None):
@@ -68,23 +69,10 @@ def _design_from_args(a):
 
 
 def sensor_from_args(a):
-    from .sensor import SensorModel
+    from ..sensor import SensorModel
 
     return SensorModel(exposure=a.exposure, photons=a.photons, read_noise=a.noise or 0.0, bits=a.bits,
                        saturate=not a.no_saturate)
-
-
-def simulate_capture(lf, design, sensor, seed: int = 0, source: dict | None = None):
-    """Discrete capture: ``sensor(Phi l)`` with the design's operator."""
-    from .io import Capture
-
-    op = design.build(lf.shape)
-    clean = op.forward(lf.data)
-    images = sensor.apply(clean, np.random.default_rng(seed))
-    meta = {"design": design.to_dict(), "sensor": sensor.to_dict(), "seed": seed, "path": "discrete",
-            "source": source or lf.geometry.source, "geometry": lf.geometry.to_dict(),
-            "saturated_fraction": sensor.saturated_fraction(clean)}
-    return Capture(images, op, meta)
 
 
 def cmd_capture(a) -> int:
@@ -92,14 +80,14 @@ def cmd_capture(a) -> int:
     sensor = sensor_from_args(a)
     t0 = time.perf_counter()
     if a.physical:
-        from . import render
+        from .. import render
 
         cap = render.render_capture(a.physical, design, views=a.views or 5, size=tuple(a.size) if a.size else None,
                                     spp=a.spp, seed=a.seed, sensor=sensor)
     else:
         if not a.lightfield:
             raise LfsimError("give a light field (EXR or folder) or --physical SCENE")
-        from .io import load_lightfield
+        from ..io import load_lightfield
 
         lf = load_lightfield(a.lightfield, views=a.views)
         print(f"light field {describe_lightfield(lf)}")
@@ -115,7 +103,7 @@ def cmd_capture(a) -> int:
 
 # -- designs ---------------------------------------------------------------------------
 def cmd_designs(a) -> int:
-    from .optics import CATALOGUE, DESCRIPTIONS
+    from ..optics import CATALOGUE, DESCRIPTIONS
 
     print(f"{'design':16s} {'tau':>6s}  description")
     for name, d in CATALOGUE.items():
@@ -133,7 +121,7 @@ def cmd_designs(a) -> int:
 def cmd_info(a) -> int:
     p = a.path
     if os.path.isdir(p) and os.path.exists(os.path.join(p, "capture.json")):
-        from .io import Capture
+        from ..io import Capture
 
         cap = Capture.load(p)
         st = cap.stats()
@@ -146,7 +134,7 @@ def cmd_info(a) -> int:
             print(f"  design {json.dumps(d)[:200]}")
         return 0
     if os.path.isdir(p):
-        from .io.importers import detect_layout
+        from ..io.importers import detect_layout
 
         fmt, mapping = detect_layout(p)
         V = max(v for v, _ in mapping) + 1
@@ -162,11 +150,11 @@ def cmd_info(a) -> int:
             v = z[k]
             print(f"  {k}: {v.dtype} {v.shape}" + (f" = {v.item()!s:.120}" if v.ndim == 0 else ""))
         return 0
-    from .io.exr import _read_channels
+    from ..io.exr import _read_channels
 
     chans, meta = _read_channels(p)
     if meta.get("kind") == "lightfield":
-        from .io import read_lightfield
+        from ..io import read_lightfield
 
         lf = read_lightfield(p)
         print(f"light field {p}: {describe_lightfield(lf)}")
@@ -179,7 +167,7 @@ def cmd_info(a) -> int:
 
 # -- study -----------------------------------------------------------------------------
 def cmd_study(a) -> int:
-    from .study import load_studies, run_study
+    from ..study import load_studies, run_study
 
     if a.list or not a.name:
         studies = load_studies()
@@ -192,7 +180,7 @@ def cmd_study(a) -> int:
 
 # -- demo ------------------------------------------------------------------------------
 def cmd_demo(a) -> int:
-    from .demo import run_demo
+    from ..demo import run_demo
 
     return run_demo(a.output, quick=a.quick)
 

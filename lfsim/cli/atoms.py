@@ -9,8 +9,8 @@ from ..errors import LfsimError
 
 
 def cmd_learn(a) -> int:
-    from .learn import representation_error
-    from .training import learn_dictionary, load_lightfield, training_patches
+    from ..atoms.learn import representation_error
+    from ..atoms.training import learn_dictionary, load_lightfield, training_patches
 
     import numpy as np
 
@@ -32,7 +32,7 @@ def cmd_learn(a) -> int:
     D.save(a.output)
     print(line)
     if a.figure:
-        from .viz import plot_atoms
+        from ..viz.atoms import plot_atoms
         plot_atoms(D, a.figure)
         print(f"atom mosaic: {a.figure}")
     print(f"wrote {a.output} ({D.d} atoms, {D.overcompleteness:.2f}x overcomplete) in {time.perf_counter() - t0:.1f} s")

@@ -1,0 +1,171 @@
+"""The one capture -> reconstruct -> score loop.
+
+Every caller that scores a reconstruction against a ground truth goes through here: ``lfsim
+evaluate`` (:func:`evaluate`), the error-against-run-time runner (:func:`run_config`), the
+studies (:func:`capture_and_reconstruct`, :func:`run`) and the demo (:func:`score`).
+
+Scores come from :func:`lfsim.metrics.lf_scores` (linear values clipped to [0, 1]), with a
+border of one patch width excluded unless stated otherwise.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .atoms.dictionary import Dictionary
+from .atoms.training import resolve_dictionary
+from .capture import simulate_capture
+from .design.coherence import design_mu
+from .errors import LfsimError
+from .io import Capture, load_lightfield
+from .lightfield import LightField
+from .metrics import lf_scores
+from .optics import CameraDesign, get_design
+from .sensor import IDEAL, SensorModel
+from .solve.reconstruct import reconstruct
+
+
+@dataclass
+class Result:
+    """One run of the loop: the capture, the reconstruction, the solver's report, the scores."""
+
+    capture: Capture
+    reconstruction: LightField
+    report: dict
+    scores: dict = field(default_factory=dict)
+    time_capture_s: float = 0.0
+    time_reconstruct_s: float = 0.0
+
+
+def as_lightfield(lf) -> LightField:
+    """A :class:`LightField` from a LightField, an array (V, U, H, W[, C]) or a path."""
+    if isinstance(lf, LightField):
+        return lf
+    if isinstance(lf, np.ndarray):
+        return LightField(lf)
+    return load_lightfield(str(lf), views=None)
+
+
+def as_design(design, mask_tile=None, overrides=None) -> CameraDesign:
+    if isinstance(design, str):
+        return get_design(design, mask_tile=mask_tile, **(overrides or {}))
+    if isinstance(design, CameraDesign):
+        return design
+    raise LfsimError(f"design must be a name or a CameraDesign, got {type(design).__name__}")
+
+
+def score(reference, reconstruction, border: int = 0) -> dict:
+    """:func:`lfsim.metrics.lf_scores` of a reconstruction against its ground truth."""
+    return lf_scores(getattr(reference, "data", reference), getattr(reconstruction, "data", reconstruction),
+                     border=int(border))
+
+
+def run(lf, design, dictionary: Dictionary, sensor: SensorModel | None = None, seed: int = 0,
+        border: int | None = None, **solve) -> Result:
+    """Capture ``lf`` with ``design`` through ``sensor`` (noiseless by default), reconstruct
+    with ``dictionary`` (keyword arguments of :func:`lfsim.solve.reconstruct`), score with a
+    border of ``border`` pixels (default: the patch size)."""
+    L = as_lightfield(lf)
+    t0 = time.perf_counter()
+    cap = simulate_capture(L, design, sensor or IDEAL, seed=seed)
+    t_cap = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    rec, rep = reconstruct(cap, dictionary, **solve)
+    t_rec = time.perf_counter() - t1
+    b = dictionary.p if border is None else int(border)
+    return Result(cap, rec, rep, score(L, rec, b), t_cap, t_rec)
+
+
+def capture_and_reconstruct(lf, design, dictionary, sensor=None, seed: int = 0, **solve):
+    """Simulate the discrete capture of ``lf`` with ``design`` (and ``sensor``; noiseless by
+    default) and reconstruct it with :func:`lfsim.solve.reconstruct`.
+
+    Returns ``(reconstruction (V, U, H, W, C), report, capture)``; the report holds the
+    solver's own timings and counts plus ``time_capture_s``.
+    """
+    L = as_lightfield(lf)
+    t0 = time.perf_counter()
+    cap = simulate_capture(L, design, sensor or IDEAL, seed)
+    tc = time.perf_counter() - t0
+    rec, report = reconstruct(cap, dictionary, **solve)
+    return rec.data, {**report, "time_capture_s": tc}, cap
+
+
+def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, sensor=None, solver: str = "omp",
+             sparsity: int = 16, lam: float | None = None, stride: int = 1, merge: str = "median", seed: int = 0,
+             border: int | None = None, scheduler: str | None = None, patch: int = 7, mask_tile=None,
+             design_overrides=None, return_capture: bool = False, **solve_kw):
+    """Capture ``lightfield`` with ``design``, reconstruct with ``dictionary``, score.
+
+    Parameters
+    ----------
+    lightfield : LightField, or a path (EXR or importable folder)
+    design : str or CameraDesign
+    dictionary : Dictionary, a path to a dictionary file, or 'dct' | 'haar' | 'pca' | 'demo'
+    patch : int
+        Patch size of an analytic basis given by name.
+    noise : float
+        Gaussian read noise (normalised units) when ``sensor`` is not given.
+    border : int
+        Pixels excluded from the scores (default: the patch size).
+    return_capture : bool
+        Also return the simulated :class:`~lfsim.io.Capture`.
+
+    Returns
+    -------
+    report : dict
+        ``psnr_rgb, psnr_y_mean_views, psnr_worst_view, psnr_centre_view, ssim_y_mean_views,
+        border_px, time_capture_s, time_reconstruct_s, patches, solver, design, tau, mu`` and
+        more (flat/dark counts, solve statistics).
+    reconstruction : LightField
+    capture : Capture (only with ``return_capture``)
+    """
+    lf = as_lightfield(lightfield)
+    V, U = lf.shape[:2]
+    des = as_design(design, mask_tile, design_overrides)
+    if isinstance(dictionary, Dictionary):
+        D = dictionary
+    else:
+        D = resolve_dictionary(str(dictionary), (int(patch), int(patch), V, U))
+    if D.views != (V, U):
+        raise LfsimError(f"evaluate: dictionary has {D.views[0]}x{D.views[1]} views, the light field {V}x{U}")
+    sens = sensor if sensor is not None else SensorModel(read_noise=float(noise))
+    r = run(lf, des, D, sens, seed=seed, border=border, solver=solver, sparsity=sparsity, lam=lam, stride=stride,
+            merge=merge, scheduler=scheduler, **solve_kw)
+    cap, rep = r.capture, r.report
+    try:
+        mu = design_mu(cap.operator, D.atoms, D.p, zero_columns="drop")
+    except LfsimError:
+        mu = float("nan")
+    out = {**r.scores, "time_capture_s": r.time_capture_s, "time_reconstruct_s": r.time_reconstruct_s,
+           "patches": rep["patches"], "solver": solver, "design": des.label(), "design_config": des.to_dict(),
+           "tau": cap.operator.tau(), "mu": mu,
+           "dictionary": {"kind": D.meta.get("kind"), "patch": list(D.patch_shape), "atoms": D.d},
+           "noise": float(noise) if sensor is None else sens.to_dict(), "stride": int(stride), "merge": merge,
+           "sparsity": rep["sparsity"], "lam": lam, "flat": rep["flat"], "dark": rep["dark"], "solved": rep["solved"],
+           "shots": rep["shots"], "solve": rep["solve"], "lightfield_shape": list(lf.shape)}
+    return (out, r.reconstruction, cap) if return_capture else (out, r.reconstruction)
+
+
+def run_config(capture, reference, dictionary, solver: str, stride: int, sparsity: int = 16,
+               lam: float | None = None, merge: str = "median", border: int | None = None, **kw) -> dict:
+    """Error against run time: reconstruct ``capture`` with one (solver, stride) configuration
+    and score it against ``reference``.
+
+    ``reference`` is the ground-truth light field (LightField or (V, U, H, W, C) array).
+    Returns ``{'solver', 'stride', 'psnr', 'psnr_rgb', 'seconds', 'patches', ...}`` where
+    ``psnr`` is the mean per-view luma PSNR (linear values in [0, 1]) and ``seconds`` the
+    wall time of the reconstruction.
+    """
+    t0 = time.perf_counter()
+    rec, rep = reconstruct(capture, dictionary, solver=solver, sparsity=sparsity, lam=lam, stride=stride,
+                           merge=merge, **kw)
+    sec = time.perf_counter() - t0
+    sc = score(reference, rec, dictionary.p if border is None else border)
+    return {"solver": solver, "stride": int(stride), "psnr": sc["psnr_y_mean_views"], "psnr_rgb": sc["psnr_rgb"],
+            "ssim": sc["ssim_y_mean_views"], "seconds": sec, "patches": rep["patches"], "flat": rep["flat"],
+            "dark": rep["dark"], "iterations_mean": rep["solve"]["iterations_mean"], "sparsity": sparsity,
+            "lam": lam, "merge": merge}

@@ -1,0 +1,8 @@
+"""The study runner (:mod:`~lfsim.study.runner`: a study is a grid of cells, each one function
+returning metrics, cached per cell, tabulated with its findings) and the studies' shared data
+kit (:mod:`~lfsim.study.data`: real light fields, rendered training sets, cached dictionaries)."""
+
+from .runner import Context, Study, cache_dir, cell_key, load_studies, main, register, run_study, studies_dir
+
+__all__ = ["Context", "Study", "cache_dir", "cell_key", "load_studies", "main", "register", "run_study",
+           "studies_dir"]
