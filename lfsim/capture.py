@@ -15,7 +15,6 @@ from .io import Capture
 
 def simulate_capture(lf, design, sensor, seed: int = 0, source: dict | None = None):
     """Discrete capture: ``sensor(Phi l)`` with the design's operator."""
-
     op = design.build(lf.shape)
     clean = op.forward(lf.data)
     images = sensor.apply(clean, np.random.default_rng(seed))

@@ -1,13 +1,15 @@
 """Where the real light fields of other groups live (never copied into the repository).
 
-``LFSIM_SHARED_LIGHTFIELDS`` overrides; otherwise ``../shared/data/lightfields`` next to the
-repository, then ``/work/shared/data/lightfields``.  Returns ``None`` when none exists.
+``LFSIM_SHARED_LIGHTFIELDS`` names the folder; otherwise ``../shared/data/lightfields`` beside
+a checkout of the repository is used.  :func:`shared_lightfields_dir` returns ``None`` when
+neither exists, and everything that needs real data then says so (or renders instead).
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+from .errors import LfsimError
 
 _REPO = Path(__file__).resolve().parent.parent
 
@@ -15,7 +17,7 @@ _REPO = Path(__file__).resolve().parent.parent
 def shared_lightfields_dir() -> Path | None:
     env = os.environ.get("LFSIM_SHARED_LIGHTFIELDS")
     cands = [Path(env)] if env else []
-    cands += [_REPO.parent / "shared" / "data" / "lightfields", Path("/work/shared/data/lightfields")]
+    cands += [_REPO.parent / "shared" / "data" / "lightfields"]
     for c in cands:
         if c.is_dir():
             return c
@@ -23,8 +25,6 @@ def shared_lightfields_dir() -> Path | None:
 
 
 def shared_lightfield(name: str) -> Path:
-    from .errors import LfsimError
-
     d = shared_lightfields_dir()
     if d is None or not (d / name).is_dir():
         raise LfsimError(f"real light field {name!r} not found (set LFSIM_SHARED_LIGHTFIELDS to the folder holding it)")
@@ -71,7 +71,6 @@ def read_json(path):
     """A JSON file's content; a missing or corrupt file is a one-line :class:`LfsimError`."""
     import json
 
-    from .errors import LfsimError
 
     try:
         with open(path) as f:

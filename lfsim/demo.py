@@ -30,6 +30,8 @@ from .pipeline import score
 from .sensor import SensorModel
 from .solve import reconstruct
 from .viz.demo import demo_figure
+from .render import render_lightfield
+from .render import render_capture, render_lightfield
 
 
 def _dictionary(verbose=True):
@@ -37,7 +39,6 @@ def _dictionary(verbose=True):
         return demo_dictionary(verbose=verbose)
     except LfsimError:
         # the real light fields are not on this machine: learn from rendered training scenes
-        from .render import render_lightfield
 
         path = cache_dir() / "dictionaries" / "demo-rendered-7x7x5x5-1225-k8-c20000-e8-s0.npz"
         if path.is_file():
@@ -51,8 +52,6 @@ def _dictionary(verbose=True):
 
 
 def run_demo(outdir: str = "demo-out", quick: bool = False) -> int:
-    from .render import render_capture, render_lightfield
-
     os.makedirs(outdir, exist_ok=True)
     t_all = time.perf_counter()
     size = (160, 90) if quick else (240, 135)

@@ -1,6 +1,15 @@
 """What the sensor adds after the optics: exposure, Poisson-Gaussian noise, saturation,
 quantisation.  Kept apart from the (linear, adjoint-tested) optics.
 
+Two views of one sensor physics:
+
+* :class:`SensorModel` - the normalised sensor of simulated captures: exposure, shot noise
+  (``photons`` at full well), read noise, ADC bits and clipping in units of the white level,
+  returned in radiance units so that ``images ~ Phi l``;
+* :class:`RawSensor` - the raw-DN sensor of a prototype (:mod:`lfsim.rig`): black level,
+  fixed per-pixel dark offsets, shot noise (``full_well`` electrons), read noise in DN, an
+  ``bits``-bit ADC and the file encoding (linear DN, or a developed gamma / sRGB curve).
+
 Units: the optics produces an image in radiance units.  ``exposure`` maps it to the
 normalised sensor signal (1 = full well / white level).  Noise and clipping act there; the
 result is mapped back to radiance units so ``images ~ Phi l`` holds for reconstruction.
@@ -13,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .colour import ENCODINGS, encode_curve
 from .errors import LfsimError, check_array
 
 
@@ -82,3 +92,104 @@ class SensorModel:
 
 #: a noiseless sensor that still clips at the white level
 IDEAL = SensorModel(saturate=False)
+
+
+@dataclass(frozen=True)
+class RawSensor:
+    """A raw-DN sensor: what a prototype's camera writes to its image files.
+
+    Parameters
+    ----------
+    bits : int
+        ADC bits; the white level is ``2**bits - 1`` DN.
+    black_level : float
+        DN recorded without light.
+    dsnu : float
+        Standard deviation of the fixed per-pixel dark offset, DN.
+    full_well : float or None
+        Photo-electrons at the white level; ``None`` disables shot noise.
+    read_noise : float
+        Gaussian read noise, DN.
+    encoding : {'linear', 'gamma', 'srgb'}
+        File encoding; 'linear' stores DN, the others a developed image.
+    gamma : float
+        Exponent of the 'gamma' encoding.
+    file_bits : int
+        Bit depth of the image files (8 or 16).
+    seed : int
+        Seed of the fixed pattern (dark offsets).
+    """
+
+    bits: int = 12
+    black_level: float = 0.0
+    dsnu: float = 0.0
+    full_well: float | None = None
+    read_noise: float = 0.0
+    encoding: str = "linear"
+    gamma: float = 2.2
+    file_bits: int = 16
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in ("bits", "file_bits"):
+            v = getattr(self, name)
+            if int(v) != v or v < 1:
+                raise LfsimError(f"sensor: {name} must be a positive integer, got {v}")
+        if self.file_bits not in (8, 16):
+            raise LfsimError(f"sensor: file_bits must be 8 or 16, got {self.file_bits}")
+        if self.encoding not in ENCODINGS:
+            raise LfsimError(f"sensor: unknown encoding {self.encoding!r}; known: {', '.join(ENCODINGS)}")
+        if self.encoding == "linear" and self.bits > self.file_bits:
+            raise LfsimError(f"sensor: {self.bits}-bit linear data do not fit {self.file_bits}-bit files")
+        for name in ("black_level", "dsnu", "read_noise"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise LfsimError(f"sensor: {name} must be >= 0, got {v}")
+        if self.full_well is not None and not self.full_well > 0:
+            raise LfsimError(f"sensor: full_well must be > 0, got {self.full_well}")
+        if self.encoding == "gamma" and not (np.isfinite(self.gamma) and self.gamma > 0):
+            raise LfsimError(f"sensor: gamma must be > 0, got {self.gamma}")
+        if self.black_level >= self.white_level / 2:
+            raise LfsimError(f"sensor: black level {self.black_level} leaves too little range below {self.white_level}")
+
+    @property
+    def white_level(self) -> int:
+        return 2 ** int(self.bits) - 1
+
+    @property
+    def code_max(self) -> int:
+        return 2 ** int(self.file_bits) - 1
+
+    def dark_offsets(self, shape: tuple[int, int], channels: int) -> np.ndarray:
+        """The sensor's fixed per-pixel dark offset (DN), from ``seed``."""
+        rng = np.random.default_rng([self.seed, 4242])
+        return rng.normal(0.0, self.dsnu, tuple(shape) + (channels,)) if self.dsnu > 0 else \
+            np.zeros(tuple(shape) + (channels,))
+
+    def record(self, irradiance: np.ndarray, exposure: float, rng: np.random.Generator) -> np.ndarray:
+        """Sensor irradiance (H, W, C) -> file codes (uint8 or uint16), noise and all."""
+        x = np.clip(np.asarray(irradiance, np.float64), 0, None) * float(exposure)
+        if self.full_well is not None:
+            x = rng.poisson(x * self.full_well) / self.full_well
+        white = self.white_level
+        dn = self.black_level + self.dark_offsets(x.shape[:2], x.shape[2]) + x * (white - self.black_level)
+        if self.read_noise > 0:
+            dn = dn + rng.normal(0.0, self.read_noise, dn.shape)
+        dn = np.clip(np.round(dn), 0, white)
+        if self.encoding == "linear":
+            code = dn
+        else:
+            code = np.round(encode_curve(dn / white, self.encoding, self.gamma) * self.code_max)
+        return code.astype(np.uint16 if self.file_bits == 16 else np.uint8)
+
+    def dn_variance(self, signal: np.ndarray, dark_frames: int = 0) -> np.ndarray:
+        """Variance (DN^2) of one raw value at normalised ``signal`` (shot, read and
+        quantisation noise), plus the noise of a dark reference averaged over ``dark_frames``
+        frames (0: the exact black level)."""
+        rng_dn = self.white_level - self.black_level
+        var_dn = self.read_noise ** 2 + 1 / 12
+        if self.full_well is not None:
+            var_dn = var_dn + np.asarray(signal, np.float64) * rng_dn ** 2 / self.full_well
+        if dark_frames:
+            var_dn = var_dn + (self.read_noise ** 2 + 1 / 12) / dark_frames
+        return var_dn

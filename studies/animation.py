@@ -101,7 +101,7 @@ class Animation(Study):
             for kind in ("coded", "reconstructed"):
                 f = d / f"{kind}_{r['frame']:02d}.png"
                 if f.exists():
-                    from lfsim.io.importers import srgb_to_linear
+                    from lfsim.colour import srgb_to_linear
 
                     imgs.append(srgb_to_linear(np.asarray(Image.open(f), np.float32) / 255.0))
                     titles.append(f"frame {r['frame']} {kind}" + (f": {r['psnr']:.1f} dB" if kind == "reconstructed" else ""))

@@ -38,7 +38,7 @@ class Denoising(Study):
         return [{"sigma": s, "method": m} for s in SIGMAS for m in METHODS]
 
     def setup(self, ctx):
-        from lfsim.study.data import TEST, TRAIN, cached, learn_dictionary, real_lightfield, standard_dictionary
+        from lfsim.study.data import TEST, TRAIN, cached, dictionary_from_patches, real_lightfield, standard_dictionary
         from lfsim.atoms.bases import dct4
 
         c = _config(ctx.full)
@@ -54,7 +54,7 @@ class Denoising(Study):
             lfs = [real_lightfield(s, V, c["scale"]) for s in TRAIN]
             views = [lf.data[v:v + 1, u:u + 1] for lf in lfs for v in range(V) for u in range(V)]
             X = training_patches(views, p, 60000, 8000, np.random.default_rng(1))
-            return learn_dictionary(X, (p, p, 1, 1), 4 * p * p, 4, seed=1, epochs=8, sources=list(TRAIN))
+            return dictionary_from_patches(X, (p, p, 1, 1), 4 * p * p, 4, seed=1, epochs=8, sources=list(TRAIN))
 
         D2, _, _ = cached("learned2d", {"patch": p, "views": V, "scale": c["scale"], "atoms": 4 * p * p}, build2d, ctx.log)
         ctx.shared["D"] = {"2d-dct": dct4((p, p, 1, 1)), "2d-atoms": D2.atoms,

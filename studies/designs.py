@@ -215,7 +215,7 @@ class Designs(Study):
 
     def _run_cell(self, cell, ctx):
         from lfsim.design.coherence import design_mu
-        from lfsim.design.task import ridge_reconstruct_lightfield
+        from lfsim.solve.lmmse import ridge_reconstruct_lightfield
 
         c = ctx.shared["cfg"]
         D = ctx.shared["D"]

@@ -127,7 +127,7 @@ class Overcompleteness(Study):
     def run_cell(self, cell, ctx):
         import time
 
-        from lfsim.study.data import cached, learn_dictionary, standard_dictionary
+        from lfsim.study.data import cached, dictionary_from_patches, standard_dictionary
         from lfsim.metrics import psnr
 
         cfg = ctx.shared["cfg"]
@@ -140,7 +140,7 @@ class Overcompleteness(Study):
             d = int(round(r * n))
             key = {"case": "flatland", "px": c["px"], "views": c["views"], "atoms": d, "coreset": c["coreset"],
                    "K": c["Klearn"], "scale": c["scale"]}
-            Dobj, learn_s, _ = cached("flatland", key, lambda: learn_dictionary(
+            Dobj, learn_s, _ = cached("flatland", key, lambda: dictionary_from_patches(
                 X, _flat_shape(c), d, c["Klearn"], seed=0, epochs=10), ctx.log)
             D = Dobj.atoms
             t1 = time.perf_counter()

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..atoms.patches import LightFieldPatches
 from ..errors import LfsimError, check_array
+from ..sparse.coders import sparse_code
 
 
 @dataclass
@@ -71,7 +72,6 @@ def compress(lf, D: np.ndarray, patch: int, kappa: int, value_bits: int = 16, me
     ``D``'s rows are ordered like :class:`~lfsim.atoms.patches.LightFieldPatches` patches,
     ``(p, p, V, U)`` in C order; columns need not be normalised.
     """
-    from ..sparse.coders import sparse_code
 
     a = check_array(lf, "light field", (4, 5))
     if a.ndim == 4:

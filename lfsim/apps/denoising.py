@@ -15,14 +15,13 @@ import numpy as np
 
 from ..atoms.patches import LightFieldPatches
 from ..errors import LfsimError, check_array
+from ..sparse.coders import sparse_code
 
 #: OMP stops once the residual is this many noise standard deviations per entry
 GAIN = 1.15
 
 
 def _code_patches(Y: np.ndarray, D: np.ndarray, sigma: float, gain: float, max_atoms: int | None):
-    from ..sparse.coders import sparse_code
-
     n = D.shape[0]
     tol = float(gain * sigma * np.sqrt(n))
     K = int(max_atoms) if max_atoms is not None else max(1, n // 4)

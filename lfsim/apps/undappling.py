@@ -25,6 +25,8 @@ import numpy as np
 
 from ..atoms.patches import LightFieldPatches
 from ..errors import LfsimError, check_array
+from ..atoms import DictionaryLearner
+from ..sparse.coders import sparse_code
 
 #: projections below this fraction of the mean projection are treated as blocked
 REL_FLOOR = 0.1
@@ -151,7 +153,6 @@ class CoupledDictionary:
 
     def transform_image(self, dappled: np.ndarray, stride: int = 2) -> np.ndarray:
         """Undapple one (H, W) image: code over D_dap, synthesise with D_undap, average overlaps."""
-        from ..sparse.coders import sparse_code
 
         if not hasattr(self, "D_dap_"):
             raise LfsimError("coupled dictionary: call fit() first")
@@ -176,8 +177,6 @@ class CoupledDictionary:
 
 
 def _default_learner(Z, n_atoms, sparsity, seed):
-    from ..atoms import DictionaryLearner
-
     return DictionaryLearner(n_atoms=n_atoms, sparsity=sparsity, n_iter=8, random_state=seed).fit(Z).atoms_
 
 

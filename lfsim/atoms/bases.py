@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.fft import dct
+from ..errors import LfsimError, check_array
 
 
 def dct_matrix(n: int) -> np.ndarray:
@@ -62,7 +63,6 @@ def pca_basis(patches: np.ndarray) -> np.ndarray:
     separate mean (its first atom is close to the constant patch); columns are sorted by
     decreasing energy.
     """
-    from ..errors import LfsimError, check_array
 
     X = check_array(patches, "training patches", 2).astype(np.float64)
     if X.shape[0] < 2:

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import LfsimError, check_array
+from ..data import atomic_write
 
 FORMAT = "lfsim-dictionary/1"
 
@@ -76,7 +77,6 @@ class Dictionary:
         if not path.endswith(".npz"):
             raise LfsimError(f"{path}: a dictionary file must end in .npz")
         os.makedirs(os.path.dirname(path), exist_ok=True)
-        from ..data import atomic_write
 
         header = np.array(json.dumps(self.header()))
         atomic_write(path, lambda tmp: np.savez(tmp, atoms=self.atoms, header=header))

@@ -20,6 +20,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import LfsimError, check_array
+from .. import _kernels
 
 
 def _positions(n: int, p: int, stride: int) -> np.ndarray:
@@ -224,7 +225,6 @@ def merge_median(decode: RowDecoder, grid: PatchGrid, V: int, U: int, band: int 
     height.  Each pixel's estimates are sorted by a branch-free sorting network applied to
     all its views at once (:func:`lfsim._kernels.median_band`), parallel over pixels.
     """
-    from .. import _kernels
 
     VU = V * U
     H, W, p = grid.H, grid.W, grid.p

@@ -16,6 +16,12 @@ from ..data import cache_dir  # noqa: F401
 from ..errors import LfsimError
 from ..io import load_lightfield  # noqa: F401  (re-exported for the studies)
 from .dictionary import Dictionary
+from .coreset import StreamingCoreset
+from .learn import DictionaryLearner
+from .bases import dct4
+from ..data import shared_lightfield
+from .bases import dct4, haar4, pca_basis
+from .bases import ANALYTIC
 
 
 def random_patches(data: np.ndarray, p: int, count: int, rng: np.random.Generator) -> np.ndarray:
@@ -46,7 +52,6 @@ def training_patches(lightfields, p: int, n_random: int, n_coreset: int | None, 
     per = [n_random // len(lfs) + (1 if i < n_random % len(lfs) else 0) for i in range(len(lfs))]
     if n_coreset is None or n_coreset >= n_random:
         return np.concatenate([random_patches(getattr(lf, "data", lf), p, k, rng) for lf, k in zip(lfs, per)])
-    from .coreset import StreamingCoreset
 
     cs = StreamingCoreset(n_coreset)
     chunk = 20000
@@ -66,7 +71,6 @@ def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000
                      random_count: int | None = None, sparsity: int = 8, epochs: int = 10, seed: int = 0,
                      verbose: int = 0, scale: float | None = None, init: str = "dct") -> Dictionary:
     """Learn a :class:`Dictionary` from light field files/folders (or LightField objects)."""
-    from .learn import DictionaryLearner
 
     rng = np.random.default_rng(seed)
     lfs, names = [], []
@@ -87,7 +91,6 @@ def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000
     if verbose:
         print(f"training set: {len(X)} patches of {patch}x{patch}x{V}x{U} (coreset of {nr} random) "
               f"in {time.perf_counter() - t0:.1f} s", flush=True)
-    from .bases import dct4
 
     # start from the 4D DCT (plus training patches beyond n atoms): the sweeps only improve on it
     est = DictionaryLearner(n_atoms=atoms, sparsity=sparsity, n_iter=epochs, random_state=seed,
@@ -106,7 +109,6 @@ def demo_dictionary(verbose: bool = True, refresh: bool = False) -> Dictionary:
     :func:`cache_dir`; later calls load the cached file.  The HCI scene is not a training
     source, so demos and tests can evaluate on it.
     """
-    from ..data import shared_lightfield
 
     s = DEMO_SETTINGS
     tag = "demo-dctinit-{patch}x{patch}x{views}x{views}-{atoms}-k{sparsity}-r{random}-c{coreset}-e{epochs}-s{seed}".format(**s)
@@ -126,7 +128,6 @@ def demo_dictionary(verbose: bool = True, refresh: bool = False) -> Dictionary:
 
 def analytic_dictionary(name: str, patch_shape, training: np.ndarray | None = None) -> Dictionary:
     """``dct``, ``haar`` or ``pca`` (``pca`` needs training patches (N, n), or uses the demo sources)."""
-    from .bases import dct4, haar4, pca_basis
 
     ps = tuple(int(s) for s in patch_shape)
     if name == "dct":
@@ -135,7 +136,6 @@ def analytic_dictionary(name: str, patch_shape, training: np.ndarray | None = No
         return Dictionary(haar4(ps), ps, {"kind": "haar"})
     if name == "pca":
         if training is None:
-            from ..data import shared_lightfield
             rng = np.random.default_rng(0)
             lfs = [load_lightfield(str(shared_lightfield(n)), views=ps[2]) for n in DEMO_TRAIN]
             training = training_patches(lfs, ps[0], 100_000, None, rng)
@@ -148,7 +148,6 @@ def analytic_dictionary(name: str, patch_shape, training: np.ndarray | None = No
 
 def resolve_dictionary(spec: str, patch_shape=None) -> Dictionary:
     """A dictionary file, or the name of an analytic basis (needs ``patch_shape``)."""
-    from .bases import ANALYTIC
 
     if spec in ANALYTIC:
         if patch_shape is None:

@@ -60,6 +60,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from ..data import atomic_write, json_default as _json_default
 from ..errors import LfsimError
@@ -531,7 +532,6 @@ class CoherenceObjective(Objective):
         return mu, gR
 
     def _evaluate(self, codes, want_grad, per_position=False):
-        from threadpoolctl import threadpool_limits
 
         with threadpool_limits(self.threads):
             return self._evaluate_body(codes, want_grad, per_position)

@@ -2,6 +2,7 @@
 
 from .exr import read_image, read_lightfield, write_image, write_lightfield
 from .capture import Capture
+from ..errors import LfsimError
 
 __all__ = ["read_image", "read_lightfield", "write_image", "write_lightfield", "Capture"]
 from .importers import import_lightfield, detect_layout, srgb_to_linear, linear_to_srgb  # noqa: E402
@@ -14,7 +15,6 @@ def load_lightfield(path, views: int | None = None, scale: float | None = None):
     ``views`` keeps the central ``views x views`` views, ``scale`` resamples imported folders."""
     import os
 
-    from ..errors import LfsimError
 
     path = os.fspath(path)
     if os.path.isdir(path):

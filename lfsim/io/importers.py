@@ -24,20 +24,11 @@ import string
 
 import numpy as np
 
+from ..colour import linear_to_srgb, srgb_to_linear  # noqa: F401  (re-exported)
 from ..errors import LfsimError
 from ..lightfield import Geometry, LightField
 
 IMAGE_EXT = (".png", ".tif", ".tiff", ".jpg", ".jpeg")
-
-
-def srgb_to_linear(x: np.ndarray) -> np.ndarray:
-    x = np.asarray(x, np.float32)
-    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4).astype(np.float32)
-
-
-def linear_to_srgb(x: np.ndarray) -> np.ndarray:
-    x = np.clip(np.asarray(x, np.float32), 0, 1)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055).astype(np.float32)
 
 
 def read_png(path: str, srgb: bool = True) -> np.ndarray:

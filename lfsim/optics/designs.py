@@ -117,6 +117,16 @@ class CameraDesign:
     def replace(self, **kw) -> "CameraDesign":
         return dataclasses.replace(self, **kw)
 
+    def physical_layout(self, cam: dict) -> dict:
+        """Metres of the physical camera that realises this design with camera ``cam`` (a dict
+        with ``aperture`` diameter, ``views`` per axis, ``footprint`` (one pixel's footprint on
+        the focal plane) and ``focus`` distance): pixel pitch and aperture-sensor distance
+        d_a; for a mask design also d_l = s d_a, the mask pitch and the per-view mask shift.
+        The renderer reads the geometry from here."""
+        delta = cam["aperture"] / cam["views"]
+        return {"aperture_cell_m": delta, "footprint_m": cam["footprint"], "pixel_pitch_m": cam["footprint"],
+                "d_a_m": cam["focus"]}
+
     def tau(self, views: int = 5) -> float:
         """Mean light transmission on a reference shape of two periods."""
         T = getattr(self, "tile", None)
@@ -211,6 +221,18 @@ class MaskAtOffset(CameraDesign):
         views shift by whole mask pixels."""
         step_ok = abs(self.px_step - 1) < 1e-9 or abs(self.px_step) < 1e-12
         return step_ok and abs(self.view_shift - round(self.view_shift)) < 1e-9
+
+    def physical_layout(self, cam: dict) -> dict:
+        delta = cam["aperture"] / cam["views"]
+        pf, F = cam["footprint"], cam["focus"]
+        out = {"aperture_cell_m": delta, "footprint_m": pf}
+        s = float(self.shear)
+        cell_px = (self.aperture_cell if self.aperture_cell is not None else self.q / s) if s > 0 else None
+        p = delta / cell_px if cell_px else pf
+        d_a = p * F / pf
+        out.update({"shear": s, "pixel_pitch_m": p, "d_a_m": d_a, "d_l_m": s * d_a, "mask_pitch_m": self.q * p,
+                    "px_step": (1 - s) * p / (self.q * p), "view_shift": s * delta / (self.q * p)})
+        return out
 
     def mask_tile(self, k: int = 0, shape=None) -> np.ndarray:
         """The pattern used in shot ``k`` (the whole mask when untiled; needs ``shape``)."""

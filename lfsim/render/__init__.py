@@ -8,8 +8,8 @@ the render cache.
 
 from __future__ import annotations
 
-from .core import camera, disparity, physical_layout, render_capture, render_lightfield
+from .core import camera, disparity, render_capture, render_lightfield
 from .scenes import Scene, get_scene, scene_names
 
-__all__ = ["render_lightfield", "render_capture", "camera", "disparity", "physical_layout",
+__all__ = ["render_lightfield", "render_capture", "camera", "disparity",
            "Scene", "get_scene", "scene_names"]

@@ -17,6 +17,7 @@ import os
 import numpy as np
 
 from ..data import atomic_write, cache_dir
+import lfsim as _lfsim  # the version is read when a key is made
 
 
 def _code_hash() -> str:
@@ -40,9 +41,8 @@ def code_hash() -> str:
 
 def key(spec: dict) -> str:
     """Stable hash of a JSON-serialisable spec (plus the lfsim version and render code)."""
-    from .. import __version__
 
-    full = {"spec": spec, "lfsim": __version__, "code": code_hash()}
+    full = {"spec": spec, "lfsim": _lfsim.__version__, "code": code_hash()}
     raw = json.dumps(full, sort_keys=True, default=_default).encode()
     return hashlib.sha256(raw).hexdigest()[:24]
 

@@ -35,6 +35,10 @@ from . import cache as C
 from . import sensors as S
 from .scenes import Scene, get_scene
 from .setup import init
+from ..optics.designs import CodedAperture, CodedLenslet, DualLayer, Lenslet, MaskAtOffset
+from ..errors import check_array
+from ..optics.designs import CameraDesign, get_design
+from ..io.capture import Capture
 
 #: samples (pixels x spp) rendered per pass; bounds the memory of one Mitsuba launch
 PASS_SAMPLES = int(os.environ.get("LFSIM_PASS_SAMPLES", 1 << 26))
@@ -271,35 +275,13 @@ def render_lightfield(scene, *, views=None, size=None, spp: int = 64, focus=None
 
 # -- coded captures ------------------------------------------------------------------------
 
-def physical_layout(design, cam: dict) -> dict:
-    """Metres of the physical camera that realises ``design`` with camera ``cam``."""
-    from ..optics.designs import MaskAtOffset
-
-    delta = cam["aperture"] / cam["views"]
-    pf, F = cam["footprint"], cam["focus"]
-    out = {"aperture_cell_m": delta, "footprint_m": pf}
-    if isinstance(design, MaskAtOffset):
-        s = float(design.shear)
-        cell_px = (design.aperture_cell if design.aperture_cell is not None else design.q / s) if s > 0 else None
-        p = delta / cell_px if cell_px else pf
-        d_a = p * F / pf
-        out.update({"shear": s, "pixel_pitch_m": p, "d_a_m": d_a, "d_l_m": s * d_a, "mask_pitch_m": design.q * p,
-                    "px_step": (1 - s) * p / (design.q * p), "view_shift": s * delta / (design.q * p)})
-    else:
-        out.update({"pixel_pitch_m": pf, "d_a_m": F})
-    return out
-
-
 def _coded_configs(design, cam: dict, shape, aperture_model: str, lenslet_footprint: str) -> list:
-    from ..optics.designs import CodedAperture, CodedLenslet, DualLayer, Lenslet, MaskAtOffset
-
     V, U, H, W = shape
     base = dict(width=W, height=H, views=(V, U), focus=cam["focus"], aperture=cam["aperture"],
                 footprint=cam["footprint"], to_world=_to_world(), aperture_model=aperture_model)
-    from ..errors import check_array
 
     cfgs = []
-    lay = physical_layout(design, cam)
+    lay = design.physical_layout(cam)
     for k in range(design.shots):
         if isinstance(design, MaskAtOffset):
             tile = np.asarray(design.mask_tile(k, shape), np.float32)
@@ -363,7 +345,6 @@ def render_capture(scene, design, *, views=None, size=None, spp: int = 64, seed:
         ``images`` of shape (S, H, W, C), ``operator = design.build((V, V, H, W))``, and
         ``meta`` with the design, scene, settings and the physical layout.
     """
-    from ..optics.designs import CameraDesign, get_design
 
     if isinstance(design, str):
         design = get_design(design)
@@ -390,7 +371,7 @@ def render_capture(scene, design, *, views=None, size=None, spp: int = 64, seed:
     meta = {"source": "physical", "renderer": "mitsuba", "scene": sc.name, "params": p, "frame": frame,
             "design": design.to_dict(), "spp": spp, "seed": seed, "aperture_model": aperture_model,
             "lenslet_footprint": lenslet_footprint, "camera": cam, "max_depth": md, "variant": st.variant,
-            "layout": physical_layout(design, cam), "aligned": bool(getattr(design, "aligned", True)),
+            "layout": design.physical_layout(cam), "aligned": bool(getattr(design, "aligned", True)),
             "cache_key": k}
     if cache and os.path.exists(dest):
         hit = C.load_array(dest)
@@ -418,8 +399,6 @@ def render_capture(scene, design, *, views=None, size=None, spp: int = 64, seed:
 
 
 def _finish(images, op, meta, sensor, seed):
-    from ..io.capture import Capture
-
     if sensor is not None:
         meta = {**meta, "sensor": sensor.to_dict(), "saturated_fraction": sensor.saturated_fraction(images)}
         images = sensor.apply(images, np.random.default_rng(seed))

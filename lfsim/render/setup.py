@@ -30,6 +30,8 @@ from dataclasses import dataclass
 
 from ..data import cache_dir
 from ..errors import LfsimError
+from .. import _llvm
+from . import sensors
 
 _PROBE = r"""
 import json, drjit as dr
@@ -143,7 +145,6 @@ def choose_variant(mono: bool = False) -> tuple[str, str, str]:
             raise LfsimError(f"LFSIM_VARIANT={user!r} is not a Mitsuba variant here; known: {', '.join(sorted(have))}")
         backend = "cuda" if user.startswith("cuda") else "llvm" if user.startswith("llvm") else "scalar"
         return user, backend, "chosen by LFSIM_VARIANT"
-    from .. import _llvm
 
     pr = probe_backends()
     kind = "mono" if mono else "rgb"
@@ -175,8 +176,6 @@ def init(mono: bool = False) -> RenderSetup:
     if st.backend != "cuda":
         dr.set_thread_count(st.threads)
     if st.variant not in _STATE["registered"]:
-        from . import sensors
-
         sensors.register()
         _STATE["registered"].add(st.variant)
     return st

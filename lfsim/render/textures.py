@@ -12,7 +12,8 @@ import os
 import numpy as np
 
 from ..errors import LfsimError
-from ..io.importers import srgb_to_linear
+from ..colour import srgb_to_linear
+from ..data import shared_lightfields_dir
 
 
 #: centre-view files of the shared real light fields, with their licences
@@ -116,7 +117,6 @@ def real_centre_view(name: str, max_size: int | None = 512) -> np.ndarray:
     """Linear centre view of one of :data:`REAL` (read at run time from the shared folder)."""
     if name not in REAL:
         raise LfsimError(f"unknown real texture {name!r}; known: {', '.join(REAL)}")
-    from ..data import shared_lightfields_dir
 
     root = shared_lightfields_dir()
     path = os.path.join(str(root or "shared/data/lightfields"), REAL[name][0])

@@ -30,6 +30,7 @@ import numpy as np
 
 from ..errors import LfsimError
 from ..optics.pixelwise import PixelwiseOperator
+from ..data import atomic_write
 
 
 def view_offsets(views: int, view_shift: int) -> np.ndarray:
@@ -164,7 +165,6 @@ class Calibration:
 
         if os.path.exists(path) and not overwrite:
             raise LfsimError(f"{path} exists; not overwriting it")
-        from ..data import atomic_write
 
         arrays = {f"w__{k}": w for k, w in self.weights.items()}
         meta = np.array(json.dumps({**self.meta, "patterns": self.patterns}))

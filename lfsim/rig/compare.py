@@ -23,11 +23,11 @@ from ..errors import LfsimError
 from ..metrics import lf_scores
 from .prototype import Prototype
 from .simulated import SimulatedRig
+from ..solve import reconstruct
 
 
 def solver_reconstructor(dictionary, **options):
     """A reconstructor using :func:`lfsim.solve.reconstruct` with ``dictionary``."""
-    from ..solve import reconstruct
 
     def run(capture):
         lf, _ = reconstruct(capture, dictionary, **options)

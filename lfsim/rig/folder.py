@@ -27,8 +27,13 @@ from ..io.capture import Capture
 from ..lightfield import Geometry, LightField
 from ..optics.pixelwise import PixelwiseOperator
 from . import calibrate as C
-from .prototype import decode_curve
+from ..colour import decode_curve
 from .schema import validate
+from ..io.exr import read_image
+from ..io import import_lightfield, read_lightfield
+from ..data import read_json
+from ..io import read_lightfield
+from ..optics import get_design
 
 SPEC_FILE = "rig.json"
 IMAGE_EXT = (".png", ".tif", ".tiff", ".exr")
@@ -61,8 +66,6 @@ def read_frame_file(path: str) -> tuple[np.ndarray, int | None]:
     if ext not in IMAGE_EXT:
         raise LfsimError(f"{path}: unsupported image type {ext!r}; use PNG, TIFF or EXR")
     if ext == ".exr":
-        from ..io.exr import read_image
-
         img, _ = read_image(path)
         return img.astype(np.float64), None
     hdr = _png_header(path)
@@ -571,8 +574,6 @@ class Recording:
         return out
 
     def _import(self, name: str, t: dict) -> LightField:
-        from ..io import import_lightfield, read_lightfield
-
         path = t["lightfield"]
         if not os.path.isabs(path):
             path = os.path.join(self._base_dir(), path)
@@ -618,7 +619,6 @@ class FolderRig(Recording):
         path = os.path.join(folder, SPEC_FILE)
         if not os.path.exists(path):
             raise LfsimError(f"{folder}: not a rig folder (no {SPEC_FILE})")
-        from ..data import read_json
 
         spec = read_json(path)
         self.where = folder.rstrip("/")
@@ -636,8 +636,6 @@ class FolderRig(Recording):
         return read_frame_file(os.path.join(self.folder, rel))
 
     def _truth(self, rel: str) -> LightField:
-        from ..io import read_lightfield
-
         return read_lightfield(os.path.join(self.folder, rel))
 
     def _base_dir(self) -> str:
@@ -665,7 +663,6 @@ class FolderRig(Recording):
 
     def _patterns_for(self, design) -> list[str]:
         """The folder's patterns that realise ``design`` (its nominal operator must match)."""
-        from ..optics import get_design
 
         if isinstance(design, str):
             design = get_design(design)

@@ -45,34 +45,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import gaussian_filter, map_coordinates
 
+from ..colour import ENCODINGS, decode_curve, encode_curve  # noqa: F401  (re-exported)
 from ..errors import LfsimError
+from ..sensor import RawSensor
 
 
-ENCODINGS = ("linear", "gamma", "srgb")
-
-
-def encode_curve(x: np.ndarray, encoding: str, gamma: float = 2.2) -> np.ndarray:
-    """Linear [0, 1] -> encoded [0, 1] (the camera's development curve)."""
-    x = np.clip(x, 0.0, 1.0)
-    if encoding == "linear":
-        return x
-    if encoding == "gamma":
-        return x ** (1.0 / gamma)
-    if encoding == "srgb":
-        return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-    raise LfsimError(f"unknown encoding {encoding!r}; known: {', '.join(ENCODINGS)}")
-
-
-def decode_curve(x: np.ndarray, encoding: str, gamma: float = 2.2) -> np.ndarray:
-    """Encoded [0, 1] -> linear [0, 1] (inverse of :func:`encode_curve`)."""
-    x = np.clip(np.asarray(x, np.float64), 0.0, 1.0)
-    if encoding == "linear":
-        return x
-    if encoding == "gamma":
-        return x ** gamma
-    if encoding == "srgb":
-        return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
-    raise LfsimError(f"unknown encoding {encoding!r}; known: {', '.join(ENCODINGS)}")
+#: the fields of :class:`Prototype` that describe its sensor (:class:`lfsim.sensor.RawSensor`)
+SENSOR_FIELDS = ("bits", "black_level", "dsnu", "full_well", "read_noise", "encoding", "gamma", "file_bits", "seed")
 
 
 @dataclass(frozen=True)
@@ -151,15 +130,9 @@ class Prototype:
                 raise LfsimError(f"prototype: {name} must be a positive integer, got {v}")
         if (self.view_shift * (self.views - 1)) % 2:
             raise LfsimError(f"prototype: view_shift {self.view_shift} x (views - 1) / 2 must be whole macropixels")
-        if self.file_bits not in (8, 16):
-            raise LfsimError(f"prototype: file_bits must be 8 or 16, got {self.file_bits}")
-        if self.encoding not in ENCODINGS:
-            raise LfsimError(f"prototype: unknown encoding {self.encoding!r}; known: {', '.join(ENCODINGS)}")
-        if self.encoding == "linear" and self.bits > self.file_bits:
-            raise LfsimError(f"prototype: {self.bits}-bit linear data do not fit {self.file_bits}-bit files")
         if not (np.isfinite(self.scale) and self.scale > 0):
             raise LfsimError(f"prototype: scale must be > 0, got {self.scale}")
-        for name in ("blur", "vignetting", "angular_falloff", "black_level", "dsnu", "read_noise"):
+        for name in ("blur", "vignetting", "angular_falloff"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise LfsimError(f"prototype: {name} must be >= 0, got {v}")
@@ -167,10 +140,10 @@ class Prototype:
             raise LfsimError("prototype: vignetting and angular_falloff must be < 1 (some light must arrive)")
         if not (np.isfinite(self.lcos_gamma) and self.lcos_gamma > 0):
             raise LfsimError(f"prototype: lcos_gamma must be > 0, got {self.lcos_gamma}")
-        if self.full_well is not None and not self.full_well > 0:
-            raise LfsimError(f"prototype: full_well must be > 0, got {self.full_well}")
-        if self.black_level >= self.white_level / 2:
-            raise LfsimError(f"prototype: black level {self.black_level} leaves too little range below {self.white_level}")
+        try:
+            object.__setattr__(self, "_sensor", RawSensor(**{k: getattr(self, k) for k in SENSOR_FIELDS}))
+        except LfsimError as e:
+            raise LfsimError(str(e).replace("sensor:", "prototype:", 1)) from None
 
     # -- presets -------------------------------------------------------------------------
     @classmethod
@@ -218,12 +191,17 @@ class Prototype:
 
     # -- sensor levels -------------------------------------------------------------------
     @property
+    def sensor(self) -> RawSensor:
+        """The prototype's raw-DN sensor (:class:`lfsim.sensor.RawSensor`)."""
+        return self._sensor
+
+    @property
     def white_level(self) -> int:
-        return 2 ** int(self.bits) - 1
+        return self._sensor.white_level
 
     @property
     def code_max(self) -> int:
-        return 2 ** int(self.file_bits) - 1
+        return self._sensor.code_max
 
     @property
     def cv(self) -> float:
@@ -304,25 +282,11 @@ class Prototype:
     # -- sensor --------------------------------------------------------------------------
     def dark_offsets(self, raw_shape: tuple[int, int], channels: int) -> np.ndarray:
         """The sensor's fixed per-pixel dark offset (DN), from ``seed``."""
-        rng = np.random.default_rng([self.seed, 4242])
-        return rng.normal(0.0, self.dsnu, raw_shape + (channels,)) if self.dsnu > 0 else \
-            np.zeros(raw_shape + (channels,))
+        return self._sensor.dark_offsets(raw_shape, channels)
 
     def record(self, irradiance: np.ndarray, exposure: float, rng: np.random.Generator) -> np.ndarray:
         """Sensor irradiance (Hr, Wr, C) -> file codes (uint8 or uint16), noise and all."""
-        x = np.clip(np.asarray(irradiance, np.float64), 0, None) * float(exposure)
-        if self.full_well is not None:
-            x = rng.poisson(x * self.full_well) / self.full_well
-        white = self.white_level
-        dn = self.black_level + self.dark_offsets(x.shape[:2], x.shape[2]) + x * (white - self.black_level)
-        if self.read_noise > 0:
-            dn = dn + rng.normal(0.0, self.read_noise, dn.shape)
-        dn = np.clip(np.round(dn), 0, white)
-        if self.encoding == "linear":
-            code = dn
-        else:
-            code = np.round(encode_curve(dn / white, self.encoding, self.gamma) * self.code_max)
-        return code.astype(np.uint16 if self.file_bits == 16 else np.uint8)
+        return self._sensor.record(irradiance, exposure, rng)
 
     def auto_exposure(self, irradiance: np.ndarray, target: float = 0.8) -> float:
         """Exposure putting the 99.9th percentile of ``irradiance`` at ``target`` of full scale."""
@@ -341,9 +305,5 @@ class Prototype:
         0) adds its own read and quantisation noise.  Valid for linear encoding."""
         rng_dn = self.white_level - self.black_level
         s = np.asarray(weight, np.float64) * white_radiance * exposure  # normalised signal
-        var_dn = self.read_noise ** 2 + 1 / 12
-        if self.full_well is not None:
-            var_dn = var_dn + s * rng_dn ** 2 / self.full_well
-        if dark_frames:
-            var_dn = var_dn + (self.read_noise ** 2 + 1 / 12) / dark_frames
+        var_dn = self._sensor.dn_variance(s, dark_frames)
         return var_dn / (rng_dn * exposure * white_radiance) ** 2 / self.binning ** 2

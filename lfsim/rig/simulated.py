@@ -27,6 +27,11 @@ from ..optics.pixelwise import PixelwiseOperator
 from . import calibrate as C
 from .folder import MemoryRecording, SPEC_FILE
 from .prototype import Prototype
+from ..io.exr import write_image
+from ..io import write_lightfield
+from ..optics import get_design
+from ..io import import_lightfield, read_lightfield
+from ..render import render_lightfield
 
 PATTERN_BITS = 16
 
@@ -91,7 +96,6 @@ class SimulatedRig:
     def __init__(self, design="random", prototype: Prototype | None = None, size=(32, 32), training=(),
                  white_radiance: float = 1.0, dark_frames: int = 4, calibration_exposure: float = 1.0,
                  seed: int = 0, render_options: dict | None = None):
-        from ..optics import get_design
 
         self.design = get_design(design) if isinstance(design, str) else design
         self.prototype = prototype or Prototype.ideal()
@@ -190,7 +194,6 @@ class SimulatedRig:
     def _design(self, design):
         if design is None:
             return self.design
-        from ..optics import get_design
 
         d = get_design(design) if isinstance(design, str) else design
         if d != self.design:
@@ -212,8 +215,6 @@ class SimulatedRig:
         if isinstance(scene, LightField):
             lf = scene
         elif isinstance(scene, str) and (os.path.isdir(scene) or os.path.isfile(scene)):
-            from ..io import import_lightfield, read_lightfield
-
             lf = import_lightfield(scene, views=self.views) if os.path.isdir(scene) else read_lightfield(scene)
         elif isinstance(scene, str):
             lf = self._render(scene)
@@ -237,10 +238,6 @@ class SimulatedRig:
         return out
 
     def _render(self, name: str) -> LightField:
-        try:
-            from ..render import render_lightfield
-        except ImportError as e:
-            raise LfsimError(f"scene {name!r}: not a light field file or folder, and rendering is unavailable ({e})") from None
         Hr, Wr = self.raw_shape
         opts = {"views": self.views, "size": (Wr, Hr), **self.render_options}
         return render_lightfield(name, **opts)
@@ -424,8 +421,6 @@ def _write_frame(path: str, a: np.ndarray) -> None:
     from PIL import Image
 
     if path.endswith(".exr"):
-        from ..io.exr import write_image
-
         write_image(path, a.astype(np.float32))
         return
     a = np.asarray(a)
@@ -436,7 +431,6 @@ def _write_frame(path: str, a: np.ndarray) -> None:
 
 def write_recording(rec: MemoryRecording, folder: str) -> None:
     """Write an in-memory recording as a rig folder (atomically: temporary sibling, rename)."""
-    from ..io import write_lightfield
 
     folder = os.path.abspath(folder)
     if os.path.exists(folder) and (not os.path.isdir(folder) or os.listdir(folder)):

@@ -27,6 +27,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 import scipy.sparse as sp
 
 from .. import _kernels
@@ -35,6 +36,8 @@ from ..atoms.patches import PatchGrid, SensorPatches, merge_mean, merge_median
 from ..errors import LfsimError
 from ..sparse.ops import KeyedMatrices, PixelwiseBatch, SharedMatrix
 from ..sparse.coders import GREEDY, L1, METHODS, SolveStats, sparse_code
+from ..io.capture import Capture
+from ..lightfield import Geometry, LightField
 
 MERGES = ("median", "mean")
 
@@ -241,8 +244,6 @@ def reconstruct(capture, dictionary: Dictionary, solver: str = "omp", sparsity: 
     clip : bool
         Clip negative radiance to 0.
     """
-    from ..io.capture import Capture
-    from ..lightfield import Geometry, LightField
 
     if not isinstance(capture, Capture):
         raise LfsimError("reconstruct: expected a Capture")
@@ -283,7 +284,6 @@ def reconstruct(capture, dictionary: Dictionary, solver: str = "omp", sparsity: 
     # synchronisation: then BLAS runs single-threaded and the tiles run in parallel threads.
     per_key = grid.n_patches / max(1, len(pb.shared_ops) if pb.period is not None else grid.n_patches / batch)
     small = per_key < 512 * len(tiles) and len(tiles) > 1
-    from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1 if small else None, user_api="blas"):
         if scheduler is None:

@@ -17,6 +17,14 @@ import numpy as np
 
 from ..errors import LfsimError
 from ..lightfield import LightField
+from ..data import shared_lightfield
+from ..io import import_lightfield
+from ..metrics import luma
+from ..atoms.dictionary import Dictionary
+from ..data import cache_dir
+from ..atoms import DictionaryLearner
+from ..atoms.training import training_patches
+from ..render import camera, disparity, get_scene, render_lightfield
 
 #: real light fields used for learning (three cameras: two Lytro Illum scenes and a Lytro 1)
 TRAIN = ("illum-bikes_4_eslf", "illum-IMG_0288_eslf", "lytro1-img0001")
@@ -26,9 +34,6 @@ TEST = "hci-antinous"
 
 @functools.lru_cache(maxsize=16)
 def _real(name: str, views: int, scale: float) -> LightField:
-    from ..data import shared_lightfield
-    from ..io import import_lightfield
-
     return import_lightfield(str(shared_lightfield(name)), views=views, scale=scale)
 
 
@@ -40,8 +45,6 @@ def real_lightfield(name: str, views: int = 5, scale: float = 0.25, mono: bool =
     lf = _real(name, int(views), float(scale))
     a = lf.data
     if mono and a.shape[-1] == 3:
-        from ..metrics import luma
-
         a = luma(a)[..., None]
     if size is not None:
         H, W = a.shape[2:4]
@@ -63,8 +66,6 @@ def _key(cfg: dict) -> str:
 def cached(kind: str, cfg: dict, build, log=print):
     """``build()`` -> :class:`~lfsim.atoms.dictionary.Dictionary`, cached by ``cfg`` under
     ``cache_dir()/dictionaries``.  Returns (dictionary, seconds spent learning, from_cache)."""
-    from ..atoms.dictionary import Dictionary
-    from ..data import cache_dir
 
     path = Path(cache_dir()) / "dictionaries" / f"{kind}-{_key(cfg)}.npz"
     if path.exists():
@@ -78,12 +79,10 @@ def cached(kind: str, cfg: dict, build, log=print):
     return D, dt, False
 
 
-def learn_dictionary(X: np.ndarray, patch_shape: tuple, atoms: int, sparsity: int, seed: int = 0,
+def dictionary_from_patches(X: np.ndarray, patch_shape: tuple, atoms: int, sparsity: int, seed: int = 0,
                      epochs: int = 6, sources: list | None = None):
     """Learn ``atoms`` light field atoms from training patches ``X`` (N, n) with
     :class:`lfsim.atoms.DictionaryLearner`; returns a :class:`Dictionary`."""
-    from ..atoms import DictionaryLearner
-    from ..atoms.dictionary import Dictionary
 
     est = DictionaryLearner(n_atoms=int(atoms), sparsity=int(sparsity), n_iter=int(epochs),
                             random_state=int(seed)).fit(X)
@@ -105,11 +104,9 @@ def standard_dictionary(patch: int = 5, views: int = 5, atoms: int | None = None
            "seed": seed, "scale": scale, "epochs": epochs, "tag": tag, "sources": sources or list(TRAIN)}
 
     def build():
-        from ..atoms.training import training_patches
-
         lfs = lightfields if lightfields is not None else [real_lightfield(s, views, scale) for s in TRAIN]
         X = training_patches(lfs, patch, 10 * coreset, coreset, np.random.default_rng(seed))
-        return learn_dictionary(X, (patch, patch, views, views), atoms, sparsity, seed, epochs,
+        return dictionary_from_patches(X, (patch, patch, views, views), atoms, sparsity, seed, epochs,
                                 sources=sources or list(TRAIN))
 
     return cached("learned", cfg, build, log)
@@ -117,7 +114,6 @@ def standard_dictionary(patch: int = 5, views: int = 5, atoms: int | None = None
 
 def to_luma(a: np.ndarray) -> np.ndarray:
     """(V, U, H, W, C) -> (V, U, H, W, 1) luma, float32."""
-    from ..metrics import luma
 
     a = np.asarray(a, np.float32)
     return np.ascontiguousarray(luma(a)[..., None] if a.shape[-1] == 3 else a, np.float32)
@@ -150,7 +146,6 @@ def rendered_training(size: tuple[int, int], aperture: float, focus: float, dept
     """``scenes`` renders (luma arrays) of the ``training`` scene through a camera of
     ``size = (W, H)``, ``aperture`` and ``focus``, with planes spanning ``depth_range`` (m);
     a lazy sequence: nothing renders until it is read (renders come from the render cache)."""
-    from ..render import camera, disparity, get_scene, render_lightfield
 
     man = camera(get_scene("training"))  # the scene states its parallax at its manifest camera
     par = sorted(float(x) for x in disparity(man, [max(depth_range), min(depth_range)]))

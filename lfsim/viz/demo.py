@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from ..colour import linear_to_srgb
 
 
 def demo_figure(path: str, gt, coded, rec, rec_dct, scores: dict) -> None:
@@ -11,7 +12,6 @@ def demo_figure(path: str, gt, coded, rec, rec_dct, scores: dict) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..io.importers import linear_to_srgb
 
     V = gt.shape[0]
     c = V // 2

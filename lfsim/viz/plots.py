@@ -15,6 +15,8 @@ from typing import Sequence
 import numpy as np
 
 from ..errors import LfsimError
+from ..colour import linear_to_srgb
+from ..lightfield import LightField
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -45,7 +47,6 @@ def white_level(img, q: float = 99.5) -> float:
 
 def to_display(img, white: float | None = None) -> np.ndarray:
     """Linear (H, W[, C]) -> sRGB-encoded float in [0, 1] after dividing by ``white``."""
-    from ..io.importers import linear_to_srgb
 
     a = np.nan_to_num(np.asarray(img, np.float32), nan=0.0, posinf=0.0, neginf=0.0)
     if a.ndim == 3 and a.shape[-1] == 1:
@@ -85,7 +86,6 @@ def image_panels(path, images: Sequence, titles: Sequence[str] | None = None, nc
 
 def view_grid(path, lf, title: str | None = None, gap: int = 2, white: float | None = None) -> str:
     """All views of a light field (LightField or (V, U, H, W, C) array) tiled as one image."""
-    from ..lightfield import LightField
 
     L = lf if isinstance(lf, LightField) else LightField(np.clip(np.nan_to_num(np.asarray(lf)), 0, None), check=False)
     g = L.view_grid(gap=gap)

@@ -15,6 +15,10 @@ import os
 import numpy as np
 
 from ..errors import LfsimError
+from ..optics.designs import CameraDesign, MaskAtOffset, get_design
+from ..render.core import camera
+from ..render.scenes import get_scene
+from ..render.setup import init
 
 
 def _xf(obj) -> np.ndarray:
@@ -43,10 +47,6 @@ def show_setup(scene, output: str, *, design="random", params=None, frame: int =
     os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
     import pyvista as pv
 
-    from ..optics.designs import CameraDesign, MaskAtOffset, get_design
-    from ..render.core import camera, physical_layout
-    from ..render.scenes import get_scene
-    from ..render.setup import init
 
     sc = get_scene(scene)
     p = sc.params(params)
@@ -133,4 +133,4 @@ def show_setup(scene, output: str, *, design="random", params=None, frame: int =
     pl.screenshot(output)
     pl.close()
     return {"shapes": n_shapes, "bundles": len(pts), "camera": {k: cam[k] for k in ("focus", "aperture", "views")},
-            "layout": physical_layout(d, cam) if isinstance(d, MaskAtOffset) else {}}
+            "layout": d.physical_layout(cam) if isinstance(d, MaskAtOffset) else {}}

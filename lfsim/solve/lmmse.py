@@ -1,0 +1,76 @@
+"""Linear MMSE (ridge / Wiener) reconstruction of a light field, patch by patch.
+
+Each sensor patch ``y = A x + e`` (all shots) is mapped by ``x_hat = Sigma A^T (A Sigma A^T +
+sigma^2 I)^-1 y``, the estimator that minimises the mean squared error over patches with
+second moments ``Sigma`` (here: of training patches) and white noise of standard deviation
+``sigma``.  The estimator is the one the task-driven mask objective scores
+(:mod:`lfsim.design.task`).  One estimator per distinct patch matrix (a tiled mask has few).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..atoms.patches import PatchGrid, SensorPatches, merge_mean
+from ..errors import LfsimError
+
+
+def ridge_reconstruct_lightfield(op, images: np.ndarray, X_train: np.ndarray, p: int, sigma: float = 0.01,
+                                 stride: int = 1) -> np.ndarray:
+    """Patchwise linear MMSE reconstruction of a light field from sensor images.
+
+    Each sensor patch (all shots) is mapped by the estimator ``Sigma A_k^T K_k^-1`` of its
+    patch matrix (one per distinct patch key, :meth:`PixelwiseOperator.patch_key`) and the
+    overlapping 4D estimates are averaged (:func:`lfsim.atoms.patches.merge_mean`).
+
+    Parameters
+    ----------
+    op : PixelwiseOperator
+    images : ndarray of shape (S, H, W) or (S, H, W, C)
+    X_train : ndarray of shape (N, p*p*V*U)
+        Training patches (their second moments are the prior).
+    p, sigma, stride : patch size, noise standard deviation, patch stride
+
+    Returns
+    -------
+    ndarray of shape (V, U, H, W, C)
+    """
+    im = np.asarray(images, np.float32)
+    if im.ndim == 3:
+        im = im[..., None]
+    S, H, W, C = im.shape
+    if (S, H, W) != tuple(op.oshape):
+        raise LfsimError(f"ridge reconstruction: images {im.shape[:3]} do not match the operator {op.oshape}")
+    V, U = op.ishape[:2]
+    X = np.asarray(X_train, np.float64)
+    n = p * p * V * U
+    if X.ndim != 2 or X.shape[1] != n:
+        raise LfsimError(f"ridge reconstruction: training patches must be (N, {n}), got {X.shape}")
+    Sig = X.T @ X / X.shape[0]
+    eps = sigma ** 2 + 1e-12 * np.trace(Sig) / n
+    grid = PatchGrid(H, W, int(p), int(stride))
+    sp = SensorPatches((S, H, W), p, stride)
+    Y = sp.forward(im)  # (N, S*p*p, C)
+    ys, xs = grid.ys, grid.xs
+    ny, nx = len(ys), len(xs)
+    YY, XX = np.meshgrid(ys, xs, indexing="ij")
+    keys = [op.patch_key(int(y), int(x)) for y, x in zip(YY.ravel(), XX.ravel())]
+    groups: dict = {}
+    for i, k in enumerate(keys):
+        groups.setdefault(k, []).append(i)
+    est = np.empty((ny * nx, n, C), np.float32)
+    for k, idx in groups.items():
+        i0 = idx[0]
+        A = op.patch_matrix(int(YY.flat[i0]), int(XX.flat[i0]), p).astype(np.float64)
+        Kmat = A @ Sig @ A.T + eps * np.eye(A.shape[0])
+        Hk = np.linalg.solve(Kmat, A @ Sig)  # (m, n): x_hat = Hk^T y
+        idx = np.asarray(idx)
+        for c in range(C):
+            est[idx, :, c] = (Y[idx, :, c].astype(np.float64) @ Hk).astype(np.float32)
+    out = np.empty((V, U, H, W, C), np.float32)
+    for c in range(C):
+        def decode(i, c=c):
+            return est[i * nx:(i + 1) * nx, :, c]
+
+        out[..., c] = merge_mean(decode, grid, V, U)
+    return out
