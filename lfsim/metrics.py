@@ -5,6 +5,12 @@ linear values.  Luma is BT.601 ``Y = 0.299 R + 0.587 G + 0.114 B``.  SSIM uses G
 weights (sigma = 1.5, truncated at 3.5 sigma), no sample-covariance correction, data range 1
 (Wang et al. 2004 constants K1 = 0.01, K2 = 0.03).  A border of ``border`` pixels is
 excluded from every score and reported.
+
+Angular scores measure the parallax a reconstruction recovers.  With luma ``Y`` and the
+angular detail ``d = Y - mean_views(Y)`` (what no conventional photo has),
+``angular_psnr_db = 10 log10(|d|^2 / |d_rec - d|^2)`` (0 dB for any reconstruction that
+copies one image to every view, > 0 dB when the parallax is partly right) and
+``angular_correlation = <d_rec, d> / (|d_rec| |d|)`` (0 when ``d_rec = 0``).
 """
 
 from __future__ import annotations
@@ -65,7 +71,8 @@ def lf_scores(ref, rec, border: int = 0) -> dict:
 
     Returns ``psnr_rgb`` (whole light field, all channels), ``psnr_y_mean_views`` (mean over
     views of per-view luma PSNR), ``psnr_worst_view``, ``psnr_centre_view`` (luma),
-    ``ssim_y_mean_views`` and ``border_px``.
+    ``ssim_y_mean_views``, ``angular_psnr_db``, ``angular_correlation`` (see the module
+    docstring) and ``border_px``.
     """
     a = np.asarray(ref, np.float32)
     b = np.asarray(rec, np.float32)
@@ -87,8 +94,27 @@ def lf_scores(ref, rec, border: int = 0) -> dict:
         "psnr_worst_view": float(per.min()),
         "psnr_centre_view": float(per[cv, cu]),
         "ssim_y_mean_views": float(ss.mean()),
+        **angular_scores(ya, yb),
         "border_px": int(border),
     }
+
+
+def angular_scores(ya, yb) -> dict:
+    """``angular_psnr_db`` and ``angular_correlation`` of luma light fields (V, U, H, W)
+    (values clipped to [0, 1], as for PSNR)."""
+    a, b = _pair(ya, yb)
+    if a.ndim != 4:
+        raise LfsimError(f"angular scores: expected (V, U, H, W) luma, got shape {a.shape}")
+    d = a - a.mean(axis=(0, 1))
+    e = b - b.mean(axis=(0, 1))
+    dd, ee = float(np.vdot(d, d)), float(np.vdot(e, e))
+    err = float(np.vdot(e - d, e - d))
+    if dd == 0:
+        apsnr = float("inf") if err == 0 else float("-inf")
+    else:
+        apsnr = float("inf") if err == 0 else float(10 * np.log10(dd / err))
+    corr = float(np.vdot(d, e) / np.sqrt(dd * ee)) if dd > 0 and ee > 0 else 0.0
+    return {"angular_psnr_db": apsnr, "angular_correlation": corr}
 
 
 @contextmanager

@@ -15,8 +15,8 @@ from ..atoms.patches import PatchGrid, SensorPatches, merge_mean
 from ..errors import LfsimError
 
 
-def ridge_reconstruct_lightfield(op, images: np.ndarray, X_train: np.ndarray, p: int, sigma: float = 0.01,
-                                 stride: int = 1) -> np.ndarray:
+def ridge_reconstruct_lightfield(op, images: np.ndarray, X_train: np.ndarray | None, p: int, sigma: float = 0.01,
+                                 stride: int = 1, moments: np.ndarray | None = None) -> np.ndarray:
     """Patchwise linear MMSE reconstruction of a light field from sensor images.
 
     Each sensor patch (all shots) is mapped by the estimator ``Sigma A_k^T K_k^-1`` of its
@@ -27,8 +27,10 @@ def ridge_reconstruct_lightfield(op, images: np.ndarray, X_train: np.ndarray, p:
     ----------
     op : PixelwiseOperator
     images : ndarray of shape (S, H, W) or (S, H, W, C)
-    X_train : ndarray of shape (N, p*p*V*U)
+    X_train : ndarray of shape (N, p*p*V*U), or None with ``moments``
         Training patches (their second moments are the prior).
+    moments : ndarray of shape (p*p*V*U, p*p*V*U), optional
+        The second moments themselves (instead of ``X_train``).
     p, sigma, stride : patch size, noise standard deviation, patch stride
 
     Returns
@@ -42,11 +44,16 @@ def ridge_reconstruct_lightfield(op, images: np.ndarray, X_train: np.ndarray, p:
     if (S, H, W) != tuple(op.oshape):
         raise LfsimError(f"ridge reconstruction: images {im.shape[:3]} do not match the operator {op.oshape}")
     V, U = op.ishape[:2]
-    X = np.asarray(X_train, np.float64)
     n = p * p * V * U
-    if X.ndim != 2 or X.shape[1] != n:
-        raise LfsimError(f"ridge reconstruction: training patches must be (N, {n}), got {X.shape}")
-    Sig = X.T @ X / X.shape[0]
+    if moments is not None:
+        Sig = np.asarray(moments, np.float64)
+        if Sig.shape != (n, n):
+            raise LfsimError(f"ridge reconstruction: second moments must be ({n}, {n}), got {Sig.shape}")
+    else:
+        X = np.asarray(X_train, np.float64)
+        if X.ndim != 2 or X.shape[1] != n:
+            raise LfsimError(f"ridge reconstruction: training patches must be (N, {n}), got {X.shape}")
+        Sig = X.T @ X / X.shape[0]
     eps = sigma ** 2 + 1e-12 * np.trace(Sig) / n
     grid = PatchGrid(H, W, int(p), int(stride))
     sp = SensorPatches((S, H, W), p, stride)
@@ -74,3 +81,29 @@ def ridge_reconstruct_lightfield(op, images: np.ndarray, X_train: np.ndarray, p:
 
         out[..., c] = merge_mean(decode, grid, V, U)
     return out
+
+
+def noise_sigma(capture, floor: float = 1e-3) -> float:
+    """Standard deviation of the sensor noise in the capture's radiance units, from its
+    sensor metadata (read noise, shot noise at the mean signal, quantisation), at least
+    ``floor`` times the mean image (a model-error allowance)."""
+    sens = (capture.meta or {}).get("sensor") or {}
+    exp = float(sens.get("exposure") or 1.0)
+    var = float(sens.get("read_noise") or 0.0) ** 2
+    if sens.get("bits"):
+        var += (1.0 / (2 ** int(sens["bits"]) - 1)) ** 2 / 12
+    mean = float(np.mean(capture.images))
+    if sens.get("photons"):
+        var += mean * exp / float(sens["photons"])
+    return float(max(np.sqrt(var) / exp, floor * mean))
+
+
+def lmmse_reconstruct(capture, prior, stride: int = 1, sigma: float | None = None) -> np.ndarray:
+    """The linear-MMSE baseline of a capture: :func:`ridge_reconstruct_lightfield` with the
+    second moments of ``prior`` (a :class:`~lfsim.atoms.dictionary.Dictionary`, see
+    :meth:`~lfsim.atoms.dictionary.Dictionary.second_moments`) at its patch size and the
+    capture's noise level (:func:`noise_sigma`).  Returns (V, U, H, W, C)."""
+    S, how = prior.second_moments()
+    s = noise_sigma(capture) if sigma is None else float(sigma)
+    return ridge_reconstruct_lightfield(capture.operator, capture.images, None, prior.p, sigma=s, stride=stride,
+                                        moments=S)
