@@ -145,12 +145,10 @@ def main(argv=None) -> int:
            "peak_rss_gib": mem, "reference": extra}
     def save():
         if a.json:
-            from lfsim.data import atomic_write, json_default
+            from lfsim.data import json_default
+            from lfsim.output import write_json
 
-            def write(tmp):
-                with open(tmp, "w") as f:
-                    json.dump(res, f, indent=2, default=json_default)
-            atomic_write(a.json, write)
+            write_json(a.json, res, default=json_default, force=True)  # its own report, re-written as it grows
 
     save()  # the OMP figures are kept even if the long L1 run is interrupted
     if a.lasso:

@@ -13,22 +13,60 @@ from .errors import LfsimError
 
 _REPO = Path(__file__).resolve().parent.parent
 
+#: the real light fields the demo, tests and studies know: folder name -> what, where it comes
+#: from (the download is the user's), licence, what uses it.  Folders keep their original
+#: file layouts (8-bit sRGB PNG views); ``lfsim import`` reads each of them as it is.
+DATASETS = {
+    "hci-antinous": {
+        "what": "HCI 4D Light Field Benchmark, scene 'antinous' (rendered, 9x9 views of 512x512, "
+                "input_CamXXX.png + gt_disp_lowres.pfm)",
+        "source": "https://lightfield-analysis.uni-konstanz.de/ (Honauer et al., ACCV 2016)",
+        "licence": "CC BY-NC-SA 4.0",
+        "used_by": "held-out test light field of the demo's atoms, tests and studies (never trained on)",
+    },
+    "lytro1-img0001": {
+        "what": "first-generation Lytro capture (flowers), 10x10 views of 256x256, IMG_0001_NNN_RR_CC.png "
+                "(decoded with the MATLAB Light Field Toolbox)",
+        "source": "Jaramillo Hernandez & Hernandez Baena, Lytro light field sample (CC BY 4.0)",
+        "licence": "CC BY 4.0",
+        "used_by": "training (demo dictionary, studies)",
+    },
+    "illum-IMG_0288_eslf": {
+        "what": "Lytro Illum capture, views extracted from the ESLF, 8x8 views of 541x376, lf_V_U.png",
+        "source": "Kalantari et al., SIGGRAPH Asia 2016 data / Stanford Lytro Light Field Archive "
+                  "(http://lightfields.stanford.edu/)",
+        "licence": "research use",
+        "used_by": "training (demo dictionary, studies)",
+    },
+    "illum-bikes_4_eslf": {
+        "what": "Lytro Illum capture 'bikes 4', 8x8 views of 541x376, lf_V_U.png",
+        "source": "Stanford Lytro Light Field Archive (http://lightfields.stanford.edu/)",
+        "licence": "research use",
+        "used_by": "training (demo dictionary, studies)",
+    },
+}
+
 
 def shared_lightfields_dir() -> Path | None:
+    """The data folder: ``$LFSIM_SHARED_LIGHTFIELDS`` when set (authoritative: a set variable
+    naming no folder means no data), else ``../shared/data/lightfields`` beside the checkout."""
     env = os.environ.get("LFSIM_SHARED_LIGHTFIELDS")
-    cands = [Path(env)] if env else []
-    cands += [_REPO.parent / "shared" / "data" / "lightfields"]
-    for c in cands:
-        if c.is_dir():
-            return c
-    return None
+    c = Path(env).expanduser() if env else _REPO.parent / "shared" / "data" / "lightfields"
+    return c if c.is_dir() else None
 
 
 def shared_lightfield(name: str) -> Path:
     d = shared_lightfields_dir()
     if d is None or not (d / name).is_dir():
-        raise LfsimError(f"real light field {name!r} not found (set LFSIM_SHARED_LIGHTFIELDS to the folder holding it)")
+        raise LfsimError(f"real light field {name!r} not found (set LFSIM_SHARED_LIGHTFIELDS to the folder holding "
+                         f"it; `lfsim data` lists the datasets and where they come from)")
     return d / name
+
+
+def available(names=None) -> dict[str, bool]:
+    """Which of ``names`` (default: every known dataset) are present."""
+    d = shared_lightfields_dir()
+    return {n: bool(d is not None and (d / n).is_dir()) for n in (names or DATASETS)}
 
 
 def cache_dir() -> Path:
@@ -38,22 +76,23 @@ def cache_dir() -> Path:
     return p
 
 
-def atomic_write(dest, write) -> None:
-    """``write(tmp_path)`` then rename onto ``dest``; on any failure (Ctrl-C included) nothing stays."""
-    import tempfile
+def regular_file(path, what: str | None = None) -> str:
+    """``path`` if it names a regular file (a symbolic link to one counts); a missing file, a
+    folder, a FIFO or a device is a one-line :class:`LfsimError` (checked before anything opens it,
+    so a FIFO never hangs a reader)."""
+    import stat
 
-    dest = os.fspath(dest)
-    d = os.path.dirname(os.path.abspath(dest))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(dest)[1], dir=d)
-    os.close(fd)
+    p = os.fspath(path)
     try:
-        write(tmp)
-        os.replace(tmp, dest)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+        st = os.stat(p)
+    except FileNotFoundError:
+        raise LfsimError(f"{what or p}: no such file") from None
+    except OSError as e:
+        raise LfsimError(f"{what or p}: cannot be read ({e.strerror})") from None
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+        raise LfsimError(f"{what or p}: is {kind}; expected a file")
+    return p
 
 
 def json_default(o):
@@ -72,6 +111,7 @@ def read_json(path):
     import json
 
 
+    regular_file(path)
     try:
         with open(path) as f:
             return json.load(f)

@@ -23,6 +23,7 @@ from .atoms.dictionary import Dictionary
 from .atoms.training import analytic_dictionary, demo_dictionary, learn_dictionary
 from .data import cache_dir
 from .errors import LfsimError
+from .output import check as check_output, write_json
 from .io import write_lightfield
 from .lightfield import Geometry, LightField
 from .optics import get_design
@@ -47,11 +48,17 @@ def _dictionary(verbose=True):
         lfs = [render_lightfield("training", size=(160, 120), spp=16, params={"seed": k}) for k in range(3)]
         D = learn_dictionary(lfs, patch=7, views=5, atoms=1225, coreset_size=20_000, random_count=200_000,
                              sparsity=8, epochs=8, seed=0, verbose=int(verbose))
-        D.save(str(path))
+        D.save(str(path), force=True)  # the cache's own file
         return D
 
 
-def run_demo(outdir: str = "demo-out", quick: bool = False) -> int:
+#: what the demo writes; a folder holding report.json or nothing but these is the demo's own
+DEMO_FILES = ("groundtruth.exr", "capture", "reconstruction.exr", "demo.png", "report.json")
+
+
+def run_demo(outdir: str = "demo-out", quick: bool = False, force: bool = False) -> int:
+    """The main job; ``outdir`` must be new, empty or a demo folder, which is re-written in place."""
+    check_output(outdir, folder="report.json", reuse=True, own=DEMO_FILES)
     os.makedirs(outdir, exist_ok=True)
     t_all = time.perf_counter()
     size = (160, 90) if quick else (240, 135)
@@ -59,7 +66,7 @@ def run_demo(outdir: str = "demo-out", quick: bool = False) -> int:
     t0 = time.perf_counter()
     gt = render_lightfield("cards", views=5, size=size, spp=spp, progress=True)
     t_render = time.perf_counter() - t0
-    write_lightfield(os.path.join(outdir, "groundtruth.exr"), gt)
+    write_lightfield(os.path.join(outdir, "groundtruth.exr"), gt, force=True)
     print(f"1. ground truth: 'cards' scene, {gt.V}x{gt.U} views of {gt.W}x{gt.H} px at {spp} spp "
           f"in {t_render:.1f} s -> {outdir}/groundtruth.exr")
 
@@ -68,7 +75,7 @@ def run_demo(outdir: str = "demo-out", quick: bool = False) -> int:
     t0 = time.perf_counter()
     cap = render_capture("cards", design, views=5, size=size, spp=4 * spp, seed=1, sensor=sensor, progress=True)
     t_cap = time.perf_counter() - t0
-    cap.save(os.path.join(outdir, "capture"))
+    cap.save(os.path.join(outdir, "capture"), force=True)
     print(f"2. coded capture rendered physically: mask at s = 0.5, {design.label()} tile {design.tile}, "
           f"tau = {cap.operator.tau():.3f}, 12-bit sensor, in {t_cap:.1f} s -> {outdir}/capture/")
 
@@ -88,7 +95,7 @@ def run_demo(outdir: str = "demo-out", quick: bool = False) -> int:
     # the no-angle baseline: the mask divided out of the coded image, copied to every view
     photo = divide_mask(cap.images[0], cap.operator)
     scores["no-angle"] = score(gt.data, np.broadcast_to(photo, gt.data.shape), border=D.patch_shape[0])
-    write_lightfield(os.path.join(outdir, "reconstruction.exr"), LightFieldLike(recs["atoms"], gt))
+    write_lightfield(os.path.join(outdir, "reconstruction.exr"), LightFieldLike(recs["atoms"], gt), force=True)
     s = scores["atoms"]
     print(f"4. reconstructed 5x5 views from one coded image with OMP (K = 8, stride 1, median merge) in "
           f"{times['atoms']:.1f} s -> {outdir}/reconstruction.exr")
@@ -96,10 +103,10 @@ def run_demo(outdir: str = "demo-out", quick: bool = False) -> int:
           f"{s['psnr_rgb']:.2f} dB RGB, worst view {s['psnr_worst_view']:.2f} dB, SSIM {s['ssim_y_mean_views']:.3f}; "
           f"4D DCT under the same solver: {scores['dct']['psnr_y_mean_views']:.2f} dB; "
           f"no-angle baseline (mask divided out, copied to every view): {scores['no-angle']['psnr_y_mean_views']:.2f} dB")
-    demo_figure(os.path.join(outdir, "demo.png"), gt.data, cap.images[0], recs["atoms"], recs["dct"], scores)
-    with open(os.path.join(outdir, "report.json"), "w") as f:
-        json.dump({"scene": "cards", "size": size, "design": design.to_dict(), "tau": cap.operator.tau(),
-                   "scores": scores, "time_render_s": t_render, "time_capture_s": t_cap}, f, indent=2)
+    demo_figure(os.path.join(outdir, "demo.png"), gt.data, cap.images[0], recs["atoms"], recs["dct"], scores, force=True)
+    write_json(os.path.join(outdir, "report.json"),
+               {"scene": "cards", "size": size, "design": design.to_dict(), "tau": cap.operator.tau(),
+                "scores": scores, "time_render_s": t_render, "time_capture_s": t_cap}, force=True)
     print(f"6. figure {outdir}/demo.png, report {outdir}/report.json; demo finished in {time.perf_counter() - t_all:.1f} s")
     return 0
 

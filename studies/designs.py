@@ -128,7 +128,7 @@ def cached_codes(path: Path, build, log=print):
     t0 = time.perf_counter()
     res = build()
     path.parent.mkdir(parents=True, exist_ok=True)
-    res.save(str(path))
+    res.save(str(path), force=True)  # the cache's own file
     log(f"  {path.stem}: {res.note + '; ' if res.note else ''}objective {res.mu_initial:.5g} -> {res.mu:.5g} "
         f"in {time.perf_counter() - t0:.1f} s")
     return load_mask(str(path))

@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import LfsimError, check_array
-from ..data import atomic_write
+from ..data import regular_file
+from ..output import write_npz
 
 FORMAT = "lfsim-dictionary/1"
 
@@ -72,19 +73,19 @@ class Dictionary:
         return {"format": FORMAT, "patch_shape": list(self.patch_shape), "atoms": self.d,
                 "overcompleteness": self.overcompleteness, **self.meta}
 
-    def save(self, path: str) -> None:
+    def save(self, path: str, force: bool = False, inputs=()) -> str:
+        """Write the dictionary (npz) under the output rule: an existing file only with ``force``."""
         path = os.path.abspath(path)
         if not path.endswith(".npz"):
             raise LfsimError(f"{path}: a dictionary file must end in .npz")
-        os.makedirs(os.path.dirname(path), exist_ok=True)
-
         header = np.array(json.dumps(self.header()))
-        atomic_write(path, lambda tmp: np.savez(tmp, atoms=self.atoms, header=header))
+        return write_npz(path, {"atoms": self.atoms, "header": header}, compressed=False, force=force, inputs=inputs)
 
     @classmethod
     def load(cls, path: str) -> "Dictionary":
-        if not os.path.isfile(path):
+        if not os.path.exists(path):
             raise LfsimError(f"{path}: no such dictionary file")
+        regular_file(path)
         try:
             z = np.load(path, allow_pickle=False)
             atoms, header = z["atoms"], json.loads(str(z["header"]))

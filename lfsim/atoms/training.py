@@ -122,7 +122,7 @@ def demo_dictionary(verbose: bool = True, refresh: bool = False) -> Dictionary:
     D = learn_dictionary(srcs, patch=s["patch"], views=s["views"], atoms=s["atoms"], coreset_size=s["coreset"],
                          random_count=s["random"], sparsity=s["sparsity"], epochs=s["epochs"], seed=s["seed"],
                          verbose=int(verbose))
-    D.save(path)
+    D.save(path, force=True)  # the cache's own file (refresh re-writes it)
     return D
 
 

@@ -20,7 +20,13 @@ COMMAND_MODULES = [
     "lfsim.cli.rig",           # rig simulate, check, calibrate, training, reconstruct
     "lfsim.cli.atoms",         # learn
     "lfsim.cli.solve",         # reconstruct, evaluate
+    "lfsim.cli.data",          # data
 ]
+
+
+def add_force(p, help: str = "replace an existing output that this command wrote (nothing else)") -> None:
+    """Every command that writes takes ``--force`` (the output rule: :mod:`lfsim.output`)."""
+    p.add_argument("--force", action="store_true", help=help)
 
 
 def build_parser() -> argparse.ArgumentParser:

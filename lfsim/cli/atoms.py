@@ -6,6 +6,7 @@ import os
 import time
 
 from ..errors import LfsimError
+from . import add_force
 
 
 def cmd_learn(a) -> int:
@@ -14,8 +15,14 @@ def cmd_learn(a) -> int:
 
     import numpy as np
 
+    from ..output import check
+
     if a.atoms < 1 or a.patch < 1 or a.coreset < 1:
         raise LfsimError("--atoms, --patch and --coreset must be positive")
+    inputs = list(a.lightfields) + [a.holdout]
+    check(a.output, force=a.force, inputs=inputs, kind="npz")
+    if a.figure:
+        check(a.figure, force=a.force, inputs=inputs, kind="png")
     t0 = time.perf_counter()
     print(f"learning {a.atoms} atoms of {a.patch}x{a.patch}x{a.views}x{a.views} from {len(a.lightfields)} light field(s)",
           flush=True)
@@ -29,11 +36,11 @@ def cmd_learn(a) -> int:
         err = representation_error(D.atoms, X, a.sparsity)
         D.meta["holdout"] = {"source": os.path.abspath(a.holdout), "error": err}
         line += f"; held-out {err:.4f}"
-    D.save(a.output)
+    D.save(a.output, force=a.force, inputs=inputs)
     print(line)
     if a.figure:
         from ..viz.atoms import plot_atoms
-        plot_atoms(D, a.figure)
+        plot_atoms(D, a.figure, force=a.force)
         print(f"atom mosaic: {a.figure}")
     print(f"wrote {a.output} ({D.d} atoms, {D.overcompleteness:.2f}x overcomplete) in {time.perf_counter() - t0:.1f} s")
     return 0
@@ -54,4 +61,5 @@ def register(sub) -> None:
     p.add_argument("--scale", type=float, help="resample the light fields first")
     p.add_argument("--holdout", help="a light field to report the held-out representation error on")
     p.add_argument("--figure", help="write an atom mosaic (PNG)")
+    add_force(p)
     p.set_defaults(func=cmd_learn)

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..capture import simulate_capture
 from ..errors import LfsimError
+from . import add_force
 
 
 def _grid(s: str | None):
@@ -33,14 +34,16 @@ def describe_lightfield(lf) -> str:
 # -- import ----------------------------------------------------------------------------
 def cmd_import(a) -> int:
     from ..io import import_lightfield, write_lightfield
+    from ..output import check
 
+    check(a.output, force=a.force, inputs=[a.folder], kind="exr")
     t0 = time.perf_counter()
     lf = import_lightfield(a.folder, views=a.views, scale=a.scale, fmt=a.format, pattern=a.pattern,
                            grid=_grid(a.grid), index_base=a.index_base, srgb=not a.linear, progress=True)
     src = lf.geometry.source
     print(f"found {src['format']} layout: {src['grid'][0]}x{src['grid'][1]} views in {a.folder}")
     print(f"kept {describe_lightfield(lf)}")
-    write_lightfield(a.output, lf)
+    write_lightfield(a.output, lf, force=a.force, inputs=[a.folder])
     print(f"wrote {a.output} ({os.path.getsize(a.output) / 2**20:.1f} MiB) in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -76,6 +79,10 @@ def sensor_from_args(a):
 
 
 def cmd_capture(a) -> int:
+    from ..output import check
+
+    inputs = [a.lightfield, a.mask]
+    check(a.output, force=a.force, inputs=inputs, folder="capture.json")
     design = _design_from_args(a)
     sensor = sensor_from_args(a)
     t0 = time.perf_counter()
@@ -92,7 +99,7 @@ def cmd_capture(a) -> int:
         lf = load_lightfield(a.lightfield, views=a.views)
         print(f"light field {describe_lightfield(lf)}")
         cap = simulate_capture(lf, design, sensor, a.seed)
-    cap.save(a.output)
+    cap.save(a.output, force=a.force, inputs=inputs)
     st = cap.stats()
     print(f"design {design.label()}: tau = {st['tau']:.3f}, {st['shots']} shot(s) of {st['size'][0]}x{st['size'][1]} px")
     print(f"sensor values [{st['min']:.4g}, {st['max']:.4g}], mean {st['mean']:.4g}; "
@@ -111,9 +118,10 @@ def cmd_designs(a) -> int:
     for name in ("optimised", "custom"):
         print(f"{name:16s} {'-':>6s}  {DESCRIPTIONS[name]}")
     if a.json:
+        from ..output import write_json
+
         rows = [{"design": n, "tau": d.tau(views=a.views), "config": d.to_dict()} for n, d in CATALOGUE.items()]
-        with open(a.json, "w") as f:
-            json.dump(rows, f, indent=2)
+        write_json(a.json, rows, force=a.force)
     return 0
 
 
@@ -142,9 +150,13 @@ def cmd_info(a) -> int:
         print(f"folder {p}: {fmt} layout, {V}x{U} views")
         return 0
     if p.endswith(".npz"):
-        if not os.path.exists(p):
-            raise LfsimError(f"{p}: no such file")
-        z = np.load(p, allow_pickle=False)
+        from ..data import regular_file
+
+        regular_file(p)
+        try:
+            z = np.load(p, allow_pickle=False)
+        except Exception as e:
+            raise LfsimError(f"{p}: not a readable npz file ({type(e).__name__})") from None
         print(f"npz {p}:")
         for k in z.files:
             v = z[k]
@@ -174,7 +186,7 @@ def cmd_study(a) -> int:
         for name, cls in sorted(studies.items()):
             print(f"{name:18s} {cls.description}" + (f"  [{cls.runtime}]" if cls.runtime else ""))
         return 0
-    run_study(a.name, a.output, full=a.full)
+    run_study(a.name, a.output, full=a.full, force=a.force)
     return 0
 
 
@@ -182,7 +194,7 @@ def cmd_study(a) -> int:
 def cmd_demo(a) -> int:
     from ..demo import run_demo
 
-    return run_demo(a.output, quick=a.quick)
+    return run_demo(a.output, quick=a.quick, force=a.force)
 
 
 def register(sub) -> None:
@@ -196,6 +208,7 @@ def register(sub) -> None:
     p.add_argument("--grid", help="view grid VxU for --pattern")
     p.add_argument("--index-base", type=int, default=0, choices=[0, 1])
     p.add_argument("--linear", action="store_true", help="files hold linear values (no sRGB decoding)")
+    add_force(p)
     p.set_defaults(func=cmd_import)
 
     p = sub.add_parser("capture", help="simulate a coded capture of a light field (or render one physically)")
@@ -217,11 +230,13 @@ def register(sub) -> None:
     p.add_argument("--physical", metavar="SCENE", help="render the capture physically with Mitsuba")
     p.add_argument("--spp", type=int, default=64)
     p.add_argument("--size", type=int, nargs=2, metavar=("W", "H"))
+    add_force(p, "replace an existing capture folder (one holding capture.json; nothing else)")
     p.set_defaults(func=cmd_capture)
 
     p = sub.add_parser("designs", help="list every camera design with its transmission tau")
     p.add_argument("--views", type=int, default=5)
     p.add_argument("--json")
+    add_force(p)
     p.set_defaults(func=cmd_designs)
 
     p = sub.add_parser("info", help="describe a light field, image, capture folder or npz")
@@ -233,9 +248,11 @@ def register(sub) -> None:
     p.add_argument("-o", "--output")
     p.add_argument("--full", action="store_true", help="paper-size parameters")
     p.add_argument("--list", action="store_true")
+    add_force(p, "run every cell again (a study folder is otherwise resumed)")
     p.set_defaults(func=cmd_study)
 
     p = sub.add_parser("demo", help="the main job on the embedded default scene")
     p.add_argument("-o", "--output", default="demo-out")
     p.add_argument("--quick", action="store_true", help="smaller sizes")
+    add_force(p, "accepted for uniformity: the demo re-writes its own folder (one holding report.json) anyway")
     p.set_defaults(func=cmd_demo)

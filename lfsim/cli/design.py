@@ -17,6 +17,8 @@ import time
 
 import numpy as np
 
+from . import add_force
+
 
 def load_dictionary(path: str):
     """A dictionary file as ``(atoms (n, d), patch_shape, provenance)``."""
@@ -42,7 +44,9 @@ def reference_mu(model, D, tau: float, seeds: int = 5) -> float:
 
 def cmd_optimise_mask(a) -> int:
     from ..design import optimise as O
+    from ..output import check
 
+    check(a.output, force=a.force, inputs=[a.dictionary], kind="npz")
     t0 = time.perf_counter()
     D, ps, prov = load_dictionary(a.dictionary)
     p, _, V, U = ps
@@ -74,7 +78,7 @@ def cmd_optimise_mask(a) -> int:
         ref = reference_mu(model, D, tau)
         print(f"mu {res.mu:.4f} (random codes of the same tau: {ref:.4f}); transmission "
               + ", ".join(f"{k} {v:.3f}" for k, v in res.transmission().items()))
-    res.save(a.output)
+    res.save(a.output, force=a.force, inputs=[a.dictionary])
     print(f"wrote {a.output} in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -98,4 +102,5 @@ def register(sub) -> None:
     p.add_argument("--float32", action="store_true", help="single precision products (about 2x faster)")
     p.add_argument("--drop-zero", action="store_true", help="leave zero-norm projected atoms out of mu")
     p.add_argument("-v", "--verbose", action="store_true")
+    add_force(p)
     p.set_defaults(func=cmd_optimise_mask)

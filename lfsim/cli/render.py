@@ -6,6 +6,7 @@ import json
 import time
 
 from ..errors import LfsimError
+from . import add_force
 
 
 def _params(pairs) -> dict:
@@ -20,6 +21,7 @@ def _params(pairs) -> dict:
 
 def cmd_render(a) -> int:
     from ..io.exr import write_lightfield
+    from ..output import check
     from ..render.core import render_lightfield
     from ..render.scenes import get_scene, scene_names
 
@@ -45,11 +47,13 @@ def cmd_render(a) -> int:
         outputs = [f"{stem}_f{k:03d}.exr" for k in frames]
     else:
         frames, outputs = [a.frame], [a.output]
+    for out in outputs:
+        check(out, force=a.force, kind="exr")
     for frame, out in zip(frames, outputs):
         lf = render_lightfield(a.scene, views=a.views, size=tuple(a.size) if a.size else None, spp=a.spp,
                                focus=a.focus, aperture=a.aperture, fov=a.fov, frame=frame, params=params,
                                view_model=a.view_model, seed=a.seed, cache=not a.no_cache, progress=True)
-        write_lightfield(out, lf)
+        write_lightfield(out, lf, force=a.force)
         g = lf.geometry
         src = g.source
         how = "from the cache" if src.get("from_cache") else f"in {src.get('render_seconds', 0):.1f} s"
@@ -62,13 +66,15 @@ def cmd_render(a) -> int:
 
 
 def cmd_show_setup(a) -> int:
+    from ..output import check
     from ..viz.setup import show_setup
 
     if not a.output.lower().endswith(".png"):
         raise LfsimError(f"output must be a .png file, got {a.output!r}")
+    check(a.output, force=a.force, kind="png")
     t0 = time.perf_counter()
     info = show_setup(a.scene, a.output, design=a.design, params=_params(a.set), frame=a.frame,
-                      focus=a.focus, aperture=a.aperture, window=tuple(a.window))
+                      focus=a.focus, aperture=a.aperture, window=tuple(a.window), force=a.force)
     print(f"drew {a.scene}: {info['shapes']} shapes, {info['bundles']} ray bundles; camera {json.dumps(info['camera'])}")
     print(f"wrote {a.output} ({time.perf_counter() - t0:.1f} s)")
     return 0
@@ -91,6 +97,7 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="scene parameter (repeatable)")
     p.add_argument("--no-cache", action="store_true", help="render even when the cache has this render")
+    add_force(p)
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("show-setup", help="draw the camera, the scene and ray bundles off screen (pyvista)")
@@ -102,6 +109,7 @@ def register(sub) -> None:
     p.add_argument("--frame", type=int, default=0)
     p.add_argument("--set", action="append", metavar="KEY=VALUE")
     p.add_argument("--window", type=int, nargs=2, default=(1200, 800), metavar=("W", "H"))
+    add_force(p)
     p.set_defaults(func=cmd_show_setup)
 
 

@@ -10,7 +10,8 @@
     lfsim rig reconstruct FOLDER dict.npz -o rec.exr [--capture NAME --ideal --calibration FILE]
     lfsim rig compare SCENE dict.npz [--misalign ... ] [--json report.json]
 
-Outputs are never overwritten unless ``--force`` is given; a rig folder is only ever read.
+Outputs follow the output rule (:mod:`lfsim.output`): nothing is replaced without ``--force``,
+and no output goes inside the rig folder (or any other input): a rig folder is only ever read.
 """
 
 from __future__ import annotations
@@ -23,9 +24,10 @@ import time
 from ..errors import LfsimError
 
 
-def _refuse_existing(path: str, force: bool) -> None:
-    if os.path.exists(path) and not force:
-        raise LfsimError(f"{path} exists; not overwriting it (pass --force to replace it)")
+def _refuse_existing(path: str, force: bool, inputs=(), kind: str | None = None) -> None:
+    from ..output import check
+
+    check(path, force=force, inputs=[i for i in inputs if i], kind=kind)
 
 
 def _size(vals) -> tuple[int, int]:
@@ -97,11 +99,15 @@ def cmd_simulate(a) -> int:
     for s in a.train or []:
         n = _scene_name(s)
         train[n if n not in train else f"{n}_{len(train)}"] = s
+    from ..output import check
+
+    inputs = [s for s in list(a.scene) + list(a.train or []) if os.path.exists(s)]
+    check(a.output, force=a.force, inputs=inputs, folder="rig.json")
     t0 = time.perf_counter()
     print(f"prototype: {json.dumps({k: v for k, v in proto.to_dict().items()})}")
     print(f"design {design.label()}: {rig.shape[3]}x{rig.shape[2]} px light field, {rig.views}x{rig.views} views, "
           f"raw {rig.raw_shape[1]}x{rig.raw_shape[0]}, mask {rig.mask_size[1]}x{rig.mask_size[0]} macropixels")
-    rec = rig.write_folder(a.output, caps, train, progress=True)
+    rec = rig.write_folder(a.output, caps, train, progress=True, force=a.force, inputs=inputs)
     nfiles = len(rec.frames) + len(rec.truths)
     print(f"recorded {len(rec.spec['calibration']['scans'])} calibration scan sets, {len(caps)} capture(s), "
           f"{len(train)} training scan set(s): {nfiles} files in {a.output} ({time.perf_counter() - t0:.1f} s)")
@@ -137,11 +143,11 @@ def cmd_check(a) -> int:
 def cmd_calibrate(a) -> int:
     from ..rig.folder import FolderRig
 
-    _refuse_existing(a.output, a.force)
+    _refuse_existing(a.output, a.force, [a.folder], "npz")
     t0 = time.perf_counter()
     rig = FolderRig(a.folder)
     cal = rig.calibrate(progress=True)
-    cal.save(a.output, overwrite=a.force)
+    cal.save(a.output, force=a.force, inputs=[a.folder])
     V, U, H, W = cal.shape
     print(f"calibrated {len(cal.patterns)} pattern(s) of {a.folder} ({V}x{U} views, {W}x{H} px) in "
           f"{time.perf_counter() - t0:.1f} s")
@@ -156,18 +162,20 @@ def cmd_calibrate(a) -> int:
 
 def cmd_training(a) -> int:
     from ..io import write_lightfield
+    from ..output import make_folder, plain_name
     from ..rig.folder import FolderRig
 
     rig = FolderRig(a.folder, calibration=a.calibration)
     names = rig.training_names()
     if not names:
         raise LfsimError(f"{a.folder}: no training entries")
-    paths = [os.path.join(a.output, f"{n}.exr") for n in names]
+    inputs = [a.folder, a.calibration]
+    paths = [os.path.join(a.output, plain_name(n, "training name") + ".exr") for n in names]
     for p in paths:
-        _refuse_existing(p, a.force)
-    os.makedirs(a.output, exist_ok=True)
+        _refuse_existing(p, a.force, inputs, "exr")
+    make_folder(a.output, inputs=[i for i in inputs if i])
     for n, lf, p in zip(names, rig.training_lightfields(), paths):
-        write_lightfield(p, lf)
+        write_lightfield(p, lf, force=a.force)
         print(f"wrote {p}: {lf}")
     return 0
 
@@ -178,7 +186,8 @@ def cmd_reconstruct(a) -> int:
     from ..solve import reconstruct
     from ..rig.folder import FolderRig
 
-    _refuse_existing(a.output, a.force)
+    inputs = [a.folder, a.calibration, a.dictionary]
+    _refuse_existing(a.output, a.force, inputs, "exr")
     rig = FolderRig(a.folder, calibration=a.calibration)
     cap = rig.capture(scene=a.capture, operator="ideal" if a.ideal else "calibrated")
     d = Dictionary.load(a.dictionary)
@@ -186,7 +195,8 @@ def cmd_reconstruct(a) -> int:
     lf, report = reconstruct(cap, d, solver=a.solver, sparsity=a.sparsity, lam=a.lam, stride=a.stride,
                              merge=a.merge, progress=True)
     write_lightfield(a.output, lf, {"rig": os.path.abspath(a.folder), "capture": cap.meta["capture"],
-                                    "forward_model": cap.meta["forward_model"]})
+                                    "forward_model": cap.meta["forward_model"]}, force=a.force,
+                     inputs=[i for i in inputs if i])
     print(f"reconstructed {cap.meta['capture']} with the {cap.meta['forward_model']} operator in "
           f"{time.perf_counter() - t0:.1f} s -> {a.output}: {lf}")
     truth = rig.truth(cap.meta["capture"])
@@ -220,10 +230,13 @@ def _add_prototype_args(p) -> None:
 def cmd_capture(a) -> int:
     from ..rig.folder import FolderRig
 
-    _refuse_existing(a.output, a.force)
+    from ..output import check
+
+    inputs = [i for i in (a.folder, a.calibration) if i]
+    check(a.output, force=a.force, inputs=inputs, folder="capture.json")
     rig = FolderRig(a.folder, calibration=a.calibration)
     cap = rig.capture(scene=a.capture, operator="ideal" if a.ideal else "calibrated")
-    cap.save(a.output)
+    cap.save(a.output, force=a.force, inputs=inputs)
     st = cap.stats()
     print(f"wrote {a.output}: capture {cap.meta['capture']}, {st['shots']} shot(s) {st['size'][0]}x{st['size'][1]}, "
           f"{cap.meta['forward_model']} operator, tau {st['tau']:.3f}")
@@ -235,7 +248,7 @@ def cmd_compare(a) -> int:
     from ..rig.compare import compare, solver_reconstructor
 
     if a.json:
-        _refuse_existing(a.json, a.force)
+        _refuse_existing(a.json, a.force, [a.dictionary, a.scene], "json")
     d = Dictionary.load(a.dictionary)
     rec = solver_reconstructor(d, solver=a.solver, sparsity=a.sparsity, lam=a.lam, stride=a.stride, merge=a.merge)
     proto = _prototype(a)
@@ -246,8 +259,9 @@ def cmd_compare(a) -> int:
         print(f"{k:>19}: PSNR {r['psnr_rgb']:.2f} dB (Y per view {r['psnr_y_mean_views']:.2f}, worst "
               f"{r['psnr_worst_view']:.2f}), model residual {r['model_residual']:.4f}, {r['seconds']:.1f} s")
     if a.json:
-        with open(a.json, "w") as f:
-            json.dump(report, f, indent=1)
+        from ..output import write_json
+
+        write_json(a.json, report, indent=1, force=a.force)
         print(f"wrote {a.json}")
     return 0
 
@@ -272,6 +286,7 @@ def register(sub) -> None:
     p.add_argument("--train", nargs="*", help="training sources to record as pinhole scans")
     p.add_argument("--spp", type=int, help="samples per pixel for rendered scenes")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--force", action="store_true", help="replace an existing rig folder (one holding rig.json; nothing else)")
     p.set_defaults(func=cmd_simulate)
 
     p = rs.add_parser("check", help="validate a rig folder: decode every frame, calibrate, read captures")

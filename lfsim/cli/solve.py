@@ -6,6 +6,8 @@ import json
 import os
 
 from ..errors import LfsimError
+from ..output import write_json
+from . import add_force
 from ..sparse.coders import METHODS
 
 
@@ -20,6 +22,16 @@ def _solver_args(p):
     p.add_argument("--scheduler", help="Dask: 'threads', 'processes' or a dask.distributed address")
 
 
+def _check_outputs(a, inputs) -> None:
+    """The output rule (:mod:`lfsim.output`) for -o and --json, before any work."""
+    from ..output import check
+
+    if getattr(a, "output", None):
+        check(a.output, force=a.force, inputs=inputs, kind="exr")
+    if a.json:
+        check(a.json, force=a.force, inputs=inputs, kind="json")
+
+
 def _dictionary(spec: str, patch: int, views):
     from ..atoms.training import resolve_dictionary
 
@@ -30,6 +42,7 @@ def cmd_reconstruct(a) -> int:
     from ..io import Capture, write_lightfield
     from ..solve.reconstruct import reconstruct
 
+    _check_outputs(a, [a.capture, a.dictionary])
     cap = Capture.load(a.capture)
     D = _dictionary(a.dictionary, a.patch, cap.operator.ishape[:2])
     lam = a.lam if a.lam is not None else (0.02 if a.solver not in ("omp", "ormp", "sklearn-omp", "spams-omp") else None)
@@ -37,12 +50,11 @@ def cmd_reconstruct(a) -> int:
           f"{cap.images.shape[3]} channel(s); dictionary {D}", flush=True)
     lf, rep = reconstruct(cap, D, solver=a.solver, sparsity=a.sparsity, lam=lam, tol=a.tol, stride=a.stride,
                           merge=a.merge, max_iter=a.max_iter, scheduler=a.scheduler, progress=True)
-    write_lightfield(a.output, lf)
+    write_lightfield(a.output, lf, force=a.force, inputs=[a.capture, a.dictionary])
     print(f"{rep['patches']} patches ({rep['solved']} solved, {rep['flat']} flat, {rep['dark']} dark) with {a.solver}, "
           f"solve {rep['time_solve_s']:.1f} s + merge ({a.merge}) {rep['time_merge_s']:.1f} s; wrote {a.output}")
     if a.json:
-        with open(a.json, "w") as f:
-            json.dump(rep, f, indent=2, default=float)
+        write_json(a.json, rep, default=float, force=a.force)
     return 0
 
 
@@ -51,6 +63,7 @@ def cmd_evaluate(a) -> int:
 
     if not os.path.exists(a.lightfield):
         raise LfsimError(f"{a.lightfield}: no such light field (EXR file or folder)")
+    _check_outputs(a, [a.lightfield, a.dictionary])
     from ..atoms.training import load_lightfield
     lf = load_lightfield(a.lightfield, views=a.views, scale=a.scale)
     lam = a.lam if a.lam is not None else (0.02 if a.solver not in ("omp", "ormp", "sklearn-omp", "spams-omp") else None)
@@ -62,12 +75,11 @@ def cmd_evaluate(a) -> int:
           f"worst view {rep['psnr_worst_view']:.2f} dB, SSIM {rep['ssim_y_mean_views']:.4f}; "
           f"tau {rep['tau']:.3f}, mu {rep['mu']:.1f}; reconstruct {rep['time_reconstruct_s']:.1f} s")
     if a.json:
-        with open(a.json, "w") as f:
-            json.dump(rep, f, indent=2, default=float)
+        write_json(a.json, rep, default=float, force=a.force)
         print(f"wrote {a.json}")
     if a.output:
         from ..io import write_lightfield
-        write_lightfield(a.output, rec)
+        write_lightfield(a.output, rec, force=a.force, inputs=[a.lightfield, a.dictionary])
     return 0
 
 
@@ -78,6 +90,7 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", required=True, help="reconstructed light field (EXR)")
     p.add_argument("--patch", type=int, default=7, help="patch size of an analytic basis")
     p.add_argument("--json", help="write the reconstruction report")
+    add_force(p)
     _solver_args(p)
     p.set_defaults(func=cmd_reconstruct)
 
@@ -93,5 +106,6 @@ def register(sub) -> None:
     p.add_argument("--border", type=int, help="pixels excluded from the scores (default: patch size)")
     p.add_argument("--json", help="write the report")
     p.add_argument("-o", "--output", help="also write the reconstruction (EXR)")
+    add_force(p)
     _solver_args(p)
     p.set_defaults(func=cmd_evaluate)

@@ -62,7 +62,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from ..data import atomic_write, json_default as _json_default
+from ..data import json_default as _json_default, regular_file
+from ..output import write_npz
 from ..errors import LfsimError
 from ..optics.designs import CameraDesign, CodedAperture, DualLayer, MaskAtOffset
 from ..optics.pixelwise import PixelwiseOperator
@@ -619,7 +620,7 @@ class OptimisationResult:
                 "iterations": len(self.history) - 1 if self.history else 0, "seconds": self.seconds,
                 "restarts": self.restarts, "note": self.note}
 
-    def save(self, path: str) -> None:
+    def save(self, path: str, force: bool = False, inputs=()) -> str:
         """``mask.npz``: ``tile`` (first shot's tile, read by ``--design optimised --mask``),
         ``tiles`` (S, Ty, Tx) when several, ``aperture_codes`` (S, V, U) when any, ``tau``, ``mu``,
         ``mu_continuous``, ``history`` (rows: iteration, mu, step, seconds), ``meta`` (JSON:
@@ -647,15 +648,16 @@ class OptimisationResult:
         meta = {**self.summary(), "patch": [m.p, m.p, m.V, m.U] if m else None,
                 "template": m.template.to_dict() if m else None, "provenance": self.provenance}
         arrays["meta"] = np.array(json.dumps(meta, default=_json_default))
-        atomic_write(path, lambda tmp: np.savez_compressed(tmp, **arrays))
+        return write_npz(path, arrays, force=force, inputs=inputs)
 
 
 def load_mask(path: str) -> dict:
     """Read a ``mask.npz``: arrays plus the decoded ``meta`` dict."""
     if not os.path.exists(path):
         raise LfsimError(f"{path}: no such mask file")
+    regular_file(path)
     try:
-        z = np.load(path)
+        z = np.load(path, allow_pickle=False)
         out = {k: z[k] for k in z.files}
     except Exception as e:
         raise LfsimError(f"{path}: unreadable mask file ({e})") from None

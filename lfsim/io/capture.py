@@ -8,23 +8,23 @@ tell them apart.  On disk a capture is a folder::
       operator.npz        weights (S, V, U, H, W), period, name (the forward model used)
       capture.json        design, sensor settings, source, tau, light field shape, ...
 
-The folder is written to a temporary sibling and renamed into place, so an interrupted
-write never leaves a half-written capture.
+The folder is written to a temporary sibling and renamed into place (:func:`lfsim.output.write_folder`),
+so an interrupted write never leaves a half-written capture; an existing folder is replaced only
+with ``force`` and only when it is a capture folder (it holds ``capture.json``).
 """
 
 from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..data import read_json
+from ..data import read_json, regular_file
 from ..errors import LfsimError
 from ..optics.pixelwise import PixelwiseOperator
+from ..output import write_folder
 from .exr import read_image, write_image
 
 
@@ -57,27 +57,22 @@ class Capture:
         return {"shots": int(im.shape[0]), "size": [int(im.shape[2]), int(im.shape[1])], "channels": int(im.shape[3]),
                 "min": float(im.min()), "mean": float(im.mean()), "max": float(im.max()), "tau": self.operator.tau()}
 
-    def save(self, folder: str) -> None:
-        folder = os.path.abspath(folder)
-        parent = os.path.dirname(folder)
-        os.makedirs(parent, exist_ok=True)
-        tmp = tempfile.mkdtemp(prefix=".tmp-capture-", dir=parent)
-        try:
+    def save(self, folder: str, *, force: bool = False, inputs=()) -> str:
+        """Write the capture folder; an existing capture folder is replaced only with ``force``."""
+        op = self.operator
+        meta = {**self.meta, "shots": int(self.images.shape[0]), "lf_shape": list(self.lf_shape),
+                "tau": op.tau(), "operator": op.name}
+
+        def fill(tmp):
             for s in range(self.images.shape[0]):
                 write_image(os.path.join(tmp, f"shot_{s:02d}.exr"), self.images[s], {"shot": s})
-            op = self.operator
-            np.savez_compressed(os.path.join(tmp, "operator.npz"), weights=op.weights,
-                                period=np.array(op.period if op.period else [-1, -1]), name=np.array(op.name))
-            meta = {**self.meta, "shots": int(self.images.shape[0]), "lf_shape": list(self.lf_shape),
-                    "tau": op.tau(), "operator": op.name}
+            with open(os.path.join(tmp, "operator.npz"), "wb") as f:
+                np.savez_compressed(f, weights=op.weights, period=np.array(op.period if op.period else [-1, -1]),
+                                    name=np.array(op.name))
             with open(os.path.join(tmp, "capture.json"), "w") as f:
                 json.dump(meta, f, indent=2)
-            if os.path.isdir(folder):
-                shutil.rmtree(folder)
-            os.replace(tmp, folder)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
+
+        return write_folder(folder, fill, marker="capture.json", force=force, inputs=inputs)
 
     @classmethod
     def load(cls, folder: str) -> "Capture":
@@ -88,9 +83,10 @@ class Capture:
         for p in (jpath, opath):
             if not os.path.exists(p):
                 raise LfsimError(f"{folder}: not a capture folder (missing {os.path.basename(p)})")
+            regular_file(p)
         meta = read_json(jpath)
         try:
-            z = np.load(opath)
+            z = np.load(opath, allow_pickle=False)
             w, per, name = z["weights"], z["period"], str(z["name"])
         except Exception as e:
             raise LfsimError(f"{opath}: unreadable operator ({e})") from None

@@ -9,31 +9,30 @@ written atomically (a temporary file renamed into place).
 from __future__ import annotations
 
 import json
-import os
 
 import numpy as np
 
-from ..data import atomic_write as _atomic_write
+from ..data import regular_file
 from ..errors import LfsimError
 from ..lightfield import Geometry, LightField
+from ..output import write_file
 
 ATTR = "lfsim"
 _CH = {1: ("Y",), 3: ("R", "G", "B")}
 
 
-def _write_channels(path: str, channels: dict, meta: dict) -> None:
+def _write_channels(path: str, channels: dict, meta: dict, force: bool = False, inputs=()) -> None:
     import OpenEXR
 
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
               ATTR: json.dumps(meta)}
-    _atomic_write(path, lambda tmp: OpenEXR.File(header, channels).write(tmp))
+    write_file(path, lambda tmp: OpenEXR.File(header, channels).write(tmp), force=force, inputs=inputs, kind="exr")
 
 
 def _read_channels(path: str) -> tuple[dict, dict]:
     import OpenEXR
 
-    if not os.path.exists(path):
-        raise LfsimError(f"{path}: no such file")
+    regular_file(path)
     try:
         f = OpenEXR.File(path, separate_channels=True)
         header = f.header()
@@ -49,14 +48,16 @@ def _read_channels(path: str) -> tuple[dict, dict]:
     return chans, meta
 
 
-def write_lightfield(path: str, lf: LightField, extra: dict | None = None) -> None:
-    """Write ``lf`` to ``path`` (one layer per view, JSON metadata)."""
+def write_lightfield(path: str, lf: LightField, extra: dict | None = None, *, force: bool = False,
+                     inputs=()) -> None:
+    """Write ``lf`` to ``path`` (one layer per view, JSON metadata) under the output rule
+    (:mod:`lfsim.output`: an existing file is replaced only with ``force``)."""
     V, U, H, W, C = lf.shape
     names = _CH[C]
     chans = {f"v{v}u{u}.{n}": np.ascontiguousarray(lf.data[v, u, :, :, c])
              for v in range(V) for u in range(U) for c, n in enumerate(names)}
     meta = {"kind": "lightfield", **lf.metadata(), **(extra or {})}
-    _write_channels(path, chans, meta)
+    _write_channels(path, chans, meta, force, inputs)
 
 
 def read_lightfield(path: str) -> LightField:
@@ -81,7 +82,7 @@ def read_lightfield(path: str) -> LightField:
     return LightField(data, Geometry.from_dict(meta.get("geometry")), check=False)
 
 
-def write_image(path: str, img: np.ndarray, meta: dict | None = None) -> None:
+def write_image(path: str, img: np.ndarray, meta: dict | None = None, *, force: bool = False) -> None:
     """Write an (H, W, C) float image (C = 1 or 3) to EXR."""
     img = np.asarray(img, np.float32)
     if img.ndim == 2:
@@ -90,7 +91,7 @@ def write_image(path: str, img: np.ndarray, meta: dict | None = None) -> None:
         raise LfsimError(f"write_image: expected (H, W, 1|3), got shape {img.shape}")
     names = _CH[img.shape[2]]
     _write_channels(path, {n: np.ascontiguousarray(img[..., c]) for c, n in enumerate(names)},
-                    {"kind": "image", **(meta or {})})
+                    {"kind": "image", **(meta or {})}, force)
 
 
 def read_image(path: str) -> tuple[np.ndarray, dict]:

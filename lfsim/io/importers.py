@@ -25,6 +25,7 @@ import string
 import numpy as np
 
 from ..colour import linear_to_srgb, srgb_to_linear  # noqa: F401  (re-exported)
+from ..data import regular_file
 from ..errors import LfsimError
 from ..lightfield import Geometry, LightField
 
@@ -35,6 +36,7 @@ def read_png(path: str, srgb: bool = True) -> np.ndarray:
     """An image file as float32 (H, W, 3) or (H, W, 1) in [0, 1], linear when ``srgb``."""
     from PIL import Image
 
+    regular_file(path)  # a FIFO or device is refused before it is opened
     try:
         with Image.open(path) as im:
             a = np.asarray(im)

@@ -16,7 +16,8 @@ import os
 
 import numpy as np
 
-from ..data import atomic_write, cache_dir
+from ..data import cache_dir
+from ..output import write_file
 import lfsim as _lfsim  # the version is read when a key is made
 
 
@@ -61,10 +62,8 @@ def path(kind: str, scene: str, k: str, ext: str) -> str:
 
 
 def save_array(dest: str, arr: np.ndarray, meta: dict) -> None:
-    def w(tmp):
-        with open(tmp, "wb") as f:
-            np.savez(f, data=arr, meta=np.array(json.dumps(meta, default=_default)))
-    atomic_write(dest, w)
+    write_file(dest, lambda f: np.savez(f, data=arr, meta=np.array(json.dumps(meta, default=_default))),
+               fileobj=True, kind="npz", force=True)  # the cache's own file
 
 
 def load_array(src: str) -> tuple[np.ndarray, dict] | None:

@@ -30,7 +30,8 @@ import numpy as np
 
 from ..errors import LfsimError
 from ..optics.pixelwise import PixelwiseOperator
-from ..data import atomic_write
+from ..data import regular_file
+from ..output import write_npz
 
 
 def view_offsets(views: int, view_shift: int) -> np.ndarray:
@@ -160,15 +161,11 @@ class Calibration:
                              "into light fields")
         return self.weights["open"]
 
-    def save(self, path: str, overwrite: bool = False) -> None:
-        import os
-
-        if os.path.exists(path) and not overwrite:
-            raise LfsimError(f"{path} exists; not overwriting it")
-
+    def save(self, path: str, force: bool = False, inputs=()) -> str:
+        """Write the calibration (npz) under the output rule: an existing file only with ``force``."""
         arrays = {f"w__{k}": w for k, w in self.weights.items()}
-        meta = np.array(json.dumps({**self.meta, "patterns": self.patterns}))
-        atomic_write(path, lambda tmp: np.savez_compressed(tmp, meta=meta, **arrays))
+        arrays["meta"] = np.array(json.dumps({**self.meta, "patterns": self.patterns}))
+        return write_npz(path, arrays, force=force, inputs=inputs)
 
     @classmethod
     def load(cls, path: str) -> "Calibration":
@@ -176,8 +173,9 @@ class Calibration:
 
         if not os.path.exists(path):
             raise LfsimError(f"{path}: no such calibration file")
+        regular_file(path)
         try:
-            z = np.load(path)
+            z = np.load(path, allow_pickle=False)
             meta = json.loads(str(z["meta"]))
             weights = {k[3:]: z[k] for k in z.files if k.startswith("w__")}
         except Exception as e:

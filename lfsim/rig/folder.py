@@ -5,7 +5,9 @@ module).  :class:`Recording` holds the validated ``rig.json`` and everything com
 the frames (decoding, binning, calibration, captures, training light fields);
 :class:`FolderRig` reads frames from files, :class:`MemoryRecording` from arrays (the
 simulated rig uses it, so both go through the same code).  Nothing here writes into a rig
-folder.
+folder, and a rig folder is a sandbox: every path its ``rig.json`` names is relative and
+resolves inside the folder (no absolute path, no ``..``, no symbolic link out; checked
+without probing what lies outside), and only regular files are opened.
 
 Decoding a frame
 ----------------
@@ -31,7 +33,8 @@ from ..colour import decode_curve
 from .schema import validate
 from ..io.exr import read_image
 from ..io import import_lightfield, read_lightfield
-from ..data import read_json
+from ..data import read_json, regular_file
+from ..output import plain_name
 from ..io import read_lightfield
 from ..optics import get_design
 
@@ -51,6 +54,7 @@ def bin_image(img: np.ndarray, b: int) -> np.ndarray:
 
 def _png_header(path: str) -> tuple[int, int] | None:
     """(bit depth, colour type) from a PNG's IHDR, or None for other files."""
+    regular_file(path)
     with open(path, "rb") as f:
         head = f.read(26)
     if head[:8] != b"\x89PNG\r\n\x1a\n" or len(head) < 26:
@@ -60,8 +64,7 @@ def _png_header(path: str) -> tuple[int, int] | None:
 
 def read_frame_file(path: str) -> tuple[np.ndarray, int | None]:
     """An image file as (H, W, C) code values and its bit depth (None for EXR floats)."""
-    if not os.path.exists(path):
-        raise LfsimError(f"{path}: no such file")
+    regular_file(path)
     ext = os.path.splitext(path)[1].lower()
     if ext not in IMAGE_EXT:
         raise LfsimError(f"{path}: unsupported image type {ext!r}; use PNG, TIFF or EXR")
@@ -617,26 +620,58 @@ class FolderRig(Recording):
         if not os.path.isdir(folder):
             raise LfsimError(f"{folder}: no such rig folder")
         path = os.path.join(folder, SPEC_FILE)
-        if not os.path.exists(path):
+        if not os.path.lexists(path):
             raise LfsimError(f"{folder}: not a rig folder (no {SPEC_FILE})")
-
-        spec = read_json(path)
         self.where = folder.rstrip("/")
+        path = self._inside(SPEC_FILE)
+        spec = read_json(path)
         super().__init__(spec, path)
-        missing = [r for r in self.referenced_files() if not os.path.exists(os.path.join(folder, r))]
+        for kind in ("captures", "training"):
+            for n in self.spec.get(kind, {}):
+                plain_name(n, f"{path}: {kind} name")
+        rels = self.referenced_files()
+        rels += [t["lightfield"] for t in self.spec.get("training", {}).values() if "lightfield" in t]
+        for r in rels:
+            self._inside(r)  # every path first: nothing outside is looked at
+        missing = [r for r in rels if not os.path.exists(os.path.join(self.folder, r))]
         if missing:
             raise LfsimError(f"{folder}: {len(missing)} file(s) named in {SPEC_FILE} do not exist (first: {missing[0]})")
+        for r in self.referenced_files():
+            regular_file(os.path.join(self.folder, r), os.path.join(self.where, r))
         if calibration is not None:
             self.use_calibration(calibration if isinstance(calibration, C.Calibration) else C.Calibration.load(calibration))
+
+    def _inside(self, rel) -> str:
+        """``rel`` joined onto the folder, refused unless it stays inside (nothing is probed
+        outside: the answer is the same whether or not such a file exists)."""
+        bad = (not isinstance(rel, str) or not rel or os.path.isabs(rel) or rel.startswith("~") or "\0" in rel
+               or ".." in rel.replace("\\", "/").split("/"))
+        if not bad:
+            base = os.path.realpath(self.folder)
+            real = os.path.realpath(os.path.join(base, rel))
+            bad = os.path.commonpath([real, base]) != base
+        if bad:
+            raise LfsimError(f"{self.where}: {SPEC_FILE} names {str(rel)[:80]!r}: path escapes the rig folder "
+                             f"(paths are relative and stay inside it)")
+        return os.path.join(self.folder, rel)
 
     def _describe(self, rel: str) -> str:
         return os.path.join(self.where, rel)
 
     def _load(self, rel: str):
-        return read_frame_file(os.path.join(self.folder, rel))
+        return read_frame_file(self._inside(rel))
 
     def _truth(self, rel: str) -> LightField:
-        return read_lightfield(os.path.join(self.folder, rel))
+        return read_lightfield(self._inside(rel))
+
+    def _import(self, name: str, t: dict) -> LightField:
+        path = self._inside(t["lightfield"])
+        if os.path.isdir(path):
+            for n in os.listdir(path):   # a folder of views: its files stay inside too
+                self._inside(os.path.join(t["lightfield"], n))
+        else:
+            regular_file(path)
+        return Recording._import(self, name, {**t, "lightfield": path})
 
     def _base_dir(self) -> str:
         return self.folder

@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 import zlib
 
 import numpy as np
@@ -32,6 +30,7 @@ from ..io import write_lightfield
 from ..optics import get_design
 from ..io import import_lightfield, read_lightfield
 from ..render import render_lightfield
+from ..output import check as check_output, write_folder
 
 PATTERN_BITS = 16
 
@@ -374,12 +373,12 @@ class SimulatedRig:
 
     # -- writing a hardware folder -------------------------------------------------------
     def write_folder(self, folder: str, captures: dict | None = None, training: dict | None = None,
-                     progress: bool = False) -> MemoryRecording:
-        """Record and write a hardware-format rig folder; refuses to touch an existing one."""
-        if os.path.exists(folder) and (not os.path.isdir(folder) or os.listdir(folder)):
-            raise LfsimError(f"{folder} exists and is not empty; not overwriting it")
+                     progress: bool = False, *, force: bool = False, inputs=()) -> MemoryRecording:
+        """Record and write a hardware-format rig folder; an existing rig folder is replaced only
+        with ``force`` (and nothing else ever is)."""
+        check_output(folder, force=force, inputs=inputs, folder=SPEC_FILE)
         rec = self.record(captures, training, progress=progress)
-        write_recording(rec, folder)
+        write_recording(rec, folder, force=force, inputs=inputs)
         return rec
 
     # -- the Rig protocol ----------------------------------------------------------------
@@ -429,16 +428,11 @@ def _write_frame(path: str, a: np.ndarray) -> None:
     Image.fromarray(a).save(path)
 
 
-def write_recording(rec: MemoryRecording, folder: str) -> None:
-    """Write an in-memory recording as a rig folder (atomically: temporary sibling, rename)."""
+def write_recording(rec: MemoryRecording, folder: str, *, force: bool = False, inputs=()) -> str:
+    """Write an in-memory recording as a rig folder (atomically: temporary sibling, rename); an
+    existing rig folder (it holds rig.json) is replaced only with ``force``."""
 
-    folder = os.path.abspath(folder)
-    if os.path.exists(folder) and (not os.path.isdir(folder) or os.listdir(folder)):
-        raise LfsimError(f"{folder} exists and is not empty; not overwriting it")
-    parent = os.path.dirname(folder)
-    os.makedirs(parent, exist_ok=True)
-    tmp = tempfile.mkdtemp(prefix=".tmp-rig-", dir=parent)
-    try:
+    def fill(tmp):
         for rel, a in rec.frames.items():
             path = os.path.join(tmp, rel)
             os.makedirs(os.path.dirname(path), exist_ok=True)
@@ -449,9 +443,5 @@ def write_recording(rec: MemoryRecording, folder: str) -> None:
             write_lightfield(path, lf)
         with open(os.path.join(tmp, SPEC_FILE), "w") as f:
             json.dump(rec.spec, f, indent=1)
-        if os.path.isdir(folder):
-            os.rmdir(folder)  # empty, checked above
-        os.replace(tmp, folder)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+
+    return write_folder(folder, fill, marker=SPEC_FILE, force=force, inputs=inputs)

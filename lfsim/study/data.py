@@ -74,7 +74,7 @@ def cached(kind: str, cfg: dict, build, log=print):
     D = build()
     dt = time.perf_counter() - t0
     D.meta = {**D.meta, "config": cfg, "learn_seconds": round(dt, 2)}
-    D.save(str(path))
+    D.save(str(path), force=True)  # the cache's own file (a concurrent run may have written it)
     log(f"  learned {kind} dictionary {D!r} in {dt:.1f} s -> {path}")
     return D, dt, False
 

@@ -8,6 +8,11 @@ finished cells), then writes ``DIR/results.csv``, ``DIR/results.json`` (rows + t
 configuration) and lets the study draw its figures and state its findings next to the
 paper's claims (``DIR/findings.md``).
 
+A study folder is the study's own workspace, marked by ``DIR/study.json``: running the same
+study again resumes it and re-writes its results in place (each file atomically, through
+:mod:`lfsim.output`; a planted symbolic link is never followed); ``force`` runs every cell
+again.  Any other non-empty folder is refused.
+
 Writing a study::
 
     from lfsim.study import Study, register
@@ -28,6 +33,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import io
 import importlib.util
 import json
 import os
@@ -39,6 +45,7 @@ from pathlib import Path
 from ..data import cache_dir  # noqa: F401  (studies import it from here)
 from ..data import json_default as _json_default
 from ..errors import LfsimError
+from ..output import check as check_output, write_json, write_text
 
 STUDIES: dict[str, type["Study"]] = {}
 
@@ -57,11 +64,33 @@ def cell_key(cell: dict) -> str:
 
 
 def atomic_json(path: Path, obj) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".tmp-{os.getpid()}-{path.name}")
-    with open(tmp, "w") as f:
-        json.dump(obj, f, indent=2, default=_json_default)
-    os.replace(tmp, path)
+    """A study's own JSON file, (re-)written atomically."""
+    write_json(path, obj, default=_json_default, force=True)
+
+
+MANIFEST = "study.json"
+
+
+def _study_folder(out: Path, name: str, force: bool) -> None:
+    """Refuse ``out`` unless it is new, empty or this study's own folder; mark it."""
+    check_output(out, folder=MANIFEST, reuse=True)
+    m = out / MANIFEST
+    if m.is_file() and not m.is_symlink():
+        try:
+            with open(m) as f:
+                owner = json.load(f).get("study")
+        except (OSError, ValueError, AttributeError):
+            owner = None
+        if owner != name:
+            raise LfsimError(f"{out}: is the folder of study {owner!r}, not {name!r}; choose another -o")
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(m, {"kind": "lfsim-study", "study": name})
+
+
+def _finished(p: Path) -> bool:
+    """A finished cell: a regular file (a planted link or FIFO is not read)."""
+    return p.is_file() and not p.is_symlink()
 
 
 @dataclass
@@ -110,13 +139,14 @@ def load_studies() -> dict[str, type[Study]]:
     return STUDIES
 
 
-def run_study(name: str, outdir: str | Path | None = None, full: bool = False, log=print) -> list[dict]:
+def run_study(name: str, outdir: str | Path | None = None, full: bool = False, log=print,
+              force: bool = False) -> list[dict]:
     studies = load_studies()
     if name not in studies:
         raise LfsimError(f"unknown study {name!r}; known: {', '.join(sorted(studies)) or 'none'}")
     study = studies[name]()
     out = Path(outdir or Path("results") / name)
-    out.mkdir(parents=True, exist_ok=True)
+    _study_folder(out, name, force)
     ctx = Context(out, full, log=log)
     cells = study.grid(full)
     done = 0
@@ -124,7 +154,7 @@ def run_study(name: str, outdir: str | Path | None = None, full: bool = False, l
     todo = []
     for cell in cells:
         p = out / "cells" / f"{cell_key(cell)}.json"
-        if p.exists():
+        if not force and _finished(p):
             with open(p) as f:
                 rows.append(json.load(f))
             done += 1
@@ -145,10 +175,8 @@ def run_study(name: str, outdir: str | Path | None = None, full: bool = False, l
     rows.sort(key=lambda r: order.get(cell_key({k: r[k] for k in cells[0] if k in r}) if cells else "", 0))
     _write_table(out, name, rows, study, full)
     findings = study.finish(rows, ctx) or []
-    with open(out / "findings.md", "w") as f:
-        f.write(f"# {name}: {study.description}\n\nPaper: {study.paper_claim}\n\n")
-        for line in findings:
-            f.write(f"- {line}\n")
+    text = f"# {name}: {study.description}\n\nPaper: {study.paper_claim}\n\n" + "".join(f"- {line}\n" for line in findings)
+    write_text(out / "findings.md", text, force=True)
     for line in findings:
         log(f"  {line}")
     log(f"study {name}: wrote {out}/results.csv, results.json, findings.md")
@@ -161,13 +189,12 @@ def _write_table(out: Path, name: str, rows: list[dict], study: Study, full: boo
         for k in r:
             if k not in keys and not isinstance(r[k], (list, dict)):
                 keys.append(k)
-    tmp = out / ".tmp-results.csv"
-    with open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: r.get(k, "") for k in keys})
-    os.replace(tmp, out / "results.csv")
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=keys, extrasaction="ignore")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: r.get(k, "") for k in keys})
+    write_text(out / "results.csv", buf.getvalue(), force=True)
     atomic_json(out / "results.json", {"study": name, "description": study.description,
                                         "paper_claim": study.paper_claim, "full": full, "rows": rows})
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..atoms.dictionary import Dictionary
+from ..output import write_file
 
 
 def atom_mosaic(dictionary: Dictionary, n: int = 64, order: str = "variance", gap: int = 1) -> np.ndarray:
@@ -28,7 +29,7 @@ def atom_mosaic(dictionary: Dictionary, n: int = 64, order: str = "variance", ga
     return out
 
 
-def plot_atoms(dictionary: Dictionary, path: str, n: int = 64, title: str | None = None) -> str:
+def plot_atoms(dictionary: Dictionary, path: str, n: int = 64, title: str | None = None, force: bool = False) -> str:
     """Write the atom mosaic to ``path`` (PNG) with matplotlib; returns the path."""
     import matplotlib
     matplotlib.use("Agg")
@@ -42,6 +43,8 @@ def plot_atoms(dictionary: Dictionary, path: str, n: int = 64, title: str | None
     ax.set_title(title or f"{min(n, dictionary.d)} of {dictionary.d} atoms ({dictionary.meta.get('kind', '?')}), "
                  f"each {V}x{U} views of {p}x{p} px")
     fig.tight_layout()
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    try:
+        write_file(path, lambda tmp: fig.savefig(tmp, dpi=150), force=force, kind="png")
+    finally:
+        plt.close(fig)
     return path

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 from ..colour import linear_to_srgb
+from ..output import write_file
 
 
-def demo_figure(path: str, gt, coded, rec, rec_dct, scores: dict) -> None:
+def demo_figure(path: str, gt, coded, rec, rec_dct, scores: dict, force: bool = False) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -35,5 +36,7 @@ def demo_figure(path: str, gt, coded, rec, rec_dct, scores: dict) -> None:
         a.set_xticks([])
         a.set_yticks([])
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    try:
+        write_file(path, lambda tmp: fig.savefig(tmp, dpi=80), force=force, kind="png")
+    finally:
+        plt.close(fig)

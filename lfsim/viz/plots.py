@@ -15,6 +15,7 @@ from typing import Sequence
 import numpy as np
 
 from ..errors import LfsimError
+from ..output import write_file
 from ..colour import linear_to_srgb
 from ..lightfield import LightField
 
@@ -32,9 +33,11 @@ def _plt():
 
 def _save(fig, path) -> str:
     path = str(path)
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=fig.dpi, bbox_inches="tight")
-    _plt().close(fig)
+    try:  # a figure in the caller's own output folder: re-drawn in place, atomically
+        write_file(path, lambda tmp: fig.savefig(tmp, dpi=fig.dpi, bbox_inches="tight"), force=True,
+                   kind="png" if path.lower().endswith(".png") else None)
+    finally:
+        _plt().close(fig)
     return path
 
 

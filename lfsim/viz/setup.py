@@ -15,6 +15,7 @@ import os
 import numpy as np
 
 from ..errors import LfsimError
+from ..output import write_file
 from ..optics.designs import CameraDesign, MaskAtOffset, get_design
 from ..render.core import camera
 from ..render.scenes import get_scene
@@ -42,7 +43,7 @@ def _colour(obj) -> tuple[np.ndarray | None, tuple]:
 
 
 def show_setup(scene, output: str, *, design="random", params=None, frame: int = 0, focus=None, aperture=None,
-               window=(1200, 800), bundles: int = 5) -> dict:
+               window=(1200, 800), bundles: int = 5, force: bool = False) -> dict:
     """Draw ``scene`` and the camera to ``output`` (PNG); returns what was drawn."""
     os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
     import pyvista as pv
@@ -129,8 +130,7 @@ def show_setup(scene, output: str, *, design="random", params=None, frame: int =
     pl.camera_position = [(1.2 * F, 0.6 * F, 0.9 * F), (0, 0, -0.6 * F), (0, 1, 0)]
     pl.add_text(f"{sc.name}: F = {F:g} m, A = {A:g} m, {V}x{V} views, {d.label()} (s = {s:g})", font_size=10,
                 color="black")
-    os.makedirs(os.path.dirname(os.path.abspath(output)), exist_ok=True)
-    pl.screenshot(output)
+    write_file(output, lambda tmp: pl.screenshot(tmp), force=force, kind="png")
     pl.close()
     return {"shapes": n_shapes, "bundles": len(pts), "camera": {k: cam[k] for k in ("focus", "aperture", "views")},
             "layout": d.physical_layout(cam) if isinstance(d, MaskAtOffset) else {}}

@@ -207,7 +207,7 @@ def test_not_a_rig_folder(tmp_path):
 
 def test_simulate_refuses_a_non_empty_folder(good):
     before = _digest(good)
-    with pytest.raises(LfsimError, match="exists and is not empty; not overwriting it"):
+    with pytest.raises(LfsimError, match="exists; not replacing it"):
         SimulatedRig("random", PROTO, size=(12, 12)).write_folder(good)
     assert _digest(good) == before
 

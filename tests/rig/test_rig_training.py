@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 
 import numpy as np
 
@@ -12,8 +13,10 @@ def test_folder_training_entry_imports_a_real_lightfield(shared_lf_dir, tmp_path
     folder = str(tmp_path / "rig")
     SimulatedRig("random", Prototype.ideal(), size=(8, 8)).write_folder(folder)
     spec = json.load(open(os.path.join(folder, "rig.json")))
-    spec["training"] = {"hci": {"lightfield": os.path.join(shared_lf_dir, "hci-antinous"), "scale": 0.125},
-                        "lytro": {"lightfield": os.path.join(shared_lf_dir, "lytro1-img0001"), "scale": 0.25}}
+    for n in ("hci-antinous", "lytro1-img0001"):   # every path of a rig folder lies inside it
+        shutil.copytree(os.path.join(shared_lf_dir, n), os.path.join(folder, "lightfields", n))
+    spec["training"] = {"hci": {"lightfield": "lightfields/hci-antinous", "scale": 0.125},
+                        "lytro": {"lightfield": "lightfields/lytro1-img0001", "scale": 0.25}}
     json.dump(spec, open(os.path.join(folder, "rig.json"), "w"))
     rig = FolderRig(folder)
     hci, lytro = rig.training_lightfields()

@@ -1,0 +1,366 @@
+"""The one output rule: every file and folder lfsim writes goes through here.
+
+* Nothing is deleted or replaced without ``force``; ``force`` replaces only what lfsim itself
+  would write there: a regular file of the same kind (EXR, npz, PNG, JSON, text), or a folder
+  lfsim wrote, recognised by its manifest (a capture's ``capture.json``, a rig's ``rig.json``,
+  ...).  Never an arbitrary folder, a symbolic link, the working directory, one of its
+  parents, or the home folder.
+* No output lies inside (or replaces) one of the command's inputs.
+* Writes go to a temporary sibling ``.tmp-lfsim-<pid>-<random>-<name>`` (same suffix as the
+  output, so numpy appends nothing), created with ``O_EXCL | O_NOFOLLOW`` (a planted symbolic
+  link is never followed), then renamed into place; without ``force`` the rename never
+  replaces (``link`` for files, ``rename`` onto a non-empty folder fails), so concurrent
+  writers cannot clobber each other.  On any failure the temporary is removed; a temporary
+  left by a killed run (its pid is dead) is removed by the next write beside it.
+* Files are created ``0666`` and folders ``0777`` minus the umask, like any other tool.
+
+:func:`plain_name` validates names taken from input files before they become file names.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import re
+import secrets
+import shutil
+import stat
+
+from .errors import LfsimError
+
+PREFIX = ".tmp-lfsim-"
+_TMP = re.compile(r"^\.tmp-lfsim-(\d+)-[0-9a-f]+-(old-)?(.*)$")
+_MAGIC = {"exr": (b"\x76\x2f\x31\x01",), "npz": (b"PK\x03\x04", b"PK\x05\x06"), "png": (b"\x89PNG\r\n\x1a\n",)}
+_PLAIN = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.+-]*$")
+
+
+# -- names -------------------------------------------------------------------------------
+def plain_name(name, what: str) -> str:
+    """``name`` if it can be used as a file name as is (no separators, no ``..``, not hidden)."""
+    if not isinstance(name, str) or not _PLAIN.match(name) or len(name) > 128 or ".." in name:
+        raise LfsimError(f"{what}: {str(name)[:60]!r} is not a plain name (letters, digits, '_', '-', '.', '+'; "
+                         f"no '/', no '..', not starting with '.')")
+    return name
+
+
+# -- temporaries -------------------------------------------------------------------------
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True
+    return True
+
+
+def _remove(path: str) -> None:
+    st = os.lstat(path)
+    if stat.S_ISDIR(st.st_mode):
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        os.unlink(path)
+
+
+def sweep(directory: str) -> list[str]:
+    """Remove the temporaries that killed runs left in ``directory`` (their pid is dead); a
+    folder set aside by an interrupted ``force`` replacement goes back when nothing replaced it."""
+    done = []
+    try:
+        names = os.listdir(directory)
+    except OSError:
+        return done
+    for n in names:
+        m = _TMP.match(n)
+        if not m or _pid_alive(int(m.group(1))):
+            continue
+        p = os.path.join(directory, n)
+        try:
+            if m.group(2) and m.group(3) and not os.path.lexists(os.path.join(directory, m.group(3))):
+                os.rename(p, os.path.join(directory, m.group(3)))
+            else:
+                _remove(p)
+            done.append(n)
+        except OSError:
+            pass
+    return done
+
+
+def _tmp_path(dest: str, tag: str = "") -> str:
+    base = os.path.basename(dest)
+    if len(base) > 120:
+        base = base[-120:]
+    return os.path.join(os.path.dirname(dest), f"{PREFIX}{os.getpid()}-{secrets.token_hex(4)}-{tag}{base}")
+
+
+# -- the checks --------------------------------------------------------------------------
+def _real(p: str) -> str:
+    return os.path.realpath(os.path.abspath(p))
+
+
+def _within(p: str, root: str) -> bool:
+    try:
+        return os.path.commonpath([p, root]) == root
+    except ValueError:
+        return False
+
+
+def _protected(real: str) -> bool:
+    """The working directory, a parent of it, the home folder or the file system root."""
+    cwd = _real(os.getcwd())
+    home = _real(os.path.expanduser("~"))
+    return real in (home, os.path.sep) or _within(cwd, real)
+
+
+def _sniff(path: str, kind: str | None) -> bool:
+    """Does the existing regular file at ``path`` look like what lfsim writes as ``kind``?"""
+    if kind is None:
+        return True
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4096)
+    except OSError:
+        return False
+    if not head:
+        return True  # an empty file holds nothing to lose
+    if kind in _MAGIC:
+        return head.startswith(_MAGIC[kind])
+    if kind == "json":
+        return head.lstrip()[:1] in (b"{", b"[")
+    return b"\0" not in head  # text
+
+
+def _what(kind: str | None) -> str:
+    return {"exr": "an EXR file", "npz": "an npz file", "png": "a PNG file", "json": "a JSON file"}.get(kind, "a text file")
+
+
+def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, kind: str | None = None,
+          reuse: bool = False, own=()) -> str:
+    """Refuse ``dest`` unless writing it obeys the output rule; return it as an absolute path.
+
+    ``folder`` is the manifest file name that marks a folder output (``"capture.json"``);
+    ``kind`` the type of a file output.  ``reuse`` accepts an existing folder with the manifest
+    without ``force`` (a command whose folder is its own workspace: the demo, a study); a folder
+    holding nothing but the names in ``own`` (and temporaries) counts as written by lfsim too.
+    """
+    if dest is None or os.fspath(dest) == "":
+        raise LfsimError("empty output path")
+    dest = os.path.abspath(os.fspath(dest))
+    real = _real(dest)
+    if _protected(real):
+        raise LfsimError(f"{dest}: is the working directory, one of its parents or the home folder; "
+                         f"choose a new output path")
+    for inp in inputs or ():
+        if inp is None:
+            continue
+        ri = _real(os.fspath(inp))
+        if real == ri or (os.path.isdir(ri) and _within(real, ri)):
+            raise LfsimError(f"{dest}: lies inside the input {os.fspath(inp)}; write the output elsewhere")
+        if folder and _within(ri, real):
+            raise LfsimError(f"{dest}: would replace the folder holding the input {os.fspath(inp)}")
+    try:
+        st = os.lstat(dest)
+    except FileNotFoundError:
+        return dest
+    except OSError as e:
+        raise LfsimError(f"{dest}: cannot be written ({e.strerror})") from None
+    if stat.S_ISLNK(st.st_mode):
+        raise LfsimError(f"{dest}: is a symbolic link; not replacing it (remove it or choose another path)")
+    if folder:
+        if not stat.S_ISDIR(st.st_mode):
+            raise LfsimError(f"{dest}: exists and is not a folder; not replacing it")
+        try:
+            empty = not os.listdir(dest)
+        except OSError as e:
+            raise LfsimError(f"{dest}: cannot be read ({e.strerror})") from None
+        if empty:
+            return dest
+        ours = os.path.isfile(os.path.join(dest, folder)) and not os.path.islink(os.path.join(dest, folder))
+        if not ours and own:
+            ours = all(n in own or n.startswith(PREFIX) for n in os.listdir(dest))
+        if ours and (force or reuse):
+            return dest
+        if not ours:
+            raise LfsimError(f"{dest}: exists and is not a folder lfsim wrote (no {folder}); not replacing it"
+                             + (" even with --force" if force else ""))
+        raise LfsimError(f"{dest}: exists; not replacing it (pass --force to replace it)")
+    if stat.S_ISDIR(st.st_mode):
+        raise LfsimError(f"{dest}: is a folder; the output must be a file")
+    if not stat.S_ISREG(st.st_mode):
+        raise LfsimError(f"{dest}: exists and is not a regular file; not replacing it")
+    if not force:
+        raise LfsimError(f"{dest}: exists; not replacing it (pass --force to replace it)")
+    if not _sniff(dest, kind):
+        raise LfsimError(f"{dest}: exists and is not {_what(kind)} lfsim would write; not replacing it even with --force")
+    return dest
+
+
+# -- files -------------------------------------------------------------------------------
+def _create(tmp: str) -> int:
+    return os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0), 0o666)
+
+
+def _commit_file(tmp: str, dest: str, force: bool) -> None:
+    if force:
+        os.replace(tmp, dest)
+        return
+    try:
+        os.link(tmp, dest)       # never replaces: fails if dest appeared meanwhile
+    except FileExistsError:
+        raise LfsimError(f"{dest}: exists; not replacing it (pass --force to replace it)") from None
+    except OSError as e:
+        if e.errno not in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EXDEV, errno.EMLINK):
+            raise
+        if os.path.lexists(dest):  # a file system without hard links
+            raise LfsimError(f"{dest}: exists; not replacing it (pass --force to replace it)") from None
+        os.rename(tmp, dest)
+        return
+    os.unlink(tmp)
+
+
+def write_file(dest, write, *, force: bool = False, inputs=(), kind: str | None = None, fileobj: bool = False,
+               text: bool = False) -> str:
+    """Write one file atomically under the output rule.
+
+    ``write(tmp_path)`` (a path with the final suffix) or, with ``fileobj``, ``write(f)`` on an
+    open file (binary, or text with ``text``).  Returns the absolute path written.
+    """
+    dest = check(dest, force=force, inputs=inputs, kind=kind)
+    d = os.path.dirname(dest)
+    try:
+        os.makedirs(d, exist_ok=True)
+    except OSError as e:
+        raise LfsimError(f"{d}: cannot create the output folder ({e.strerror})") from None
+    sweep(d)
+    tmp = _tmp_path(dest)
+    try:
+        fd = _create(tmp)
+    except OSError as e:
+        raise LfsimError(f"{d}: cannot write here ({e.strerror})") from None
+    try:
+        ino = os.fstat(fd).st_ino
+        if fileobj:
+            with os.fdopen(fd, "w" if text else "wb", **({"encoding": "utf-8", "newline": ""} if text else {})) as f:
+                write(f)
+        else:
+            os.close(fd)
+            write(tmp)
+        st = os.lstat(tmp)
+        if not stat.S_ISREG(st.st_mode):
+            raise LfsimError(f"{tmp}: replaced by something else while writing")
+        if st.st_ino != ino:   # the writer re-created the file: give it the usual mode
+            os.chmod(tmp, 0o666 & ~_umask())
+        _commit_file(tmp, dest, force)
+    except BaseException:
+        try:
+            if os.path.lexists(tmp):
+                os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return dest
+
+
+def _umask() -> int:
+    m = os.umask(0o22)
+    os.umask(m)
+    return m
+
+
+def write_text(dest, text: str, **kw) -> str:
+    return write_file(dest, lambda f: f.write(text), fileobj=True, text=True, **{"kind": "text", **kw})
+
+
+def write_json(dest, obj, *, indent=2, default=None, **kw) -> str:
+    import json
+
+    return write_file(dest, lambda f: json.dump(obj, f, indent=indent, default=default), fileobj=True, text=True,
+                      **{"kind": "json", **kw})
+
+
+def write_npz(dest, arrays: dict, *, compressed: bool = True, **kw) -> str:
+    """``np.savez[_compressed]`` through an open file (numpy appends no suffix)."""
+    import numpy as np
+
+    save = np.savez_compressed if compressed else np.savez
+    return write_file(dest, lambda f: save(f, **arrays), fileobj=True, **{"kind": "npz", **kw})
+
+
+# -- folders -----------------------------------------------------------------------------
+def write_folder(dest, fill, *, marker: str, force: bool = False, inputs=(), reuse: bool = False) -> str:
+    """Write a folder atomically: ``fill(tmp_folder)`` writes its files (``marker`` among them),
+    then the folder is renamed into place.  An existing folder is replaced only with ``force``
+    and only when it holds ``marker`` (lfsim wrote it); the old one is removed after the swap."""
+    dest = check(dest, force=force, inputs=inputs, folder=marker, reuse=reuse)
+    parent = os.path.dirname(dest)
+    try:
+        os.makedirs(parent, exist_ok=True)
+    except OSError as e:
+        raise LfsimError(f"{parent}: cannot create the output folder ({e.strerror})") from None
+    sweep(parent)
+    tmp = _tmp_path(dest)
+    try:
+        os.mkdir(tmp, 0o777)
+    except OSError as e:
+        raise LfsimError(f"{parent}: cannot write here ({e.strerror})") from None
+    try:
+        fill(tmp)
+        if not os.path.isfile(os.path.join(tmp, marker)):
+            raise LfsimError(f"{dest}: internal error, the folder written has no {marker}")
+        _commit_folder(tmp, dest, marker, force or reuse)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return dest
+
+
+def _commit_folder(tmp: str, dest: str, marker: str, replace: bool) -> None:
+    for _ in range(20):
+        try:
+            os.rename(tmp, dest)   # succeeds when dest is absent or an empty folder
+            return
+        except OSError as e:
+            if e.errno not in (errno.ENOTEMPTY, errno.EEXIST, errno.ENOTDIR, errno.EISDIR):
+                raise
+        # dest is there and not empty (maybe it appeared while we wrote)
+        check(dest, force=replace, folder=marker)
+        old = _tmp_path(dest, "old-")
+        try:
+            os.rename(dest, old)
+        except FileNotFoundError:
+            continue               # another writer moved it; try again
+        try:
+            os.rename(tmp, dest)
+        except OSError:
+            try:
+                os.rename(old, dest)
+            except OSError:
+                pass
+            continue
+        shutil.rmtree(old, ignore_errors=True)
+        return
+    raise LfsimError(f"{dest}: other processes keep writing it; not replacing it")
+
+
+def make_folder(dest, *, force: bool = False, inputs=()) -> str:
+    """Create (or accept an existing) folder to put outputs in one by one (``rig training``):
+    the files themselves follow the output rule."""
+    dest = os.path.abspath(os.fspath(dest))
+    real = _real(dest)
+    if os.path.lexists(dest) and os.path.islink(dest):
+        raise LfsimError(f"{dest}: is a symbolic link; choose a real folder")
+    for inp in inputs or ():
+        if inp is None:
+            continue
+        ri = _real(os.fspath(inp))
+        if real == ri or (os.path.isdir(ri) and _within(real, ri)):
+            raise LfsimError(f"{dest}: lies inside the input {os.fspath(inp)}; write the output elsewhere")
+    if os.path.exists(dest) and not os.path.isdir(dest):
+        raise LfsimError(f"{dest}: exists and is not a folder")
+    try:
+        os.makedirs(dest, exist_ok=True)
+    except OSError as e:
+        raise LfsimError(f"{dest}: cannot create the output folder ({e.strerror})") from None
+    return dest

@@ -1,0 +1,209 @@
+"""The one output rule, end to end through the command line: nothing is deleted or replaced
+without --force, --force replaces only what lfsim wrote, no command writes into an input,
+temporaries never survive, outputs honour the umask, concurrent writers do not crash."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from lfsim.cli import main
+from lfsim.io import Capture
+
+from .conftest import one_line_error, snapshot, temporaries
+
+LF = ["lf.exr", "--design", "random"]
+
+#: (argv, what the one-line error must say); every case is refused with status 2 and changes nothing
+REFUSED = [
+    (["capture", *LF, "-o", "precious"], "not a folder lfsim wrote"),
+    (["capture", *LF, "-o", "precious", "--force"], "not a folder lfsim wrote"),
+    (["capture", *LF, "-o", "."], "working directory"),
+    (["capture", *LF, "-o", ".", "--force"], "working directory"),
+    (["capture", *LF, "-o", "..", "--force"], "working directory"),
+    (["capture", *LF, "-o", "keep/notes.txt", "--force"], "not a folder"),
+    (["capture", *LF, "-o", "cap0"], "exists; not replacing it"),
+    (["capture", "cap0/shot_00.exr", "--design", "random", "-o", "cap0", "--force"], "input"),
+    (["rig", "calibrate", "rig0", "-o", "rig0/cal.npz"], "inside the input"),
+    (["rig", "calibrate", "rig0", "-o", "rig0/rig.json", "--force"], "inside the input"),
+    (["rig", "calibrate", "rig0", "-o", "keep/notes.txt", "--force"], "not an npz file"),
+    (["rig", "reconstruct", "rig0", "dict.npz", "-o", "rig0/rec.exr"], "inside the input"),
+    (["rig", "training", "rig0", "-o", "rig0/train"], "inside the input"),
+    (["rig", "training", "rig0", "-o", "rig0"], "inside the input"),
+    (["rig", "capture", "rig0", "-o", "rig0/cap"], "inside the input"),
+    (["rig", "capture", "rig0", "-o", "precious", "--force"], "not a folder lfsim wrote"),
+    (["rig", "simulate", "cards", "-o", "precious", "--force"], "not a folder lfsim wrote"),
+    (["rig", "simulate", "cards", "-o", "cap0", "--force"], "no rig.json"),
+    (["import", "views", "-o", "views/lf.exr"], "inside the input"),
+    (["import", "views", "-o", "lf.exr"], "exists; not replacing it"),
+    (["import", "views", "-o", "keep/pic.png", "--force"], "not an EXR file"),
+    (["learn", "lf.exr", "-o", "dict.npz"], "exists; not replacing it"),
+    (["learn", "lf.exr", "-o", "lf.exr", "--force"], "input"),
+    (["optimise-mask", "dict.npz", "-o", "dict.npz", "--force"], "input"),
+    (["reconstruct", "cap0", "dict.npz", "-o", "cap0/rec.exr"], "inside the input"),
+    (["reconstruct", "cap0", "dict.npz", "-o", "lf.exr"], "exists; not replacing it"),
+    (["reconstruct", "cap0", "dict.npz", "-o", "r.exr", "--json", "keep/notes.txt", "--force"], "not a JSON file"),
+    (["evaluate", "lf.exr", "--json", "keep/notes.txt"], "exists; not replacing it"),
+    (["evaluate", "lf.exr", "--json", "r.json", "-o", "lf.exr", "--force"], "input"),
+    (["render", "cards", "-o", "lf.exr"], "exists; not replacing it"),
+    (["designs", "--json", "keep/notes.txt"], "exists; not replacing it"),
+    (["designs", "--json", "keep/notes.txt", "--force"], "not a JSON file"),
+    (["show-setup", "cards", "-o", "keep/pic.png"], "exists; not replacing it"),
+    (["study", "compression", "-o", "precious"], "not a folder lfsim wrote"),
+    (["study", "compression", "-o", "precious", "--force"], "not a folder lfsim wrote"),
+    (["demo", "-o", "precious"], "not a folder lfsim wrote"),
+    (["demo", "-o", "keep", "--force"], "not a folder lfsim wrote"),
+    (["capture", *LF, "-o", "link"], "symbolic link"),
+]
+
+
+@pytest.mark.parametrize("argv,message", REFUSED, ids=[" ".join(a) for a, _ in REFUSED])
+def test_refused_and_nothing_changed(ws, capsys, argv, message):
+    os.symlink("precious", ws / "link")
+    before = snapshot(ws)
+    rc = main(argv)
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert one_line_error(err) and message in err, err
+    assert snapshot(ws) == before
+
+
+def test_every_writing_command_takes_force():
+    from lfsim.cli import build_parser
+
+    p = build_parser()
+    writing = [["import", "d", "-o", "x"], ["capture", "-o", "x", "--design", "r"], ["learn", "x", "-o", "x"],
+               ["optimise-mask", "d", "-o", "x"], ["reconstruct", "c", "d", "-o", "x"], ["evaluate", "x"],
+               ["render"], ["designs"], ["show-setup", "s", "-o", "x"], ["study"], ["demo"],
+               ["rig", "simulate", "s", "-o", "x"], ["rig", "calibrate", "f", "-o", "x"],
+               ["rig", "training", "f", "-o", "x"], ["rig", "capture", "f", "-o", "x"],
+               ["rig", "reconstruct", "f", "d", "-o", "x"], ["rig", "compare", "s", "d"]]
+    for argv in writing:
+        assert p.parse_args(argv + ["--force"]).force, argv
+
+
+def test_capture_refuses_then_force_replaces_only_its_own_folder(ws, capsys):
+    before = snapshot(ws, skip=["out"])
+    assert main(["capture", *LF, "-o", "out"]) == 0
+    first = snapshot(ws / "out")
+    assert main(["capture", *LF, "-o", "out", "--seed", "3"]) == 2
+    assert snapshot(ws / "out") == first
+    assert main(["capture", *LF, "-o", "out", "--seed", "3", "--force"]) == 0
+    assert Capture.load("out").meta["shots"] == 1
+    assert snapshot(ws, skip=["out"]) == before
+    assert not temporaries(ws)
+
+
+def test_npz_outputs_are_whole_files_with_their_own_name(ws):
+    assert main(["rig", "calibrate", "rig0", "-o", "cal.bin"]) == 0
+    assert os.path.getsize("cal.bin") > 1000
+    z = np.load("cal.bin")
+    assert any(k.startswith("w__") for k in z.files)
+    assert not temporaries(ws)
+    assert main(["rig", "training", "rig0", "-o", "train"]) == 0
+    assert main(["rig", "training", "rig0", "-o", "train"]) == 2
+    assert main(["rig", "training", "rig0", "-o", "train", "--force"]) == 0
+    assert sorted(os.listdir("train")) == ["t.exr"]
+
+
+@pytest.mark.parametrize("umask,fmode,dmode", [(0o022, 0o644, 0o755), (0o002, 0o664, 0o775)])
+def test_outputs_honour_the_umask(ws, umask, fmode, dmode):
+    old = os.umask(umask)
+    try:
+        assert main(["capture", *LF, "-o", "out"]) == 0
+        assert main(["rig", "calibrate", "rig0", "-o", "cal.npz"]) == 0
+        assert main(["designs", "--json", "d.json"]) == 0
+    finally:
+        os.umask(old)
+    assert stat_mode("out") == dmode
+    for p in ["cal.npz", "d.json"] + [os.path.join("out", n) for n in os.listdir("out")]:
+        assert stat_mode(p) == fmode, p
+
+
+def stat_mode(p):
+    return os.stat(p).st_mode & 0o777
+
+
+KILLED = r"""
+import os, sys, time
+from lfsim.output import write_folder, write_file
+parent = sys.argv[1]
+def slow(tmp):
+    open(os.path.join(parent, "ready"), "w").close()
+    time.sleep(60)
+def fill(tmp):
+    open(os.path.join(tmp, "capture.json"), "w").write("{}")
+    write_file(os.path.join(parent, "side.npz"), slow)
+write_folder(os.path.join(parent, "out"), fill, marker="capture.json")
+"""
+
+
+def test_kill_9_mid_write_leaves_nothing_after_the_next_run(ws):
+    p = subprocess.Popen([sys.executable, "-c", KILLED, str(ws)])
+    try:
+        t0 = time.time()
+        while not (ws / "ready").exists():
+            assert time.time() - t0 < 30 and p.poll() is None
+            time.sleep(0.05)
+        assert len(temporaries(ws)) == 2   # the folder and the file beside it
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait()
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert not (ws / "out").exists() and not (ws / "side.npz").exists()
+    assert main(["capture", *LF, "-o", "out"]) == 0   # its next write beside them sweeps them
+    assert not temporaries(ws)
+    Capture.load("out")
+
+
+def test_an_interrupted_forced_replacement_gives_the_old_folder_back(ws):
+    from lfsim.output import PREFIX, sweep
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    aside = ws / f"{PREFIX}{dead.pid}-00ff-old-mine"
+    aside.mkdir()
+    (aside / "capture.json").write_text("{}")
+    sweep(str(ws))
+    assert (ws / "mine" / "capture.json").exists() and not aside.exists()
+
+
+def _run_many(ws, n, extra):
+    cmd = [sys.executable, "-c", "import sys; from lfsim.cli import main; sys.exit(main(sys.argv[1:]))", "capture", *LF, "-o", "shared/out"] + extra
+    env = {**os.environ, "PYTHONPATH": os.getcwd()}
+    ps = [subprocess.Popen(cmd + ["--seed", str(k)], cwd=ws, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True, env=env) for k in range(n)]
+    return [(p.wait(timeout=120), p.stderr.read()) for p in ps]
+
+
+def test_concurrent_writers_never_crash(ws):
+    os.makedirs(ws / "shared")
+    res = _run_many(ws, 3, [])
+    assert all(rc in (0, 2) for rc, _ in res) and any(rc == 0 for rc, _ in res), res
+    assert all("Traceback" not in err and (rc == 0 or one_line_error(err)) for rc, err in res), res
+    Capture.load(str(ws / "shared" / "out"))
+    res = _run_many(ws, 3, ["--force"])
+    assert all(rc == 0 and "Traceback" not in err for rc, err in res), res
+    Capture.load(str(ws / "shared" / "out"))
+    assert not temporaries(ws / "shared")
+
+
+def test_demo_and_study_folders_are_their_own_workspace(ws):
+    from lfsim.errors import LfsimError
+    from lfsim.output import check
+
+    (ws / "demo-out").mkdir()
+    (ws / "demo-out" / "groundtruth.exr").write_bytes(b"")          # an interrupted demo: its own files only
+    assert check("demo-out", folder="report.json", reuse=True, own=("groundtruth.exr", "capture"))
+    (ws / "demo-out" / "mine.txt").write_text("x")
+    with pytest.raises(LfsimError, match="not a folder lfsim wrote"):
+        check("demo-out", folder="report.json", reuse=True, own=("groundtruth.exr", "capture"))
+    (ws / "demo-out" / "report.json").write_text("{}")
+    assert check("demo-out", folder="report.json", reuse=True)
+    with pytest.raises(LfsimError, match="home folder"):
+        check(os.path.expanduser("~"), folder="report.json", force=True)
