@@ -1,8 +1,16 @@
-"""The one capture -> reconstruct -> score loop.
+"""The one capture -> reconstruct -> score loop, with the baselines every result stands beside.
 
 Every caller that scores a reconstruction against a ground truth goes through here: ``lfsim
 evaluate`` (:func:`evaluate`), the error-against-run-time runner (:func:`run_config`), the
-studies (:func:`capture_and_reconstruct`, :func:`run`) and the demo (:func:`score`).
+studies (:func:`capture_and_reconstruct`, :func:`run`) and the demo (:func:`score`,
+:func:`baselines`).
+
+Baselines (:func:`baselines`): the *no-angle* photo (the mask divided out of the coded
+image, copied to every view; :func:`lfsim.solve.no_angle`) and the *linear MMSE*
+reconstruction with the dictionary's training second moments
+(:func:`lfsim.solve.lmmse_reconstruct`).  Reports carry ``psnr_no_angle_y_mean_views``,
+``gain_over_no_angle_db``, ``psnr_lmmse_y_mean_views``, ``gain_over_lmmse_db`` and the
+angular scores (``angular_psnr_db``, ``angular_correlation``; see :mod:`lfsim.metrics`).
 
 Scores come from :func:`lfsim.metrics.lf_scores` (linear values clipped to [0, 1]), with a
 border of one patch width excluded unless stated otherwise.
@@ -25,6 +33,8 @@ from .lightfield import LightField
 from .metrics import lf_scores
 from .optics import CameraDesign, get_design
 from .sensor import IDEAL, SensorModel
+from .solve.baselines import no_angle
+from .solve.lmmse import lmmse_reconstruct
 from .solve.reconstruct import reconstruct
 
 
@@ -63,6 +73,47 @@ def score(reference, reconstruction, border: int = 0) -> dict:
                      border=int(border))
 
 
+def baselines(capture, reference, prior: Dictionary | None, border: int, stride: int = 2) -> dict:
+    """Scores of the no-angle and linear-MMSE baselines of ``capture`` against ``reference``.
+
+    Returns ``{'no_angle': scores, 'lmmse': scores or None, 'lmmse_prior': str, 'time_lmmse_s'}``
+    (``lmmse`` is None without a ``prior``)."""
+    out = {"no_angle": score(reference, no_angle(capture.operator, capture.images), border)}
+    if prior is None:
+        return {**out, "lmmse": None, "lmmse_prior": None, "time_lmmse_s": 0.0}
+    t0 = time.perf_counter()
+    rec = lmmse_reconstruct(capture, prior, stride=stride)
+    return {**out, "lmmse": score(reference, rec, border), "lmmse_prior": prior.second_moments()[1] if
+            prior.moments is None else "training patches", "time_lmmse_s": time.perf_counter() - t0}
+
+
+def with_baselines(scores: dict, base: dict) -> dict:
+    """``scores`` plus the flat baseline keys of the reports (see the module docstring)."""
+    na = base["no_angle"]["psnr_y_mean_views"]
+    lm = base["lmmse"]["psnr_y_mean_views"] if base.get("lmmse") else None
+    out = {**scores, "psnr_no_angle_y_mean_views": na, "gain_over_no_angle_db": scores["psnr_y_mean_views"] - na,
+           "psnr_lmmse_y_mean_views": lm, "gain_over_lmmse_db": None if lm is None else scores["psnr_y_mean_views"] - lm,
+           "angular_psnr_lmmse_db": base["lmmse"]["angular_psnr_db"] if base.get("lmmse") else None,
+           "lmmse_prior": base.get("lmmse_prior")}
+    return out
+
+
+def verdict(scores: dict) -> str:
+    """One line: the reconstruction against its baselines, saying plainly when it loses."""
+    r = scores["psnr_y_mean_views"]
+    na = scores["psnr_no_angle_y_mean_views"]
+    lm = scores.get("psnr_lmmse_y_mean_views")
+    parts = [f"{r:.2f} dB Y mean of views", f"no-angle baseline {na:.2f} dB ({r - na:+.2f} dB)"]
+    if lm is not None:
+        parts.append(f"linear MMSE {lm:.2f} dB ({r - lm:+.2f} dB)")
+    parts.append(f"angular PSNR {scores['angular_psnr_db']:+.2f} dB, angular correlation "
+                 f"{scores['angular_correlation']:.2f}")
+    best = max([("no-angle", na)] + ([("linear MMSE", lm)] if lm is not None else []), key=lambda kv: kv[1])
+    tail = (f"; below the {best[0]} baseline" if r < best[1] else "; beats both baselines" if lm is not None
+            else "; beats the no-angle baseline")
+    return ", ".join(parts) + tail
+
+
 def run(lf, design, dictionary: Dictionary, sensor: SensorModel | None = None, seed: int = 0,
         border: int | None = None, **solve) -> Result:
     """Capture ``lf`` with ``design`` through ``sensor`` (noiseless by default), reconstruct
@@ -97,7 +148,7 @@ def capture_and_reconstruct(lf, design, dictionary, sensor=None, seed: int = 0, 
 def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, sensor=None, solver: str = "omp",
              sparsity: int = 16, lam: float | None = None, stride: int = 1, merge: str = "median", seed: int = 0,
              border: int | None = None, scheduler: str | None = None, patch: int = 7, mask_tile=None,
-             design_overrides=None, return_capture: bool = False, **solve_kw):
+             design_overrides=None, return_capture: bool = False, with_lmmse: bool = True, **solve_kw):
     """Capture ``lightfield`` with ``design``, reconstruct with ``dictionary``, score.
 
     Parameters
@@ -113,13 +164,17 @@ def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, 
         Pixels excluded from the scores (default: the patch size).
     return_capture : bool
         Also return the simulated :class:`~lfsim.io.Capture`.
+    with_lmmse : bool
+        Score the linear-MMSE baseline too (the no-angle baseline is always scored).
 
     Returns
     -------
     report : dict
         ``psnr_rgb, psnr_y_mean_views, psnr_worst_view, psnr_centre_view, ssim_y_mean_views,
-        border_px, time_capture_s, time_reconstruct_s, patches, solver, design, tau, mu`` and
-        more (flat/dark counts, solve statistics).
+        angular_psnr_db, angular_correlation, psnr_no_angle_y_mean_views,
+        gain_over_no_angle_db, psnr_lmmse_y_mean_views, gain_over_lmmse_db, border_px,
+        time_capture_s, time_reconstruct_s, patches, solver, design, tau, mu`` and more
+        (flat/dark counts, solve statistics).
     reconstruction : LightField
     capture : Capture (only with ``return_capture``)
     """
@@ -140,7 +195,9 @@ def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, 
         mu = design_mu(cap.operator, D.atoms, D.p, zero_columns="drop")
     except LfsimError:
         mu = float("nan")
-    out = {**r.scores, "time_capture_s": r.time_capture_s, "time_reconstruct_s": r.time_reconstruct_s,
+    b = D.p if border is None else int(border)
+    base = baselines(cap, lf, D if with_lmmse else None, b, stride=max(1, int(stride)))
+    out = {**with_baselines(r.scores, base), "time_lmmse_s": base["time_lmmse_s"], "time_capture_s": r.time_capture_s, "time_reconstruct_s": r.time_reconstruct_s,
            "patches": rep["patches"], "solver": solver, "design": des.label(), "design_config": des.to_dict(),
            "tau": cap.operator.tau(), "mu": mu,
            "dictionary": {"kind": D.meta.get("kind"), "patch": list(D.patch_shape), "atoms": D.d},

@@ -1,8 +1,13 @@
 """The dictionary file: atoms (n, d) + patch shape + provenance, as ``.npz`` + JSON header.
 
-On disk: ``atoms`` (float32, n x d, one atom per column, rows ordered (py, px, v, u)) and
-``header`` (a JSON string: patch shape, overcompleteness, training sources, learner
-settings, representation error).  The write goes to a temporary file renamed into place.
+On disk: ``atoms`` (float32, n x d, one atom per column, rows ordered (py, px, v, u)),
+``header`` (a JSON string: patch shape, overcompleteness, training sources and the pixel
+scale(s) and disparity range they were taken at, learner settings, representation error)
+and, optionally, ``moments``: a factor ``F`` (n x r) of the training patches' second-moment
+matrix, ``Sigma ~ F F^T``, so that the linear-MMSE baseline needs no training data at
+evaluation time, and ``sheared_*``: the statistics of the disparity-aware prior
+(:class:`~lfsim.atoms.sheared.ShearedPrior`; its scalars under ``sheared_prior`` in the
+header).  A file is the whole prior a reconstruction needs.  The write goes to a temporary file renamed into place.
 """
 
 from __future__ import annotations
@@ -16,8 +21,27 @@ import numpy as np
 from ..errors import LfsimError, check_array
 from ..data import regular_file
 from ..output import write_npz
+from .sheared import ShearedPrior
 
 FORMAT = "lfsim-dictionary/1"
+
+
+def generic_moments(patch_shape, disparity=(-1.0, 1.0), rho: float = 0.85, mean_var: float = 0.1,
+                    detail_var: float = 0.01, steps: int = 9) -> np.ndarray:
+    """Second moments (n, n) of a generic light field patch prior: a constant term
+    (``mean_var``, the patch mean) plus ``detail_var`` times an exponential spatial
+    correlation ``rho ** r`` between samples, where ``r`` is the distance after shifting each
+    view by ``delta`` pixels per view step, averaged over ``steps`` disparities ``delta`` in
+    ``disparity`` (Lambertian scenes at a spread of depths).  Rows ordered (py, px, v, u)."""
+    p, _, V, U = (int(s) for s in patch_shape)
+    y, x, v, u = (a.ravel().astype(np.float64) for a in np.meshgrid(np.arange(p), np.arange(p), np.arange(V) - (V - 1) / 2,
+                                                                   np.arange(U) - (U - 1) / 2, indexing="ij"))
+    K = np.zeros((y.size, y.size))
+    for d in np.linspace(float(disparity[0]), float(disparity[1]), int(steps)):
+        ry = (y[:, None] - y[None]) + d * (v[:, None] - v[None])
+        rx = (x[:, None] - x[None]) + d * (u[:, None] - u[None])
+        K += rho ** np.hypot(ry, rx)
+    return mean_var + detail_var * K / int(steps)
 
 
 @dataclass
@@ -31,11 +55,17 @@ class Dictionary:
     meta : dict
         Provenance: ``kind`` (learned / dct / haar / pca), training sources, learner
         settings, errors.
+    moments : ndarray of shape (n, r), optional
+        Factor of the training patches' second moments, ``Sigma ~ F F^T``.
+    sheared : ShearedPrior, optional
+        The disparity-aware prior learned from the same training light fields.
     """
 
     atoms: np.ndarray
     patch_shape: tuple
     meta: dict = field(default_factory=dict)
+    moments: np.ndarray | None = None
+    sheared: ShearedPrior | None = None
 
     def __post_init__(self):
         ps = tuple(int(s) for s in self.patch_shape)
@@ -48,6 +78,21 @@ class Dictionary:
             raise LfsimError("dictionary: no atoms")
         self.atoms = np.ascontiguousarray(A)
         self.patch_shape = ps
+        if self.moments is not None:
+            F = check_array(self.moments, "dictionary moments", 2)
+            if F.shape[0] != A.shape[0] or F.shape[1] < 1:
+                raise LfsimError(f"dictionary: moments factor has shape {F.shape}, expected ({A.shape[0]}, r)")
+            self.moments = np.ascontiguousarray(F, np.float32)
+
+    def second_moments(self) -> tuple[np.ndarray, str]:
+        """The patch prior ``Sigma`` (n, n) of the linear-MMSE baseline and where it came from:
+        the stored training moments, else the generic parallax prior of
+        :func:`generic_moments` (the dictionary's atoms themselves make a poor prior: their
+        unit norms give the patch mean no more weight than any detail)."""
+        if self.moments is not None:
+            F = self.moments.astype(np.float64)
+            return F @ F.T, "training patches"
+        return generic_moments(self.patch_shape), "generic (exponential correlation, disparity -1..1 px)"
 
     @property
     def n(self) -> int:
@@ -70,8 +115,11 @@ class Dictionary:
         return self.d / self.n
 
     def header(self) -> dict:
-        return {"format": FORMAT, "patch_shape": list(self.patch_shape), "atoms": self.d,
-                "overcompleteness": self.overcompleteness, **self.meta}
+        h = {"format": FORMAT, "patch_shape": list(self.patch_shape), "atoms": self.d,
+             "overcompleteness": self.overcompleteness, **self.meta}
+        if self.sheared is not None:
+            h["sheared_prior"] = self.sheared.header()
+        return h
 
     def save(self, path: str, force: bool = False, inputs=()) -> str:
         """Write the dictionary (npz) under the output rule: an existing file only with ``force``."""
@@ -79,7 +127,12 @@ class Dictionary:
         if not path.endswith(".npz"):
             raise LfsimError(f"{path}: a dictionary file must end in .npz")
         header = np.array(json.dumps(self.header()))
-        return write_npz(path, {"atoms": self.atoms, "header": header}, compressed=False, force=force, inputs=inputs)
+        arrays = {"atoms": self.atoms, "header": header}
+        if self.moments is not None:
+            arrays["moments"] = self.moments
+        if self.sheared is not None:
+            arrays.update(self.sheared.to_arrays())
+        return write_npz(path, arrays, compressed=False, force=force, inputs=inputs)
 
     @classmethod
     def load(cls, path: str) -> "Dictionary":
@@ -89,12 +142,17 @@ class Dictionary:
         try:
             z = np.load(path, allow_pickle=False)
             atoms, header = z["atoms"], json.loads(str(z["header"]))
+            moments = z["moments"] if "moments" in z.files else None
+            sheared = ShearedPrior.from_arrays(z, header["sheared_prior"]) if "sheared_prior" in header else None
+        except LfsimError as e:
+            raise LfsimError(f"{path}: {e}") from None
         except Exception as e:
             raise LfsimError(f"{path}: not a dictionary file ({type(e).__name__}: {e})") from None
         if header.get("format") != FORMAT:
             raise LfsimError(f"{path}: unknown dictionary format {header.get('format')!r}")
-        meta = {k: v for k, v in header.items() if k not in ("format", "patch_shape", "atoms", "overcompleteness")}
-        return cls(atoms, tuple(header["patch_shape"]), meta)
+        meta = {k: v for k, v in header.items()
+                if k not in ("format", "patch_shape", "atoms", "overcompleteness", "sheared_prior")}
+        return cls(atoms, tuple(header["patch_shape"]), meta, moments, sheared)
 
     def __repr__(self) -> str:
         return (f"Dictionary({self.meta.get('kind', '?')}, patch {self.patch_shape}, {self.d} atoms, "

@@ -15,13 +15,13 @@ import numpy as np
 from ..data import cache_dir  # noqa: F401
 from ..errors import LfsimError
 from ..io import load_lightfield  # noqa: F401  (re-exported for the studies)
-from .dictionary import Dictionary
-from .coreset import StreamingCoreset
-from .learn import DictionaryLearner
-from .bases import dct4
+from ..metrics import luma
 from ..data import shared_lightfield
-from .bases import dct4, haar4, pca_basis
-from .bases import ANALYTIC
+from .bases import ANALYTIC, dct4, haar4, pca_basis
+from .coreset import StreamingCoreset
+from .dictionary import Dictionary
+from .learn import DictionaryLearner
+from .sheared import train_sheared_prior
 
 
 def random_patches(data: np.ndarray, p: int, count: int, rng: np.random.Generator) -> np.ndarray:
@@ -42,6 +42,30 @@ def random_patches(data: np.ndarray, p: int, count: int, rng: np.random.Generato
     t = a[:, :, ys[:, None, None] + ar[None, :, None], xs[:, None, None] + ar[None, None, :], cs[:, None, None]]
     # adjacent advanced indices stay in place: t is (V, U, count, p, p)
     return np.ascontiguousarray(t.transpose(2, 3, 4, 0, 1)).reshape(count, -1)
+
+
+def moments_factor(X: np.ndarray, energy: float = 0.9999, max_rank: int = 512) -> np.ndarray:
+    """A factor ``F`` (n, r) of the second moments ``X^T X / N`` of patches ``X`` (N, n):
+    the leading eigenvectors scaled by the square roots of their eigenvalues, enough of them
+    to hold ``energy`` of the trace (at most ``max_rank``)."""
+    X = np.asarray(X, np.float64)
+    if X.ndim != 2 or X.shape[0] < 1:
+        raise LfsimError(f"moments: expected patches (N, n), got shape {X.shape}")
+    S = X.T @ X / X.shape[0]
+    w, U = np.linalg.eigh(S)
+    w, U = np.clip(w[::-1], 0, None), U[:, ::-1]
+    c = np.cumsum(w) / max(w.sum(), 1e-30)
+    r = int(min(max_rank, max(1, np.searchsorted(c, energy) + 1), len(w)))
+    return (U[:, :r] * np.sqrt(w[:r])).astype(np.float32)
+
+
+def patch_moments(lightfields, p: int, count: int = 50_000, seed: int = 0, **kw) -> np.ndarray:
+    """:func:`moments_factor` of ``count`` random (not coreset) patches of ``lightfields``."""
+    rng = np.random.default_rng([int(seed), 7])
+    lfs = [getattr(lf, "data", lf) for lf in lightfields]
+    per = [count // len(lfs) + (1 if i < count % len(lfs) else 0) for i in range(len(lfs))]
+    X = np.concatenate([random_patches(a, p, k, rng) for a, k in zip(lfs, per) if k > 0])
+    return moments_factor(X, **kw)
 
 
 def training_patches(lightfields, p: int, n_random: int, n_coreset: int | None, rng: np.random.Generator):
@@ -69,8 +93,12 @@ DEMO_SETTINGS = {"patch": 7, "views": 5, "atoms": 1225, "sparsity": 8, "random":
 
 def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000, coreset_size: int = 50_000,
                      random_count: int | None = None, sparsity: int = 8, epochs: int = 10, seed: int = 0,
-                     verbose: int = 0, scale: float | None = None, init: str = "dct") -> Dictionary:
-    """Learn a :class:`Dictionary` from light field files/folders (or LightField objects)."""
+                     verbose: int = 0, scale: float | None = None, init: str = "dct",
+                     sheared: bool = True) -> Dictionary:
+    """Learn a :class:`Dictionary` from light field files/folders (or LightField objects):
+    the atoms, the training patches' second moments (the linear-MMSE baseline's prior) and,
+    with ``sheared``, the disparity-aware prior (:func:`lfsim.atoms.sheared.train_sheared_prior`,
+    on the luma of the training light fields, same patch size)."""
 
     rng = np.random.default_rng(seed)
     lfs, names = [], []
@@ -98,8 +126,24 @@ def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000
     meta = {"kind": "learned", "sources": names,
             "learner": {"algorithm": "approximate K-SVD + batched OMP", "init": init, "sparsity": sparsity, "epochs": epochs,
                         "random_patches": nr, "coreset": len(X), "seed": seed},
-            "train_error": est.error_[-1] if est.error_ else None, "learn_time_s": time.perf_counter() - t0}
-    return Dictionary(est.atoms_, (patch, patch, V, U), meta)
+            "train_error": est.error_[-1] if est.error_ else None, "learn_time_s": time.perf_counter() - t0,
+            "scales": [scale if scale is not None else 1.0], "moments": "random patches"}
+    sh = None
+    if sheared and min(min(lf.shape[2:4]) for lf in lfs) < 2 * (patch + 1) + 1:
+        if verbose:
+            print("sheared prior: training light fields too small for it; not learned", flush=True)
+    elif sheared:
+        t1 = time.perf_counter()
+        sh = train_sheared_prior([_luma(lf) for lf in lfs], patch=patch, seed=seed, sources=names)
+        if verbose:
+            print(f"sheared prior: rho {sh.rho:.4f}, disparity range {sh.meta['disparity_range']} px per view, "
+                  f"in {time.perf_counter() - t1:.1f} s", flush=True)
+    return Dictionary(est.atoms_, (patch, patch, V, U), meta, patch_moments(lfs, patch, 50_000, seed), sh)
+
+
+def _luma(lf) -> np.ndarray:
+    a = np.asarray(getattr(lf, "data", lf), np.float32)
+    return luma(a)[..., None] if a.ndim == 5 else a
 
 
 def demo_dictionary(verbose: bool = True, refresh: bool = False) -> Dictionary:

@@ -1,4 +1,22 @@
-"""Patchwise sparse reconstruction of a :class:`~lfsim.io.Capture` (paper Sec. 3.3).
+"""Reconstruction of a :class:`~lfsim.io.Capture`: one entry point, several methods.
+
+:func:`reconstruct` takes a capture and a prior (a :class:`~lfsim.atoms.dictionary.Dictionary`
+file holds atoms, training moments and the disparity-aware prior) and a ``method``:
+
+* ``atoms`` - the paper's method, patchwise sparse coding over light field atoms (below);
+* ``atoms+mean`` - the same, then held to the data in the view-mean direction
+  (:func:`lfsim.solve.baselines.hold_view_mean`);
+* ``sheared`` - the posterior mean under the sheared Gaussian scale mixture
+  (:mod:`lfsim.solve.sheared`), with the dictionary's trained prior;
+* ``sheared-capture`` - the same with a prior made from the capture alone (no training data);
+* ``lmmse`` - the linear MMSE estimate with the dictionary's training moments
+  (:mod:`lfsim.solve.lmmse`);
+* ``no-angle`` - the baseline itself (the mask divided out, copied to every view).
+
+Every method returns ``(LightField, report)``; the report names the method and its times.
+
+The paper's method (Sec. 3.3)
+-----------------------------
 
 For every sensor patch ``y_b`` (all shots, one colour channel) at a stride, find sparse
 codes ``x_b`` with ``y_b ~ Phi_b D x_b`` and take ``D x_b`` as the 4D patch estimate; the
@@ -38,6 +56,9 @@ from ..sparse.ops import KeyedMatrices, PixelwiseBatch, SharedMatrix
 from ..sparse.coders import GREEDY, L1, METHODS, SolveStats, sparse_code
 from ..io.capture import Capture
 from ..lightfield import Geometry, LightField
+from .baselines import hold_view_mean, no_angle
+from .lmmse import lmmse_reconstruct
+from .sheared import reconstruct_sheared
 
 MERGES = ("median", "mean")
 
@@ -206,14 +227,61 @@ def _check_settings(solver, sparsity, lam, tol, stride, merge):
         raise LfsimError(f"tol must be finite and >= 0, got {tol}")
 
 
-def reconstruct(capture, dictionary: Dictionary, solver: str = "omp", sparsity: int = 16, lam: float | None = None,
-                tol: float = 0.0, stride: int = 1, merge: str = "median", flat_tol: float = 1e-4,
-                dark_level: float = 0.0, tile_patches: int | None = None, scheduler: str | None = None,
-                batch: int = 1024, max_iter: int = 300, clip: bool = True, progress: bool = False):
+#: reconstruction methods (see the module docstring)
+RECONSTRUCTIONS = ("atoms", "atoms+mean", "sheared", "sheared-capture", "lmmse", "no-angle")
+#: the best measured default of ``lfsim reconstruct`` / ``evaluate`` and the demo (README, "Parallax")
+DEFAULT_METHOD = "sheared-capture"
+
+
+def _other_method(capture, dictionary, method, stride, progress, **kw):
+    t0 = time.perf_counter()
+    op, images = capture.operator, np.asarray(capture.images, np.float32)
+    info = {}
+    if method == "no-angle":
+        data = no_angle(op, images)
+    elif method == "lmmse":
+        data = lmmse_reconstruct(capture, dictionary, stride=stride)
+    else:
+        prior = None
+        if method == "sheared":
+            prior = dictionary.sheared if dictionary is not None else None
+            if prior is None:
+                raise LfsimError("reconstruct: method 'sheared' needs a dictionary file with a sheared prior "
+                                 "(lfsim learn writes one); 'sheared-capture' needs none")
+        allowed = {"mode", "adapt", "hold_mean", "noise", "key_chunk", "min_weight", "oracle_disparity", "clip"}
+        bad = set(kw) - allowed
+        if bad:
+            raise LfsimError(f"reconstruct: method {method!r} takes no option(s) {', '.join(sorted(bad))}")
+        if progress:
+            print(f"  sheared Gaussian scale mixture, stride {stride}, prior "
+                  f"{'from the capture' if prior is None else 'trained'}", flush=True)
+        data, info = reconstruct_sheared(capture, prior, stride=stride, **kw)
+    dt = time.perf_counter() - t0
+    report = {"method": method, "stride": int(stride), "time_total_s": dt, "time_solve_s": dt, "time_merge_s": 0.0,
+              "shots": int(images.shape[0]), "channels": int(images.shape[-1]),
+              **{k: v for k, v in info.items() if k not in ("disparity", "positions")}}
+    if "disparity" in info:
+        d = info["disparity"]
+        report["disparity_px_per_view"] = {"median": float(np.median(d)), "p2": float(np.percentile(d, 2)),
+                                           "p98": float(np.percentile(d, 98))}
+    geo = Geometry(source={"reconstruction": {"method": method, "stride": int(stride)},
+                           "capture": capture.meta.get("source")})
+    return LightField(np.ascontiguousarray(data, np.float32), geo), report
+
+
+def reconstruct(capture, dictionary: Dictionary | None, solver: str = "omp", sparsity: int = 16,
+                lam: float | None = None, tol: float = 0.0, stride: int = 1, merge: str = "median",
+                flat_tol: float = 1e-4, dark_level: float = 0.0, tile_patches: int | None = None,
+                scheduler: str | None = None, batch: int = 1024, max_iter: int = 300, clip: bool = True,
+                progress: bool = False, *, method: str = "atoms", **method_kw):
     """Reconstruct the light field of a capture; returns ``(LightField, report)``.
 
     Parameters
     ----------
+    method : one of :data:`RECONSTRUCTIONS`
+        ``atoms`` (the paper's sparse coding, the default of this function) uses every
+        parameter below; the others use ``stride`` (and ``method_kw``, see
+        :func:`lfsim.solve.sheared.reconstruct_sheared`) and ignore the solver settings.
     capture : Capture
         Sensor images (S, H, W, C) and their operator (any number of shots).
     dictionary : Dictionary
@@ -247,6 +315,18 @@ def reconstruct(capture, dictionary: Dictionary, solver: str = "omp", sparsity: 
 
     if not isinstance(capture, Capture):
         raise LfsimError("reconstruct: expected a Capture")
+    if method not in RECONSTRUCTIONS:
+        raise LfsimError(f"reconstruct: unknown method {method!r}; known: {', '.join(RECONSTRUCTIONS)}")
+    if not isinstance(stride, (int, float, np.integer, np.floating)) or int(stride) != stride or stride < 1:
+        raise LfsimError(f"stride must be a positive integer, got {stride}")
+    if method in ("sheared", "sheared-capture", "lmmse", "no-angle"):
+        if dictionary is not None and not isinstance(dictionary, Dictionary):
+            raise LfsimError("reconstruct: expected a Dictionary")
+        if method == "lmmse" and dictionary is None:
+            raise LfsimError("reconstruct: method 'lmmse' needs a dictionary (its training moments)")
+        return _other_method(capture, dictionary, method, int(stride), progress, **method_kw)
+    if method_kw:
+        raise LfsimError(f"reconstruct: method {method!r} takes no option(s) {', '.join(sorted(method_kw))}")
     if not isinstance(dictionary, Dictionary):
         raise LfsimError("reconstruct: expected a Dictionary")
     _check_settings(solver, sparsity, lam, tol, stride, merge)
@@ -334,12 +414,14 @@ def reconstruct(capture, dictionary: Dictionary, solver: str = "omp", sparsity: 
     bad = ~np.isfinite(data)
     if bad.any():  # cannot happen with finite inputs; never let NaN reach an output
         raise LfsimError(f"reconstruct: {int(bad.sum())} non-finite values produced (solver {solver})")
+    if method == "atoms+mean":
+        data = hold_view_mean(op, images, data)
     if clip:
         np.maximum(data, 0.0, out=data)
     t_merge = time.perf_counter() - t1
     st = SolveStats.concat(stats_all, solver)
     report = {
-        "solver": solver, "sparsity": int(sparsity) if solver in GREEDY else None, "lam": lam, "tol": tol,
+        "method": method, "solver": solver, "sparsity": int(sparsity) if solver in GREEDY else None, "lam": lam, "tol": tol,
         "stride": int(stride), "merge": merge, "patch": list(dictionary.patch_shape), "atoms": dictionary.d,
         "patches": int(grid.n_patches * C), "patches_per_channel": int(grid.n_patches), "channels": int(C),
         "shots": int(S), "distinct_patch_matrices": (len(pb.shared_ops) if pb.period is not None else int(grid.n_patches)),

@@ -1,0 +1,294 @@
+"""A disparity-aware patch prior: the sheared Gaussian scale mixture (SGSM).
+
+Inside a ``p x p`` window a light field is modelled as Lambertian with one disparity
+``delta`` (pixels per view step), plus a small view-dependent residual::
+
+    l_j(x) = mu + f_j(x),     f ~ N(0, s^2 (Sigma_delta + rho I)),
+    Sigma_delta[(x, j), (y, k)] = R(x - y + delta (r_j - r_k)),
+
+with ``r_j = (v - V//2, u - U//2)`` the view offset, ``R`` the normalised, stationary
+autocovariance of the centre view's texture (local mean removed), ``s^2`` the window's
+contrast (a scale mixture over a log grid), ``rho`` the relative non-Lambertian residual and
+``mu`` the window mean (flat prior).  A class is one ``(delta, s^2)`` pair; the disparity
+classes carry a prior ``p(delta)`` learned from training light fields (or uniform).
+
+This is a Gaussian-mixture / piecewise-linear estimator in the sense of Yu, Sapiro and
+Mallat (2012), with the mixture components indexed by depth: each component is the
+covariance of a fronto-parallel texture sheared by one disparity.  The texture statistics
+``R`` are scale-free to estimate -- they can come from the coded capture's own no-angle
+image -- so the prior travels across pixel scales better than learned 4D atoms.
+
+The reconstruction that uses it is :func:`lfsim.solve.sheared.reconstruct_sheared`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.ndimage import gaussian_filter, map_coordinates, uniform_filter
+from scipy.ndimage import shift as nd_shift
+
+from ..errors import LfsimError, check_array
+
+
+def default_disparities(max_disparity: float = 3.0, step: float = 0.25, fine: float = 0.125,
+                        fine_range: float = 1.0) -> np.ndarray:
+    """Disparity classes (px per view step): ``step`` apart up to ``+-max_disparity``,
+    ``fine`` apart within ``+-fine_range``."""
+    a = np.arange(-max_disparity, max_disparity + 1e-9, step)
+    b = np.arange(-fine_range, fine_range + 1e-9, fine)
+    return np.unique(np.round(np.concatenate([a, b]), 6))
+
+
+@dataclass
+class ShearedPrior:
+    """Statistics of the sheared Gaussian scale mixture (see the module docstring).
+
+    Attributes
+    ----------
+    R : ndarray of shape (2L+1, 2L+1)
+        Normalised centre-view autocovariance (``R[L, L] = 1``), lags ``-L..L``.
+    patch : int
+    disparities : ndarray
+        Disparity classes, pixels per view step.
+    scales : ndarray
+        Contrast variances ``s^2`` (uniform prior in log).
+    rho : float
+        Per-ray non-Lambertian residual variance relative to ``s^2``.
+    log_prior : ndarray or None
+        Log prior over the disparity classes (None: uniform).
+    meta : dict
+        Provenance (training light fields, their scales and disparity range).
+    """
+
+    R: np.ndarray
+    patch: int
+    disparities: np.ndarray
+    scales: np.ndarray
+    rho: float
+    log_prior: np.ndarray | None = None
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.R = check_array(np.asarray(self.R, np.float64), "sheared prior R", 2)
+        if self.R.shape[0] != self.R.shape[1] or self.R.shape[0] % 2 == 0:
+            raise LfsimError(f"sheared prior: R must be square with odd side, got {self.R.shape}")
+        self.disparities = check_array(np.asarray(self.disparities, np.float64).ravel(), "sheared prior disparities")
+        self.scales = check_array(np.asarray(self.scales, np.float64).ravel(), "sheared prior scales", nonneg=True)
+        if self.disparities.size < 1 or self.scales.size < 1 or not (self.scales > 0).all():
+            raise LfsimError("sheared prior: needs at least one disparity and positive scales")
+        if int(self.patch) != self.patch or self.patch < 2:
+            raise LfsimError(f"sheared prior: patch must be an integer >= 2, got {self.patch}")
+        self.patch = int(self.patch)
+        if not (np.isfinite(self.rho) and self.rho >= 0):
+            raise LfsimError(f"sheared prior: rho must be finite and >= 0, got {self.rho}")
+        if self.log_prior is not None:
+            lp = np.asarray(self.log_prior, np.float64).ravel()
+            if lp.shape != self.disparities.shape or np.isnan(lp).any():
+                raise LfsimError(f"sheared prior: log_prior has shape {lp.shape}, expected {self.disparities.shape}")
+            self.log_prior = lp
+
+    @property
+    def lag(self) -> int:
+        return (self.R.shape[0] - 1) // 2
+
+    def replace(self, **kw) -> "ShearedPrior":
+        return dataclasses.replace(self, **kw)
+
+    def to_arrays(self, prefix: str = "sheared_") -> dict:
+        """Arrays for a dictionary file (``rho``, ``patch`` and ``meta`` go in its header)."""
+        out = {prefix + "R": self.R, prefix + "disparities": self.disparities, prefix + "scales": self.scales}
+        if self.log_prior is not None:
+            out[prefix + "log_prior"] = self.log_prior
+        return out
+
+    def header(self) -> dict:
+        return {"patch": self.patch, "rho": float(self.rho), **self.meta}
+
+    @classmethod
+    def from_arrays(cls, z, header: dict, prefix: str = "sheared_") -> "ShearedPrior":
+        lp = z[prefix + "log_prior"] if prefix + "log_prior" in z else None
+        meta = {k: v for k, v in header.items() if k not in ("patch", "rho")}
+        return cls(z[prefix + "R"], int(header["patch"]), z[prefix + "disparities"], z[prefix + "scales"],
+                   float(header["rho"]), lp, meta)
+
+
+def autocovariance(img: np.ndarray, lag: int, highpass: float) -> np.ndarray:
+    """Normalised autocovariance (2 lag + 1, 2 lag + 1) of a 2D image after removing its local
+    mean (Gaussian of sigma ``highpass``); unbiased (divided by the overlap count)."""
+    x = np.asarray(img, np.float64)
+    if x.ndim != 2:
+        raise LfsimError(f"autocovariance: expected a 2D image, got shape {x.shape}")
+    x = x - gaussian_filter(x, highpass, mode="reflect")
+    H, W = x.shape
+    if 2 * lag + 1 > min(H, W):
+        raise LfsimError(f"autocovariance: lag {lag} needs an image of at least {2 * lag + 1} px, got {W}x{H}")
+    F = np.fft.rfft2(x, s=(2 * H, 2 * W))
+    ac = np.fft.irfft2(np.abs(F) ** 2, s=(2 * H, 2 * W))
+    one = np.fft.rfft2(np.ones_like(x), s=(2 * H, 2 * W))
+    cnt = np.fft.irfft2(np.abs(one) ** 2, s=(2 * H, 2 * W))
+    ac = np.fft.fftshift(ac / np.maximum(cnt, 1.0))
+    R = ac[H - lag:H + lag + 1, W - lag:W + lag + 1]
+    R = 0.5 * (R + R[::-1, ::-1])
+    if not R[lag, lag] > 0:
+        raise LfsimError("autocovariance: the image has no texture (zero variance after the local mean)")
+    return R / R[lag, lag]
+
+
+def prior_lag(patch: int, views: int, disparities) -> int:
+    """Lags the autocovariance must cover for ``patch``, ``views`` and the disparity classes."""
+    return int(patch - 1 + int(np.ceil((views - 1) * np.abs(np.asarray(disparities)).max())) + 2)
+
+
+def fit_disparities(disparities, patch: int, views: int, side: int) -> np.ndarray:
+    """The classes of ``disparities`` whose autocovariance lags fit an image of ``side`` px
+    (``2 lag + 1 <= side``); raises when not even disparity 0 fits."""
+    d = np.asarray(disparities, np.float64)
+    room = (side - 1) // 2 - (patch - 1) - 2
+    if room < 0:
+        raise LfsimError(f"sheared prior: a {side} px image is too small for {patch} px windows "
+                         f"(needs at least {2 * (patch + 1) + 1} px)")
+    return d[np.ceil((views - 1) * np.abs(d)) <= room]
+
+
+def sheared_covariance(R: np.ndarray, p: int, V: int, U: int, delta: float) -> np.ndarray:
+    """``Sigma_delta`` (n, n), ``n = p p V U``, rows ordered (py, px, v, u): the covariance of a
+    texture with autocovariance ``R`` seen through ``V x U`` views at disparity ``delta``
+    (cubic interpolation of ``R`` at the sheared lags)."""
+    L = (R.shape[0] - 1) // 2
+    py, px = np.mgrid[:p, :p]
+    rv, ru = np.mgrid[:V, :U]
+    rv = (rv - V // 2).ravel()
+    ru = (ru - U // 2).ravel()
+    Ty = (py.ravel()[:, None] + delta * rv[None, :]).ravel()
+    Tx = (px.ravel()[:, None] + delta * ru[None, :]).ravel()
+    dy = Ty[:, None] - Ty[None, :] + L
+    dx = Tx[:, None] - Tx[None, :] + L
+    S = map_coordinates(R, [dy.ravel(), dx.ravel()], order=3, mode="nearest").reshape(dy.shape)
+    return 0.5 * (S + S.T)
+
+
+def lambertian_fit(lf, disparities, patch: int = 7) -> dict:
+    """Fit ``l_j(x) = c(x + delta r_j)`` per ``patch x patch`` window to a known light field.
+
+    Returns ``disparity`` (H, W), the best class per window centre; ``residual`` (H, W),
+    the mean per-ray squared residual of that fit; ``local_var`` (H, W), the centre view's
+    local variance; ``lf`` (V, U, H, W), the best one-depth re-projection per pixel (what a
+    one-depth-per-window model can express at best).  Training statistics and oracle bounds
+    only: it needs the ground truth.
+    """
+    a = np.asarray(lf, np.float64)
+    if a.ndim == 5:
+        a = a[..., 0]
+    if a.ndim != 4:
+        raise LfsimError(f"lambertian fit: expected a (V, U, H, W[, C]) light field, got shape {a.shape}")
+    V, U, H, W = a.shape
+    rv = np.arange(V) - V // 2
+    ru = np.arange(U) - U // 2
+    best = np.full((H, W), np.inf)
+    bd = np.zeros((H, W))
+    blf = a.copy()
+    for dl in disparities:
+        al = np.stack([[nd_shift(a[v, u], (dl * rv[v], dl * ru[u]), order=3, mode="nearest") for u in range(U)]
+                       for v in range(V)])
+        c = al.mean(axis=(0, 1))
+        rec = np.stack([[nd_shift(c, (-dl * rv[v], -dl * ru[u]), order=3, mode="nearest") for u in range(U)]
+                        for v in range(V)])
+        res = uniform_filter(((a - rec) ** 2).mean(axis=(0, 1)), patch, mode="nearest")
+        upd = res < best
+        best[upd] = res[upd]
+        bd[upd] = dl
+        blf[:, :, upd] = rec[:, :, upd]
+    cv = a[V // 2, U // 2]
+    m = uniform_filter(cv, patch, mode="nearest")
+    lv = np.maximum(uniform_filter(cv * cv, patch, mode="nearest") - m * m, 0)
+    return {"disparity": bd, "residual": best, "local_var": lv, "lf": blf}
+
+
+def train_sheared_prior(lightfields, patch: int = 7, disparities=None, scales=None, highpass: float | None = None,
+                        rho: float | None = None, rho_sample: int = 4000, seed: int = 0,
+                        learn_disparity_prior: bool = True, uniform_mix: float = 0.1,
+                        sources: list | None = None) -> ShearedPrior:
+    """Learn ``R``, ``rho`` and ``p(delta)`` from training light fields.
+
+    Parameters
+    ----------
+    lightfields : sequence of LightField or ndarray (V, U, H, W[, C])
+        Training light fields (luma or the first channel is used), ideally at the pixel
+        scale(s) of the captures to be reconstructed.
+    patch : int
+    disparities : array-like, optional
+        Disparity classes (default :func:`default_disparities`).
+    scales : array-like, optional
+        ``s^2`` grid (default ``geomspace(1e-6, 0.1, 16)``).
+    highpass : float, optional
+        Sigma of the local-mean removal before the autocovariance (default ``patch``).
+    rho : float, optional
+        Fix the non-Lambertian residual instead of learning it (median over windows of the
+        one-depth fit's residual relative to the local variance).
+    learn_disparity_prior : bool
+        ``p(delta)`` from the per-window Lambertian fits (each light field weighted
+        equally), mixed with a uniform prior of weight ``uniform_mix``; else uniform.
+    seed : int
+    sources : list, optional
+        Names recorded in the prior's provenance.
+    """
+    lfs = [np.asarray(getattr(lf, "data", lf), np.float32) for lf in lightfields]
+    if not lfs:
+        raise LfsimError("sheared prior: no training light fields")
+    disp = default_disparities() if disparities is None else np.asarray(disparities, np.float64)
+    sc = np.geomspace(1e-6, 0.1, 16) if scales is None else np.asarray(scales, np.float64)
+    V = lfs[0].shape[0]
+    disp = fit_disparities(disp, patch, V, min(min(a.shape[2:4]) for a in lfs))
+    L = prior_lag(patch, V, disp)
+    hp = float(patch if highpass is None else highpass)
+    Rs, rhos = [], []
+    hist = np.zeros(len(disp))
+    dmin, dmax = [], []
+    rng = np.random.default_rng(seed)
+    for a in lfs:
+        if a.ndim == 5:
+            a = a[..., 0]
+        if a.ndim != 4:
+            raise LfsimError(f"sheared prior: training light field has shape {a.shape}, expected (V, U, H, W[, C])")
+        Vv, Uu = a.shape[:2]
+        Rs.append(autocovariance(a[Vv // 2, Uu // 2], L, hp))
+        if rho is None or learn_disparity_prior:
+            fit = lambertian_fit(a, disp, patch)
+            ok = fit["local_var"] > 1e-5
+            r = fit["residual"] / np.maximum(fit["local_var"], 1e-8)
+            if ok.any():
+                dmin.append(float(np.percentile(fit["disparity"][ok], 2)))
+                dmax.append(float(np.percentile(fit["disparity"][ok], 98)))
+            if learn_disparity_prior:
+                idx = np.abs(disp[None, :] - fit["disparity"][ok][:, None]).argmin(1)
+                hist += np.bincount(idx, minlength=len(disp)) / max(idx.size, 1)
+            vals = r[ok]
+            if vals.size:
+                rhos.append(float(np.median(rng.choice(vals, min(rho_sample, vals.size), replace=False))))
+    R = np.mean(Rs, axis=0)
+    rho_v = float(rho if rho is not None else (np.median(rhos) if rhos else 0.01))
+    logp = None
+    if learn_disparity_prior and hist.sum() > 0:
+        pr = hist / hist.sum()
+        pr = (1 - uniform_mix) * pr + uniform_mix / len(disp)
+        logp = np.log(pr)
+    meta = {"training_lightfields": len(lfs), "sources": list(sources or []), "highpass": hp,
+            "disparity_range": [min(dmin), max(dmax)] if dmin else None,
+            "learned_disparity_prior": bool(logp is not None)}
+    return ShearedPrior(R, int(patch), disp, sc, rho_v, logp, meta)
+
+
+def capture_prior(image: np.ndarray, patch: int = 7, views: int = 5, disparities=None, scales=None,
+                  rho: float = 0.06, highpass: float | None = None) -> ShearedPrior:
+    """A prior from one 2D image alone (the no-angle image of a capture): its own texture
+    statistics, uniform ``p(delta)`` and a stated ``rho``.  No training data; the pixel scale
+    is the capture's own."""
+    disp = default_disparities() if disparities is None else np.asarray(disparities, np.float64)
+    disp = fit_disparities(disp, patch, views, min(np.shape(image)))
+    sc = np.geomspace(1e-6, 0.1, 16) if scales is None else np.asarray(scales, np.float64)
+    hp = float(patch if highpass is None else highpass)
+    R = autocovariance(image, prior_lag(patch, views, disp), hp)
+    return ShearedPrior(R, int(patch), disp, sc, float(rho), None, {"source": "capture", "highpass": hp})

@@ -1,0 +1,234 @@
+"""Disparity-aware reconstruction: the posterior mean under the sheared Gaussian scale mixture.
+
+Each sensor patch ``y`` (all shots) of a per-pixel coded camera is
+``y = Phi_p (mu 1 + f) + e`` with ``f ~ N(0, s^2 (Sigma_delta + rho I))`` for a class
+``(delta, s^2)`` of :class:`~lfsim.atoms.sheared.ShearedPrior` and ``e ~ N(0, sigma^2 I)``.
+
+1. The patch mean ``mu`` has a flat prior: it is projected out of ``y`` with
+   ``Pi = I - q q^T`` (``q`` the normalised ``Phi_p 1``).
+2. Per distinct patch matrix (a tiled mask has ``T x T``) and disparity, the projected
+   covariance ``Pi Phi_p (Sigma_delta + rho I) Phi_p^T Pi = U diag(lambda) U^T`` is
+   diagonalised once; every class's exact Gaussian evidence for every patch then costs
+   ``O(m)``: ``log p(y | delta, s) = -1/2 sum_k [z_k^2 / (s^2 lambda_k + sigma^2) +
+   log(s^2 lambda_k + sigma^2)]`` with ``z = U^T Pi y``.
+3. The estimate is the posterior mean over all classes (``mode='soft'``) or over the scales
+   of the most probable disparity (``mode='map'``); each class contributes its Wiener
+   estimate ``(Sigma_delta + rho I) Phi_p^T Pi U diag(s^2 / (s^2 lambda + sigma^2)) z``.
+4. ``mu`` is fitted to the residual by least squares, overlapping patches are averaged, and
+   the result is held to the data (:func:`lfsim.solve.baselines.hold_view_mean`): its view
+   mean comes from the coded image, only its parallax from the prior.
+
+Cost: about (distinct patch matrices) x (disparity classes) eigen-decompositions of
+``m x m`` matrices plus batched products over patches.  An untiled (calibrated) operator has
+one patch matrix per patch and costs proportionally more.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+
+from ..atoms.patches import PatchGrid
+from ..atoms.sheared import ShearedPrior, autocovariance, capture_prior, sheared_covariance
+from ..errors import LfsimError
+from .baselines import hold_view_mean, view_mean
+from .lmmse import noise_sigma
+
+MODES = ("soft", "map")
+
+
+def adapt_prior(prior: ShearedPrior, op, images, weight: float = 1.0) -> ShearedPrior:
+    """Empirical-Bayes texture statistics: blend (``weight`` in [0, 1]; 1 replaces) the trained
+    autocovariance with that of the capture's own no-angle image.  Uses the measurement only."""
+    if not 0 <= weight <= 1:
+        raise LfsimError(f"sheared prior: adapt weight must lie in [0, 1], got {weight}")
+    n = view_mean(op, images)[..., 0]
+    if 2 * prior.lag + 1 > min(n.shape):  # a capture too small for the prior's lags keeps the trained R
+        return prior
+    Rn = autocovariance(n, prior.lag, float(prior.meta.get("highpass", prior.patch)))
+    R = (1 - weight) * prior.R + weight * Rn
+    return prior.replace(R=R / R[prior.lag, prior.lag], meta={**prior.meta, "adapted": float(weight)})
+
+
+def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int = 2, mode: str = "soft",
+                        adapt: float = 1.0, hold_mean: bool = True, noise: float | None = None,
+                        key_chunk: int = 128, min_weight: float = 1e-4, oracle_disparity=None, clip: bool = True):
+    """Reconstruct a capture's light field with the sheared Gaussian scale mixture.
+
+    Parameters
+    ----------
+    capture : Capture
+        Sensor images (S, H, W, C) and a per-pixel operator (any number of shots).
+    prior : ShearedPrior, optional
+        Trained statistics (:func:`lfsim.atoms.sheared.train_sheared_prior`); without one, a
+        prior is made from the capture alone (:func:`lfsim.atoms.sheared.capture_prior`).
+    stride : int
+        Patch stride.
+    mode : 'soft' or 'map'
+    adapt : float
+        Weight of the capture's own texture statistics in ``R`` (:func:`adapt_prior`).
+    hold_mean : bool
+        Hold the merged estimate to the data (see the module docstring).
+    noise : float, optional
+        Noise standard deviation in image units (default: from the capture's sensor,
+        :func:`lfsim.solve.lmmse.noise_sigma`).
+    key_chunk : int
+        Distinct patch matrices processed together (memory ~ key_chunk * n * m floats).
+    min_weight : float
+        Disparity classes whose posterior never exceeds this skip the second pass.
+    oracle_disparity : ndarray (H, W), optional
+        Bounds only: force each patch to the class nearest this map at its centre.
+
+    Returns
+    -------
+    lf : ndarray (V, U, H, W, C) float32
+    info : dict
+        ``disparity`` (grid rows, grid cols, C) posterior-mean disparity per patch,
+        ``positions``, timings, the noise level and prior used.
+    """
+    t0 = time.perf_counter()
+    if mode not in MODES:
+        raise LfsimError(f"sheared reconstruction: mode must be one of {', '.join(MODES)}, got {mode!r}")
+    op = capture.operator
+    w = getattr(op, "weights", None)
+    if w is None:
+        raise LfsimError(f"sheared reconstruction needs a per-pixel operator; {op.name!r} has no weights")
+    w = np.asarray(w, np.float32)
+    im = np.asarray(capture.images, np.float32)
+    S, V, U, H, W = w.shape
+    C = im.shape[-1]
+    if prior is None:
+        prior = capture_prior(view_mean(op, im)[..., 0], views=V)
+    elif adapt > 0:
+        prior = adapt_prior(prior, op, im, adapt)
+    p = prior.patch
+    if p > min(H, W):
+        raise LfsimError(f"sheared reconstruction: patch {p} larger than the {W}x{H} sensor")
+    grid = PatchGrid(H, W, p, int(stride))
+    P, J = p * p, V * U
+    n, m = P * J, S * P
+    YY, XX = np.meshgrid(grid.ys, grid.xs, indexing="ij")
+    YY, XX = YY.ravel(), XX.ravel()
+    Npt = YY.size
+    per = getattr(op, "period", None)
+    kyx = np.stack([YY % per[0], XX % per[1]], 1) if per else np.stack([YY, XX], 1)
+    ukeys, key_of = np.unique(kyx, axis=0, return_inverse=True)
+    key_of = key_of.ravel()
+    K_all = len(ukeys)
+    rep = np.zeros(K_all, int)
+    rep[key_of[::-1]] = np.arange(Npt)[::-1]  # first patch of each key
+    win = sliding_window_view(im, (p, p), axis=(1, 2))  # (S, H-p+1, W-p+1, C, p, p)
+    Y = win[:, YY, XX].transpose(1, 0, 3, 4, 2).reshape(Npt, m, C).astype(np.float64)
+    wt = w.transpose(0, 3, 4, 1, 2)  # (S, H, W, V, U)
+    Wk = np.stack([wt[:, YY[r]:YY[r] + p, XX[r]:XX[r] + p].reshape(S, P, J) for r in rep]).astype(np.float64)
+    Mk = Wk.sum(-1).reshape(K_all, m)  # Phi_p 1
+    nrm = np.linalg.norm(Mk, axis=1, keepdims=True)
+    if not (nrm > 0).all():
+        raise LfsimError("sheared reconstruction: a patch receives no light through the mask")
+    q = Mk / nrm
+    Pi = np.eye(m)[None] - q[:, :, None] * q[:, None, :]
+    # Phi_p Phi_p^T restricted to equal pixels: the non-Lambertian term's covariance rho Phi Phi^T
+    Dk = np.einsum("ksxj,ktxj->ksxt", Wk, Wk)
+    Dfull = np.zeros((K_all, S, P, S, P))
+    idx = np.arange(P)
+    Dfull[:, :, idx, :, idx] = Dk.transpose(2, 0, 1, 3)
+    Dfull = Dfull.reshape(K_all, m, m)
+
+    disp, sc = prior.disparities, prior.scales
+    sigma = noise_sigma(capture) if noise is None else float(noise)
+    tau = sigma ** 2 + 1e-12
+    nD, nS = len(disp), len(sc)
+    rho = prior.rho
+    logp0 = np.zeros(nD) if prior.log_prior is None else prior.log_prior
+
+    def key_mats(delta):
+        """Per-key eigen-decompositions for one disparity class, in chunks of keys."""
+        Sig = sheared_covariance(prior.R, p, V, U, delta).reshape(P, J, n)
+        for k0 in range(0, K_all, key_chunk):
+            ks = slice(k0, min(k0 + key_chunk, K_all))
+            Wc = Wk[ks]  # (K, S, P, J)
+            K = Wc.shape[0]
+            T = np.matmul(Wc.transpose(2, 0, 1, 3).reshape(P, K * S, J), Sig).reshape(P, K, S, P, J)  # Phi Sigma
+            A = np.einsum("pksqj,ktqj->ksptq", T, Wc).reshape(K, m, m) + rho * Dfull[ks]
+            Ap = Pi[ks] @ A @ Pi[ks]
+            lam, Uv = np.linalg.eigh(0.5 * (Ap + Ap.transpose(0, 2, 1)))
+            yield ks, T, np.maximum(lam, 0.0), Pi[ks] @ Uv
+
+    # pass 1: the evidence of every class for every patch
+    Zs = np.zeros((nD, Npt, m, C))
+    lams = np.zeros((nD, K_all, m))
+    logpost = np.zeros((Npt, C, nD, nS))
+    for di, dl in enumerate(disp):
+        for ks, _T, lam, PU in key_mats(dl):
+            lams[di, ks] = lam
+            pts = np.nonzero((key_of >= ks.start) & (key_of < ks.stop))[0]
+            loc = key_of[pts] - ks.start
+            z = np.einsum("nmc,nmk->nkc", Y[pts], PU[loc])
+            Zs[di, pts] = z
+            v = sc[None, :, None] * lam[loc][:, None, :] + tau  # (N, nS, m)
+            logpost[pts, :, di, :] = -0.5 * (np.einsum("nkc,nsk->ncs", z ** 2, 1.0 / v)
+                                             + np.log(v).sum(-1)[:, None, :])
+    logpost += logp0[None, None, :, None]
+    if oracle_disparity is not None:
+        od = np.asarray(oracle_disparity)[YY + p // 2, XX + p // 2]
+        force = np.abs(disp[None, :] - od[:, None]).argmin(1)
+        mask = np.full((Npt, nD), -np.inf)
+        mask[np.arange(Npt), force] = 0.0
+        logpost = logpost + mask[:, None, :, None]
+    if mode == "map":
+        ev = np.logaddexp.reduce(logpost, axis=3)
+        best = ev.argmax(2)
+        mask = np.full(ev.shape, -np.inf)
+        np.put_along_axis(mask, best[..., None], 0.0, axis=2)
+        logpost = logpost + mask[..., None]
+    logpost -= logpost.max(axis=(2, 3), keepdims=True)
+    post = np.exp(logpost)
+    post /= post.sum(axis=(2, 3), keepdims=True)  # (N, C, nD, nS)
+    pdisp = post.sum(3)
+    t1 = time.perf_counter()
+
+    # pass 2: the posterior mean
+    F = np.zeros((Npt, n, C))
+    for di, dl in enumerate(disp):
+        if pdisp[:, :, di].max() < min_weight:
+            continue
+        for ks, T, lam, PU in key_mats(dl):
+            K = T.shape[1]
+            Tk = T.transpose(1, 2, 0, 3, 4).reshape(K, m, n)  # Phi Sigma
+            PhiT = np.zeros((K, S, P, P, J))
+            PhiT[:, :, idx, idx, :] = Wk[ks]
+            Gm = np.matmul((Tk + rho * PhiT.reshape(K, m, n)).transpose(0, 2, 1), PU)  # (K, n, m)
+            for kk in range(K):
+                pts = np.nonzero(key_of == ks.start + kk)[0]
+                if pts.size == 0:
+                    continue
+                gain = sc[None, :] / (sc[None, :] * lams[di, ks.start + kk][:, None] + tau)  # (m, nS)
+                coef = np.einsum("nkc,ncs,ks->nkc", Zs[di, pts], post[pts, :, di, :], gain)
+                F[pts] += np.einsum("ik,nkc->nic", Gm[kk], coef)
+    # the patch mean by least squares on the residual, then the overlap average
+    Fr = F.reshape(Npt, P, J, C)
+    PhiF = np.einsum("nspj,npjc->nspc", Wk[key_of], Fr).reshape(Npt, m, C)
+    Mn = Mk[key_of]
+    mu = np.einsum("nm,nmc->nc", Mn, Y - PhiF) / (Mn ** 2).sum(1)[:, None]
+    est = (Fr + mu[:, None, None, :]).reshape(Npt, p, p, V, U, C)
+    acc = np.zeros((V, U, H, W, C))
+    cnt = np.zeros((H, W))
+    for i in range(p):
+        for j in range(p):
+            acc[:, :, YY + i, XX + j] += est[:, i, j].transpose(1, 2, 0, 3)  # positions are distinct
+            cnt[YY + i, XX + j] += 1.0
+    rec = (acc / cnt[None, None, :, :, None]).astype(np.float32)
+    if hold_mean:
+        rec = hold_view_mean(op, im, rec)
+    if clip:
+        np.maximum(rec, 0.0, out=rec)
+    if not np.isfinite(rec).all():
+        raise LfsimError("sheared reconstruction: non-finite values produced")
+    info = {"disparity": (pdisp * disp[None, None, :]).sum(2).reshape(*grid.shape, C), "positions": (grid.ys, grid.xs),
+            "noise_sigma": sigma, "distinct_patch_matrices": int(K_all), "classes": [int(nD), int(nS)],
+            "prior": {"rho": float(rho), "learned_disparity_prior": prior.log_prior is not None,
+                      "source": prior.meta.get("source", "training"), "adapted": float(adapt)},
+            "time_evidence_s": t1 - t0, "time_total_s": time.perf_counter() - t0}
+    return rec, info
