@@ -6,17 +6,28 @@ import numpy as np
 import pytest
 
 from lfsim.errors import LfsimError
-from lfsim.optics import (CATALOGUE, Lenslet, Stacked, design_from_dict, dottest,
+from lfsim.optics import (CATALOGUE, Lenslet, MaskAtOffset, Stacked, design_from_dict, dottest,
                           get_design, patterns)
 
 SHAPE = (5, 5, 26, 29)
+SHAPE_NONSQUARE = (3, 5, 17, 23)  # V != U and H != W: a swapped axis cannot hide
 
 
 def catalogue():
     items = dict(CATALOGUE)
     items["custom"] = get_design("custom", mask_tile=np.random.default_rng(1).uniform(0, 1, (7, 7)))
-    items["random-untiled"] = get_design("random", tile=None)
+    items["custom-4x6"] = get_design("custom", mask_tile=np.random.default_rng(2).uniform(0, 1, (4, 6)))
+    # get_design drops None overrides, so an untiled mask is made directly
+    items["random-untiled"] = MaskAtOffset(pattern="random", tile=None)
+    items["random-untiled-unaligned"] = MaskAtOffset(pattern="random", tile=None, shear=0.3, mask_pitch=0.9,
+                                                     aperture_cell=1.7)
+    items["random-untiled-aperture"] = MaskAtOffset(pattern="random", tile=None, shear=1.0)
     items["random-unaligned"] = get_design("random", shear=0.3, mask_pitch=0.9, aperture_cell=1.7)
+    items["random-4x6"] = get_design("random", tile=(4, 6))
+    # px_step 0.8: the 4x8 tile repeats every 5x10 pixels
+    items["random-4x8-unaligned"] = get_design("random", tile=(4, 8), shear=0.4, mask_pitch=0.75, aperture_cell=2.2)
+    items["random-aperture"] = get_design("random", shear=1.0)
+    items["ura-2shots"] = get_design("ura", shots=2)
     items["random-2shots"] = get_design("random", shots=2)
     items["mura-3shots"] = get_design("mura", shots=3)
     items["coded-aperture-2shots"] = get_design("coded-aperture", shots=2)
@@ -27,10 +38,22 @@ def catalogue():
 DESIGNS = catalogue()
 
 
-@pytest.fixture(params=sorted(DESIGNS), scope="module")
+@pytest.fixture(params=[(n, SHAPE) for n in sorted(DESIGNS)] + [(n, SHAPE_NONSQUARE) for n in sorted(DESIGNS)],
+                ids=lambda p: f"{p[0]}-{p[1][0]}x{p[1][1]}", scope="module")
 def built(request):
-    d = DESIGNS[request.param]
-    return request.param, d, d.build(SHAPE)
+    name, shape = request.param
+    d = DESIGNS[name]
+    return name, d, d.build(shape)
+
+
+def test_catalogue_variants_are_what_they_say():
+    assert DESIGNS["random-untiled"].tile is None
+    for name in ("random-untiled", "random-untiled-unaligned", "random-untiled-aperture"):
+        assert DESIGNS[name].build(SHAPE).period is None, name
+    assert DESIGNS["random-4x6"].build(SHAPE).period == (4, 6)
+    assert DESIGNS["random-4x8-unaligned"].build(SHAPE).period == (5, 10)
+    assert DESIGNS["ura"].build(SHAPE).period == (5, 7)
+    assert DESIGNS["custom-4x6"].build(SHAPE).period == (4, 6)
 
 
 def test_adjoint(built, rng):
@@ -41,8 +64,8 @@ def test_adjoint(built, rng):
 
 def test_linearity(built, rng):
     _, _, op = built
-    x1 = rng.random(SHAPE + (3,), dtype=np.float32)
-    x2 = rng.random(SHAPE + (3,), dtype=np.float32)
+    x1 = rng.random(op.ishape + (3,), dtype=np.float32)
+    x2 = rng.random(op.ishape + (3,), dtype=np.float32)
     a, b = 0.7, -1.3
     lhs = op.forward(a * x1 + b * x2)
     rhs = a * op.forward(x1) + b * op.forward(x2)
@@ -51,10 +74,11 @@ def test_linearity(built, rng):
 
 def test_patch_matrix_equals_global_operator(built, rng):
     _, _, op = built
-    x = rng.random(SHAPE, dtype=np.float32)
+    x = rng.random(op.ishape, dtype=np.float32)
     y = op.forward(x)
     p = 7
-    for (py, px) in [(0, 0), (3, 5), (SHAPE[2] - p, SHAPE[3] - p), (11, 13)]:
+    H, W = op.ishape[2:]
+    for (py, px) in [(0, 0), (3, 5), (H - p, W - p), (H // 2 - 2, W // 2 - 1), (0, W - p), (H - p, 0)]:
         Phi = op.patch_matrix(py, px, p)
         patch = x[:, :, py:py + p, px:px + p].transpose(2, 3, 0, 1).ravel()
         got = (Phi @ patch).reshape(op.oshape[0], p, p)
@@ -66,20 +90,61 @@ def test_distinct_patch_keys_are_honest(built):
     _, _, op = built
     p = 5
     seen = {}
-    for py in range(0, SHAPE[2] - p + 1, 3):
-        for px in range(0, SHAPE[3] - p + 1, 2):
+    for py in range(0, op.ishape[2] - p + 1, 3):
+        for px in range(0, op.ishape[3] - p + 1, 2):
             k = op.patch_key(py, px)
             w = op.patch_weights(py, px, p)
-            if k in seen:
-                assert np.array_equal(seen[k], w)
+            if k in seen:  # equal up to float32 rounding (unaligned footprints are blended)
+                assert np.allclose(seen[k], w, rtol=1e-5, atol=1e-6 * op.weights.max())
             seen[k] = w
+
+
+def test_declared_period_is_a_period(built):
+    """``w[..., y + Py, x] == w[..., y, x]`` and ``w[..., y, x + Px] == w[..., y, x]``; the
+    number of distinct patch keys is the number of distinct positions modulo the period."""
+    _, _, op = built
+    w = op.weights
+    H, W = op.ishape[2:]
+    p = 4
+    ny, nx = H - p + 1, W - p + 1
+    if op.period is None:
+        assert op.distinct_patches(p) == ny * nx
+        return
+    Py, Px = op.period
+    assert Py >= 1 and Px >= 1
+    tol = dict(rtol=1e-5, atol=1e-6 * w.max())  # float32 rounding of blended footprints
+    if Py < H:
+        assert np.allclose(w[..., Py:, :], w[..., :-Py, :], **tol)
+    if Px < W:
+        assert np.allclose(w[..., :, Px:], w[..., :, :-Px], **tol)
+    assert op.distinct_patches(p) == min(Py, ny) * min(Px, nx)
+    assert op.distinct_patches(p, stride=1) == op.distinct_patches(p)
+
+
+def test_distinct_keys_mean_distinct_patches(built):
+    """For i.i.d. random tiles, patches at different positions within a period differ: the
+    keys are not coarser than the weights (and honest, see above)."""
+    name, _, op = built
+    if not (name.startswith("random") and "binary" not in name) and not name.startswith("custom"):
+        pytest.skip("structured patterns may repeat within their period")
+    if name == "random-untiled-aperture":
+        pytest.skip("a mask in the aperture weights every pixel alike (conservatively declared untiled)")
+    p = 4
+    H, W = op.ishape[2:]
+    first = {}
+    for py in range(H - p + 1):
+        for px in range(W - p + 1):
+            first.setdefault(op.patch_key(py, px), op.patch_weights(py, px, p))
+    scale = op.weights.max()
+    rounded = {np.round(w / scale, 4).tobytes() for w in first.values()}  # blind to float32 rounding
+    assert len(rounded) == len(first)
 
 
 def test_serialisation_round_trip(built):
     name, d, op = built
     d2 = design_from_dict(json.loads(json.dumps(d.to_dict())))
     assert d2 == d
-    assert np.array_equal(d2.build(SHAPE).weights, op.weights)
+    assert np.array_equal(d2.build(op.ishape).weights, op.weights)
 
 
 def test_tau_in_unit_interval(built):
@@ -213,6 +278,9 @@ def test_mura_autocorrelation_is_a_delta():
     (dict(transmission=1.2), "tau"),
     (dict(shots=0), "shots"),
     (dict(mask_pitch=-1.0), "mask_pitch"),
+    (dict(mask_pitch=0.0), "mask_pitch"),
+    (dict(aperture_cell=0.0), "aperture_cell"),
+    (dict(aperture_cell=-2.0), "aperture_cell"),
 ])
 def test_bad_design_parameters(kw, msg):
     with pytest.raises(LfsimError, match=msg):
@@ -246,3 +314,30 @@ def test_alignment_flag():
     assert get_design("random", shear=1.0, mask_pitch=1.0).aligned  # point footprint, whole-pixel view shifts
     assert get_design("random", shear=0.0).aligned
     assert not get_design("random", shear=0.5, mask_pitch=0.7).aligned
+
+
+def test_lenslet_decode_of_a_single_lenslet_row(rng):
+    img = rng.random((3, 5 * 4)).astype(np.float32)  # one row of four 3x5 lenslets, 3x5 views
+    low = Lenslet.decode(img, 3, 5)
+    assert low.shape == (3, 5, 1, 4)
+    assert low[2, 4, 0, 1] == img[0, 5]  # the lenslet inverts: offset (0, 0) is view (V-1, U-1)
+    with pytest.raises(LfsimError, match="lenslet"):
+        Lenslet.decode(img[:2], 3, 5)
+
+
+@pytest.mark.parametrize("name,shots", [("mura", 3), ("ura", 2), ("sos", 2)])
+def test_structured_shots_are_distinct_cyclic_shifts(name, shots):
+    """Each further shot of a structured pattern is its tile cyclically shifted: the same
+    pattern (so the same transmission), never the same as another shot."""
+    d = get_design(name, shots=shots)
+    tiles = [d.mask_tile(k) for k in range(shots)]
+    Ty, Tx = tiles[0].shape
+    for k, t in enumerate(tiles[1:], 1):
+        shifts = [(a, b) for a in range(Ty) for b in range(Tx) if np.array_equal(np.roll(tiles[0], (a, b), (0, 1)), t)]
+        assert shifts and (0, 0) not in shifts, (name, k)
+    for i in range(shots):
+        for j in range(i):
+            assert not np.array_equal(tiles[i], tiles[j])
+    op = d.build(SHAPE)
+    assert all(not np.allclose(op.weights[i], op.weights[0]) for i in range(1, shots))
+    assert np.allclose(op.weights.sum(axis=(1, 2)).mean(axis=(1, 2)), op.tau(), rtol=0.05)

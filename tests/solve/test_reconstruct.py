@@ -176,3 +176,168 @@ def test_large_tiled_capture_per_key_batches_equal_untiled_path(rng):
     b, _ = reconstruct(cap2, D, sparsity=4, stride=1, merge="mean", tile_patches=10 ** 6)
     assert ra["patches"] / ra["distinct_patch_matrices"] >= 256
     assert np.allclose(a.data, b.data, atol=1e-4)
+
+
+# -- non-square periods, planted truth, scale equivariance ---------------------------------
+def planted_lf(rng, D, ny=5, nx=7, K=3):
+    """Non-overlapping p x p patches, each exactly K-sparse in ``D`` (the DC atom, kept large
+    so radiance stays positive, and K - 1 random atoms)."""
+    p, V, U = D.patch_shape[0], D.patch_shape[2], D.patch_shape[3]
+    A = D.atoms
+    assert np.ptp(A[:, 0]) == 0  # atom 0 is the constant
+    lf = np.zeros((V, U, ny * p, nx * p, 1), np.float32)
+    for i in range(ny):
+        for j in range(nx):
+            c = np.zeros(A.shape[1])
+            sup = rng.choice(np.arange(1, A.shape[1]), K - 1, replace=False)
+            c[sup] = rng.choice([-1, 1], K - 1) * rng.uniform(0.1, 0.2, K - 1)
+            c[0] = 6.0
+            lf[:, :, i * p:(i + 1) * p, j * p:(j + 1) * p, 0] = (A @ c).reshape(p, p, V, U).transpose(2, 3, 0, 1)
+    assert lf.min() > 0
+    return lf
+
+
+@pytest.mark.parametrize("design,over,keys", [("ura", dict(shots=2), 35), ("random", dict(tile=(4, 6), shots=2), 3)])
+@pytest.mark.parametrize("solver", ["omp", "ormp"])
+def test_planted_sparse_patches_are_recovered_on_non_square_tiles(rng, design, over, keys, solver):
+    """5x7 URA and 4x6 random tiles: at stride p every patch is an independent K-sparse
+    problem, recovered exactly, with the patch matrices shared by period key."""
+    D = analytic_dictionary("dct", (4, 4, 3, 3))
+    lf = planted_lf(rng, D)
+    cap = capture(lf, design, **over)
+    assert cap.operator.period[0] != cap.operator.period[1]
+    rec, rep = reconstruct(cap, D, solver=solver, sparsity=3, stride=4, flat_tol=0)
+    assert rep["distinct_patch_matrices"] == keys  # positions (4i, 4j) modulo the period
+    assert np.abs(rec.data - lf).max() < 1e-5
+    assert rep["solve"]["residual_mean"] < 1e-5 * np.linalg.norm(cap.images[0, :4, :4])
+
+
+@pytest.mark.parametrize("tile", [(4, 6), (5, 3)])
+def test_full_rank_multishot_exact_on_a_non_square_tile(rng, tile):
+    lf = smooth_lf(rng, V=3, H=12, W=12, C=1)
+    cap = capture(lf, shots=9, tile=tile)
+    assert cap.operator.period == tile
+    D = analytic_dictionary("dct", (4, 4, 3, 3))
+    rec, rep = reconstruct(cap, D, solver="omp", sparsity=144, stride=2, flat_tol=0)
+    assert np.abs(rec.data - lf).max() < 2e-3
+    assert rep["solved"] == rep["patches"]
+
+
+@pytest.mark.parametrize("design,over", [("random", dict(tile=(5, 7))), ("random", dict(tile=(4, 6)))])
+def test_non_square_tiled_operator_equals_untiled_result(rng, design, over):
+    """Sharing patch matrices by key (y mod Py, x mod Px) changes nothing: the untiled copy of
+    the same weights, every patch matrix built on its own, gives the same light field."""
+    lf = smooth_lf(rng, V=3, H=22, W=25)
+    cap = capture(lf, design, **over)
+    cap2 = Capture(cap.images, PixelwiseOperator(cap.operator.weights, None, "untiled copy"), {})
+    D = analytic_dictionary("dct", (4, 4, 3, 3))
+    a, ra = reconstruct(cap, D, sparsity=5, stride=1)
+    b, _ = reconstruct(cap2, D, sparsity=5, stride=1)
+    Py, Px = cap.operator.period
+    assert ra["distinct_patch_matrices"] == Py * Px
+    assert np.allclose(a.data, b.data, atol=1e-4)
+
+
+def _near_flat_capture(rng):
+    """Half smooth texture, half a flat grey with a relative ripple of 1e-5 (below flat_tol)."""
+    lf = smooth_lf(rng, V=3, H=16, W=24)
+    lf[:, :, :, 12:] = 0.6 * (1 + 1e-5 * rng.standard_normal(lf[:, :, :, 12:].shape))
+    return capture(lf, tile=(4, 6))
+
+
+@pytest.mark.parametrize("solver", ["omp", "lasso"])
+def test_reconstruction_is_scale_equivariant(rng, solver):
+    """Patches are normalised before the solve and ``flat_tol``, ``tol`` and ``lam`` are
+    relative: scaling the images by a scales the light field by a, keeps every count, and
+    the residual statistics come back in measurement units (residual x a; the greedy
+    objective, a squared residual, x a^2; the lasso's relative objective unchanged)."""
+    cap = _near_flat_capture(rng)
+    D = analytic_dictionary("dct", (4, 4, 3, 3))
+    kw = dict(solver=solver, sparsity=5, lam=0.01, stride=2, tol=1e-3)
+    rec, rep = reconstruct(cap, D, **kw)
+    assert rep["flat"] > 0 and rep["solved"] > 0
+    for a in (100.0, 0.01):
+        scaled = Capture(cap.images * a, cap.operator, {})
+        rec_a, rep_a = reconstruct(scaled, D, **kw)
+        for k in ("solved", "flat", "dark"):
+            assert rep_a[k] == rep[k], (a, k)
+        assert np.allclose(rec_a.data, a * rec.data, rtol=1e-3, atol=1e-5 * a)
+        s, s_a = rep["solve"], rep_a["solve"]
+        assert s_a["residual_mean"] == pytest.approx(a * s["residual_mean"], rel=1e-3)
+        assert s["residual_mean"] > 0
+        if solver == "omp":
+            assert s_a["objective_mean"] == pytest.approx(a ** 2 * s["objective_mean"], rel=1e-3)
+        else:
+            assert s_a["objective_mean"] == pytest.approx(s["objective_mean"], rel=1e-3)
+
+
+def test_residual_statistics_are_the_patch_residuals(rng):
+    """With a full dictionary and a relative tol, each solved patch stops at
+    ||y - A x|| <= tol ||y||: the mean residual is at most tol times the mean patch norm."""
+    cap = _near_flat_capture(rng)
+    D = analytic_dictionary("dct", (4, 4, 3, 3))
+    tol = 0.05
+    rec, rep = reconstruct(cap, D, solver="omp", sparsity=16, tol=tol, stride=2, flat_tol=0)
+    from lfsim.atoms.patches import SensorPatches
+    Y = SensorPatches(cap.images.shape[:3], 4, 2).forward(cap.images)  # (N, m, C)
+    norms = np.linalg.norm(Y[..., 0], axis=1)
+    assert rep["solved"] == len(norms)
+    assert 0 < rep["solve"]["residual_mean"] <= tol * norms.mean() * (1 + 1e-4)
+    assert rep["solve"]["residual_mean"] > 1e-3 * tol * norms.mean()  # not divided by the norms
+
+
+@pytest.mark.filterwarnings("error")
+def test_blocked_pixels_with_noise_give_no_numerical_warnings(rng):
+    """A patch behind an opaque mask region with (noise) signal: no division by zero."""
+    lf = smooth_lf(rng, V=3, H=16, W=16)
+    op = get_design("random", tile=(4, 6)).build(lf.shape[:4])
+    w = op.weights.copy()
+    w[..., :8, :8] = 0
+    op = PixelwiseOperator(w, None, "blocked")
+    img = op.forward(lf) + np.abs(rng.normal(0, 1e-3, op.oshape + (1,))).astype(np.float32)
+    rec, rep = reconstruct(Capture(img, op, {}), analytic_dictionary("dct", (4, 4, 3, 3)), sparsity=4, stride=4)
+    assert np.isfinite(rec.data).all() and rep["dark"] == 0
+
+
+def test_progress_reports_plausible_tile_times(rng, capsys):
+    import re
+    import time
+
+    lf = smooth_lf(rng, V=3, H=16, W=16)
+    cap = capture(lf, tile=(4, 6))
+    D = analytic_dictionary("dct", (4, 4, 3, 3))
+    t0 = time.perf_counter()
+    rec, rep = reconstruct(cap, D, sparsity=4, stride=1, tile_patches=10 ** 6, progress=True)
+    wall = time.perf_counter() - t0
+    times = [float(t) for t in re.findall(r"in ([0-9.]+) s", capsys.readouterr().out)]
+    assert times and all(0 <= t <= wall for t in times)
+    assert 0 <= rep["time_solve_s"] <= wall and 0 <= rep["time_total_s"] <= wall
+
+
+def test_one_atom_per_patch_is_a_valid_sparsity(rng):
+    """sparsity=1 (the smallest) is accepted and picks the constant atom for a flat grey."""
+    lf = np.full((3, 3, 12, 12, 1), 0.4, np.float32)
+    cap = capture(lf, tile=(4, 6))
+    rec, rep = reconstruct(cap, analytic_dictionary("dct", (4, 4, 3, 3)), sparsity=1, stride=2, flat_tol=0)
+    assert rep["solved"] == rep["patches"] and np.abs(rec.data - 0.4).max() < 1e-5
+
+
+def test_zero_flat_tol_still_takes_exactly_flat_patches():
+    """``flat_tol=0`` keeps the closed form for patches that are exactly flat: a lenslet
+    capture (weight one per ray) of a constant light field is ``y = c * Phi 1`` exactly."""
+    lf = np.full((3, 3, 12, 12, 1), 0.5, np.float32)
+    cap = capture(lf, "lenslet")
+    rec, rep = reconstruct(cap, analytic_dictionary("dct", (4, 4, 3, 3)), sparsity=3, stride=2, flat_tol=0)
+    assert rep["flat"] == rep["patches"] and np.array_equal(rec.data, lf)
+
+
+@pytest.mark.parametrize("design,over", [("pinhole", {}), ("random", dict(transmission=0.05, tile=(4, 6)))])
+def test_flat_value_does_not_depend_on_the_transmission(rng, design, over):
+    """The closed-form flat value c = <Phi 1, y> / |Phi 1|^2 recovers a grey light field
+    also through a mask that passes little light (|Phi 1| << 1)."""
+    lf = np.full((3, 3, 12, 12, 1), 0.5, np.float32)
+    cap = capture(lf, design, **over)
+    assert np.linalg.norm(cap.operator.weights.sum(axis=(1, 2))[0, :4, :4]) < 1  # |Phi 1| of a patch
+    rec, rep = reconstruct(cap, analytic_dictionary("dct", (4, 4, 3, 3)), sparsity=3, stride=2)
+    assert rep["flat"] == rep["patches"]
+    assert np.abs(rec.data - 0.5).max() < 1e-4
