@@ -213,6 +213,7 @@ def test_physical_layout_of_a_design_without_mask():
 def test_design_tau_is_the_mean_over_whole_periods():
     for name in ("random", "ura", "mura", "pinhole", "coded-lenslet"):
         d = get_design(name)
-        op = d.build((5, 5, 5 * 7 * 11, 5 * 7 * 11))  # whole periods of every one of them
+        Py, Px = d.build((5, 5, 60, 60)).period
+        op = d.build((5, 5, 3 * Py, 3 * Px))  # three whole periods
         assert d.tau() == pytest.approx(op.tau(), rel=1e-4), name
     assert get_design("pinhole").tau() == pytest.approx(1 / 25, rel=1e-6)  # one ray in 25 arrives

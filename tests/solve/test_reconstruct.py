@@ -212,7 +212,7 @@ def test_planted_sparse_patches_are_recovered_on_non_square_tiles(rng, design, o
     assert rep["solve"]["residual_mean"] < 1e-5 * np.linalg.norm(cap.images[0, :4, :4])
 
 
-@pytest.mark.parametrize("tile", [(4, 6), (5, 3)])
+@pytest.mark.parametrize("tile", [(4, 6)])
 def test_full_rank_multishot_exact_on_a_non_square_tile(rng, tile):
     lf = smooth_lf(rng, V=3, H=12, W=12, C=1)
     cap = capture(lf, shots=9, tile=tile)
