@@ -4,9 +4,11 @@
 2. render the coded sensor image *physically*: every ray weighted by a random mask at shear
    s = 0.5 in front of the sensor (no Phi involved), plus a 12-bit sensor with read noise;
 3. learn (first run, then cached) a dictionary of 7x7x5x5 light field atoms;
-4. reconstruct the 4D light field from the one coded image, patch by patch (OMP);
-5. score it against the ground truth, beside the 4D DCT under the same solver and the
-   no-angle baseline (the mask divided out of the coded image, copied to every view);
+4. reconstruct the 4D light field from the one coded image with the default method (the
+   disparity-aware sheared Gaussian scale mixture) and with the paper's atoms (OMP);
+5. score both against the ground truth beside the baselines: the no-angle photo (the mask
+   divided out of the coded image, copied to every view), the linear MMSE, and the 4D DCT
+   under the same sparse solver, with angular scores;
 6. write the ground truth, capture, reconstruction and a figure to the output folder.
 """
 
@@ -18,7 +20,6 @@ import time
 
 import numpy as np
 
-from .apps.undappling import divide_mask
 from .atoms.dictionary import Dictionary
 from .atoms.training import analytic_dictionary, demo_dictionary, learn_dictionary
 from .data import cache_dir
@@ -27,9 +28,10 @@ from .output import check as check_output, write_json
 from .io import write_lightfield
 from .lightfield import Geometry, LightField
 from .optics import get_design
-from .pipeline import score
+from .pipeline import baselines, score, verdict, with_baselines
 from .sensor import SensorModel
-from .solve import reconstruct
+from .solve import no_angle, reconstruct
+from .solve.reconstruct import DEFAULTS, describe_settings
 from .viz.demo import demo_figure
 from .render import render_lightfield
 from .render import render_capture, render_lightfield
@@ -41,7 +43,7 @@ def _dictionary(verbose=True):
     except LfsimError:
         # the real light fields are not on this machine: learn from rendered training scenes
 
-        path = cache_dir() / "dictionaries" / "demo-rendered-7x7x5x5-1225-k8-c20000-e8-s0.npz"
+        path = cache_dir() / "dictionaries" / "demo-v2-rendered-7x7x5x5-1225-k8-c20000-e8-s0.npz"
         if path.is_file():
             return Dictionary.load(str(path))
         print(f"real light fields not found; learning atoms from rendered 'training' scenes (cached at {path})")
@@ -83,30 +85,38 @@ def run_demo(outdir: str = "demo-out", quick: bool = False, force: bool = False)
     D = _dictionary()
     print(f"3. dictionary: {D.atoms.shape[1]} atoms of {'x'.join(map(str, D.patch_shape))} ready in {time.perf_counter() - t0:.1f} s")
 
+    b = D.patch_shape[0]
     scores, recs, times = {}, {}, {}
-    for name, dic in (("atoms", D), ("dct", analytic_dictionary("dct", D.patch_shape))):
+    runs = (("default", D, {"method": DEFAULTS["method"], "stride": DEFAULTS["stride"]}),
+            ("atoms", D, {"method": "atoms", "solver": "omp", "sparsity": 8, "stride": 1, "merge": "median"}),
+            ("dct", analytic_dictionary("dct", D.patch_shape), {"method": "atoms", "solver": "omp", "sparsity": 8,
+                                                                "stride": 1, "merge": "median"}))
+    for name, dic, kw in runs:
         t0 = time.perf_counter()
-        rec, rep = reconstruct(cap, dic, solver="omp", sparsity=8, stride=1, merge="median", progress=True)
+        rec, rep = reconstruct(cap, dic, progress=True, **kw)
         times[name] = time.perf_counter() - t0
         recs[name] = rec.data
-        scores[name] = score(gt.data, rec.data, border=D.patch_shape[0])
-        scores[name]["time_reconstruct_s"] = times[name]
-        scores[name]["patches"] = rep.get("patches") if isinstance(rep, dict) else None
-    # the no-angle baseline: the mask divided out of the coded image, copied to every view
-    photo = divide_mask(cap.images[0], cap.operator)
-    scores["no-angle"] = score(gt.data, np.broadcast_to(photo, gt.data.shape), border=D.patch_shape[0])
-    write_lightfield(os.path.join(outdir, "reconstruction.exr"), LightFieldLike(recs["atoms"], gt), force=True)
-    s = scores["atoms"]
-    print(f"4. reconstructed 5x5 views from one coded image with OMP (K = 8, stride 1, median merge) in "
-          f"{times['atoms']:.1f} s -> {outdir}/reconstruction.exr")
-    print(f"5. PSNR (linear, border {s['border_px']} px): {s['psnr_y_mean_views']:.2f} dB Y mean of views, "
-          f"{s['psnr_rgb']:.2f} dB RGB, worst view {s['psnr_worst_view']:.2f} dB, SSIM {s['ssim_y_mean_views']:.3f}; "
-          f"4D DCT under the same solver: {scores['dct']['psnr_y_mean_views']:.2f} dB; "
-          f"no-angle baseline (mask divided out, copied to every view): {scores['no-angle']['psnr_y_mean_views']:.2f} dB")
-    demo_figure(os.path.join(outdir, "demo.png"), gt.data, cap.images[0], recs["atoms"], recs["dct"], scores, force=True)
+        scores[name] = {**score(gt.data, rec.data, border=b), "time_reconstruct_s": times[name], **kw}
+    base = baselines(cap, gt, D, b, stride=DEFAULTS["stride"])
+    recs["no-angle"] = no_angle(cap.operator, cap.images)
+    scores["no-angle"], scores["lmmse"] = base["no_angle"], base["lmmse"]
+    for name in ("default", "atoms", "dct"):
+        scores[name] = with_baselines(scores[name], base)
+    write_lightfield(os.path.join(outdir, "reconstruction.exr"), LightFieldLike(recs["default"], gt), force=True)
+    print(f"4. reconstructed 5x5 views from one coded image with the default "
+          f"{describe_settings(DEFAULTS['method'], DEFAULTS['stride'])} in {times['default']:.1f} s "
+          f"-> {outdir}/reconstruction.exr; the paper's atoms (OMP K = 8, stride 1, median merge) in {times['atoms']:.1f} s")
+    print(f"5. PSNR (linear, border {b} px), every result beside its baselines:")
+    for name, label in (("default", DEFAULTS["method"]), ("atoms", "atoms (paper)"), ("dct", "4D DCT, same solver")):
+        print(f"   {label:22s} {verdict(scores[name])}")
+    print(f"   {'no-angle baseline':22s} {scores['no-angle']['psnr_y_mean_views']:.2f} dB (the mask divided out, "
+          f"copied to every view); linear MMSE {scores['lmmse']['psnr_y_mean_views']:.2f} dB "
+          f"(prior: {base['lmmse_prior']})")
+    demo_figure(os.path.join(outdir, "demo.png"), gt.data, cap.images[0], recs, scores, DEFAULTS["method"], force=True)
     write_json(os.path.join(outdir, "report.json"),
                {"scene": "cards", "size": size, "design": design.to_dict(), "tau": cap.operator.tau(),
-                "scores": scores, "time_render_s": t_render, "time_capture_s": t_cap}, force=True)
+                "defaults": DEFAULTS, "scores": scores, "time_render_s": t_render, "time_capture_s": t_cap},
+               default=float, force=True)
     print(f"6. figure {outdir}/demo.png, report {outdir}/report.json; demo finished in {time.perf_counter() - t_all:.1f} s")
     return 0
 

@@ -148,7 +148,8 @@ def capture_and_reconstruct(lf, design, dictionary, sensor=None, seed: int = 0, 
 def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, sensor=None, solver: str = "omp",
              sparsity: int = 16, lam: float | None = None, stride: int = 1, merge: str = "median", seed: int = 0,
              border: int | None = None, scheduler: str | None = None, patch: int = 7, mask_tile=None,
-             design_overrides=None, return_capture: bool = False, with_lmmse: bool = True, **solve_kw):
+             design_overrides=None, return_capture: bool = False, with_lmmse: bool = True, method: str = "atoms",
+             **solve_kw):
     """Capture ``lightfield`` with ``design``, reconstruct with ``dictionary``, score.
 
     Parameters
@@ -156,6 +157,9 @@ def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, 
     lightfield : LightField, or a path (EXR or importable folder)
     design : str or CameraDesign
     dictionary : Dictionary, a path to a dictionary file, or 'dct' | 'haar' | 'pca' | 'demo'
+    method : one of :data:`lfsim.solve.reconstruct.RECONSTRUCTIONS`
+        ``atoms`` (the paper's method; the default here) uses ``solver``, ``sparsity``,
+        ``lam``, ``merge``, ``scheduler``; the others use ``stride`` only.
     patch : int
         Patch size of an analytic basis given by name.
     noise : float
@@ -188,8 +192,10 @@ def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, 
     if D.views != (V, U):
         raise LfsimError(f"evaluate: dictionary has {D.views[0]}x{D.views[1]} views, the light field {V}x{U}")
     sens = sensor if sensor is not None else SensorModel(read_noise=float(noise))
-    r = run(lf, des, D, sens, seed=seed, border=border, solver=solver, sparsity=sparsity, lam=lam, stride=stride,
-            merge=merge, scheduler=scheduler, **solve_kw)
+    if method.startswith("atoms"):
+        solve_kw = {"solver": solver, "sparsity": sparsity, "lam": lam, "merge": merge, "scheduler": scheduler,
+                    **solve_kw}
+    r = run(lf, des, D, sens, seed=seed, border=border, stride=stride, method=method, **solve_kw)
     cap, rep = r.capture, r.report
     try:
         mu = design_mu(cap.operator, D.atoms, D.p, zero_columns="drop")
@@ -197,13 +203,18 @@ def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, 
         mu = float("nan")
     b = D.p if border is None else int(border)
     base = baselines(cap, lf, D if with_lmmse else None, b, stride=max(1, int(stride)))
-    out = {**with_baselines(r.scores, base), "time_lmmse_s": base["time_lmmse_s"], "time_capture_s": r.time_capture_s, "time_reconstruct_s": r.time_reconstruct_s,
-           "patches": rep["patches"], "solver": solver, "design": des.label(), "design_config": des.to_dict(),
-           "tau": cap.operator.tau(), "mu": mu,
-           "dictionary": {"kind": D.meta.get("kind"), "patch": list(D.patch_shape), "atoms": D.d},
-           "noise": float(noise) if sensor is None else sens.to_dict(), "stride": int(stride), "merge": merge,
-           "sparsity": rep["sparsity"], "lam": lam, "flat": rep["flat"], "dark": rep["dark"], "solved": rep["solved"],
-           "shots": rep["shots"], "solve": rep["solve"], "lightfield_shape": list(lf.shape)}
+    atoms = method.startswith("atoms")
+    out = {**with_baselines(r.scores, base), "method": method, "time_lmmse_s": base["time_lmmse_s"],
+           "time_capture_s": r.time_capture_s, "time_reconstruct_s": r.time_reconstruct_s,
+           "patches": rep.get("patches"), "solver": solver if atoms else None, "design": des.label(),
+           "design_config": des.to_dict(), "tau": cap.operator.tau(), "mu": mu,
+           "dictionary": {"kind": D.meta.get("kind"), "patch": list(D.patch_shape), "atoms": D.d,
+                          "moments": D.moments is not None, "sheared_prior": D.sheared is not None},
+           "noise": float(noise) if sensor is None else sens.to_dict(), "stride": int(stride),
+           "merge": merge if atoms else None, "sparsity": rep.get("sparsity"), "lam": lam if atoms else None,
+           "flat": rep.get("flat"), "dark": rep.get("dark"), "solved": rep.get("solved"), "shots": rep["shots"],
+           "solve": rep.get("solve"), "lightfield_shape": list(lf.shape),
+           **({"disparity_px_per_view": rep["disparity_px_per_view"]} if "disparity_px_per_view" in rep else {})}
     return (out, r.reconstruction, cap) if return_capture else (out, r.reconstruction)
 
 

@@ -27,7 +27,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.ndimage import gaussian_filter, map_coordinates, uniform_filter
+from scipy.ndimage import gaussian_filter, uniform_filter
 from scipy.ndimage import shift as nd_shift
 
 from ..errors import LfsimError, check_array
@@ -153,21 +153,40 @@ def fit_disparities(disparities, patch: int, views: int, side: int) -> np.ndarra
     return d[np.ceil((views - 1) * np.abs(d)) <= room]
 
 
+def _spectrum(R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Non-negative Fourier weights of ``R`` on its (2L+1)^2 grid and their frequencies."""
+    N = R.shape[0]
+    L = (N - 1) // 2
+    S = np.real(np.fft.fft2(np.fft.ifftshift(R)))  # R is symmetric: a real spectrum
+    S = np.maximum(S, 0.0)
+    S = S / max(S.sum(), 1e-300) * R[L, L]  # the clipped series keeps R's value at lag 0
+    k = 2 * np.pi * np.fft.fftfreq(N)
+    return S, k, L
+
+
 def sheared_covariance(R: np.ndarray, p: int, V: int, U: int, delta: float) -> np.ndarray:
     """``Sigma_delta`` (n, n), ``n = p p V U``, rows ordered (py, px, v, u): the covariance of a
-    texture with autocovariance ``R`` seen through ``V x U`` views at disparity ``delta``
-    (cubic interpolation of ``R`` at the sheared lags)."""
-    L = (R.shape[0] - 1) // 2
-    py, px = np.mgrid[:p, :p]
-    rv, ru = np.mgrid[:V, :U]
-    rv = (rv - V // 2).ravel()
-    ru = (ru - U // 2).ravel()
-    Ty = (py.ravel()[:, None] + delta * rv[None, :]).ravel()
-    Tx = (px.ravel()[:, None] + delta * ru[None, :]).ravel()
-    dy = Ty[:, None] - Ty[None, :] + L
-    dx = Tx[:, None] - Tx[None, :] + L
-    S = map_coordinates(R, [dy.ravel(), dx.ravel()], order=3, mode="nearest").reshape(dy.shape)
-    return 0.5 * (S + S.T)
+    texture with autocovariance ``R`` seen through ``V x U`` views at disparity ``delta``.
+
+    The lag between samples ``(y, j)`` and ``(x, k)`` is ``y - x + delta (r_j - r_k)``: only
+    ``(2V-1)(2U-1)`` view differences and ``(2p-1)^2`` pixel differences occur.  ``R`` is
+    evaluated at those (fractional) lags by its Fourier series with the negative spectral
+    weights of the sampled ``R`` clipped to zero, so every ``Sigma_delta`` is positive
+    semi-definite (Bochner); plain spline interpolation is not, and a non-PSD covariance makes
+    spurious near-zero-variance directions that the evidence then rewards."""
+    S, k, L = _spectrum(np.asarray(R, np.float64))
+    dv = np.arange(-(V - 1), V, dtype=np.float64)
+    du = np.arange(-(U - 1), U, dtype=np.float64)
+    lag = np.arange(-(p - 1), p, dtype=np.float64)
+    ly = (lag[None, :] + delta * dv[:, None]).ravel()  # (2V-1)(2p-1) vertical lags
+    lx = (lag[None, :] + delta * du[:, None]).ravel()
+    Ey = np.exp(1j * np.outer(ly, k))  # (Ny, N)
+    Ex = np.exp(1j * np.outer(lx, k))
+    G = np.real(Ey @ S @ Ex.T).reshape(2 * V - 1, 2 * p - 1, 2 * U - 1, 2 * p - 1).transpose(0, 2, 1, 3)
+    py, px, v, u = (a.ravel() for a in np.meshgrid(np.arange(p), np.arange(p), np.arange(V), np.arange(U), indexing="ij"))
+    Sig = G[(v[:, None] - v[None]) + V - 1, (u[:, None] - u[None]) + U - 1,
+            (py[:, None] - py[None]) + p - 1, (px[:, None] - px[None]) + p - 1]
+    return 0.5 * (Sig + Sig.T)
 
 
 def lambertian_fit(lf, disparities, patch: int = 7) -> dict:
@@ -210,7 +229,7 @@ def lambertian_fit(lf, disparities, patch: int = 7) -> dict:
 def train_sheared_prior(lightfields, patch: int = 7, disparities=None, scales=None, highpass: float | None = None,
                         rho: float | None = None, rho_sample: int = 4000, seed: int = 0,
                         learn_disparity_prior: bool = True, uniform_mix: float = 0.1,
-                        sources: list | None = None) -> ShearedPrior:
+                        sources: list | None = None, fit_size: int = 192) -> ShearedPrior:
     """Learn ``R``, ``rho`` and ``p(delta)`` from training light fields.
 
     Parameters
@@ -232,6 +251,9 @@ def train_sheared_prior(lightfields, patch: int = 7, disparities=None, scales=No
         ``p(delta)`` from the per-window Lambertian fits (each light field weighted
         equally), mixed with a uniform prior of weight ``uniform_mix``; else uniform.
     seed : int
+    fit_size : int
+        ``rho`` and ``p(delta)`` come from one-depth fits on a random crop of at most this
+        many pixels on a side per light field (the fits are the slow part).
     sources : list, optional
         Names recorded in the prior's provenance.
     """
@@ -256,7 +278,10 @@ def train_sheared_prior(lightfields, patch: int = 7, disparities=None, scales=No
         Vv, Uu = a.shape[:2]
         Rs.append(autocovariance(a[Vv // 2, Uu // 2], L, hp))
         if rho is None or learn_disparity_prior:
-            fit = lambertian_fit(a, disp, patch)
+            H, W = a.shape[2:4]  # the per-window fits on a random crop of at most fit_size^2 px
+            h, w = min(H, fit_size), min(W, fit_size)
+            y0, x0 = int(rng.integers(0, H - h + 1)), int(rng.integers(0, W - w + 1))
+            fit = lambertian_fit(a[:, :, y0:y0 + h, x0:x0 + w], disp, patch)
             ok = fit["local_var"] > 1e-5
             r = fit["residual"] / np.maximum(fit["local_var"], 1e-8)
             if ok.any():

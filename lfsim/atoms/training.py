@@ -155,7 +155,7 @@ def demo_dictionary(verbose: bool = True, refresh: bool = False) -> Dictionary:
     """
 
     s = DEMO_SETTINGS
-    tag = "demo-dctinit-{patch}x{patch}x{views}x{views}-{atoms}-k{sparsity}-r{random}-c{coreset}-e{epochs}-s{seed}".format(**s)
+    tag = "demo-v2-dctinit-{patch}x{patch}x{views}x{views}-{atoms}-k{sparsity}-r{random}-c{coreset}-e{epochs}-s{seed}".format(**s)
     path = os.path.join(cache_dir(), "dictionaries", tag + ".npz")
     if os.path.isfile(path) and not refresh:
         return Dictionary.load(path)

@@ -23,6 +23,41 @@ def _grid(s: str | None):
         raise LfsimError(f"--grid must look like 9x9, got {s!r}") from None
 
 
+IMPORT_FORMATS = ["hci", "grid", "lytro", "stanford"]
+
+
+def add_import_args(p, scale: bool = True) -> None:
+    """The options for reading a light field stored as a folder of view images, shared by every
+    command that reads one (import, learn, capture, evaluate, info, reconstruct --truth); with
+    ``scale`` also ``--scale``.  EXR light fields ignore them.  Read back by :func:`load_from_args`."""
+    g = p.add_argument_group("folders of view images (ignored for EXR light fields)")
+    g.add_argument("--format", choices=IMPORT_FORMATS,
+                   help="insist on a known layout: " + ", ".join(IMPORT_FORMATS) + " (default: detected)")
+    g.add_argument("--pattern", help="file pattern with a row-major index k or view row v and column u, "
+                                     "e.g. 'view-{k:02d}.png' or 'TM_{v}_{u}.png' (default: a known layout)")
+    g.add_argument("--grid", metavar="VxU", help="view grid for --pattern, e.g. 9x9 (default: from the file names)")
+    g.add_argument("--index-base", type=int, choices=[0, 1],
+                   help="first index in the file names for --pattern (default: from the file names)")
+    g.add_argument("--linear", action="store_true",
+                   help="files hold linear values (default: sRGB-encoded, decoded to linear)")
+    if scale:
+        g.add_argument("--scale", type=float, help="resample every view by this factor (default: 1, as stored)")
+
+
+def import_options(a) -> dict:
+    """The keyword arguments of :func:`lfsim.io.import_lightfield` given by :func:`add_import_args`."""
+    return {"fmt": a.format, "pattern": a.pattern, "grid": _grid(a.grid), "index_base": a.index_base,
+            "srgb": not a.linear}
+
+
+def load_from_args(a, path, views: int | None = None, progress: bool = False):
+    """The light field ``path`` (EXR or folder) read with the import options of ``a``."""
+    from ..io import load_lightfield
+
+    return load_lightfield(path, views=views, scale=getattr(a, "scale", None), progress=progress,
+                           **import_options(a))
+
+
 def describe_lightfield(lf) -> str:
     d = lf.data
     src = lf.geometry.source
@@ -37,9 +72,10 @@ def cmd_import(a) -> int:
     from ..output import check
 
     check(a.output, force=a.force, inputs=[a.folder], kind="exr")
+    if not os.path.isdir(a.folder):
+        raise LfsimError(f"{a.folder}: no such folder (lfsim import reads a folder of view images)")
     t0 = time.perf_counter()
-    lf = import_lightfield(a.folder, views=a.views, scale=a.scale, fmt=a.format, pattern=a.pattern,
-                           grid=_grid(a.grid), index_base=a.index_base, srgb=not a.linear, progress=True)
+    lf = import_lightfield(a.folder, views=a.views, scale=a.scale, progress=True, **import_options(a))
     src = lf.geometry.source
     print(f"found {src['format']} layout: {src['grid'][0]}x{src['grid'][1]} views in {a.folder}")
     print(f"kept {describe_lightfield(lf)}")
@@ -49,7 +85,22 @@ def cmd_import(a) -> int:
 
 
 # -- capture ---------------------------------------------------------------------------
-def _design_from_args(a):
+def add_design_args(p, required: bool = True) -> None:
+    """The options that define a camera design (capture, evaluate)."""
+    from ..optics import design_names
+
+    names = list(design_names())
+    p.add_argument("--design", required=required, default=None if required else "random",
+                   metavar="NAME", help="camera design: " + ", ".join(names)
+                   + ("" if required else " (default: %(default)s)") + "; `lfsim designs` describes them")
+    p.add_argument("--mask", help="mask.npz with a 'tile' (from lfsim optimise-mask; designs optimised/custom)")
+    p.add_argument("--shots", type=int, default=1, help="coded shots (default: %(default)s)")
+    p.add_argument("--shear", type=float, help="mask shear s = d_l / d_a (default: the design's own)")
+    p.add_argument("--tile", type=int, help="mask tile side in mask pixels (default: the design's own)")
+    p.add_argument("--tau", type=float, help="transmission of random patterns (default: the design's own)")
+
+
+def design_from_args(a):
     from ..optics import get_design
 
     tile = None
@@ -83,7 +134,7 @@ def cmd_capture(a) -> int:
 
     inputs = [a.lightfield, a.mask]
     check(a.output, force=a.force, inputs=inputs, folder="capture.json")
-    design = _design_from_args(a)
+    design = design_from_args(a)
     sensor = sensor_from_args(a)
     t0 = time.perf_counter()
     if a.physical:
@@ -94,9 +145,7 @@ def cmd_capture(a) -> int:
     else:
         if not a.lightfield:
             raise LfsimError("give a light field (EXR or folder) or --physical SCENE")
-        from ..io import load_lightfield
-
-        lf = load_lightfield(a.lightfield, views=a.views)
+        lf = load_from_args(a, a.lightfield, views=a.views)
         print(f"light field {describe_lightfield(lf)}")
         cap = simulate_capture(lf, design, sensor, a.seed)
     cap.save(a.output, force=a.force, inputs=inputs)
@@ -142,12 +191,14 @@ def cmd_info(a) -> int:
             print(f"  design {json.dumps(d)[:200]}")
         return 0
     if os.path.isdir(p):
-        from ..io.importers import detect_layout
+        from ..io.importers import folder_layout, read_png
 
-        fmt, mapping = detect_layout(p)
-        V = max(v for v, _ in mapping) + 1
-        U = max(u for _, u in mapping) + 1
-        print(f"folder {p}: {fmt} layout, {V}x{U} views")
+        o = import_options(a)
+        fmt, mapping, (V, U) = folder_layout(p, o["fmt"], o["pattern"], o["grid"], o["index_base"])
+        first = mapping[(0, 0)]
+        img = read_png(os.path.join(p, first), srgb=o["srgb"])
+        print(f"folder {p}: {fmt} layout, {V}x{U} views of {img.shape[1]}x{img.shape[0]} px, {img.shape[2]} channel(s) "
+              f"(view (0, 0): {first}, view ({V - 1}, {U - 1}): {mapping[(V - 1, U - 1)]})")
         return 0
     if p.endswith(".npz"):
         from ..data import regular_file
@@ -184,7 +235,8 @@ def cmd_study(a) -> int:
     if a.list or not a.name:
         studies = load_studies()
         for name, cls in sorted(studies.items()):
-            print(f"{name:18s} {cls.description}" + (f"  [{cls.runtime}]" if cls.runtime else ""))
+            print(f"{name:18s} {cls.description}")
+            print(f"{'':18s}   data: {cls.data}" + (f"; run time: {cls.runtime}" if cls.runtime else ""))
         return 0
     run_study(a.name, a.output, full=a.full, force=a.force)
     return 0
@@ -198,61 +250,59 @@ def cmd_demo(a) -> int:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("import", help="import a folder of view images as an EXR light field")
-    p.add_argument("folder")
-    p.add_argument("-o", "--output", required=True)
-    p.add_argument("--format", choices=["hci", "grid", "lytro", "stanford"])
-    p.add_argument("--views", type=int, help="keep the central N x N views")
-    p.add_argument("--scale", type=float, help="resample views by this factor")
-    p.add_argument("--pattern", help="file pattern, e.g. 'view-{k:02d}.png' or 'img_{v}_{u}.png'")
-    p.add_argument("--grid", help="view grid VxU for --pattern")
-    p.add_argument("--index-base", type=int, default=0, choices=[0, 1])
-    p.add_argument("--linear", action="store_true", help="files hold linear values (no sRGB decoding)")
+    from . import COMMANDS
+
+    p = sub.add_parser("import", help=COMMANDS["import"][1])
+    p.add_argument("folder", help="folder of view images (a known layout, or give --pattern)")
+    p.add_argument("-o", "--output", required=True, help="light field file to write (EXR)")
+    p.add_argument("--views", type=int, help="keep the central N x N views (default: all)")
+    add_import_args(p)
     add_force(p)
     p.set_defaults(func=cmd_import)
 
-    p = sub.add_parser("capture", help="simulate a coded capture of a light field (or render one physically)")
-    p.add_argument("lightfield", nargs="?", help="EXR light field or importable folder")
-    p.add_argument("-o", "--output", required=True, help="capture folder")
-    p.add_argument("--design", required=True)
-    p.add_argument("--mask", help="mask.npz with a 'tile' (designs optimised/custom)")
-    p.add_argument("--shots", type=int, default=1)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--shear", type=float)
-    p.add_argument("--tile", type=int)
-    p.add_argument("--tau", type=float, help="transmission of random patterns")
-    p.add_argument("--views", type=int)
-    p.add_argument("--noise", type=float, default=0.0, help="Gaussian read noise (normalised units)")
-    p.add_argument("--photons", type=float, help="photo-electrons at full well (Poisson noise)")
-    p.add_argument("--bits", type=int, help="ADC bits")
-    p.add_argument("--exposure", type=float, default=1.0)
-    p.add_argument("--no-saturate", action="store_true")
-    p.add_argument("--physical", metavar="SCENE", help="render the capture physically with Mitsuba")
-    p.add_argument("--spp", type=int, default=64)
-    p.add_argument("--size", type=int, nargs=2, metavar=("W", "H"))
+    p = sub.add_parser("capture", help=COMMANDS["capture"][1])
+    p.add_argument("lightfield", nargs="?", help="EXR light field or importable folder (or give --physical SCENE)")
+    p.add_argument("-o", "--output", required=True, help="capture folder to write")
+    add_design_args(p)
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and random masks (default: %(default)s)")
+    p.add_argument("--views", type=int, help="keep the central N x N views (default: all; 5 with --physical)")
+    p.add_argument("--noise", type=float, default=0.0,
+                   help="Gaussian read noise, normalised units (default: %(default)s)")
+    p.add_argument("--photons", type=float, help="photo-electrons at full well, adds Poisson noise (default: none)")
+    p.add_argument("--bits", type=int, help="ADC bits (default: no quantisation)")
+    p.add_argument("--exposure", type=float, default=1.0, help="exposure multiplier (default: %(default)s)")
+    p.add_argument("--no-saturate", action="store_true", help="do not clip at full well (default: clip)")
+    p.add_argument("--physical", metavar="SCENE", help="render the capture physically with Mitsuba (default: apply "
+                                                       "the design's operator to the light field)")
+    p.add_argument("--spp", type=int, default=64, help="samples per pixel with --physical (default: %(default)s)")
+    p.add_argument("--size", type=int, nargs=2, metavar=("W", "H"),
+                   help="sensor size with --physical (default: the scene's)")
+    add_import_args(p)
     add_force(p, "replace an existing capture folder (one holding capture.json; nothing else)")
     p.set_defaults(func=cmd_capture)
 
-    p = sub.add_parser("designs", help="list every camera design with its transmission tau")
-    p.add_argument("--views", type=int, default=5)
-    p.add_argument("--json")
+    p = sub.add_parser("designs", help=COMMANDS["designs"][1])
+    p.add_argument("--views", type=int, default=5, help="views per side the transmission is computed for "
+                                                        "(default: %(default)s)")
+    p.add_argument("--json", metavar="FILE", help="also write the designs and their configurations (default: none)")
     add_force(p)
     p.set_defaults(func=cmd_designs)
 
-    p = sub.add_parser("info", help="describe a light field, image, capture folder or npz")
-    p.add_argument("path")
+    p = sub.add_parser("info", help=COMMANDS["info"][1])
+    p.add_argument("path", help="EXR file, capture folder, folder of view images or .npz file")
+    add_import_args(p, scale=False)
     p.set_defaults(func=cmd_info)
 
-    p = sub.add_parser("study", help="run a study (lfsim study --list)")
-    p.add_argument("name", nargs="?")
-    p.add_argument("-o", "--output")
-    p.add_argument("--full", action="store_true", help="paper-size parameters")
-    p.add_argument("--list", action="store_true")
+    p = sub.add_parser("study", help=COMMANDS["study"][1])
+    p.add_argument("name", nargs="?", help="study name (default: list the studies)")
+    p.add_argument("-o", "--output", help="study folder (default: results/NAME)")
+    p.add_argument("--full", action="store_true", help="paper-size parameters (default: the quick size)")
+    p.add_argument("--list", action="store_true", help="list the studies, their data and run times")
     add_force(p, "run every cell again (a study folder is otherwise resumed)")
     p.set_defaults(func=cmd_study)
 
-    p = sub.add_parser("demo", help="the main job on the embedded default scene")
-    p.add_argument("-o", "--output", default="demo-out")
-    p.add_argument("--quick", action="store_true", help="smaller sizes")
+    p = sub.add_parser("demo", help=COMMANDS["demo"][1])
+    p.add_argument("-o", "--output", default="demo-out", help="demo folder (default: %(default)s)")
+    p.add_argument("--quick", action="store_true", help="smaller sizes (default: the full demo)")
     add_force(p, "accepted for uniformity: the demo re-writes its own folder (one holding report.json) anyway")
     p.set_defaults(func=cmd_demo)

@@ -8,18 +8,48 @@ import os
 from ..errors import LfsimError
 from ..output import write_json
 from . import add_force
+from .core import add_import_args
 from ..sparse.coders import METHODS
 
 
 def _solver_args(p):
-    p.add_argument("--solver", default="omp", choices=METHODS)
-    p.add_argument("--sparsity", type=int, default=16, help="atoms per patch (greedy solvers)")
-    p.add_argument("--lam", type=float, help="L1 weight relative to each patch (lasso, fista...)")
-    p.add_argument("--tol", type=float, default=0.0, help="relative residual for early stopping")
-    p.add_argument("--stride", type=int, default=1)
-    p.add_argument("--merge", default="median", choices=["median", "mean"])
-    p.add_argument("--max-iter", type=int, default=300, help="FISTA iterations")
-    p.add_argument("--scheduler", help="Dask: 'threads', 'processes' or a dask.distributed address")
+    from ..solve.reconstruct import DEFAULTS, RECONSTRUCTIONS
+
+    p.add_argument("--method", default=DEFAULTS["method"], choices=RECONSTRUCTIONS,
+                   help="reconstruction: the paper's sparse coding over atoms (atoms; atoms+mean holds its view "
+                        "mean to the data), the disparity-aware sheared Gaussian scale mixture (sheared: the "
+                        "dictionary file's trained prior; sheared-capture: a prior from the capture alone), "
+                        "linear MMSE (lmmse), or the no-angle baseline itself (default: %(default)s)")
+    p.add_argument("--stride", type=int, default=DEFAULTS["stride"], help="patch stride in pixels (default: %(default)s)")
+    g = p.add_argument_group("sparse coding (methods atoms, atoms+mean)")
+    g.add_argument("--solver", default=DEFAULTS["solver"], choices=METHODS, help="sparse coder (default: %(default)s)")
+    g.add_argument("--sparsity", type=int, default=DEFAULTS["sparsity"],
+                   help="atoms per patch, greedy solvers (default: %(default)s)")
+    g.add_argument("--lam", type=float, help="L1 weight relative to each patch, lasso/fista (default: 0.02)")
+    g.add_argument("--tol", type=float, default=0.0, help="relative residual for early stopping (default: %(default)s)")
+    g.add_argument("--merge", default=DEFAULTS["merge"], choices=["median", "mean"],
+                   help="how overlapping patch estimates are merged (default: %(default)s)")
+    g.add_argument("--max-iter", type=int, default=300, help="FISTA iterations (default: %(default)s)")
+    g.add_argument("--scheduler", help="Dask: 'threads', 'processes' or a dask.distributed address (default: in-process)")
+
+
+def _lam(a):
+    return a.lam if a.lam is not None else (0.02 if a.solver not in ("omp", "ormp", "sklearn-omp", "spams-omp") else None)
+
+
+def _solve_kw(a) -> dict:
+    if a.method.startswith("atoms"):
+        return {"solver": a.solver, "sparsity": a.sparsity, "lam": _lam(a), "tol": a.tol, "merge": a.merge,
+                "max_iter": a.max_iter, "scheduler": a.scheduler}
+    return {}
+
+
+def _print_scores(rep: dict) -> None:
+    from ..pipeline import verdict
+
+    print(f"PSNR (linear, border {rep['border_px']} px): {verdict(rep)}")
+    print(f"  RGB {rep['psnr_rgb']:.2f} dB, worst view {rep['psnr_worst_view']:.2f} dB, "
+          f"centre view {rep['psnr_centre_view']:.2f} dB, SSIM {rep['ssim_y_mean_views']:.4f}")
 
 
 def _check_outputs(a, inputs) -> None:
@@ -43,16 +73,33 @@ def cmd_reconstruct(a) -> int:
     from ..solve.reconstruct import reconstruct
 
     _check_outputs(a, [a.capture, a.dictionary])
+    from ..pipeline import baselines, score, with_baselines
+    from ..solve.reconstruct import describe_settings
+
+    _check_outputs(a, [a.capture, a.dictionary] + ([a.truth] if a.truth else []))
     cap = Capture.load(a.capture)
     D = _dictionary(a.dictionary, a.patch, cap.operator.ishape[:2])
-    lam = a.lam if a.lam is not None else (0.02 if a.solver not in ("omp", "ormp", "sklearn-omp", "spams-omp") else None)
     print(f"capture {a.capture}: {cap.images.shape[0]} shot(s) of {cap.images.shape[2]}x{cap.images.shape[1]} px, "
           f"{cap.images.shape[3]} channel(s); dictionary {D}", flush=True)
-    lf, rep = reconstruct(cap, D, solver=a.solver, sparsity=a.sparsity, lam=lam, tol=a.tol, stride=a.stride,
-                          merge=a.merge, max_iter=a.max_iter, scheduler=a.scheduler, progress=True)
+    print(describe_settings(a.method, a.stride, a.solver, a.sparsity, a.merge, _lam(a)), flush=True)
+    lf, rep = reconstruct(cap, D, stride=a.stride, method=a.method, progress=True, **_solve_kw(a))
     write_lightfield(a.output, lf, force=a.force, inputs=[a.capture, a.dictionary])
-    print(f"{rep['patches']} patches ({rep['solved']} solved, {rep['flat']} flat, {rep['dark']} dark) with {a.solver}, "
-          f"solve {rep['time_solve_s']:.1f} s + merge ({a.merge}) {rep['time_merge_s']:.1f} s; wrote {a.output}")
+    if a.method.startswith("atoms"):
+        print(f"{rep['patches']} patches ({rep['solved']} solved, {rep['flat']} flat, {rep['dark']} dark) with "
+              f"{a.solver}, solve {rep['time_solve_s']:.1f} s + merge ({a.merge}) {rep['time_merge_s']:.1f} s; "
+              f"wrote {a.output}")
+    else:
+        print(f"reconstructed in {rep['time_total_s']:.1f} s; wrote {a.output}")
+    if a.truth:
+        from .core import load_from_args
+
+        gt = load_from_args(a, a.truth)
+        if gt.shape != lf.shape:
+            raise LfsimError(f"{a.truth}: ground truth has shape {gt.shape}, the reconstruction {lf.shape}")
+        b = D.p if a.border is None else a.border
+        scores = with_baselines(score(gt, lf, b), baselines(cap, gt, D, b, stride=a.stride))
+        _print_scores(scores)
+        rep = {**rep, "scores": scores}
     if a.json:
         write_json(a.json, rep, default=float, force=a.force)
     return 0
@@ -64,16 +111,26 @@ def cmd_evaluate(a) -> int:
     if not os.path.exists(a.lightfield):
         raise LfsimError(f"{a.lightfield}: no such light field (EXR file or folder)")
     _check_outputs(a, [a.lightfield, a.dictionary])
-    from ..atoms.training import load_lightfield
-    lf = load_lightfield(a.lightfield, views=a.views, scale=a.scale)
-    lam = a.lam if a.lam is not None else (0.02 if a.solver not in ("omp", "ormp", "sklearn-omp", "spams-omp") else None)
-    rep, rec = evaluate(lf, design=a.design, dictionary=a.dictionary, noise=a.noise, solver=a.solver,
-                        sparsity=a.sparsity, lam=lam, stride=a.stride, merge=a.merge, seed=a.seed, border=a.border,
-                        scheduler=a.scheduler, patch=a.patch, tol=a.tol, max_iter=a.max_iter)
-    print(f"{a.design} + {rep['dictionary']['kind']} ({rep['solver']}, stride {a.stride}): "
-          f"PSNR {rep['psnr_y_mean_views']:.2f} dB (Y, mean of views), RGB {rep['psnr_rgb']:.2f} dB, "
-          f"worst view {rep['psnr_worst_view']:.2f} dB, SSIM {rep['ssim_y_mean_views']:.4f}; "
-          f"tau {rep['tau']:.3f}, mu {rep['mu']:.1f}; reconstruct {rep['time_reconstruct_s']:.1f} s")
+    from .core import load_from_args
+    lf = load_from_args(a, a.lightfield, views=a.views)
+    from ..cli.core import design_from_args
+    from ..solve.reconstruct import describe_settings
+
+    design = design_from_args(a)
+    print(f"light field {a.lightfield}: {lf.V}x{lf.U} views of {lf.W}x{lf.H} px; design {design.label()}, "
+          f"read noise {a.noise:g}; dictionary {a.dictionary}", flush=True)
+    print(describe_settings(a.method, a.stride, a.solver, a.sparsity, a.merge, _lam(a)), flush=True)
+    kw = _solve_kw(a)
+    kw.setdefault("solver", a.solver)
+    kw.setdefault("sparsity", a.sparsity)
+    kw.pop("tol", None) if not a.method.startswith("atoms") else None
+    rep, rec = evaluate(lf, design=design, dictionary=a.dictionary, noise=a.noise, stride=a.stride, seed=a.seed,
+                        border=a.border, patch=a.patch, method=a.method,
+                        **({"tol": a.tol, "max_iter": a.max_iter} if a.method.startswith("atoms") else {}),
+                        **{k: v for k, v in kw.items() if k in ("solver", "sparsity", "lam", "merge", "scheduler")})
+    _print_scores(rep)
+    print(f"  tau {rep['tau']:.3f}, mu {rep['mu']:.1f}; reconstruct {rep['time_reconstruct_s']:.1f} s, "
+          f"linear MMSE {rep['time_lmmse_s']:.1f} s")
     if a.json:
         write_json(a.json, rep, default=float, force=a.force)
         print(f"wrote {a.json}")
@@ -88,24 +145,32 @@ def register(sub) -> None:
     p.add_argument("capture")
     p.add_argument("dictionary", help="dictionary .npz, or dct | haar | pca | demo")
     p.add_argument("-o", "--output", required=True, help="reconstructed light field (EXR)")
-    p.add_argument("--patch", type=int, default=7, help="patch size of an analytic basis")
+    p.add_argument("--patch", type=int, default=7, help="patch size of an analytic basis (default: %(default)s)")
+    p.add_argument("--truth", metavar="LF", help="ground-truth light field (EXR or folder): score the result beside "
+                                                 "the no-angle and linear-MMSE baselines")
+    p.add_argument("--border", type=int, help="pixels excluded from the scores with --truth (default: patch size)")
     p.add_argument("--json", help="write the reconstruction report")
     add_force(p)
     _solver_args(p)
+    add_import_args(p)  # for --truth
     p.set_defaults(func=cmd_reconstruct)
 
     p = sub.add_parser("evaluate", help="capture, reconstruct and score a ground-truth light field")
     p.add_argument("lightfield", metavar="LF_OR_DIR")
-    p.add_argument("--design", default="random")
-    p.add_argument("--dictionary", default="dct", help="dictionary .npz, or dct | haar | pca | demo")
-    p.add_argument("--patch", type=int, default=7, help="patch size of an analytic basis")
-    p.add_argument("--views", type=int, default=5)
-    p.add_argument("--scale", type=float, help="resample the light field first")
-    p.add_argument("--noise", type=float, default=0.0, help="Gaussian read noise (normalised units)")
-    p.add_argument("--seed", type=int, default=0)
+    from .core import add_design_args
+
+    add_design_args(p, required=False)
+    p.add_argument("--dictionary", default="dct",
+                   help="dictionary .npz, or dct | haar | pca | demo (default: %(default)s)")
+    p.add_argument("--patch", type=int, default=7, help="patch size of an analytic basis (default: %(default)s)")
+    p.add_argument("--views", type=int, default=5, help="keep the central N x N views (default: %(default)s)")
+    p.add_argument("--scale", type=float, help="resample the light field first (default: as stored)")
+    p.add_argument("--noise", type=float, default=0.0, help="Gaussian read noise, normalised units (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the noise and random masks (default: %(default)s)")
     p.add_argument("--border", type=int, help="pixels excluded from the scores (default: patch size)")
     p.add_argument("--json", help="write the report")
     p.add_argument("-o", "--output", help="also write the reconstruction (EXR)")
     add_force(p)
     _solver_args(p)
+    add_import_args(p, scale=False)
     p.set_defaults(func=cmd_evaluate)

@@ -231,6 +231,17 @@ def _check_settings(solver, sparsity, lam, tol, stride, merge):
 RECONSTRUCTIONS = ("atoms", "atoms+mean", "sheared", "sheared-capture", "lmmse", "no-angle")
 #: the best measured default of ``lfsim reconstruct`` / ``evaluate`` and the demo (README, "Parallax")
 DEFAULT_METHOD = "sheared-capture"
+#: the one set of defaults shared by ``lfsim demo``, ``reconstruct`` and ``evaluate``
+DEFAULTS = {"method": DEFAULT_METHOD, "stride": 2, "solver": "omp", "sparsity": 8, "merge": "median"}
+
+
+def describe_settings(method: str, stride: int, solver: str | None = None, sparsity: int | None = None,
+                      merge: str | None = None, lam: float | None = None) -> str:
+    """The settings a reconstruction used, in words (printed by every command)."""
+    if method.startswith("atoms"):
+        how = f"{solver}" + (f" K = {sparsity}" if solver in GREEDY else f" lam = {lam}") + f", {merge} merge"
+        return f"method {method} ({how}, stride {stride})"
+    return f"method {method} (stride {stride})"
 
 
 def _other_method(capture, dictionary, method, stride, progress, **kw):
@@ -256,6 +267,7 @@ def _other_method(capture, dictionary, method, stride, progress, **kw):
             print(f"  sheared Gaussian scale mixture, stride {stride}, prior "
                   f"{'from the capture' if prior is None else 'trained'}", flush=True)
         data, info = reconstruct_sheared(capture, prior, stride=stride, **kw)
+    data = np.maximum(data, 0.0)  # radiance is non-negative (a linear estimate can undershoot)
     dt = time.perf_counter() - t0
     report = {"method": method, "stride": int(stride), "time_total_s": dt, "time_solve_s": dt, "time_merge_s": 0.0,
               "shots": int(images.shape[0]), "channels": int(images.shape[-1]),

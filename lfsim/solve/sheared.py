@@ -11,7 +11,8 @@ Each sensor patch ``y`` (all shots) of a per-pixel coded camera is
    diagonalised once; every class's exact Gaussian evidence for every patch then costs
    ``O(m)``: ``log p(y | delta, s) = -1/2 sum_k [z_k^2 / (s^2 lambda_k + sigma^2) +
    log(s^2 lambda_k + sigma^2)]`` with ``z = U^T Pi y``.
-3. The estimate is the posterior mean over all classes (``mode='soft'``) or over the scales
+3. The disparity evidence is pooled over the colour channels and neighbouring patches
+   (depth is piecewise smooth); the estimate is the posterior mean over all classes (``mode='soft'``) or over the scales
    of the most probable disparity (``mode='map'``); each class contributes its Wiener
    estimate ``(Sigma_delta + rho I) Phi_p^T Pi U diag(s^2 / (s^2 lambda + sigma^2)) z``.
 4. ``mu`` is fitted to the residual by least squares, overlapping patches are averaged, and
@@ -29,6 +30,8 @@ import time
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
+from scipy.ndimage import uniform_filter
+from threadpoolctl import threadpool_limits
 
 from ..atoms.patches import PatchGrid
 from ..atoms.sheared import ShearedPrior, autocovariance, capture_prior, sheared_covariance
@@ -54,7 +57,8 @@ def adapt_prior(prior: ShearedPrior, op, images, weight: float = 1.0) -> Sheared
 
 def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int = 2, mode: str = "soft",
                         adapt: float = 1.0, hold_mean: bool = True, noise: float | None = None,
-                        key_chunk: int = 128, min_weight: float = 1e-4, oracle_disparity=None, clip: bool = True):
+                        key_chunk: int = 128, min_weight: float = 1e-4, oracle_disparity=None, clip: bool = True,
+                        pool: int = 2):
     """Reconstruct a capture's light field with the sheared Gaussian scale mixture.
 
     Parameters
@@ -74,6 +78,11 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     noise : float, optional
         Noise standard deviation in image units (default: from the capture's sensor,
         :func:`lfsim.solve.lmmse.noise_sigma`).
+    pool : int
+        Disparity evidence is summed over the colour channels and pooled over
+        ``(2 pool + 1)^2`` neighbouring patches (of the patch grid) before the posterior is
+        formed: depth is piecewise smooth, and one patch alone has fewer measurements than its
+        sheared texture has unknowns.  0 = each patch alone.
     key_chunk : int
         Distinct patch matrices processed together (memory ~ key_chunk * n * m floats).
     min_weight : float
@@ -85,7 +94,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     -------
     lf : ndarray (V, U, H, W, C) float32
     info : dict
-        ``disparity`` (grid rows, grid cols, C) posterior-mean disparity per patch,
+        ``disparity`` (grid rows, grid cols) posterior-mean disparity per patch,
         ``positions``, timings, the noise level and prior used.
     """
     t0 = time.perf_counter()
@@ -129,47 +138,69 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
         raise LfsimError("sheared reconstruction: a patch receives no light through the mask")
     q = Mk / nrm
     Pi = np.eye(m)[None] - q[:, :, None] * q[:, None, :]
-    # Phi_p Phi_p^T restricted to equal pixels: the non-Lambertian term's covariance rho Phi Phi^T
-    Dk = np.einsum("ksxj,ktxj->ksxt", Wk, Wk)
-    Dfull = np.zeros((K_all, S, P, S, P))
-    idx = np.arange(P)
-    Dfull[:, :, idx, :, idx] = Dk.transpose(2, 0, 1, 3)
-    Dfull = Dfull.reshape(K_all, m, m)
-
     disp, sc = prior.disparities, prior.scales
     sigma = noise_sigma(capture) if noise is None else float(noise)
     tau = sigma ** 2 + 1e-12
     nD, nS = len(disp), len(sc)
     rho = prior.rho
     logp0 = np.zeros(nD) if prior.log_prior is None else prior.log_prior
+    order = np.argsort(key_of, kind="stable")  # patches grouped by patch matrix
+    bounds = np.searchsorted(key_of[order], np.arange(K_all + 1))
+    groups = [order[bounds[k]:bounds[k + 1]] for k in range(K_all)]
+    Wr = np.ascontiguousarray(Wk.transpose(0, 2, 3, 1).reshape(K_all * P, J, S))  # per (key, pixel): J x S
+    cache_bytes = nD * K_all * m * m * 4
+    cache = cache_bytes <= 512 * 2 ** 20  # keep the eigenvectors between the passes when they fit
+    PUc = np.zeros((nD, K_all, m, m), np.float32) if cache else None
 
-    def key_mats(delta):
-        """Per-key eigen-decompositions for one disparity class, in chunks of keys."""
-        Sig = sheared_covariance(prior.R, p, V, U, delta).reshape(P, J, n)
+    def covariance(delta):
+        return sheared_covariance(prior.R, p, V, U, delta) + rho * np.eye(n)  # Sigma_delta + rho I
+
+    def key_mats(Sd, ks):
+        """Eigen-decompositions of Pi Phi_k (Sigma_delta + rho I) Phi_k^T Pi for keys ``ks``."""
+        Wc = Wk[ks]  # (K, S, P, J)
+        K = Wc.shape[0]
+        T1 = np.matmul(Wc.transpose(2, 0, 1, 3).reshape(P, K * S, J), Sd.reshape(P, J, n))  # (P_x, K S, P_y J)
+        T1 = T1.reshape(P, K, S, P, J).transpose(1, 3, 2, 0, 4).reshape(K * P, S * P, J)  # (K P_y, S P_x, J)
+        A = np.matmul(T1, Wr[ks.start * P:ks.stop * P])  # (K P_y, S P_x, S_t)
+        A = A.reshape(K, P, S, P, S).transpose(0, 2, 3, 4, 1).reshape(K, m, m)
+        Ap = Pi[ks] @ A @ Pi[ks]
+        lam, Uv = np.linalg.eigh(0.5 * (Ap + Ap.transpose(0, 2, 1)))
+        return np.maximum(lam, 0.0), Pi[ks] @ Uv
+
+    def chunks():
         for k0 in range(0, K_all, key_chunk):
-            ks = slice(k0, min(k0 + key_chunk, K_all))
-            Wc = Wk[ks]  # (K, S, P, J)
-            K = Wc.shape[0]
-            T = np.matmul(Wc.transpose(2, 0, 1, 3).reshape(P, K * S, J), Sig).reshape(P, K, S, P, J)  # Phi Sigma
-            A = np.einsum("pksqj,ktqj->ksptq", T, Wc).reshape(K, m, m) + rho * Dfull[ks]
-            Ap = Pi[ks] @ A @ Pi[ks]
-            lam, Uv = np.linalg.eigh(0.5 * (Ap + Ap.transpose(0, 2, 1)))
-            yield ks, T, np.maximum(lam, 0.0), Pi[ks] @ Uv
+            yield slice(k0, min(k0 + key_chunk, K_all))
 
     # pass 1: the evidence of every class for every patch
     Zs = np.zeros((nD, Npt, m, C))
     lams = np.zeros((nD, K_all, m))
     logpost = np.zeros((Npt, C, nD, nS))
-    for di, dl in enumerate(disp):
-        for ks, _T, lam, PU in key_mats(dl):
-            lams[di, ks] = lam
-            pts = np.nonzero((key_of >= ks.start) & (key_of < ks.stop))[0]
-            loc = key_of[pts] - ks.start
-            z = np.einsum("nmc,nmk->nkc", Y[pts], PU[loc])
-            Zs[di, pts] = z
-            v = sc[None, :, None] * lam[loc][:, None, :] + tau  # (N, nS, m)
-            logpost[pts, :, di, :] = -0.5 * (np.einsum("nkc,nsk->ncs", z ** 2, 1.0 / v)
-                                             + np.log(v).sum(-1)[:, None, :])
+    with threadpool_limits(1):  # many small products: one BLAS thread each is fastest
+        for di, dl in enumerate(disp):
+            Sd = covariance(dl)
+            for ks in chunks():
+                lam, PU = key_mats(Sd, ks)
+                lams[di, ks] = lam
+                if cache:
+                    PUc[di, ks] = PU
+                for kk in range(ks.stop - ks.start):
+                    pts = groups[ks.start + kk]
+                    if pts.size:
+                        Zs[di, pts] = np.einsum("nmc,mk->nkc", Y[pts], PU[kk])
+            v = sc[None, None, :, None] * lams[di][key_of][:, None, None, :] + tau  # (N, 1, nS, m)
+            logpost[:, :, di, :] = -0.5 * (np.einsum("nkc,nsk->ncs", Zs[di] ** 2, 1.0 / v[:, 0])
+                                           + np.log(v[:, 0]).sum(-1)[:, None, :])
+    # one disparity per window for all colour channels, and disparity is piecewise smooth: the
+    # disparity evidence (scale marginalised) is summed over the channels and pooled over
+    # (2 pool + 1)^2 neighbouring patches; each patch and channel keeps its own contrast posterior
+    ny, nx = grid.shape
+    ev = np.logaddexp.reduce(logpost, axis=3)  # (N, C, nD)
+    cond = logpost - ev[..., None]  # log p(s | delta, y_i, channel)
+    ev = ev.sum(axis=1, keepdims=True)
+    if pool > 0:
+        k = 2 * int(pool) + 1
+        ev = uniform_filter(ev.reshape(ny, nx, nD), size=(k, k, 1), mode="nearest").reshape(Npt, 1, nD) * k * k
+    logpost = cond + ev[..., None]
     logpost += logp0[None, None, :, None]
     if oracle_disparity is not None:
         od = np.asarray(oracle_disparity)[YY + p // 2, XX + p // 2]
@@ -189,24 +220,24 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     pdisp = post.sum(3)
     t1 = time.perf_counter()
 
-    # pass 2: the posterior mean
+    # pass 2: the posterior mean, sum over classes of (Sigma_delta + rho I) Phi^T Pi U diag(g) z
     F = np.zeros((Npt, n, C))
+    Wn = Wk[key_of]  # (N, S, P, J)
     for di, dl in enumerate(disp):
         if pdisp[:, :, di].max() < min_weight:
             continue
-        for ks, T, lam, PU in key_mats(dl):
-            K = T.shape[1]
-            Tk = T.transpose(1, 2, 0, 3, 4).reshape(K, m, n)  # Phi Sigma
-            PhiT = np.zeros((K, S, P, P, J))
-            PhiT[:, :, idx, idx, :] = Wk[ks]
-            Gm = np.matmul((Tk + rho * PhiT.reshape(K, m, n)).transpose(0, 2, 1), PU)  # (K, n, m)
-            for kk in range(K):
-                pts = np.nonzero(key_of == ks.start + kk)[0]
-                if pts.size == 0:
-                    continue
-                gain = sc[None, :] / (sc[None, :] * lams[di, ks.start + kk][:, None] + tau)  # (m, nS)
-                coef = np.einsum("nkc,ncs,ks->nkc", Zs[di, pts], post[pts, :, di, :], gain)
-                F[pts] += np.einsum("ik,nkc->nic", Gm[kk], coef)
+        gain = sc[None, None, :] / (sc[None, None, :] * lams[di][key_of][:, :, None] + tau)  # (N, m, nS)
+        coef = np.einsum("nkc,ncs,nks->nkc", Zs[di], post[:, :, di, :], gain)  # (N, m, C)
+        b = np.empty_like(coef)
+        with threadpool_limits(1):
+            for ks in chunks():
+                PU = PUc[di, ks] if cache else key_mats(covariance(dl), ks)[1]
+                for kk in range(ks.stop - ks.start):
+                    pts = groups[ks.start + kk]
+                    if pts.size:
+                        b[pts] = np.einsum("mk,nkc->nmc", PU[kk], coef[pts])
+        u = np.einsum("nspj,nspc->npjc", Wn, b.reshape(Npt, S, P, C)).reshape(Npt, n, C)  # Phi^T b
+        F += np.einsum("ij,njc->nic", covariance(dl), u, optimize=True)
     # the patch mean by least squares on the residual, then the overlap average
     Fr = F.reshape(Npt, P, J, C)
     PhiF = np.einsum("nspj,npjc->nspc", Wk[key_of], Fr).reshape(Npt, m, C)
@@ -226,9 +257,9 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
         np.maximum(rec, 0.0, out=rec)
     if not np.isfinite(rec).all():
         raise LfsimError("sheared reconstruction: non-finite values produced")
-    info = {"disparity": (pdisp * disp[None, None, :]).sum(2).reshape(*grid.shape, C), "positions": (grid.ys, grid.xs),
+    info = {"disparity": (pdisp[:, 0] * disp[None, :]).sum(1).reshape(grid.shape), "positions": (grid.ys, grid.xs),
             "noise_sigma": sigma, "distinct_patch_matrices": int(K_all), "classes": [int(nD), int(nS)],
-            "prior": {"rho": float(rho), "learned_disparity_prior": prior.log_prior is not None,
+            "pool": int(pool), "prior": {"rho": float(rho), "learned_disparity_prior": prior.log_prior is not None,
                       "source": prior.meta.get("source", "training"), "adapted": float(adapt)},
             "time_evidence_s": t1 - t0, "time_total_s": time.perf_counter() - t0}
     return rec, info

@@ -42,12 +42,14 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..data import cache_dir  # noqa: F401  (studies import it from here)
+from ..data import DATASETS, available, cache_dir  # noqa: F401  (studies import cache_dir from here)
 from ..data import json_default as _json_default
 from ..errors import LfsimError
 from ..output import check as check_output, write_json, write_text
 
 STUDIES: dict[str, type["Study"]] = {}
+#: every real light field lfsim knows (a study's ``real_data`` when it reads any of them)
+REAL_LIGHTFIELDS = tuple(DATASETS)
 
 
 def studies_dir() -> Path:
@@ -108,6 +110,8 @@ class Study:
     description = ""
     paper_claim = ""
     runtime = ""  # documented runtime at default size on 2 cores
+    data = "rendered scenes"  # what data it uses, with and without the real light fields (lfsim study --list)
+    real_data: tuple = ()  # the real light fields it reads when present (rendered stand-ins where absent)
 
     def grid(self, full: bool) -> list[dict]:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -148,12 +152,18 @@ def run_study(name: str, outdir: str | Path | None = None, full: bool = False, l
     out = Path(outdir or Path("results") / name)
     _study_folder(out, name, force)
     ctx = Context(out, full, log=log)
+    absent = [n for n, ok in available(study.real_data).items() if not ok] if study.real_data else []
+    note = (f"no real light fields on this machine: {', '.join(absent)} absent; rendered scenes used instead "
+            f"(data: {study.data})" if absent else "")
+    if note:
+        log(f"study {name}: {note}")
     cells = study.grid(full)
     done = 0
     rows = []
     todo = []
     for cell in cells:
-        p = out / "cells" / f"{cell_key(cell)}.json"
+        # cells computed on stand-ins are cached apart from cells computed on the real light fields
+        p = out / "cells" / f"{cell_key({**cell, '_stand_ins': absent} if absent else cell)}.json"
         if not force and _finished(p):
             with open(p) as f:
                 rows.append(json.load(f))
@@ -174,7 +184,7 @@ def run_study(name: str, outdir: str | Path | None = None, full: bool = False, l
     order = {cell_key(c): i for i, c in enumerate(cells)}
     rows.sort(key=lambda r: order.get(cell_key({k: r[k] for k in cells[0] if k in r}) if cells else "", 0))
     _write_table(out, name, rows, study, full)
-    findings = study.finish(rows, ctx) or []
+    findings = ([note] if note else []) + list(study.finish(rows, ctx) or [])
     text = f"# {name}: {study.description}\n\nPaper: {study.paper_claim}\n\n" + "".join(f"- {line}\n" for line in findings)
     write_text(out / "findings.md", text, force=True)
     for line in findings:

@@ -31,17 +31,31 @@ def test_learn_capture_reconstruct_evaluate(tmp_path, lf_file, capsys):
     cap = str(tmp_path / "cap")
     assert main(["capture", lf_file, "-o", cap, "--design", "random"]) == 0
     rec = str(tmp_path / "rec.exr")
-    assert main(["reconstruct", cap, d, "-o", rec, "--stride", "2", "--sparsity", "4", "--json",
-                 str(tmp_path / "r.json")]) == 0
-    assert json.load(open(tmp_path / "r.json"))["patches"] > 0
+    assert main(["reconstruct", cap, d, "-o", rec, "--method", "atoms", "--stride", "2", "--sparsity", "4",
+                 "--json", str(tmp_path / "r.json")]) == 0
+    r = json.load(open(tmp_path / "r.json"))
+    assert r["patches"] > 0 and r["method"] == "atoms"
+    # the default method, scored against the ground truth beside the baselines
+    capsys.readouterr()
+    assert main(["reconstruct", cap, d, "-o", str(tmp_path / "rec2.exr"), "--truth", lf_file, "--json",
+                 str(tmp_path / "r2.json")]) == 0
+    out = capsys.readouterr().out
+    assert "no-angle baseline" in out and "linear MMSE" in out and "angular PSNR" in out
+    r2 = json.load(open(tmp_path / "r2.json"))
+    assert r2["method"] == "sheared-capture" and "psnr_no_angle_y_mean_views" in r2["scores"]
     rep = str(tmp_path / "e.json")
-    assert main(["evaluate", lf_file, "--design", "random", "--dictionary", "dct", "--patch", "4",
-                 "--stride", "2", "--json", rep]) == 0
-    r = json.load(open(rep))
-    for k in ("psnr_rgb", "psnr_y_mean_views", "psnr_worst_view", "psnr_centre_view", "ssim_y_mean_views",
-              "border_px", "time_capture_s", "time_reconstruct_s", "patches", "solver", "design", "tau", "mu"):
-        assert k in r, k
-    assert r["psnr_y_mean_views"] > 20 and r["border_px"] == 4
+    for method in ("atoms", "sheared-capture"):
+        assert main(["evaluate", lf_file, "--design", "random", "--dictionary", "dct", "--patch", "4",
+                     "--method", method, "--stride", "2", "--json", rep, "--force"]) == 0
+        r = json.load(open(rep))
+        for k in ("psnr_rgb", "psnr_y_mean_views", "psnr_worst_view", "psnr_centre_view", "ssim_y_mean_views",
+                  "border_px", "time_capture_s", "time_reconstruct_s", "design", "tau", "mu", "method",
+                  "psnr_no_angle_y_mean_views", "gain_over_no_angle_db", "psnr_lmmse_y_mean_views",
+                  "angular_psnr_db", "angular_correlation"):
+            assert k in r, k
+        assert r["gain_over_no_angle_db"] == r["psnr_y_mean_views"] - r["psnr_no_angle_y_mean_views"]
+        assert r["border_px"] == 4 and r["method"] == method
+    assert r["psnr_y_mean_views"] > 20
 
 
 def test_cli_bad_input_one_line(tmp_path, lf_file, capsys):

@@ -1,0 +1,268 @@
+"""Where does a coded camera beat a conventional photo?  The break-even map.
+
+For each design (lenslet, coded aperture, URA, MURA, random mask, optimised mask, dual layer,
+open), 1, 2 and 5 shots, and scenes with controlled parallax -- rendered ``training`` scenes
+(procedural textures) whose planes span +-D px per view step, D = 0, 0.5, 1, 2, 3, and the
+real light fields (held out: every prior here is learned from rendered scenes only) -- the
+capture is reconstructed by every method that applies:
+
+* ``sheared-capture``: the disparity-aware sheared Gaussian scale mixture with a prior from
+  the capture alone (1 and 2 shots; 5 shots make 245 x 245 problems per patch matrix and
+  disparity, too slow for a study on 2 cores);
+* ``lmmse``: linear MMSE with second moments of the rendered training scenes;
+* ``atoms``: the paper's sparse coding (OMP, K = a quarter of the measurements) over atoms
+  learned from the same scenes;
+
+and scored beside two baselines: the design's own *no-angle* image (the mask divided out,
+copied to every view) and the *conventional photo* (an open camera under the same sensor:
+the exact view mean plus its read noise).  Reported: the gain in Y-PSNR over each, the
+angular PSNR, and which reconstruction did best.  ``findings.md`` says, per design, from
+which disparity on its best reconstruction beats the conventional photo.
+
+    python studies/breakeven.py            # or: lfsim study breakeven [--full]
+
+Default size: 64 x 64 px crops, 7x7 windows, read noise 0.002 -- about 25 minutes on 2 cores
+(the optimised masks and the atoms are learned once, about 3 minutes, cached); ``--full``
+uses 128 x 128 px and adds the real light fields at a second scale.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lfsim.study import Study, register
+
+DESIGNS = ("lenslet", "coded-aperture", "ura", "mura", "random", "optimised", "dual-layer", "open")
+SHOTS = (1, 2, 5)
+DISPARITIES = (0.0, 0.5, 1.0, 2.0, 3.0)
+LABELS = {"lenslet": "lenslet", "coded-aperture": "coded aperture", "ura": "URA mask", "mura": "MURA mask",
+          "random": "random mask", "optimised": "optimised mask", "dual-layer": "dual layer", "open": "open (no code)"}
+NOISE = 0.002
+SHEARED_MAX_SHOTS = 2
+
+
+def config(full: bool) -> dict:
+    if full:
+        return {"size": 128, "real_sizes": (128, 256), "patch": 7, "atoms": 1225, "coreset": 16000, "epochs": 4,
+                "train_scenes": 4, "spp": 16}
+    return {"size": 64, "real_sizes": (64,), "patch": 7, "atoms": 1225, "coreset": 12000, "epochs": 3,
+            "train_scenes": 3, "spp": 16}
+
+
+def _luma(a: np.ndarray) -> np.ndarray:
+    a = (a[..., :1] * 0.299 + a[..., 1:2] * 0.587 + a[..., 2:3] * 0.114) if a.shape[-1] == 3 else a
+    a = a * (0.9 / max(float(np.percentile(a, 99.5)), 1e-6))
+    return np.clip(a, 0, 1).astype(np.float32)
+
+
+def rendered(seed: int, size: int, disparity: float) -> np.ndarray:
+    """A rendered luma light field whose planes span +-``disparity`` px/view at ``size`` px."""
+    from lfsim.render import render_lightfield
+
+    # the scene states +-1.5 px/view at its 480 px manifest size and 2 cm aperture; disparity
+    # is linear in the aperture, so the aperture sets the parallax (a pinhole-like 1e-6 for 0)
+    aperture = max(0.02 * disparity / (1.5 * size / 480), 1e-6)
+    lf = render_lightfield("training", views=5, size=(size, size), spp=16, aperture=aperture,
+                           params={"seed": seed, "real": False})
+    return _luma(lf.data)
+
+
+def scenes(c: dict) -> dict:
+    out = {f"rendered d={d:g}": ("rendered", d, None) for d in DISPARITIES}
+    from lfsim.data import available
+
+    for name, ok in available().items():
+        if ok:
+            for s in c["real_sizes"]:
+                out[f"{name} @{s}px"] = ("real", name, s)
+    return out
+
+
+def load_scene(spec, c: dict) -> np.ndarray:
+    kind, a, b = spec
+    size = c["size"]
+    if kind == "rendered":
+        return rendered(300 + int(10 * a), size, a)
+    from lfsim.study.data import real_lightfield
+
+    short = {"hci-antinous": 512, "lytro1-img0001": 256, "illum-IMG_0288_eslf": 376, "illum-bikes_4_eslf": 376}[a]
+    return real_lightfield(a, 5, b / short, size=(size, size)).data
+
+
+def prior(c: dict, log=print):
+    """Atoms, moments and sheared prior learned from rendered scenes spanning +-3 px/view (cached)."""
+    from lfsim.atoms import learn_dictionary
+    from lfsim.lightfield import LightField
+    from lfsim.study.data import cached
+
+    cfg = {k: c[k] for k in ("size", "patch", "atoms", "coreset", "epochs", "train_scenes")}
+
+    def build():
+        lfs = [LightField(rendered(s, c["size"], d), check=False)
+               for s in range(c["train_scenes"]) for d in (1.0, 3.0)]
+        return learn_dictionary(lfs, patch=c["patch"], views=5, atoms=c["atoms"], coreset_size=c["coreset"],
+                                random_count=10 * c["coreset"], sparsity=8, epochs=c["epochs"], seed=0)
+
+    D, _, _ = cached("breakeven", cfg, build, log)
+    return D
+
+
+def optimised_codes(D, folder, log=print) -> dict:
+    """Mask tiles optimised for coherence (Eq. 8) with the study's atoms, per shot count (cached)."""
+    from lfsim.design import optimise as O
+    from lfsim.design.optimise import load_mask
+
+    out = {}
+    for S in SHOTS:
+        path = folder / f"optimised-{S}shots.npz"
+        if not path.exists():
+            model = O.mask_model(D.patch_shape, tile=11, tau=0.5, shots=S)
+            res = O.optimise_codes(model, np.asarray(D.atoms, np.float64), restarts=2, max_iter=100, seed=0)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            res.save(str(path), force=True)
+            log(f"  optimised {S}-shot mask: mu {res.mu_initial:.4g} -> {res.mu:.4g}")
+        z = load_mask(str(path))
+        out[S] = list(z["tiles"]) if "tiles" in z else [z["tile"]]
+    return out
+
+
+def _shots_module():
+    """The shots study module (its jointly optimised multi-shot mask design)."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    name = "lfsim_studies.shots"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name("shots.py"))
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules[name]
+
+
+def build_design(name: str, shots: int, codes: dict):
+    from lfsim.optics import get_design
+
+    if name == "optimised":
+        return _shots_module().JointMasks(tiles=tuple(np.asarray(t).tolist() for t in codes[shots]))
+    return get_design(name, shots=shots)
+
+
+@register
+class BreakEven(Study):
+    name = "breakeven"
+    description = "gain over the no-angle photo against disparity, per design and shot count (the break-even map)"
+    paper_claim = ("Coded light field cameras recover the light field from one coded shot (Sec. 4); this study asks "
+                   "from which parallax on a coded design beats a conventional photo.")
+    runtime = "about 25 min at the default size on 2 cores (+3 min once for the learned prior and optimised masks)"
+    data = "rendered scenes (always); the real light fields when present (lfsim data)"
+
+    def grid(self, full):
+        c = config(full)
+        return [{"design": d, "shots": s, "scene": sc} for sc in scenes(c) for d in DESIGNS for s in SHOTS
+                if not (d in ("lenslet", "open") and s > 1)]  # a lenslet or open camera gains nothing from repeats
+
+    def setup(self, ctx):
+        c = config(ctx.full)
+        ctx.shared["cfg"] = c
+        ctx.shared["D"] = prior(c, ctx.log)
+        ctx.shared["codes"] = optimised_codes(ctx.shared["D"], ctx.outdir / "codes", ctx.log)
+        ctx.shared["scenes"] = {}
+
+    def run_cell(self, cell, ctx):
+        import time
+
+        from lfsim.capture import simulate_capture
+        from lfsim.lightfield import LightField
+        from lfsim.pipeline import score
+        from lfsim.sensor import SensorModel
+        from lfsim.solve import no_angle, reconstruct
+
+        c = ctx.shared["cfg"]
+        if cell["scene"] not in ctx.shared["scenes"]:
+            ctx.shared["scenes"][cell["scene"]] = load_scene(scenes(c)[cell["scene"]], c)
+        gt = ctx.shared["scenes"][cell["scene"]]
+        D = ctx.shared["D"]
+        b = D.p
+        sensor = SensorModel(read_noise=NOISE)
+        design = build_design(cell["design"], cell["shots"], ctx.shared["codes"])
+        cap = simulate_capture(LightField(gt, check=False), design, sensor, seed=1)
+        na = score(gt, no_angle(cap.operator, cap.images), b)["psnr_y_mean_views"]
+        # the conventional photo: an open camera, same sensor (the view mean plus read noise)
+        rng = np.random.default_rng(1)
+        photo = gt.mean(axis=(0, 1)) + rng.normal(0, NOISE, gt.shape[2:]).astype(np.float32)
+        conv = score(gt, np.broadcast_to(photo, gt.shape), b)["psnr_y_mean_views"]
+        out = {"label": LABELS[cell["design"]], "tau": cap.operator.tau(), "psnr_no_angle": na,
+               "psnr_conventional": conv}
+        methods = ["lmmse", "atoms"] + (["sheared-capture"] if cell["shots"] <= SHEARED_MAX_SHOTS else [])
+        best = ("no-angle", na, 0.0)
+        for m in methods:
+            kw = {"stride": 2}
+            if m == "atoms":
+                kw.update(solver="omp", sparsity=max(2, cell["shots"] * b * b // 4), merge="median")
+            t0 = time.perf_counter()
+            rec, _ = reconstruct(cap, D, method=m, **kw)
+            s = score(gt, rec, b)
+            out[f"psnr_{m}"] = s["psnr_y_mean_views"]
+            out[f"angular_psnr_{m}"] = s["angular_psnr_db"]
+            out[f"seconds_{m}"] = round(time.perf_counter() - t0, 2)
+            if s["psnr_y_mean_views"] > best[1]:
+                best = (m, s["psnr_y_mean_views"], s["angular_psnr_db"])
+        out.update({"best": best[0], "psnr_best": best[1], "angular_psnr_best": best[2],
+                    "gain_over_no_angle": best[1] - na, "gain_over_conventional": best[1] - conv})
+        return out
+
+    def finish(self, rows, ctx):
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        rows = [r for r in rows if "psnr_best" in r]
+        if not rows:
+            return ["no cells produced results"]
+        rend = [r for r in rows if r["scene"].startswith("rendered")]
+        disp = lambda r: float(r["scene"].split("=")[1])  # noqa: E731
+        fig, axes = plt.subplots(1, len(SHOTS), figsize=(5.2 * len(SHOTS), 4.6), sharey=True)
+        for ax, S in zip(np.atleast_1d(axes), SHOTS):
+            for d in DESIGNS:
+                rs = sorted([r for r in rend if r["design"] == d and r["shots"] == S], key=disp)
+                if rs:
+                    ax.plot([disp(r) for r in rs], [r["gain_over_conventional"] for r in rs], "o-", label=LABELS[d],
+                            lw=2.2 if d in ("random", "optimised") else 1.3)
+            ax.axhline(0, color="k", lw=0.8)
+            ax.set_xlabel("scene disparity range +-D (px per view step)")
+            ax.set_title(f"{S} shot{'s' if S > 1 else ''}: best reconstruction vs conventional photo", fontsize=9)
+            ax.grid(alpha=0.3)
+        np.atleast_1d(axes)[0].set_ylabel("gain in Y-PSNR over the conventional photo (dB)")
+        np.atleast_1d(axes)[0].legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(ctx.outdir / "breakeven_gain.png", dpi=110)
+        plt.close(fig)
+        out = []
+        for d in DESIGNS:
+            for S in SHOTS:
+                rs = sorted([r for r in rend if r["design"] == d and r["shots"] == S], key=disp)
+                if not rs:
+                    continue
+                wins = [disp(r) for r in rs if r["gain_over_conventional"] > 0]
+                g = ", ".join(f"D={disp(r):g}: {r['gain_over_conventional']:+.2f} ({r['best']})" for r in rs)
+                where = (f"beats the conventional photo from D = {min(wins):g} px/view" if wins else
+                         "never beats the conventional photo")
+                out.append(f"{LABELS[d]}, {S} shot(s): {where}; gain over the photo by disparity {g} dB.")
+        real = [r for r in rows if not r["scene"].startswith("rendered")]
+        for r in sorted(real, key=lambda r: (r["scene"], r["design"], r["shots"])):
+            if r["shots"] == 1:
+                out.append(f"{r['scene']}, {LABELS[r['design']]}: best {r['best']} {r['psnr_best']:.2f} dB vs "
+                           f"conventional photo {r['psnr_conventional']:.2f} dB ({r['gain_over_conventional']:+.2f}), "
+                           f"own no-angle {r['psnr_no_angle']:.2f} dB, angular {r['angular_psnr_best']:+.2f} dB.")
+        if not real:
+            out.append("no real light fields on this machine (lfsim data): the map is from rendered scenes only.")
+        return out
+
+
+if __name__ == "__main__":
+    from lfsim.study import main
+
+    main("breakeven")

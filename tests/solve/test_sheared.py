@@ -1,0 +1,151 @@
+"""The disparity-aware reconstruction: planted parallax comes back, no parallax is not invented,
+the prior round-trips through a dictionary file, and bad input is named."""
+
+import numpy as np
+import pytest
+from scipy.ndimage import gaussian_filter
+from scipy.ndimage import shift as nd_shift
+
+from lfsim.atoms import Dictionary
+from lfsim.atoms.bases import dct4
+from lfsim.atoms.sheared import (ShearedPrior, autocovariance, capture_prior, fit_disparities, lambertian_fit,
+                                 sheared_covariance, train_sheared_prior)
+from lfsim.capture import simulate_capture
+from lfsim.errors import LfsimError
+from lfsim.lightfield import LightField
+from lfsim.metrics import lf_scores
+from lfsim.optics import get_design
+from lfsim.sensor import SensorModel
+from lfsim.solve import no_angle, reconstruct
+from lfsim.solve.baselines import view_mean
+from lfsim.solve.sheared import reconstruct_sheared
+
+DISP = np.arange(-2, 2.01, 0.5)
+
+
+def _texture(rng, n, smooth=1.2):
+    t = gaussian_filter(rng.standard_normal((n, n)), smooth)
+    return 0.5 + 0.15 * t / t.std()
+
+
+def lambertian(rng, delta, n=44, V=5, smooth=1.2):
+    """A fronto-parallel texture at disparity ``delta`` px per view step (exact shifts)."""
+    c = _texture(rng, n + 24, smooth)
+    lf = np.empty((V, V, n, n, 1), np.float32)
+    for v in range(V):
+        for u in range(V):
+            s = nd_shift(c, (-delta * (v - V // 2), -delta * (u - V // 2)), order=3, mode="wrap")
+            lf[v, u, :, :, 0] = s[12:12 + n, 12:12 + n]
+    return np.clip(lf, 0, 1)
+
+
+def _capture(lf, shots=1):
+    return simulate_capture(LightField(lf), get_design("random", shear=0.5, shots=shots), SensorModel(read_noise=0.002), 0)
+
+
+def test_sheared_covariance_is_symmetric_psd_and_shears(rng):
+    R = autocovariance(_texture(rng, 64), 14, 7.0)
+    S0 = sheared_covariance(R, 5, 3, 3, 0.0)
+    S1 = sheared_covariance(R, 5, 3, 3, 1.0)
+    for S in (S0, S1):
+        assert np.allclose(S, S.T)
+        assert np.linalg.eigvalsh(S).min() > -1e-6 * np.abs(S).max()
+    # at disparity 0 every view sees the same texture: equal pixels of two views are fully correlated
+    i = np.ravel_multi_index((2, 2, 0, 0), (5, 5, 3, 3))
+    j = np.ravel_multi_index((2, 2, 2, 2), (5, 5, 3, 3))
+    assert S0[i, j] == pytest.approx(S0[i, i])
+    # at disparity 1 view j at pixel x sees c(x + r_j): view (2, 2) (r = +1) at pixel (0, 0)
+    # sees what view (0, 0) (r = -1) sees at pixel (2, 2)
+    k = np.ravel_multi_index((2, 2, 0, 0), (5, 5, 3, 3))
+    assert S1[np.ravel_multi_index((0, 0, 2, 2), (5, 5, 3, 3)), k] == pytest.approx(S1[k, k], rel=1e-6)
+
+
+@pytest.mark.parametrize("delta", [1.0, -1.5])
+def test_planted_parallax_is_recovered(delta, rng):
+    gt = lambertian(rng, delta)
+    cap = _capture(gt)
+    pr = capture_prior(view_mean(cap.operator, cap.images)[..., 0], patch=5, disparities=DISP)
+    rec, info = reconstruct_sheared(cap, pr, stride=2)
+    base = lf_scores(gt, no_angle(cap.operator, cap.images), 5)
+    s = lf_scores(gt, rec, 5)
+    assert s["psnr_y_mean_views"] > base["psnr_y_mean_views"] + 3.0
+    assert s["angular_psnr_db"] > 3.0 and s["angular_correlation"] > 0.8
+    assert np.median(info["disparity"]) == pytest.approx(delta, abs=0.5)
+    assert np.sign(np.median(info["disparity"])) == np.sign(delta)
+
+
+def test_no_parallax_is_not_invented_on_fine_texture(rng):
+    """A plane at the focal plane with fine texture: the pooled evidence settles on disparity 0
+    and the result matches the no-angle photo (smoother textures at disparity 0 are a known
+    failure: the evidence then prefers about +0.5 px/view, see the README)."""
+    gt = lambertian(rng, 0.0, smooth=0.5)
+    cap = _capture(gt)
+    pr = capture_prior(view_mean(cap.operator, cap.images)[..., 0], patch=5, disparities=DISP)
+    rec, info = reconstruct_sheared(cap, pr, stride=2)
+    base = lf_scores(gt, no_angle(cap.operator, cap.images), 5)["psnr_y_mean_views"]
+    assert lf_scores(gt, rec, 5)["psnr_y_mean_views"] > base - 0.3
+    assert abs(np.median(info["disparity"])) < 0.1
+    # a patch alone cannot tell small disparities apart: without pooling parallax is invented
+    rec0, _ = reconstruct_sheared(cap, pr, stride=2, pool=0)
+    assert lf_scores(gt, rec0, 5)["psnr_y_mean_views"] < base - 3
+
+
+def test_the_result_explains_the_coded_image(rng):
+    gt = lambertian(rng, 1.0)
+    cap = _capture(gt)
+    pr = capture_prior(view_mean(cap.operator, cap.images)[..., 0], patch=5, disparities=DISP)
+    rec, _ = reconstruct_sheared(cap, pr, stride=2, clip=False)
+    r = cap.images - cap.operator.forward(rec)
+    assert np.abs(r).max() < 1e-4
+
+
+def test_two_shots_and_colour(rng):
+    a, b = lambertian(rng, 1.0), lambertian(rng, 1.0)
+    gt = np.concatenate([a, b, 0.5 * (a + b)], axis=-1)
+    cap = _capture(gt, shots=2)
+    pr = capture_prior(view_mean(cap.operator, cap.images)[..., 0], patch=5, disparities=np.array([-1.0, 0, 1.0]))
+    rec, _ = reconstruct_sheared(cap, pr, stride=3)
+    assert rec.shape == gt.shape
+    base = lf_scores(gt, no_angle(cap.operator, cap.images), 5)["psnr_y_mean_views"]
+    assert lf_scores(gt, rec, 5)["psnr_y_mean_views"] > base + 2
+
+
+def test_trained_prior_learns_the_disparity_and_round_trips(rng, tmp_path):
+    train = [lambertian(rng, 1.0), lambertian(rng, 1.0)]
+    pr = train_sheared_prior(train, patch=5, disparities=DISP)
+    lo, hi = pr.meta["disparity_range"]
+    assert lo <= 1.0 <= hi
+    assert int(np.argmax(pr.log_prior)) == int(np.argmin(np.abs(DISP - 1.0)))
+    fit = lambertian_fit(train[0], DISP, 5)
+    assert np.median(fit["disparity"]) == pytest.approx(1.0)
+    D = Dictionary(dct4((5, 5, 5, 5)), (5, 5, 5, 5), {"kind": "dct"}, None, pr)
+    D.save(str(tmp_path / "d.npz"))
+    E = Dictionary.load(str(tmp_path / "d.npz"))
+    assert np.array_equal(E.sheared.R, pr.R) and np.array_equal(E.sheared.log_prior, pr.log_prior)
+    assert E.sheared.rho == pr.rho and E.sheared.patch == 5
+    cap = _capture(lambertian(rng, 1.0))
+    a, _ = reconstruct(cap, D, method="sheared", stride=3)
+    b, _ = reconstruct(cap, E, method="sheared", stride=3)
+    assert np.array_equal(a.data, b.data)
+
+
+def test_methods_and_bad_input(rng):
+    gt = lambertian(rng, 0.5, n=24)
+    cap = _capture(gt)
+    D = Dictionary(dct4((5, 5, 5, 5)), (5, 5, 5, 5), {"kind": "dct"})
+    with pytest.raises(LfsimError, match="unknown method"):
+        reconstruct(cap, D, method="magic")
+    with pytest.raises(LfsimError, match="sheared prior"):
+        reconstruct(cap, D, method="sheared")
+    with pytest.raises(LfsimError, match="takes no option"):
+        reconstruct(cap, D, method="sheared-capture", bogus=1)
+    lf, rep = reconstruct(cap, D, method="no-angle", stride=2)
+    assert rep["method"] == "no-angle" and np.allclose(lf.data, no_angle(cap.operator, cap.images))
+    with pytest.raises(LfsimError, match="mode"):
+        reconstruct_sheared(cap, None, mode="best")
+    with pytest.raises(LfsimError, match="too small"):
+        fit_disparities(DISP, 7, 5, 10)
+    with pytest.raises(LfsimError, match="R must be square"):
+        ShearedPrior(np.ones((4, 4)), 5, DISP, [1e-3], 0.05)
+    with pytest.raises(LfsimError, match="no texture"):
+        autocovariance(np.ones((40, 40)), 5, 3.0)
