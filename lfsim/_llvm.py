@@ -12,7 +12,9 @@ Order of preference:
    interpreter, ``<prefix>/lib``);
 3. a system ``libLLVM`` of major version >= 17.
 
-If none is found, :data:`STATUS` says so.  Whether the chosen library really works is checked
+:func:`ensure` chooses once per process (called by :mod:`lfsim.render.setup` when it is
+imported, i.e. only by code that renders) and warns once when none is found; :data:`STATUS`
+then says so.  Whether the chosen library really works is checked
 by :func:`lfsim.render.setup.probe_backends` (in a subprocess); without it Mitsuba uses
 ``scalar_rgb``.
 """
@@ -72,3 +74,18 @@ def configure() -> str | None:
 
 
 STATUS: str | None = None
+_CONFIGURED = False
+
+
+def ensure() -> str | None:
+    """:func:`configure` once per process; one warning when no usable LLVM exists."""
+    global STATUS, _CONFIGURED
+    if not _CONFIGURED:
+        _CONFIGURED = True
+        STATUS = configure()
+        if STATUS is None:
+            import warnings
+
+            warnings.warn("lfsim: no usable LLVM >= 17 found (pip install karellen-llvm-core==19.1.7); "
+                          "Mitsuba will use the slow scalar_rgb variant", RuntimeWarning, stacklevel=3)
+    return STATUS

@@ -47,6 +47,26 @@ DATASETS = {
 }
 
 
+#: what stands in for each real light field where it is absent (studies, lfsim.study.data):
+#: a rendered scene of the size the real one has, luma and normalised alike
+STAND_INS = {
+    "hci-antinous": ("cards", {}),
+    "illum-bikes_4_eslf": ("training", {"seed": 0}),
+    "illum-IMG_0288_eslf": ("training", {"seed": 1}),
+    "lytro1-img0001": ("training", {"seed": 2}),
+}
+#: (W, H) of each real light field's views as stored (a stand-in is rendered at this size x scale)
+VIEW_SIZES = {"hci-antinous": (512, 512), "illum-bikes_4_eslf": (541, 376), "illum-IMG_0288_eslf": (541, 376),
+              "lytro1-img0001": (256, 256)}
+
+
+def stand_in_label(name: str) -> str:
+    """``"rendered 'training' scene (seed 0) for illum-bikes_4_eslf"``."""
+    scene, params = STAND_INS[name]
+    extra = "".join(f" ({k} {v})" for k, v in params.items())
+    return f"rendered {scene!r} scene{extra} for {name}"
+
+
 def shared_lightfields_dir() -> Path | None:
     """The data folder: ``$LFSIM_SHARED_LIGHTFIELDS`` when set (authoritative: a set variable
     naming no folder means no data), else ``../shared/data/lightfields`` beside the checkout."""

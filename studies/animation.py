@@ -43,6 +43,7 @@ class Animation(Study):
     paper_claim = ("Dynamic events can be recovered because a 4D light field is reconstructed from a single 2D "
                    "sensor image per frame (Fig. 12, qualitative).")
     runtime = "3 min cold on 2 cores shared with other jobs (16 renders + dictionary learning), about 1 min cached"
+    data = "rendered scenes only: learns from rendered 'training' scenes, tests on rendered 'carousel' frames"
 
     def grid(self, full):
         return [{"frame": k} for k in range(_config(full)["frames"])]

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lfsim.study import Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, register
 
 BASES = ("dct", "haar", "pca", "atoms")
 KAPPAS = (1, 2, 4, 8, 16, 32, 64)
@@ -34,13 +34,17 @@ class Bases(Study):
     paper_claim = ("Light field atoms give better compression quality than DCT, Haar or PCA bases, and combined "
                    "with sparse coding give the best reconstruction from a single coded 2D projection (Fig. 2).")
     runtime = "3 min on 2 cores shared with other jobs (5x5x5x5 dictionary cached)"
+    data = ("learns from illum-bikes_4_eslf, illum-IMG_0288_eslf, lytro1-img0001, tests on held-out hci-antinous;"
+            " rendered stand-ins where absent ('training' scenes for the training light fields, 'cards' for "
+            "hci-antinous)")
+    real_data = REAL_LIGHTFIELDS
 
     def grid(self, full):
         return ([{"task": "compress", "basis": b, "kappa": k} for b in BASES for k in KAPPAS]
                 + [{"task": "reconstruct", "basis": b, "kappa": 0} for b in BASES])
 
     def setup(self, ctx):
-        from lfsim.study.data import TEST, TRAIN, real_lightfield, standard_dictionary
+        from lfsim.study.data import TEST, TRAIN, study_lightfield, standard_dictionary
         from lfsim.atoms.bases import dct4, haar4, pca_basis
         from lfsim.atoms.dictionary import Dictionary
         from lfsim.atoms.training import training_patches
@@ -49,10 +53,10 @@ class Bases(Study):
         p, V = c["patch"], c["views"]
         ps = (p, p, V, V)
         ctx.shared["cfg"] = c
-        ctx.shared["test"] = real_lightfield(TEST, V, c["scale"], size=c["size"])
+        ctx.shared["test"] = study_lightfield(TEST, V, c["scale"], size=c["size"])
         Dl, _, _ = standard_dictionary(patch=p, views=V, atoms=c["atoms"], coreset=c["coreset"], epochs=c["epochs"],
                                        scale=c["scale"], log=ctx.log)
-        X = training_patches([real_lightfield(s, V, c["scale"]) for s in TRAIN], p, 10 * c["coreset"], c["coreset"],
+        X = training_patches([study_lightfield(s, V, c["scale"]) for s in TRAIN], p, 10 * c["coreset"], c["coreset"],
                              np.random.default_rng(0))
         ctx.shared["D"] = {"dct": Dictionary(dct4(ps), ps, {"kind": "dct"}),
                            "haar": Dictionary(haar4(ps), ps, {"kind": "haar"}),

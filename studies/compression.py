@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lfsim.study import Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, register
 
 KAPPAS = (1, 2, 4, 8, 16, 32, 64)
 
@@ -32,17 +32,21 @@ class Compression(Study):
     paper_claim = ("Light field atoms allow high image quality with a low number of coefficients; "
                    "atoms achieve a higher quality than DCT coefficients (Fig. 14).")
     runtime = "3.5 min cold on 2 cores shared with other jobs (2.6 min learning the 9x9x5x5 dictionary), under 1 min with it cached"
+    data = ("learns from illum-bikes_4_eslf, illum-IMG_0288_eslf, lytro1-img0001, compresses held-out "
+            "hci-antinous; rendered stand-ins where absent ('training' scenes for the training light fields, "
+            "'cards' for hci-antinous)")
+    real_data = REAL_LIGHTFIELDS
 
     def grid(self, full):
         return [{"basis": b, "kappa": k} for b in ("dct", "atoms") for k in KAPPAS]
 
     def setup(self, ctx):
-        from lfsim.study.data import TEST, real_lightfield, standard_dictionary
+        from lfsim.study.data import TEST, study_lightfield, standard_dictionary
         from lfsim.atoms.bases import dct4
 
         c = _config(ctx.full)
         ctx.shared["cfg"] = c
-        ctx.shared["test"] = real_lightfield(TEST, c["views"], c["scale"], size=c["size"])
+        ctx.shared["test"] = study_lightfield(TEST, c["views"], c["scale"], size=c["size"])
         D, secs, hit = standard_dictionary(patch=c["patch"], views=c["views"], atoms=c["atoms"], coreset=c["coreset"],
                                            sparsity=c["sparsity"], epochs=c["epochs"], scale=c["scale"], log=ctx.log)
         ctx.shared["D"] = {"atoms": D.atoms, "dct": dct4((c["patch"], c["patch"], c["views"], c["views"]))}
@@ -72,7 +76,7 @@ class Compression(Study):
 
     def finish(self, rows, ctx):
         from lfsim import viz
-        from lfsim.study.data import TEST, real_lightfield
+        from lfsim.study.data import TEST, study_lightfield
 
         c = _config(ctx.full)
         by = {b: sorted([r for r in rows if r["basis"] == b], key=lambda r: r["kappa"]) for b in ("dct", "atoms")}
@@ -86,7 +90,7 @@ class Compression(Study):
                       "Rate-distortion", logx=True)
         figs = ["compression_psnr_kappa.png", "compression_psnr_bits.png"]
         try:
-            lf = real_lightfield(TEST, c["views"], c["scale"], size=c["size"]).data
+            lf = study_lightfield(TEST, c["views"], c["scale"], size=c["size"]).data
             imgs = [lf[2, 2, :, :, 0]] + [np.load(ctx.outdir / f"rec-{b}-k8.npy") for b in ("dct", "atoms")]
             p8 = {b: next(r["psnr"] for r in by[b] if r["kappa"] == 8) for b in by}
             viz.image_panels(ctx.outdir / "compression_views.png", imgs,

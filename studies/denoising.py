@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lfsim.study import Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, register
 
 SIGMAS = (0.02, 0.05, 0.1, 0.2)
 METHODS = ("noisy", "2d-dct", "2d-atoms", "4d-dct", "4d-atoms")
@@ -33,25 +33,29 @@ class Denoising(Study):
     paper_claim = ("Sparse coding with 4D dictionaries removes noise from 4D light fields, a nonlinear 4D "
                    "denoising filter (Fig. 15, qualitative).")
     runtime = "5 min on 2 cores shared with other jobs (low-noise OMP needs many atoms; 4D dictionary cached)"
+    data = ("learns from illum-bikes_4_eslf, illum-IMG_0288_eslf, lytro1-img0001, denoises held-out hci-antinous;"
+            " rendered stand-ins where absent ('training' scenes for the training light fields, 'cards' for "
+            "hci-antinous)")
+    real_data = REAL_LIGHTFIELDS
 
     def grid(self, full):
         return [{"sigma": s, "method": m} for s in SIGMAS for m in METHODS]
 
     def setup(self, ctx):
-        from lfsim.study.data import TEST, TRAIN, cached, dictionary_from_patches, real_lightfield, standard_dictionary
+        from lfsim.study.data import TEST, TRAIN, cached, dictionary_from_patches, study_lightfield, standard_dictionary
         from lfsim.atoms.bases import dct4
 
         c = _config(ctx.full)
         p, V = c["patch"], c["views"]
         ctx.shared["cfg"] = c
-        ctx.shared["test"] = real_lightfield(TEST, V, c["scale"], size=c["size"]).data
+        ctx.shared["test"] = study_lightfield(TEST, V, c["scale"], size=c["size"]).data
         D4, _, _ = standard_dictionary(patch=p, views=V, atoms=c["atoms"], coreset=c["coreset"], epochs=c["epochs"],
                                        scale=c["scale"], log=ctx.log)
 
         def build2d():
             from lfsim.atoms.training import training_patches
 
-            lfs = [real_lightfield(s, V, c["scale"]) for s in TRAIN]
+            lfs = [study_lightfield(s, V, c["scale"]) for s in TRAIN]
             views = [lf.data[v:v + 1, u:u + 1] for lf in lfs for v in range(V) for u in range(V)]
             X = training_patches(views, p, 60000, 8000, np.random.default_rng(1))
             return dictionary_from_patches(X, (p, p, 1, 1), 4 * p * p, 4, seed=1, epochs=8, sources=list(TRAIN))
@@ -99,9 +103,9 @@ class Denoising(Study):
         try:
             imgs = [ctx.shared["test"][2, 2, :, :, 0]] if "test" in ctx.shared else []
             if not imgs:
-                from lfsim.study.data import TEST, real_lightfield
+                from lfsim.study.data import TEST, study_lightfield
                 c = _config(ctx.full)
-                imgs = [real_lightfield(TEST, c["views"], c["scale"], size=c["size"]).data[2, 2, :, :, 0]]
+                imgs = [study_lightfield(TEST, c["views"], c["scale"], size=c["size"]).data[2, 2, :, :, 0]]
             imgs += [np.load(ctx.outdir / f"centre-{m}.npy") for m in METHODS]
             titles = ["clean"] + [f"{m}: {get[(0.1, m)]['psnr']:.1f} dB" for m in METHODS]
             viz.image_panels(ctx.outdir / "denoising_views.png", imgs, titles, ncols=3,

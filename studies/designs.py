@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lfsim.study import Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, register
 
 #: τ ≥ 0.5 single-shot designs the paper compares its masks with
 DESIGNS = ("lenslet", "coded-lenslet", "coded-aperture", "coded-aperture-opt", "ura", "mura", "pinhole", "sos",
@@ -86,6 +86,7 @@ def _normalise(a: np.ndarray) -> np.ndarray:
 
 def test_lightfields(c: dict, log=print) -> dict:
     """Held-out light fields (V, U, size, size, 1): luma, 99.5th percentile at 0.9."""
+    from lfsim.data import available
     from lfsim.study.data import TEST, real_lightfield
     from lfsim.metrics import luma
 
@@ -93,7 +94,10 @@ def test_lightfields(c: dict, log=print) -> dict:
     s = c["size"]
     for name in c["scenes"]:
         if name == TEST:
-            out[name] = real_lightfield(TEST, c["views"], c["scale"], size=(s, s)).data
+            if available([TEST])[TEST]:
+                out[name] = real_lightfield(TEST, c["views"], c["scale"], size=(s, s)).data
+            else:
+                log(f"  real light field {TEST!r} absent; its cells are skipped")
             continue
         try:
             from lfsim.render import render_lightfield
@@ -112,10 +116,10 @@ def test_lightfields(c: dict, log=print) -> dict:
 
 def training_patches(c: dict, n: int | None = None, seed: int = 1) -> np.ndarray:
     """Random (not coreset) training patches from the dictionary's training light fields."""
-    from lfsim.study.data import TRAIN, real_lightfield
+    from lfsim.study.data import TRAIN, study_lightfield
     from lfsim.atoms.training import training_patches as tp
 
-    lfs = [real_lightfield(s, c["views"], c["scale"]) for s in TRAIN]
+    lfs = [study_lightfield(s, c["views"], c["scale"]) for s in TRAIN]
     return tp(lfs, c["patch"], int(n or c["train_patches"]), None, np.random.default_rng(seed)).astype(np.float64)
 
 
@@ -189,6 +193,10 @@ class Designs(Study):
                    "mu of all designs with tau >= 0.5; the dual layer has a lower mu but far less light (about 25 %); "
                    "optimised masks give the best reconstructions (Fig. 6, 8).")
     runtime = "2 min at the default size on 2 free cores, 7 min on a busy one (+ dictionary learning ~80 s, cached)"
+    data = ("rendered 'cards' and 'occluded' plus hci-antinous, atoms from illum-bikes_4_eslf, "
+            "illum-IMG_0288_eslf, lytro1-img0001; without the real light fields the hci-antinous cells are "
+            "skipped and the atoms are learned from rendered 'training' scenes")
+    real_data = REAL_LIGHTFIELDS
 
     def grid(self, full):
         c = config(full)

@@ -81,6 +81,7 @@ class DepthOfField(Study):
                    "array; quality decreases with distance to the focal plane, and drops when parallax exceeds that "
                    "of the training data (Fig. 7, green plot).")
     runtime = "10 min cold on 2 cores shared with other jobs (33 renders + dictionary learning), about 1 min cached"
+    data = "rendered scenes only: learns from rendered 'training' scenes, tests on rendered 'chart-at-depth' renders"
 
     def grid(self, full):
         return [{"aperture": a, "distance": z} for a in APERTURES for z in DISTANCES]

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lfsim.study import Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, register
 
 RATIOS = (0.5, 1, 2, 5, 10)
 
@@ -94,6 +94,10 @@ class Overcompleteness(Study):
                    "in 10x dictionaries most atoms are rarely used, while a 0.5x dictionary uses all atoms about "
                    "equally (Fig. 5).")
     runtime = "12 min cold on 2 cores shared with other jobs (ten dictionaries learned), about 2 min cached"
+    data = ("learns from illum-bikes_4_eslf, illum-IMG_0288_eslf, lytro1-img0001, tests on held-out hci-antinous;"
+            " rendered stand-ins where absent ('training' scenes for the training light fields, 'cards' for "
+            "hci-antinous)")
+    real_data = REAL_LIGHTFIELDS
 
     def grid(self, full):
         return [{"case": c, "overcompleteness": r} for c in ("flatland", "4d") for r in RATIOS]
@@ -102,7 +106,7 @@ class Overcompleteness(Study):
         ctx.shared["cfg"] = _config(ctx.full)
 
     def _flat_data(self, ctx):
-        from lfsim.study.data import TEST, TRAIN, real_lightfield
+        from lfsim.study.data import TEST, TRAIN, study_lightfield
 
         c = ctx.shared["cfg"]["flat"]
         if "flat" not in ctx.shared:
@@ -110,7 +114,7 @@ class Overcompleteness(Study):
             n = 10 * c["coreset"]
             parts = []
             for s in TRAIN:  # EPIs of different widths: sample patches light field by light field
-                tr = epis(real_lightfield(s, c["views"], c["scale"]).data)
+                tr = epis(study_lightfield(s, c["views"], c["scale"]).data)
                 k = n // len(TRAIN)
                 rows = rng.integers(0, tr.shape[0], k)
                 starts = rng.integers(0, tr.shape[2] - c["px"] + 1, k)
@@ -118,7 +122,7 @@ class Overcompleteness(Study):
             from lfsim.atoms.coreset import coreset
 
             X = coreset(np.concatenate(parts), c["coreset"])
-            te = epis(real_lightfield(TEST, c["views"], c["scale"]).data)
+            te = epis(study_lightfield(TEST, c["views"], c["scale"]).data)
             mid = te.shape[0] // 2
             sel = np.arange(mid - c["rows"], mid + c["rows"], 2)
             ctx.shared["flat"] = (X, te[sel])
@@ -151,7 +155,7 @@ class Overcompleteness(Study):
         else:
             c = cfg["4d"]
             from lfsim.pipeline import capture_and_reconstruct
-            from lfsim.study.data import TEST, real_lightfield
+            from lfsim.study.data import TEST, study_lightfield
             from lfsim.optics import get_design
 
             n = c["patch"] ** 2 * c["views"] ** 2
@@ -160,14 +164,14 @@ class Overcompleteness(Study):
                                                    sparsity=c["Klearn"], epochs=c["epochs"], scale=c["scale"], log=ctx.log)
             D = Dobj.atoms
             t1 = time.perf_counter()
-            lf = real_lightfield(TEST, c["views"], c["scale"], size=c["size"])
+            lf = study_lightfield(TEST, c["views"], c["scale"], size=c["size"])
             rec, rep, _ = capture_and_reconstruct(lf, get_design("random"), Dobj, solver="omp", sparsity=c["K"],
                                                   stride=1, merge="median")
             q = psnr(lf.data, rec)
             from lfsim.study.data import TRAIN
             from lfsim.atoms.training import training_patches
 
-            Xs = training_patches([real_lightfield(s, c["views"], c["scale"]) for s in TRAIN], c["patch"], 60000, 6000,
+            Xs = training_patches([study_lightfield(s, c["views"], c["scale"]) for s in TRAIN], c["patch"], 60000, 6000,
                                   np.random.default_rng(5))
             use = usage(D, Xs, c["Klearn"])
             K = c["K"]

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lfsim.study import Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, register
 
 CARD_DEPTHS = (0.75, 1.0, 1.4, 2.5)
 HCI_DISPARITIES = (-0.5, 0.0, 0.5)
@@ -55,11 +55,17 @@ class Refocus(Study):
     paper_claim = ("A 4D light field reconstructed from a single coded projection shows parallax and allows "
                    "post-capture refocus by shearing and averaging the views (Fig. 10, qualitative).")
     runtime = "5 min cold on 2 cores shared with other jobs (renders, two dictionaries), about 1 min cached"
+    data = ("rendered 'cards' (atoms from rendered 'training' scenes) and hci-antinous (atoms from "
+            "illum-bikes_4_eslf, illum-IMG_0288_eslf, lytro1-img0001); without the real light fields only the "
+            "rendered scene")
+    real_data = REAL_LIGHTFIELDS
 
     def grid(self, full):
         c = _config(full)
-        return [{"scene": s, "target": lab, "disparity": round(d, 4)} for s in ("cards", "hci-antinous")
-                for lab, d in _targets(s, c)]
+        from lfsim.data import available
+
+        scenes = ["cards"] + (["hci-antinous"] if available(["hci-antinous"])["hci-antinous"] else [])
+        return [{"scene": s, "target": lab, "disparity": round(d, 4)} for s in scenes for lab, d in _targets(s, c)]
 
     def setup(self, ctx):
         ctx.shared["cfg"] = _config(ctx.full)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 
 
-from lfsim.study import Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, register
 
 
 def _config(full: bool) -> dict:
@@ -58,16 +58,20 @@ class Runtime(Study):
     paper_claim = ("Reconstruction solves many small independent problems; the paper's exact L1 homotopy took ~18 h "
                    "per colour light field on 8 cores. No error-vs-time trade-off is reported.")
     runtime = "about 1.5 min on 2 idle cores, learning its 5 dictionaries included"
+    data = ("dictionaries from illum-bikes_4_eslf, illum-IMG_0288_eslf, lytro1-img0001, timed on hci-antinous; "
+            "rendered stand-ins where absent ('training' scenes for the training light fields, 'cards' for "
+            "hci-antinous)")
+    real_data = REAL_LIGHTFIELDS
 
     def grid(self, full):
         return _grid()
 
     def setup(self, ctx):
-        from lfsim.study.data import TEST, real_lightfield
+        from lfsim.study.data import TEST, study_lightfield
 
         c = _config(ctx.full)
         ctx.shared["cfg"] = c
-        ctx.shared["test"] = real_lightfield(TEST, 5, c["scale"], size=c["size"])
+        ctx.shared["test"] = study_lightfield(TEST, 5, c["scale"], size=c["size"])
         ctx.shared["dicts"] = {}
 
     def _dict(self, p, o, ctx):

@@ -33,7 +33,7 @@ from typing import ClassVar
 import numpy as np
 
 from lfsim.optics import CameraDesign, MaskAtOffset
-from lfsim.study import Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, register
 
 PATTERNS = ("random", "mura", "sos", "optimised")
 SHOTS = (1, 2, 5)
@@ -120,6 +120,10 @@ class Shots(Study):
                    "optimised masks give single-shot quality that other patterns reach only with several shots; "
                    "more shots with optimised masks add little (Fig. 6).")
     runtime = "3.5 min at the default size on 2 free cores, up to 10 min on a busy machine (dictionary shared with designs)"
+    data = ("as designs: rendered scenes plus hci-antinous, atoms from illum-bikes_4_eslf, illum-IMG_0288_eslf, "
+            "lytro1-img0001; without the real light fields the hci-antinous cells are skipped and the atoms are "
+            "learned from rendered 'training' scenes")
+    real_data = REAL_LIGHTFIELDS
 
     def grid(self, full):
         c = config(full)

@@ -17,7 +17,7 @@ import warnings
 
 import numpy as np
 
-from lfsim.study import Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, register
 
 
 def _cases() -> list[dict]:
@@ -53,15 +53,19 @@ class Stability(Study):
     paper_claim = ("No claim in the paper; required behaviour: every case either gives a finite light field or stops "
                    "with a one-line reason, never NaN/Inf or a traceback.")
     runtime = "3.5 min on 2 cores shared with other jobs (dictionary cached)"
+    data = ("dictionary from illum-bikes_4_eslf, illum-IMG_0288_eslf, lytro1-img0001, perturbed captures of "
+            "hci-antinous; rendered stand-ins where absent ('training' scenes for the training light fields, "
+            "'cards' for hci-antinous)")
+    real_data = REAL_LIGHTFIELDS
 
     def grid(self, full):
         return _cases()
 
     def setup(self, ctx):
-        from lfsim.study.data import TEST, real_lightfield, standard_dictionary
+        from lfsim.study.data import TEST, study_lightfield, standard_dictionary
 
         size = (96, 96) if ctx.full else (48, 48)
-        ctx.shared["test"] = real_lightfield(TEST, 5, 0.25, size=size)
+        ctx.shared["test"] = study_lightfield(TEST, 5, 0.25, size=size)
         D, _, _ = standard_dictionary(patch=5, views=5, log=ctx.log)
         ctx.shared["D"] = D
 

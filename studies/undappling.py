@@ -15,10 +15,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from lfsim.study import Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, register
 
 DESIGNS = ("random", "random-binary")
 SCENES = ("hci-antinous", "cards")
+_TRAIN = ("illum-bikes_4_eslf", "illum-IMG_0288_eslf", "lytro1-img0001")  # lfsim.study.data.TRAIN
 APERTURE = 0.08  # cards: larger than the scene default, so the cards off the focal plane dapple
 
 
@@ -51,9 +52,17 @@ class Undappling(Study):
     paper_claim = ("The known projection of the mask can be divided out; remaining noise patterns in out-of-focus "
                    "regions are further reduced using a coupled dictionary method (Fig. 13, qualitative).")
     runtime = "4.5 min cold on 2 cores shared with other jobs (renders, coupled dictionaries), under 1 min cached"
+    data = ("rendered 'cards' (coupled atoms from rendered 'training' scenes) and hci-antinous (from "
+            "illum-bikes_4_eslf, illum-IMG_0288_eslf, lytro1-img0001); without the real light fields only the "
+            "rendered scene")
+    real_data = REAL_LIGHTFIELDS
 
     def grid(self, full):
-        return [{"scene": s, "design": d} for s in SCENES for d in DESIGNS]
+        from lfsim.data import available
+
+        have = available(["hci-antinous", *_TRAIN])
+        scenes = [s for s in SCENES if s == "cards" or all(have.values())]  # the real scene needs the real training
+        return [{"scene": s, "design": d} for s in scenes for d in DESIGNS]
 
     def setup(self, ctx):
         ctx.shared["cfg"] = _config(ctx.full)

@@ -7,6 +7,7 @@ from lfsim.cli import main
 
 @pytest.mark.slow
 @pytest.mark.render
+@pytest.mark.needs_lightfields("hci-antinous", "illum-bikes_4_eslf", "illum-IMG_0288_eslf", "lytro1-img0001")
 def test_demo_runs_end_to_end(tmp_path, shared_lf_dir):
     assert main(["demo", "-o", str(tmp_path), "--quick"]) == 0
     rep = json.loads((tmp_path / "report.json").read_text())

@@ -1,7 +1,8 @@
 """The ``lfsim`` command.
 
 Each subsystem registers its own subcommands (a ``register(subparsers)`` function in its
-``cli`` module, listed in :data:`COMMAND_MODULES`).  Bad input exits with status 2 and a
+``cli`` module, listed in :data:`COMMANDS`); only the module of the command being run is
+imported, so ``lfsim --help`` and argument errors return at once.  Bad input exits with status 2 and a
 one-line reason; no traceback.
 """
 
@@ -13,15 +14,27 @@ import sys
 
 from ..errors import LfsimError
 
-COMMAND_MODULES = [
-    "lfsim.cli.core",           # import, capture, designs, info, study, demo
-    "lfsim.cli.design",        # optimise-mask
-    "lfsim.cli.render",        # render, show-setup
-    "lfsim.cli.rig",           # rig simulate, check, calibrate, training, reconstruct
-    "lfsim.cli.atoms",         # learn
-    "lfsim.cli.solve",         # reconstruct, evaluate
-    "lfsim.cli.data",          # data
-]
+#: every command: name -> (the module that registers it, its one-line help).  ``lfsim --help``
+#: and a command's own parsing read this table and import only the module of the command
+#: being run (``tests/test_cli.py`` checks the table against what the modules register).
+COMMANDS = {
+    "import": ("lfsim.cli.core", "import a folder of view images as an EXR light field"),
+    "render": ("lfsim.cli.render", "render a scene's light field with Mitsuba (all views in one pass)"),
+    "capture": ("lfsim.cli.core", "simulate a coded capture of a light field (or render one physically)"),
+    "designs": ("lfsim.cli.core", "list every camera design with its transmission tau"),
+    "info": ("lfsim.cli.core", "describe a light field, image, capture folder or npz"),
+    "learn": ("lfsim.cli.atoms", "learn a dictionary of light field atoms"),
+    "optimise-mask": ("lfsim.cli.design", "optimise mask / aperture codes for a dictionary (min mu, Eq. 8)"),
+    "reconstruct": ("lfsim.cli.solve", "reconstruct a light field from a capture folder"),
+    "evaluate": ("lfsim.cli.solve", "capture, reconstruct and score a ground-truth light field"),
+    "rig": ("lfsim.cli.rig", "hardware rig folders: simulate, check, calibrate, training, reconstruct"),
+    "study": ("lfsim.cli.core", "run a study (lfsim study --list)"),
+    "demo": ("lfsim.cli.core", "the main job on the embedded default scene"),
+    "show-setup": ("lfsim.cli.render", "draw the camera, the scene and ray bundles off screen (pyvista)"),
+    "data": ("lfsim.cli.data", "list the real light fields lfsim knows, their sources and licences, "
+                               "and which are present"),
+}
+COMMAND_MODULES = list(dict.fromkeys(m for m, _ in COMMANDS.values()))
 
 
 def add_force(p, help: str = "replace an existing output that this command wrote (nothing else)") -> None:
@@ -29,19 +42,45 @@ def add_force(p, help: str = "replace an existing output that this command wrote
     p.add_argument("--force", action="store_true", help=help)
 
 
-def build_parser() -> argparse.ArgumentParser:
+class _Only:
+    """Stands in for the subparsers object handed to a module's ``register``: only the
+    parsers of ``wanted`` are added; the module's other commands go to a throw-away parser."""
+
+    def __init__(self, sub, wanted: set):
+        self._sub, self._wanted = sub, wanted
+
+    def add_parser(self, name, **kw):
+        if name in self._wanted:
+            return self._sub.add_parser(name, **kw)
+        return argparse.ArgumentParser(prog=f"lfsim {name}", add_help=False)
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The ``lfsim`` parser.  With ``argv`` only the command it names gets its full parser
+    (and only that command's module is imported); without, every command does."""
     from .. import __version__
 
     p = argparse.ArgumentParser(prog="lfsim", description="Compressive light field camera testbed")
     p.add_argument("--version", action="version", version=f"lfsim {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+    if argv is None:
+        wanted = set(COMMANDS)
+    else:
+        first = next((x for x in argv if not x.startswith("-")), None)
+        wanted = {first} if first in COMMANDS else set()
+    done = set()
+    for name, (module, help) in COMMANDS.items():
+        if name not in wanted:
+            sub.add_parser(name, help=help, add_help=False)
+        elif module not in done:
+            importlib.import_module(module).register(_Only(sub, wanted))
+            done.add(module)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

@@ -6,12 +6,13 @@ import os
 import time
 
 from ..errors import LfsimError
-from . import add_force
+from . import COMMANDS, add_force
+from .core import add_import_args, load_from_args
 
 
 def cmd_learn(a) -> int:
     from ..atoms.learn import representation_error
-    from ..atoms.training import learn_dictionary, load_lightfield, training_patches
+    from ..atoms.training import learn_dictionary, training_patches
 
     import numpy as np
 
@@ -26,12 +27,13 @@ def cmd_learn(a) -> int:
     t0 = time.perf_counter()
     print(f"learning {a.atoms} atoms of {a.patch}x{a.patch}x{a.views}x{a.views} from {len(a.lightfields)} light field(s)",
           flush=True)
-    D = learn_dictionary(a.lightfields, patch=a.patch, views=a.views, atoms=a.atoms, coreset_size=a.coreset,
-                         random_count=a.random, sparsity=a.sparsity, epochs=a.epochs, seed=a.seed, verbose=1,
-                         scale=a.scale)
+    lfs = [load_from_args(a, s, views=a.views) for s in a.lightfields]
+    D = learn_dictionary(lfs, patch=a.patch, views=a.views, atoms=a.atoms, coreset_size=a.coreset,
+                         random_count=a.random, sparsity=a.sparsity, epochs=a.epochs, seed=a.seed, verbose=1)
+    D.meta["sources"] = [os.path.abspath(s) for s in a.lightfields]
     line = f"final training representation error {D.meta['train_error']:.4f} (relative, {a.sparsity} atoms/patch)"
     if a.holdout:
-        lf = load_lightfield(a.holdout, views=a.views, scale=a.scale)
+        lf = load_from_args(a, a.holdout, views=a.views)
         X = training_patches([lf], a.patch, 20000, 5000, np.random.default_rng(a.seed + 1))
         err = representation_error(D.atoms, X, a.sparsity)
         D.meta["holdout"] = {"source": os.path.abspath(a.holdout), "error": err}
@@ -47,19 +49,21 @@ def cmd_learn(a) -> int:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("learn", help="learn a dictionary of light field atoms")
+    p = sub.add_parser("learn", help=COMMANDS["learn"][1])
     p.add_argument("lightfields", nargs="+", metavar="LF", help="EXR light fields or importable folders")
     p.add_argument("-o", "--output", required=True, help="dictionary file (.npz)")
-    p.add_argument("--patch", type=int, default=11)
-    p.add_argument("--views", type=int, default=5)
-    p.add_argument("--atoms", type=int, default=5000)
-    p.add_argument("--coreset", type=int, default=50000, help="training patches kept (highest variance)")
-    p.add_argument("--random", type=int, help="random patches drawn before the coreset (default 20 x coreset)")
-    p.add_argument("--sparsity", type=int, default=8, help="atoms per training patch")
-    p.add_argument("--epochs", type=int, default=10)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--scale", type=float, help="resample the light fields first")
-    p.add_argument("--holdout", help="a light field to report the held-out representation error on")
-    p.add_argument("--figure", help="write an atom mosaic (PNG)")
+    p.add_argument("--patch", type=int, default=11, help="patch side in pixels (default: %(default)s)")
+    p.add_argument("--views", type=int, default=5, help="central N x N views used (default: %(default)s)")
+    p.add_argument("--atoms", type=int, default=5000, help="dictionary atoms (default: %(default)s)")
+    p.add_argument("--coreset", type=int, default=50000,
+                   help="training patches kept, the highest-variance ones (default: %(default)s)")
+    p.add_argument("--random", type=int, help="random patches drawn before the coreset (default: 20 x coreset)")
+    p.add_argument("--sparsity", type=int, default=8, help="atoms per training patch (default: %(default)s)")
+    p.add_argument("--epochs", type=int, default=10, help="learning epochs (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="seed of patch sampling and learning (default: %(default)s)")
+    p.add_argument("--holdout", metavar="LF",
+                   help="a light field to report the held-out representation error on (default: none)")
+    p.add_argument("--figure", metavar="PNG", help="write an atom mosaic (default: none)")
+    add_import_args(p)
     add_force(p)
     p.set_defaults(func=cmd_learn)

@@ -10,15 +10,16 @@ from .importers import import_lightfield, detect_layout, srgb_to_linear, linear_
 __all__ += ["import_lightfield", "detect_layout", "srgb_to_linear", "linear_to_srgb"]
 
 
-def load_lightfield(path, views: int | None = None, scale: float | None = None):
+def load_lightfield(path, views: int | None = None, scale: float | None = None, **import_options):
     """A :class:`~lfsim.lightfield.LightField` from an EXR file or any folder ``lfsim import`` reads;
-    ``views`` keeps the central ``views x views`` views, ``scale`` resamples imported folders."""
+    ``views`` keeps the central ``views x views`` views, ``scale`` resamples imported folders;
+    ``import_options`` (``fmt``, ``pattern``, ``grid``, ``index_base``, ``srgb``, ``progress``)
+    go to :func:`~lfsim.io.importers.import_lightfield` for folders."""
     import os
-
 
     path = os.fspath(path)
     if os.path.isdir(path):
-        return import_lightfield(path, views=views, scale=scale)
+        return import_lightfield(path, views=views, scale=scale, **import_options)
     if not os.path.isfile(path):
         raise LfsimError(f"{path}: no such light field (EXR file or folder of views)")
     lf = read_lightfield(path)

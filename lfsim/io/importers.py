@@ -3,12 +3,16 @@
 Known layouts (detected by :func:`detect_layout`):
 
 ``hci``       HCI 4D benchmark: ``input_Cam{k:03d}.png``, ``k = U * row + col``, 0-based.
-``grid``      ``lf_{v}_{u}.png`` with 1-based view row/column (Lytro Illum ESLF exports).
 ``lytro``     ``*_{NNN}_{RR}_{CC}.png`` with 1-based row/column (MATLAB LF Toolbox exports).
 ``stanford``  Stanford gantry ``out_{row}_{col}_{y}_{x}_.png``, 0-based row/column.
+``grid``      ``PREFIX{v}_{u}.EXT`` with view row and column, 0- or 1-based (inferred from the
+              smallest index): ``lf_V_U.png`` (Lytro Illum ESLF exports), ``TM_VV_UU.png``
+              (Illum exports of the Light Field Toolbox), ``img_0_0.png``...
 
 Any other grid goes through a pattern: ``'name-{k:02d}.png'`` (row-major index ``k``) or
-``'img_{v}_{u}.png'`` (view row and column), with the grid size and index base given.
+``'img_{v}_{u}.png'`` (view row and column).  The grid and the index base are inferred from
+the file names (grid = largest index - smallest + 1; base = the smallest index when it is 0
+or 1) unless given; missing views are reported with the option that would fix them.
 
 8-bit and 16-bit PNG (and TIFF) values are display-encoded (sRGB); they are converted to
 linear radiance in [0, 1].  An alpha channel is dropped.  ``views=N`` keeps the central
@@ -68,7 +72,7 @@ def _files(folder: str) -> list[str]:
 
 
 _HCI = re.compile(r"^input_Cam(\d{3})\.png$")
-_GRID = re.compile(r"^lf_(\d+)_(\d+)\.png$")
+_GRID = re.compile(r"^(.*?[^\d_-]|)[_-]?(\d+)[_-](\d+)\.(png|tiff?|jpe?g)$", re.IGNORECASE)
 _LYTRO = re.compile(r"^.*_(\d{3})_(\d{2})_(\d{2})\.png$")
 _STANFORD = re.compile(r"^out_(\d+)_(\d+)_.*\.png$")
 
@@ -90,54 +94,139 @@ def detect_layout(folder: str) -> tuple[str, dict[tuple[int, int], str]]:
         ks = sorted(int(_HCI.match(f).group(1)) for f in hci)
         n = _square(len(ks), folder)
         return "hci", {(k // n, k % n): f"input_Cam{k:03d}.png" for k in ks}
-    grid = [f for f in files if _GRID.match(f)]
-    if grid:
-        return "grid", {(int(m.group(1)) - 1, int(m.group(2)) - 1): f for f in grid for m in [_GRID.match(f)]}
     stan = [f for f in files if _STANFORD.match(f)]
     if stan:
         return "stanford", {(int(m.group(1)), int(m.group(2))): f for f in stan for m in [_STANFORD.match(f)]}
     ly = [f for f in files if _LYTRO.match(f)]
     if ly:
         return "lytro", {(int(m.group(2)) - 1, int(m.group(3)) - 1): f for f in ly for m in [_LYTRO.match(f)]}
-    raise LfsimError(f"{folder}: unknown layout ({files[0]} ...); give --pattern, e.g. 'view-{{k:02d}}.png' or 'img_{{v}}_{{u}}.png'")
+    grid = _grid_layout(files)
+    if grid:
+        return "grid", grid
+    raise LfsimError(f"{folder}: unknown layout ({files[0]} ...); give --pattern, e.g. 'view-{{k:02d}}.png' or "
+                     f"'img_{{v}}_{{u}}.png' (the grid and index base are then read from the file names)")
 
 
-def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None, index_base: int = 0
+def _grid_layout(files: list[str]) -> dict[tuple[int, int], str] | None:
+    """``PREFIX{v}_{u}.EXT`` files sharing one prefix and extension, 0- or 1-based: the largest
+    such family in ``files`` mapped to 0-based views, or ``None``."""
+    fam: dict[tuple[str, str], list] = {}
+    for f in files:
+        m = _GRID.match(f)
+        if m:
+            fam.setdefault((m.group(1), m.group(4).lower()), []).append((int(m.group(2)), int(m.group(3)), f))
+    if not fam:
+        return None
+    items = max(fam.values(), key=len)
+    base = min(min(v for v, _, _ in items), min(u for _, u, _ in items))
+    if base not in (0, 1):
+        return None
+    return {(v - base, u - base): f for v, u, f in items}
+
+
+def _pattern_regex(pattern: str) -> tuple[re.Pattern, list[str]]:
+    """A regular expression matching the file names of ``pattern``, and its field names in order."""
+    rx, names = "", []
+    for lit, field, _, _ in string.Formatter().parse(pattern):
+        rx += re.escape(lit)
+        if field is not None:
+            name = field.split(".")[0].split("[")[0]
+            names.append(name)
+            rx += r"(\d+)"
+    return re.compile("^" + rx + "$"), names
+
+
+def _grid_text(g) -> str:
+    return f"{g[0]}x{g[1]}"
+
+
+def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None = None, index_base: int | None = None
                    ) -> dict[tuple[int, int], str]:
-    """Map views to files through a format pattern with fields ``k`` or ``v``/``u``."""
-    fields = {f for _, f, _, _ in string.Formatter().parse(pattern) if f}
-    fields = {f.split(":")[0].split("!")[0] for f in fields}
-    if index_base not in (0, 1):
+    """Map views to files through a format pattern with fields ``k`` or ``v``/``u``.
+
+    ``grid`` and ``index_base`` default to what the file names say: the index base is the
+    smallest index when it is 0 or 1, the grid spans the indices found (``max - base + 1``).
+    """
+    try:
+        rx, names = _pattern_regex(pattern)
+        fields = set(names)
+        if fields == {"k"}:
+            pattern.format(k=0)
+        elif fields == {"v", "u"}:
+            pattern.format(v=0, u=0)
+    except (ValueError, KeyError, IndexError) as e:
+        raise LfsimError(f"pattern {pattern!r}: not a valid format pattern ({e})") from None
+    if fields not in ({"k"}, {"v", "u"}):
+        raise LfsimError(f"pattern {pattern!r} must use {{k}} or both {{v}} and {{u}}, found {sorted(fields) or 'none'}")
+    if index_base not in (None, 0, 1):
         raise LfsimError(f"--index-base must be 0 or 1, got {index_base}")
     files = set(_files(folder))
+    found: dict[tuple[int, ...], str] = {}  # index tuple (in ``names`` order) -> file name
+    for f in sorted(files):
+        m = rx.match(f)
+        if m:  # '{v}' also matches a zero-padded 'TM_01_01.png'
+            found.setdefault(tuple(int(g) for g in m.groups()), f)
+    if not found:
+        raise LfsimError(f"{folder}: no file matches pattern {pattern!r} (files: {', '.join(sorted(files)[:3]) or 'none'}"
+                         f"{' ...' if len(files) > 3 else ''})")
+    idx = [dict(zip(names, t)) for t in found]
+    lo = min(min(i.values()) for i in idx)
+    base = index_base if index_base is not None else (lo if lo in (0, 1) else 1)
+
+    def name(**kw):
+        return found.get(tuple(kw[n] for n in names), pattern.format(**kw))
+
+    spans = None
     if fields == {"k"}:
+        n = max(i["k"] for i in idx) - base + 1
         if grid is None:
-            n = 0
-            while pattern.format(k=n + index_base) in files:
-                n += 1
-            side = _square(n, folder) if n else 0
-            if not n:
-                raise LfsimError(f"{folder}: no file matches pattern {pattern!r} from index {index_base}")
+            side = int(round(np.sqrt(max(n, 1))))
+            if side * side != n:
+                raise LfsimError(f"{folder}: pattern {pattern!r} indices {base}..{base + n - 1} ({n} views) do not "
+                                 f"form a square grid; give --grid VxU")
             grid = (side, side)
         V, U = grid
-        out = {(v, u): pattern.format(k=v * U + u + index_base) for v in range(V) for u in range(U)}
-    elif fields == {"v", "u"}:
-        if grid is None:
-            V = 0
-            while pattern.format(v=V + index_base, u=index_base) in files:
-                V += 1
-            U = 0
-            while pattern.format(v=index_base, u=U + index_base) in files:
-                U += 1
-            grid = (V, U)
-        V, U = grid
-        out = {(v, u): pattern.format(v=v + index_base, u=u + index_base) for v in range(V) for u in range(U)}
+        out = {(v, u): name(k=v * U + u + base) for v in range(V) for u in range(U)}
     else:
-        raise LfsimError(f"pattern {pattern!r} must use {{k}} or both {{v}} and {{u}}, found {sorted(fields) or 'none'}")
+        spans = (max(i["v"] for i in idx) - base + 1, max(i["u"] for i in idx) - base + 1)
+        if grid is None:
+            grid = spans
+        V, U = grid
+        if V < 1 or U < 1:
+            raise LfsimError(f"{folder}: pattern {pattern!r} from index {base} finds no views")
+        out = {(v, u): name(v=v + base, u=u + base) for v in range(V) for u in range(U)}
     missing = [f for f in out.values() if f not in files]
     if missing:
-        raise LfsimError(f"{folder}: {len(missing)} of {len(out)} views missing for pattern {pattern!r} (first: {missing[0]})")
+        if lo != base and lo in (0, 1):
+            hint = f"; the smallest index in the file names is {lo}: give --index-base {lo}"
+        elif spans is not None and tuple(grid) != spans:
+            hint = f"; the file names span a {_grid_text(spans)} grid: give --grid {_grid_text(spans)} or leave --grid out"
+        else:
+            hint = ""
+        raise LfsimError(f"{folder}: {len(missing)} of {len(out)} views missing for pattern {pattern!r} with a "
+                         f"{_grid_text(grid)} grid from index {base} (first: {missing[0]}){hint}")
     return out
+
+
+def folder_layout(folder: str, fmt: str | None = None, pattern: str | None = None,
+                  grid: tuple[int, int] | None = None, index_base: int | None = None
+                  ) -> tuple[str, dict[tuple[int, int], str], tuple[int, int]]:
+    """``(layout name, {(v, u): filename}, (V, U))`` of a folder of views: a known layout
+    (checked against ``fmt`` when given) or ``pattern``; every view of the grid present."""
+    if pattern:
+        layout, mapping = "pattern", pattern_layout(folder, pattern, grid, index_base)
+    else:
+        layout, mapping = detect_layout(folder)
+        if fmt and fmt != layout:
+            raise LfsimError(f"{folder}: looks like layout {layout!r}, not {fmt!r}")
+        if grid is not None or index_base is not None:
+            raise LfsimError(f"{folder}: --grid and --index-base go with --pattern (the {layout} layout states its own)")
+    V = max(v for v, _ in mapping) + 1
+    U = max(u for _, u in mapping) + 1
+    missing = [(v, u) for v in range(V) for u in range(U) if (v, u) not in mapping]
+    if missing:
+        raise LfsimError(f"{folder}: {len(missing)} views missing from the {V}x{U} grid (first {missing[0]})")
+    return layout, mapping, (V, U)
 
 
 def _resize(img: np.ndarray, scale: float) -> np.ndarray:
@@ -151,7 +240,7 @@ def _resize(img: np.ndarray, scale: float) -> np.ndarray:
 
 def import_lightfield(folder: str, views: int | None = None, scale: float | None = None, *,
                       fmt: str | None = None, pattern: str | None = None, grid: tuple[int, int] | None = None,
-                      index_base: int = 0, srgb: bool = True, progress: bool = False) -> LightField:
+                      index_base: int | None = None, srgb: bool = True, progress: bool = False) -> LightField:
     """Read a folder of view images as a linear :class:`LightField`.
 
     Parameters
@@ -164,20 +253,13 @@ def import_lightfield(folder: str, views: int | None = None, scale: float | None
     fmt : {'hci', 'grid', 'lytro', 'stanford'}, optional
         Insist on a layout (default: detect).
     pattern, grid, index_base
-        A generic layout, see the module docstring.
+        A generic layout, see the module docstring (grid and index base are inferred from
+        the file names when not given).
+    srgb : bool
+        Decode sRGB values to linear radiance (``False``: the files hold linear values).
     """
-    folder = folder.rstrip("/")
-    if pattern:
-        layout, mapping = "pattern", pattern_layout(folder, pattern, grid, index_base)
-    else:
-        layout, mapping = detect_layout(folder)
-        if fmt and fmt != layout:
-            raise LfsimError(f"{folder}: looks like layout {layout!r}, not {fmt!r}")
-    V = max(v for v, _ in mapping) + 1
-    U = max(u for _, u in mapping) + 1
-    missing = [(v, u) for v in range(V) for u in range(U) if (v, u) not in mapping]
-    if missing:
-        raise LfsimError(f"{folder}: {len(missing)} views missing from the {V}x{U} grid (first {missing[0]})")
+    folder = folder.rstrip("/") or "/"
+    layout, mapping, (V, U) = folder_layout(folder, fmt, pattern, grid, index_base)
     v0 = u0 = 0
     nv, nu = V, U
     if views is not None:

@@ -33,6 +33,9 @@ from ..errors import LfsimError
 from .. import _llvm
 from . import sensors
 
+# before drjit is loaded (every drjit/mitsuba import in lfsim.render is inside a function)
+_llvm.ensure()
+
 _PROBE = r"""
 import json, drjit as dr
 out = {"llvm": False, "cuda": False, "drjit": dr.__version__}

@@ -2,7 +2,7 @@
 returning metrics, cached per cell, tabulated with its findings) and the studies' shared data
 kit (:mod:`~lfsim.study.data`: real light fields, rendered training sets, cached dictionaries)."""
 
-from .runner import Context, Study, cache_dir, cell_key, load_studies, main, register, run_study, studies_dir
+from .runner import REAL_LIGHTFIELDS, Context, Study, cache_dir, cell_key, load_studies, main, register, run_study, studies_dir
 
-__all__ = ["Context", "Study", "cache_dir", "cell_key", "load_studies", "main", "register", "run_study",
+__all__ = ["REAL_LIGHTFIELDS", "Context", "Study", "cache_dir", "cell_key", "load_studies", "main", "register", "run_study",
            "studies_dir"]

@@ -3,6 +3,12 @@ dictionaries learned once and cached under :func:`lfsim.study.cache_dir`.
 
 Held-out evaluation: dictionaries are learned from :data:`TRAIN` (or rendered training
 scenes) and scored on :data:`TEST`, a light field none of them contains.
+
+Without the real light fields (:func:`lfsim.data.available`) every study still runs:
+:func:`study_lightfield` returns a rendered stand-in of the same size for an absent one
+(:data:`lfsim.data.STAND_INS`: the ``cards`` scene for :data:`TEST`, seeded ``training`` scenes
+for :data:`TRAIN`), :func:`standard_dictionary` learns from the stand-ins (cached apart), and
+the runner says so in the log and the findings (:attr:`lfsim.study.Study.real_data`).
 """
 
 from __future__ import annotations
@@ -17,7 +23,7 @@ import numpy as np
 
 from ..errors import LfsimError
 from ..lightfield import LightField
-from ..data import shared_lightfield
+from ..data import STAND_INS, VIEW_SIZES, available, shared_lightfield, stand_in_label
 from ..io import import_lightfield
 from ..metrics import luma
 from ..atoms.dictionary import Dictionary
@@ -59,6 +65,47 @@ def real_lightfield(name: str, views: int = 5, scale: float = 0.25, mono: bool =
     return LightField(np.ascontiguousarray(a, np.float32), lf.geometry, check=False)
 
 
+def missing_real(names=None) -> list[str]:
+    """Which of ``names`` (default: :data:`TRAIN` and :data:`TEST`) are absent on this machine."""
+    names = list(names) if names is not None else [*TRAIN, TEST]
+    return [n for n, ok in available(names).items() if not ok]
+
+
+_STAND_INS: dict = {}  # rendered stand-ins of this process (the renders themselves are cached on disk)
+
+
+def study_lightfield(name: str, views: int = 5, scale: float = 0.25, mono: bool = True,
+                     size: tuple[int, int] | None = None, normalise: bool = True, spp: int = 32,
+                     log=print) -> LightField:
+    """:func:`real_lightfield` when ``name`` is present, else its rendered stand-in
+    (:data:`lfsim.data.STAND_INS`) with the same views, size (``VIEW_SIZES x scale``, at least
+    ``size = (H, W)``), luma and normalisation; renders come from the render cache."""
+    if not missing_real([name]):
+        return real_lightfield(name, views, scale, mono=mono, size=size, normalise=normalise)
+    scene, params = STAND_INS[name]
+    W0, H0 = VIEW_SIZES[name]
+    W, H = max(1, round(W0 * scale)), max(1, round(H0 * scale))
+    if size is not None:
+        H, W = max(H, int(size[0])), max(W, int(size[1]))
+    key = (name, int(views), W, H, int(spp))
+    if key not in _STAND_INS:
+        log(f"  {name} absent: {stand_in_label(name)}, {views}x{views} views of {W}x{H} px at {spp} spp")
+        _STAND_INS[key] = render_lightfield(scene, views=int(views), size=(W, H), spp=int(spp),
+                                            params=dict(params) or None)
+    lf = _STAND_INS[key]
+    a = lf.data
+    if mono and a.shape[-1] == 3:
+        a = luma(a)[..., None]
+    if size is not None:
+        h, w = int(size[0]), int(size[1])
+        y0, x0 = (H - h) // 2, (W - w) // 2
+        a = a[:, :, y0:y0 + h, x0:x0 + w]
+    if normalise:
+        a = np.clip(a * (0.9 / max(float(np.percentile(a, 99.5)), 1e-6)), 0, 1)
+    geo = lf.geometry
+    return LightField(np.ascontiguousarray(a, np.float32), geo, check=False)
+
+
 def _key(cfg: dict) -> str:
     return hashlib.sha1(json.dumps(cfg, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
@@ -96,15 +143,20 @@ def standard_dictionary(patch: int = 5, views: int = 5, atoms: int | None = None
                         sparsity: int = 6, seed: int = 0, scale: float = 0.25, epochs: int = 6, lightfields=None,
                         sources: list | None = None, tag: str = "real", log=print):
     """The studies' learned dictionary: ``patch x patch x views x views`` atoms (default 2x
-    overcomplete) from the real training light fields (or ``lightfields`` with their ``tag``),
-    a coreset of ``coreset`` of 10x as many random patches.  Cached."""
+    overcomplete) from the real training light fields (their rendered stand-ins where absent,
+    cached apart; or ``lightfields`` with their ``tag``), a coreset of ``coreset`` of 10x as
+    many random patches.  Cached."""
     n = patch * patch * views * views
     atoms = int(atoms or 2 * n)
+    absent = missing_real(TRAIN) if lightfields is None else []
+    if absent:
+        sources = sources or [n if n not in absent else stand_in_label(n) for n in TRAIN]
+        tag = "stand-ins-" + "-".join(sorted(absent)) if tag == "real" else tag
     cfg = {"patch": patch, "views": views, "atoms": atoms, "coreset": coreset, "sparsity": sparsity,
            "seed": seed, "scale": scale, "epochs": epochs, "tag": tag, "sources": sources or list(TRAIN)}
 
     def build():
-        lfs = lightfields if lightfields is not None else [real_lightfield(s, views, scale) for s in TRAIN]
+        lfs = lightfields if lightfields is not None else [study_lightfield(s, views, scale, log=log) for s in TRAIN]
         X = training_patches(lfs, patch, 10 * coreset, coreset, np.random.default_rng(seed))
         return dictionary_from_patches(X, (patch, patch, views, views), atoms, sparsity, seed, epochs,
                                 sources=sources or list(TRAIN))

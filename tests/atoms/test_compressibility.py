@@ -11,6 +11,7 @@ from lfsim.atoms.training import learn_dictionary, load_lightfield, training_pat
 
 
 @pytest.mark.slow
+@pytest.mark.needs_lightfields("illum-bikes_4_eslf", "lytro1-img0001", "hci-antinous", "illum-IMG_0288_eslf")
 def test_learned_atoms_need_fewer_coefficients_than_dct(shared_lf_dir):
     import os
 

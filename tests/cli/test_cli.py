@@ -9,6 +9,7 @@ from lfsim.cli import main
 from lfsim.io import Capture, read_lightfield, write_lightfield
 
 
+@pytest.mark.needs_lightfields("lytro1-img0001")
 def test_import_capture_info(tmp_path, shared_lf_dir, capsys):
     out = tmp_path / "a.exr"
     assert main(["import", os.path.join(shared_lf_dir, "lytro1-img0001"), "-o", str(out), "--views", "5", "--scale", "0.5"]) == 0

@@ -95,8 +95,10 @@ def test_generic_patterns(tmp_path, rng):
     assert lf.shape == (2, 4, 6, 8, 3)
     with pytest.raises(LfsimError, match="missing"):
         pattern_layout(str(tmp_path / "vu"), "img_{v}_{u}.png", (3, 4))
+    assert import_lightfield(str(tmp_path / "vu")).shape == (2, 4, 6, 8, 3)  # a 0-based v_u grid is recognised
+    _write_pngs(tmp_path / "odd", ["a.png", "b.png"], rng)
     with pytest.raises(LfsimError, match="unknown layout"):
-        import_lightfield(str(tmp_path / "vu"))
+        import_lightfield(str(tmp_path / "odd"))
 
 
 def test_import_keeps_row_major_order(tmp_path):
@@ -110,8 +112,10 @@ def test_import_keeps_row_major_order(tmp_path):
     assert np.array_equal(srgb, np.arange(9).reshape(3, 3) * 20)
 
 
-@pytest.mark.parametrize("name,fmt,grid", [("hci-antinous", "hci", (9, 9)), ("illum-bikes_4_eslf", "grid", (8, 8)),
-                                           ("lytro1-img0001", "lytro", (10, 10))])
+@pytest.mark.parametrize("name,fmt,grid", [
+    pytest.param(n, f, g, marks=pytest.mark.needs_lightfields(n))
+    for n, f, g in [("hci-antinous", "hci", (9, 9)), ("illum-bikes_4_eslf", "grid", (8, 8)),
+                    ("lytro1-img0001", "lytro", (10, 10))]])
 def test_import_shared_light_fields(shared_lf_dir, name, fmt, grid):
     lf = import_lightfield(os.path.join(shared_lf_dir, name), views=5, scale=0.25)
     src = lf.geometry.source
@@ -129,6 +133,7 @@ def _read_pfm(path):
     return np.flipud(data.reshape(h, w, 3 if kind == b"PF" else 1)[..., 0])
 
 
+@pytest.mark.needs_lightfields("hci-antinous")
 def test_hci_parallax_sign(shared_lf_dir):
     """View right of centre = centre shifted by +d (the conventions block), d from HCI's ground truth."""
     folder = os.path.join(shared_lf_dir, "hci-antinous")

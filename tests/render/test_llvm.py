@@ -1,4 +1,4 @@
-"""import lfsim never aborts, whatever LLVM the machine has."""
+"""Rendering code never aborts, whatever LLVM the machine has; ``import lfsim`` does not look."""
 
 import glob
 import os
@@ -14,8 +14,14 @@ def _run(code, **env):
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=e, timeout=120)
 
 
-def test_import_picks_a_usable_llvm():
-    r = _run("import os, lfsim; print(os.environ.get('DRJIT_LIBLLVM_PATH', ''))")
+def test_import_lfsim_does_not_look_for_llvm():
+    r = _run("import os, sys, lfsim, lfsim.cli; print(os.environ.get('DRJIT_LIBLLVM_PATH', ''), "
+             "'lfsim._llvm' in sys.modules, 'drjit' in sys.modules)")
+    assert r.returncode == 0 and r.stdout.split() == ["False", "False"], r.stdout + r.stderr
+
+
+def test_render_import_picks_a_usable_llvm():
+    r = _run("import os, lfsim.render; print(os.environ.get('DRJIT_LIBLLVM_PATH', ''))")
     assert r.returncode == 0
     path = r.stdout.strip()
     if not path:
@@ -24,7 +30,8 @@ def test_import_picks_a_usable_llvm():
 
 
 def test_missing_llvm_warns_once_and_does_not_abort():
-    r = _run("import lfsim; print('alive')", DRJIT_LIBLLVM_PATH="/nonexistent/libLLVM.so")
+    r = _run("import lfsim.render, lfsim.render.setup as s; s._llvm.ensure(); print('alive')",
+             DRJIT_LIBLLVM_PATH="/nonexistent/libLLVM.so")
     assert r.returncode == 0 and "alive" in r.stdout
     warn = [ln for ln in r.stderr.splitlines() if "no usable LLVM" in ln]
     assert len(warn) == 1 and "scalar_rgb" in warn[0]

@@ -11,6 +11,7 @@ from lfsim.rig import Prototype, SimulatedRig
 pytestmark = pytest.mark.slow
 
 
+@pytest.mark.needs_lightfields("lytro1-img0001", "illum-bikes_4_eslf", "hci-antinous")
 def test_calibrated_operator_reconstructs_better_than_ideal(shared_lf_dir):
     pytest.importorskip("lfsim.solve")
     from lfsim.atoms.training import learn_dictionary

@@ -5,10 +5,12 @@ import os
 import shutil
 
 import numpy as np
+import pytest
 
 from lfsim.rig import FolderRig, Prototype, SimulatedRig
 
 
+@pytest.mark.needs_lightfields("hci-antinous", "lytro1-img0001")
 def test_folder_training_entry_imports_a_real_lightfield(shared_lf_dir, tmp_path):
     folder = str(tmp_path / "rig")
     SimulatedRig("random", Prototype.ideal(), size=(8, 8)).write_folder(folder)
@@ -26,6 +28,7 @@ def test_folder_training_entry_imports_a_real_lightfield(shared_lf_dir, tmp_path
     assert hci.geometry.source["views"] == [2, 2, 5, 5]
 
 
+@pytest.mark.needs_lightfields("lytro1-img0001")
 def test_real_lightfield_recorded_as_pinhole_scans(shared_lf_dir):
     src = os.path.join(shared_lf_dir, "lytro1-img0001")
     rig = SimulatedRig("random", Prototype.ideal(bits=16), size=(16, 16), dark_frames=0, training=[src])

@@ -31,6 +31,7 @@ def test_rendered_cards_random_mask_dct_floor():
     assert rep["patches"] == 3 * 30 * 30
 
 
+@pytest.mark.needs_lightfields("hci-antinous")
 def test_real_lightfield_crop_floor(shared_lf_dir):
     from lfsim.atoms.training import load_lightfield
     from lfsim.lightfield import LightField
@@ -45,6 +46,7 @@ def test_real_lightfield_crop_floor(shared_lf_dir):
 
 
 @pytest.mark.slow
+@pytest.mark.needs_lightfields("hci-antinous", "illum-bikes_4_eslf", "illum-IMG_0288_eslf", "lytro1-img0001")
 def test_learned_dictionary_beats_dct_by_3db_on_held_out_real_lightfield(shared_lf_dir):
     """The demo dictionary is learned on the Illum and Lytro light fields, never on HCI."""
     from lfsim.atoms.training import load_lightfield
@@ -62,6 +64,7 @@ def test_learned_dictionary_beats_dct_by_3db_on_held_out_real_lightfield(shared_
 
 @pytest.mark.slow
 @pytest.mark.render
+@pytest.mark.needs_lightfields("illum-bikes_4_eslf", "illum-IMG_0288_eslf", "lytro1-img0001")
 def test_rendered_cards_learned_dictionary_floor():
     render = pytest.importorskip("lfsim.render")
     from lfsim.atoms import demo_dictionary

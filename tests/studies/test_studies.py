@@ -5,7 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from lfsim.study import cell_key, load_studies, run_study
+from lfsim.data import DATASETS
+from lfsim.study import REAL_LIGHTFIELDS, Context, Study, cell_key, load_studies, run_study
 
 MINE = ("dof", "overcompleteness", "bases", "compression", "denoising", "undappling", "refocus", "animation",
         "runtime", "stability")
@@ -21,6 +22,7 @@ def test_registered_with_grid_claim_and_runtime(studies, name):
     cls = studies[name]
     st = cls()
     assert cls.description and cls.paper_claim and "min" in cls.runtime
+    assert cls.data and set(cls.real_data) <= set(DATASETS), name
     for full in (False, True):
         g = st.grid(full)
         assert g, name
@@ -107,6 +109,7 @@ def test_pareto_front():
     assert list(pareto_front(t, q)) == [3, 0, 1, 4]
 
 
+@pytest.mark.needs_lightfields("hci-antinous")
 def test_resumes_from_finished_cells(studies, shared_lf_dir, tmp_path, monkeypatch):
     """Run a tiny compression study, delete one cell, rerun: only that cell is recomputed."""
     import lfsim.study.data as data
@@ -139,3 +142,65 @@ def test_resumes_from_finished_cells(studies, shared_lf_dir, tmp_path, monkeypat
     assert again["psnr"] == pytest.approx(gone["psnr"])
     text = (out / "findings.md").read_text()
     assert "Paper:" in text and "dB" in text
+
+
+class _Tiny(Study):
+    name = "tiny-real"
+    description = "a study that reads a real light field"
+    data = "hci-antinous; a rendered stand-in where absent"
+    real_data = REAL_LIGHTFIELDS
+
+    def grid(self, full):
+        return [{"k": 1}, {"k": 2}]
+
+    def run_cell(self, cell, ctx):
+        return {"twice": 2 * cell["k"]}
+
+    def finish(self, rows, ctx):
+        return [f"{len(rows)} cells"]
+
+
+def test_without_real_data_the_findings_say_so_and_cells_are_cached_apart(tmp_path, monkeypatch):
+    from lfsim.study import runner
+
+    monkeypatch.setitem(runner.STUDIES, "tiny-real", _Tiny)
+    monkeypatch.setattr(runner, "load_studies", lambda: runner.STUDIES)
+    monkeypatch.setenv("LFSIM_SHARED_LIGHTFIELDS", str(tmp_path / "nothing-here"))
+    logged = []
+    run_study("tiny-real", tmp_path / "out", log=logged.append)
+    text = (tmp_path / "out" / "findings.md").read_text()
+    assert "- no real light fields on this machine: " in text and "rendered scenes used instead" in text
+    assert any("no real light fields on this machine" in line for line in logged)
+    stand_in_cells = {p.name for p in (tmp_path / "out" / "cells").glob("*.json")}
+    assert len(stand_in_cells) == 2 and not stand_in_cells & {f"{cell_key(c)}.json" for c in _Tiny().grid(False)}
+
+    data = tmp_path / "data"   # every real light field present (empty folders suffice here)
+    for n in DATASETS:
+        (data / n).mkdir(parents=True)
+    monkeypatch.setenv("LFSIM_SHARED_LIGHTFIELDS", str(data))
+    run_study("tiny-real", tmp_path / "out", log=logged.append)
+    assert "no real light fields" not in (tmp_path / "out" / "findings.md").read_text()
+    cells = {p.name for p in (tmp_path / "out" / "cells").glob("*.json")}
+    assert cells - stand_in_cells == {f"{cell_key(c)}.json" for c in _Tiny().grid(False)}
+
+
+def test_study_lightfield_without_data_is_a_rendered_stand_in(monkeypatch):
+    from lfsim.study import data as sd
+
+    monkeypatch.setenv("LFSIM_SHARED_LIGHTFIELDS", "/nonexistent")
+    calls = []
+
+    def fake_render(scene, **kw):
+        from lfsim.lightfield import LightField
+
+        calls.append((scene, kw))
+        W, H = kw["size"]
+        return LightField(np.random.default_rng(0).random((kw["views"], kw["views"], H, W, 3)).astype(np.float32))
+
+    monkeypatch.setattr(sd, "render_lightfield", fake_render)
+    monkeypatch.setattr(sd, "_STAND_INS", {})
+    lf = sd.study_lightfield(sd.TEST, 5, 0.25, size=(40, 48), log=lambda *a: None)
+    assert calls[0][0] == "cards" and calls[0][1]["size"] == (128, 128)   # HCI's 512 x 512 views at scale 0.25
+    assert lf.shape == (5, 5, 40, 48, 1) and 0 <= lf.data.min() and lf.data.max() <= 1
+    sd.study_lightfield(sd.TRAIN[2], 5, 0.25, log=lambda *a: None)
+    assert calls[1][0] == "training" and calls[1][1]["params"] == {"seed": 2} and calls[1][1]["size"] == (64, 64)
