@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import time
 
 
 def main(argv=None) -> int:
@@ -18,7 +19,9 @@ def main(argv=None) -> int:
     ap.add_argument("--lightfield", default="hci-antinous")
     ap.add_argument("--scale", type=float, default=0.25)
     ap.add_argument("--dictionary", default="demo")
-    ap.add_argument("--solvers", default="omp,ormp,lasso,fista")
+    ap.add_argument("--solvers", default="omp,ormp,lasso,fista", help="sparse coders of the paper's method")
+    ap.add_argument("--methods", default="sheared-capture,lmmse",
+                    help="other reconstructions, each at the same strides (the no-angle photo is always printed)")
     ap.add_argument("--strides", default="1,2,3,4,p", help="'p' = no overlap")
     ap.add_argument("--sparsity", type=int, default=8)
     ap.add_argument("--lam", type=float, default=0.02)
@@ -43,14 +46,24 @@ def main(argv=None) -> int:
     strides = [D.p if s == "p" else int(s) for s in a.strides.split(",")]
     rows = []
     print(f"capture: {a.lightfield} at scale {a.scale}, {lf.shape}; dictionary {D}")
-    print("| solver | stride | PSNR Y (dB) | seconds | patches |\n|---|---|---|---|---|", flush=True)
-    for solver in a.solvers.split(","):
+    from lfsim.pipeline import score
+    from lfsim.solve import no_angle
+
+    t0 = time.perf_counter()
+    na = score(lf, no_angle(cap.operator, cap.images), D.p)
+    print(f"no-angle photo: {na['psnr_y_mean_views']:.2f} dB in {time.perf_counter() - t0:.3f} s")
+    print("| method | stride | PSNR Y (dB) | gain over no-angle | angular PSNR (dB) | seconds |\n"
+          "|---|---|---|---|---|---|", flush=True)
+    configs = [("atoms", s) for s in a.solvers.split(",") if s] + [(m, m) for m in a.methods.split(",") if m]
+    for method, solver in configs:
         for s in strides:
-            r = run_config(cap, lf, D, solver, s, sparsity=a.sparsity,
+            r = run_config(cap, lf, D, solver, s, sparsity=a.sparsity, method=method,
                            lam=a.lam if solver in ("lasso", "fista", "sklearn-lars", "spams-lasso") else None)
+            r["gain_over_no_angle"] = r["psnr"] - na["psnr_y_mean_views"]
             rows.append(r)
-            print(f"| {solver} | {s}{' (no overlap)' if s == D.p else ''} | {r['psnr']:.2f} | {r['seconds']:.1f} | "
-                  f"{r['patches']} |", flush=True)
+            name = f"atoms, {solver}" if method == "atoms" else method
+            print(f"| {name} | {s}{' (no overlap)' if s == D.p else ''} | {r['psnr']:.2f} | "
+                  f"{r['gain_over_no_angle']:+.2f} | {r['angular_psnr']:+.2f} | {r['seconds']:.1f} |", flush=True)
     if a.csv:
         with open(a.csv, "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -61,18 +74,20 @@ def main(argv=None) -> int:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        fig, ax = plt.subplots(figsize=(6, 4))
-        for solver in a.solvers.split(","):
+        fig, ax = plt.subplots(figsize=(6.5, 4.2))
+        for _, solver in configs:
             rr = [r for r in rows if r["solver"] == solver]
-            ax.plot([r["seconds"] for r in rr], [r["psnr"] for r in rr], "o-", label=solver)
+            ax.plot([r["seconds"] for r in rr], [r["psnr"] for r in rr], "o-",
+                    label=solver if solver in a.methods.split(",") else f"atoms ({solver})")
             for r in rr:
                 ax.annotate(str(r["stride"]), (r["seconds"], r["psnr"]), fontsize=7, xytext=(3, 3),
                             textcoords="offset points")
+        ax.axhline(na["psnr_y_mean_views"], color="k", ls="--", lw=1, label="no-angle photo")
         ax.set_xscale("log")
         ax.set_xlabel("reconstruction time (s)")
         ax.set_ylabel("PSNR, luma, mean of views (dB)")
-        ax.set_title("error vs run time (labels: stride)")
-        ax.legend()
+        ax.set_title("error vs run time, one coded shot (labels: stride)", fontsize=10)
+        ax.legend(fontsize=7)
         fig.tight_layout()
         fig.savefig(a.plot, dpi=150)
     return 0

@@ -219,21 +219,28 @@ def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, 
 
 
 def run_config(capture, reference, dictionary, solver: str, stride: int, sparsity: int = 16,
-               lam: float | None = None, merge: str = "median", border: int | None = None, **kw) -> dict:
-    """Error against run time: reconstruct ``capture`` with one (solver, stride) configuration
-    and score it against ``reference``.
+               lam: float | None = None, merge: str = "median", border: int | None = None, method: str = "atoms",
+               **kw) -> dict:
+    """Error against run time: reconstruct ``capture`` with one configuration (``method``; for
+    ``atoms`` the ``solver`` and its settings) at ``stride`` and score it against ``reference``.
 
     ``reference`` is the ground-truth light field (LightField or (V, U, H, W, C) array).
-    Returns ``{'solver', 'stride', 'psnr', 'psnr_rgb', 'seconds', 'patches', ...}`` where
-    ``psnr`` is the mean per-view luma PSNR (linear values in [0, 1]) and ``seconds`` the
-    wall time of the reconstruction.
+    Returns ``{'method', 'solver', 'stride', 'psnr', 'psnr_rgb', 'angular_psnr', 'seconds',
+    'patches', ...}`` where ``psnr`` is the mean per-view luma PSNR (linear values in [0, 1])
+    and ``seconds`` the wall time of the reconstruction.
     """
+    atoms = method.startswith("atoms")
     t0 = time.perf_counter()
-    rec, rep = reconstruct(capture, dictionary, solver=solver, sparsity=sparsity, lam=lam, stride=stride,
-                           merge=merge, **kw)
+    if atoms:
+        rec, rep = reconstruct(capture, dictionary, solver=solver, sparsity=sparsity, lam=lam, stride=stride,
+                               merge=merge, method=method, **kw)
+    else:
+        rec, rep = reconstruct(capture, dictionary, stride=stride, method=method, **kw)
     sec = time.perf_counter() - t0
     sc = score(reference, rec, dictionary.p if border is None else border)
-    return {"solver": solver, "stride": int(stride), "psnr": sc["psnr_y_mean_views"], "psnr_rgb": sc["psnr_rgb"],
-            "ssim": sc["ssim_y_mean_views"], "seconds": sec, "patches": rep["patches"], "flat": rep["flat"],
-            "dark": rep["dark"], "iterations_mean": rep["solve"]["iterations_mean"], "sparsity": sparsity,
-            "lam": lam, "merge": merge}
+    return {"method": method, "solver": solver if atoms else method, "stride": int(stride),
+            "psnr": sc["psnr_y_mean_views"], "psnr_rgb": sc["psnr_rgb"], "ssim": sc["ssim_y_mean_views"],
+            "angular_psnr": sc["angular_psnr_db"], "seconds": sec, "patches": rep.get("patches"),
+            "flat": rep.get("flat"), "dark": rep.get("dark"),
+            "iterations_mean": (rep.get("solve") or {}).get("iterations_mean"),
+            "sparsity": sparsity if atoms else None, "lam": lam if atoms else None, "merge": merge if atoms else None}

@@ -10,7 +10,8 @@ capture is reconstructed by every method that applies:
   the capture alone (1 and 2 shots; 5 shots make 245 x 245 problems per patch matrix and
   disparity, too slow for a study on 2 cores);
 * ``lmmse``: linear MMSE with second moments of the rendered training scenes;
-* ``atoms``: the paper's sparse coding (OMP, K = a quarter of the measurements) over atoms
+* ``atoms`` (``--full`` only; it loses to the no-angle photo everywhere in the leave-one-out
+  benchmark): the paper's sparse coding (OMP, K = a quarter of the measurements) over atoms
   learned from the same scenes;
 
 and scored beside two baselines: the design's own *no-angle* image (the mask divided out,
@@ -21,9 +22,11 @@ which disparity on its best reconstruction beats the conventional photo.
 
     python studies/breakeven.py            # or: lfsim study breakeven [--full]
 
-Default size: 64 x 64 px crops, 7x7 windows, read noise 0.002 -- about 25 minutes on 2 cores
-(the optimised masks and the atoms are learned once, about 3 minutes, cached); ``--full``
-uses 128 x 128 px and adds the real light fields at a second scale.
+Default size: 48 x 48 px rendered scenes at D = 0, 1, 2, 3 and the real light fields (64 px
+crops, one shot), 7x7 windows, stride 3, read noise 0.002 -- about 40 minutes on 2 shared
+cores (the prior and the optimised masks are learned once, a few minutes, cached);
+``--full`` uses 128 x 128 px, D = 0, 0.5, 1, 2, 3, stride 2, every shot count on the real
+light fields at two scales, and adds the paper's atoms.
 """
 
 from __future__ import annotations
@@ -44,9 +47,11 @@ SHEARED_MAX_SHOTS = 2
 def config(full: bool) -> dict:
     if full:
         return {"size": 128, "real_sizes": (128, 256), "patch": 7, "atoms": 1225, "coreset": 16000, "epochs": 4,
-                "train_scenes": 4, "spp": 16}
-    return {"size": 64, "real_sizes": (64,), "patch": 7, "atoms": 1225, "coreset": 12000, "epochs": 3,
-            "train_scenes": 3, "spp": 16}
+                "train_scenes": 4, "spp": 16, "methods": ("sheared-capture", "lmmse", "atoms"), "stride": 2,
+                "disparities": DISPARITIES}
+    return {"size": 48, "real_sizes": (64,), "patch": 7, "atoms": 1225, "coreset": 12000, "epochs": 3,
+            "train_scenes": 3, "spp": 16, "methods": ("sheared-capture", "lmmse"), "stride": 3,
+            "disparities": (0.0, 1.0, 2.0, 3.0)}
 
 
 def _luma(a: np.ndarray) -> np.ndarray:
@@ -68,7 +73,7 @@ def rendered(seed: int, size: int, disparity: float) -> np.ndarray:
 
 
 def scenes(c: dict) -> dict:
-    out = {f"rendered d={d:g}": ("rendered", d, None) for d in DISPARITIES}
+    out = {f"rendered d={d:g}": ("rendered", d, None) for d in c["disparities"]}
     from lfsim.data import available
 
     for name, ok in available().items():
@@ -155,13 +160,21 @@ class BreakEven(Study):
     description = "gain over the no-angle photo against disparity, per design and shot count (the break-even map)"
     paper_claim = ("Coded light field cameras recover the light field from one coded shot (Sec. 4); this study asks "
                    "from which parallax on a coded design beats a conventional photo.")
-    runtime = "about 25 min at the default size on 2 cores (+3 min once for the learned prior and optimised masks)"
+    runtime = "about 40 min at the default size on 2 shared cores (+5 min once for the prior and optimised masks)"
     data = "rendered scenes (always); the real light fields when present (lfsim data)"
 
     def grid(self, full):
         c = config(full)
-        return [{"design": d, "shots": s, "scene": sc} for sc in scenes(c) for d in DESIGNS for s in SHOTS
-                if not (d in ("lenslet", "open") and s > 1)]  # a lenslet or open camera gains nothing from repeats
+        out = []
+        for sc, spec in scenes(c).items():
+            for d in DESIGNS:
+                for s in SHOTS:
+                    if d in ("lenslet", "open") and s > 1:  # a lenslet or open camera gains nothing from repeats
+                        continue
+                    if spec[0] == "real" and s > 1 and not full:  # real light fields: single shot by default
+                        continue
+                    out.append({"design": d, "shots": s, "scene": sc})
+        return out
 
     def setup(self, ctx):
         c = config(ctx.full)
@@ -195,10 +208,10 @@ class BreakEven(Study):
         conv = score(gt, np.broadcast_to(photo, gt.shape), b)["psnr_y_mean_views"]
         out = {"label": LABELS[cell["design"]], "tau": cap.operator.tau(), "psnr_no_angle": na,
                "psnr_conventional": conv}
-        methods = ["lmmse", "atoms"] + (["sheared-capture"] if cell["shots"] <= SHEARED_MAX_SHOTS else [])
+        methods = [m for m in c["methods"] if m != "sheared-capture" or cell["shots"] <= SHEARED_MAX_SHOTS]
         best = ("no-angle", na, 0.0)
         for m in methods:
-            kw = {"stride": 2}
+            kw = {"stride": c["stride"]}
             if m == "atoms":
                 kw.update(solver="omp", sparsity=max(2, cell["shots"] * b * b // 4), merge="median")
             t0 = time.perf_counter()

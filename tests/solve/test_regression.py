@@ -74,3 +74,31 @@ def test_rendered_cards_learned_dictionary_floor():
     rec, _ = reconstruct(cap, demo_dictionary(verbose=False), solver="omp", sparsity=8, stride=2)
     psnr = _score(lf, rec, 7)
     assert psnr > 23.0, psnr  # measured 24.93 dB (the 4D DCT gives 16.7 dB on the same capture)
+
+
+#: gain of the default reconstruction over the no-angle photo on the rendered parallax scene below
+GAIN_FLOOR = 0.4  # measured +0.71 dB (angular PSNR +0.69 dB, correlation 0.38)
+
+
+@pytest.mark.render
+def test_rendered_parallax_gain_over_no_angle_floor():
+    """A rendered scene with parallax (procedural planes spanning about +-2 px per view step):
+    the default reconstruction must beat the no-angle photo by a margin that must not drop."""
+    render = pytest.importorskip("lfsim.render")
+    from lfsim.solve import no_angle
+    from lfsim.solve.reconstruct import DEFAULTS
+
+    # the training scene states +-1.5 px/view at 480 px and a 2 cm aperture; disparity is linear in both
+    from lfsim.lightfield import LightField
+    from lfsim.metrics import luma
+
+    rgb = render.render_lightfield("training", views=5, size=(64, 64), spp=16, aperture=0.02 * 2.0 / (1.5 * 64 / 480),
+                                   params={"seed": 7, "real": False})
+    lf = LightField(luma(rgb.data)[..., None], rgb.geometry)
+    cap = simulate_capture(lf, get_design("random", shear=0.5), SensorModel(read_noise=0.002), seed=0)
+    base = lf_scores(lf.data, no_angle(cap.operator, cap.images), border=7)["psnr_y_mean_views"]
+    rec, rep = reconstruct(cap, None, method=DEFAULTS["method"], stride=2)
+    s = lf_scores(lf.data, rec.data, border=7)
+    gain = s["psnr_y_mean_views"] - base
+    assert gain > GAIN_FLOOR, (gain, base)
+    assert s["angular_psnr_db"] > 0 and s["angular_correlation"] > 0.2
