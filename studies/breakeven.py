@@ -41,6 +41,8 @@ DISPARITIES = (0.0, 0.5, 1.0, 2.0, 3.0)
 LABELS = {"lenslet": "lenslet", "coded-aperture": "coded aperture", "ura": "URA mask", "mura": "MURA mask",
           "random": "random mask", "optimised": "optimised mask", "dual-layer": "dual layer", "open": "open (no code)"}
 NOISE = 0.002
+#: a design "beats the conventional photo" when a reconstruction (not its own no-angle image) gains this much
+WIN_DB = 0.5
 SHEARED_MAX_SHOTS = 2
 
 
@@ -259,10 +261,10 @@ class BreakEven(Study):
                 rs = sorted([r for r in rend if r["design"] == d and r["shots"] == S], key=disp)
                 if not rs:
                     continue
-                wins = [disp(r) for r in rs if r["gain_over_conventional"] > 0]
+                wins = [disp(r) for r in rs if r["gain_over_conventional"] >= WIN_DB and r["best"] != "no-angle"]
                 g = ", ".join(f"D={disp(r):g}: {r['gain_over_conventional']:+.2f} ({r['best']})" for r in rs)
-                where = (f"beats the conventional photo from D = {min(wins):g} px/view" if wins else
-                         "never beats the conventional photo")
+                where = (f"beats the conventional photo by >= {WIN_DB} dB from D = {min(wins):g} px/view"
+                         if wins else f"never beats the conventional photo by {WIN_DB} dB")
                 out.append(f"{LABELS[d]}, {S} shot(s): {where}; gain over the photo by disparity {g} dB.")
         real = [r for r in rows if not r["scene"].startswith("rendered")]
         for r in sorted(real, key=lambda r: (r["scene"], r["design"], r["shots"])):
