@@ -245,13 +245,15 @@ class BreakEven(Study):
                 rs = sorted([r for r in rend if r["design"] == d and r["shots"] == S], key=disp)
                 if rs:
                     ax.plot([disp(r) for r in rs], [r["gain_over_conventional"] for r in rs], "o-", label=LABELS[d],
-                            lw=2.2 if d in ("random", "optimised") else 1.3)
+                            color=f"C{DESIGNS.index(d)}", lw=2.2 if d in ("random", "optimised") else 1.3)
             ax.axhline(0, color="k", lw=0.8)
             ax.set_xlabel("scene disparity range +-D (px per view step)")
             ax.set_title(f"{S} shot{'s' if S > 1 else ''}: best reconstruction vs conventional photo", fontsize=9)
             ax.grid(alpha=0.3)
         np.atleast_1d(axes)[0].set_ylabel("gain in Y-PSNR over the conventional photo (dB)")
         np.atleast_1d(axes)[0].legend(fontsize=7)
+        fig.suptitle("Break-even map: each point a different rendered scene (procedural planes spanning +-D px/view)",
+                     fontsize=9)
         fig.tight_layout()
         fig.savefig(ctx.outdir / "breakeven_gain.png", dpi=110)
         plt.close(fig)
