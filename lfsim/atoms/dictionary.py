@@ -76,6 +76,12 @@ class Dictionary:
             raise LfsimError(f"dictionary: atoms have {A.shape[0]} rows, patch shape {ps} needs {int(np.prod(ps))}")
         if A.shape[1] < 1:
             raise LfsimError("dictionary: no atoms")
+        norms = np.linalg.norm(A.astype(np.float64), axis=0)
+        med = float(np.median(norms))
+        bad = np.nonzero(~(norms > 1e-8 * med) | (norms > 1e8 * med))[0] if med > 0 else np.arange(A.shape[1])
+        if bad.size:
+            raise LfsimError(f"dictionary: {bad.size} of {A.shape[1]} atoms are degenerate (zero, or norms more than "
+                             f"1e8 from the median {med:.3g}; first: atom {int(bad[0])}, norm {norms[bad[0]]:.3g})")
         self.atoms = np.ascontiguousarray(A)
         self.patch_shape = ps
         if self.moments is not None:

@@ -128,3 +128,19 @@ def test_sklearn_check_estimator():
     res = check_estimator(DictionaryLearner(n_atoms=5, sparsity=2, n_iter=2, random_state=0), on_fail=None)
     failed = [(r["check_name"], str(r["exception"])[:100]) for r in res if r["status"] == "failed"]
     assert not failed, failed
+
+
+def test_degenerate_atoms_are_refused(rng):
+    from lfsim.atoms import Dictionary
+    from lfsim.errors import LfsimError
+
+    A = rng.standard_normal((3 * 3 * 2 * 2, 50)).astype(np.float32)
+    A /= np.linalg.norm(A, axis=0)
+    Dictionary(A, (3, 3, 2, 2))
+    for i, v in ((7, 0.0), (3, 1e30)):
+        B = A.copy()
+        B[:, i] *= v
+        with pytest.raises(LfsimError, match=f"degenerate.*atom {i}"):
+            Dictionary(B, (3, 3, 2, 2))
+    with pytest.raises(LfsimError, match="degenerate"):
+        Dictionary(np.zeros_like(A), (3, 3, 2, 2))
