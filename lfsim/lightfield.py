@@ -189,6 +189,18 @@ class LightField:
         u0 = (self.U - n) // 2
         return LightField(self.data[v0:v0 + n, u0:u0 + n], self.geometry, check=False)
 
+    def resample(self, scale: float) -> "LightField":
+        """Every view resampled by ``scale`` (box filter); the pixel pitch grows by 1 / scale,
+        disparities in pixels shrink by ``scale``."""
+        if not (np.isfinite(scale) and 0 < scale <= 16):
+            raise LfsimError(f"resample: scale must lie in (0, 16], got {scale}")
+        V, U = self.shape[:2]
+        data = np.stack([np.stack([resize_image(self.data[v, u], scale) for u in range(U)]) for v in range(V)])
+        g = self.geometry
+        src = {**g.source, "resampled": float(scale) * float(g.source.get("resampled", 1.0))}
+        pitch = g.pixel_pitch / scale if g.pixel_pitch else g.pixel_pitch
+        return LightField(data, Geometry(g.focus, g.aperture, pitch, src), check=False)
+
     def with_data(self, data) -> "LightField":
         return LightField(data, self.geometry)
 
@@ -197,6 +209,17 @@ class LightField:
 
     def to_json(self) -> str:
         return json.dumps(self.metadata())
+
+
+def resize_image(img: np.ndarray, scale: float) -> np.ndarray:
+    """An (H, W, C) image resampled by ``scale`` with a box filter (PIL), float32."""
+    from PIL import Image
+
+    H, W = img.shape[:2]
+    h, w = max(1, int(round(H * scale))), max(1, int(round(W * scale)))
+    chans = [np.asarray(Image.fromarray(np.ascontiguousarray(img[..., c], np.float32), mode="F")
+                        .resize((w, h), Image.Resampling.BOX)) for c in range(img.shape[2])]
+    return np.stack(chans, axis=-1).astype(np.float32)
 
 
 def _shift_bilinear(img: np.ndarray, dy: float, dx: float) -> np.ndarray:

@@ -70,3 +70,16 @@ def test_bad_requests():
         lf.epi()
     with pytest.raises(LfsimError):
         lf.refocus(float("nan"))
+
+
+def test_resample_keeps_the_mean_and_scales_disparity(rng):
+    from lfsim.lightfield import LightField
+
+    a = rng.uniform(0, 1, (3, 3, 32, 40, 1)).astype(np.float32)
+    lf = LightField(a)
+    half = lf.resample(0.5)
+    assert half.shape == (3, 3, 16, 20, 1)
+    assert np.isclose(half.data.mean(), a.mean(), atol=1e-5)
+    assert half.geometry.source["resampled"] == 0.5
+    with pytest.raises(LfsimError, match="scale"):
+        lf.resample(0)

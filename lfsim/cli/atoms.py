@@ -28,9 +28,15 @@ def cmd_learn(a) -> int:
     print(f"learning {a.atoms} atoms of {a.patch}x{a.patch}x{a.views}x{a.views} from {len(a.lightfields)} light field(s)",
           flush=True)
     lfs = [load_from_args(a, s, views=a.views) for s in a.lightfields]
+    if a.scales:
+        if any(not (0 < s <= 4) for s in a.scales):
+            raise LfsimError(f"--scales must lie in (0, 4], got {a.scales}")
+        lfs = [lf.resample(s) if s != 1 else lf for lf in lfs for s in a.scales]
+        print(f"training at pixel scales {', '.join(f'{s:g}' for s in a.scales)}: {len(lfs)} light fields", flush=True)
     D = learn_dictionary(lfs, patch=a.patch, views=a.views, atoms=a.atoms, coreset_size=a.coreset,
                          random_count=a.random, sparsity=a.sparsity, epochs=a.epochs, seed=a.seed, verbose=1)
     D.meta["sources"] = [os.path.abspath(s) for s in a.lightfields]
+    D.meta["scales"] = [float(s) for s in (a.scales or [1.0])]
     line = f"final training representation error {D.meta['train_error']:.4f} (relative, {a.sparsity} atoms/patch)"
     if a.holdout:
         lf = load_from_args(a, a.holdout, views=a.views)
@@ -53,6 +59,9 @@ def register(sub) -> None:
     p.add_argument("lightfields", nargs="+", metavar="LF", help="EXR light fields or importable folders")
     p.add_argument("-o", "--output", required=True, help="dictionary file (.npz)")
     p.add_argument("--patch", type=int, default=11, help="patch side in pixels (default: %(default)s)")
+    p.add_argument("--scales", type=float, nargs="+", metavar="S",
+                   help="train over several pixel scales: each light field resampled by each S (recorded in the "
+                        "dictionary; default: as loaded)")
     p.add_argument("--views", type=int, default=5, help="central N x N views used (default: %(default)s)")
     p.add_argument("--atoms", type=int, default=5000, help="dictionary atoms (default: %(default)s)")
     p.add_argument("--coreset", type=int, default=50000,

@@ -31,7 +31,7 @@ import numpy as np
 from ..colour import linear_to_srgb, srgb_to_linear  # noqa: F401  (re-exported)
 from ..data import regular_file
 from ..errors import LfsimError
-from ..lightfield import Geometry, LightField
+from ..lightfield import Geometry, LightField, resize_image
 
 IMAGE_EXT = (".png", ".tif", ".tiff", ".jpg", ".jpeg")
 
@@ -229,13 +229,7 @@ def folder_layout(folder: str, fmt: str | None = None, pattern: str | None = Non
     return layout, mapping, (V, U)
 
 
-def _resize(img: np.ndarray, scale: float) -> np.ndarray:
-    from PIL import Image
-
-    H, W = img.shape[:2]
-    h, w = max(1, int(round(H * scale))), max(1, int(round(W * scale)))
-    chans = [np.asarray(Image.fromarray(img[..., c], mode="F").resize((w, h), Image.Resampling.BOX)) for c in range(img.shape[2])]
-    return np.stack(chans, axis=-1).astype(np.float32)
+_resize = resize_image  # one resampling for imports and LightField.resample
 
 
 def import_lightfield(folder: str, views: int | None = None, scale: float | None = None, *,

@@ -64,3 +64,14 @@ def test_cli_bad_input_one_line(tmp_path, lf_file, capsys):
     assert "no such capture folder" in err and len(err.strip().splitlines()) == 1
     assert main(["evaluate", lf_file, "--dictionary", str(tmp_path / "missing.npz")]) == 2
     assert "no such dictionary" in capsys.readouterr().err
+
+
+def test_learn_over_several_scales(tmp_path, lf_file, capsys):
+    from lfsim.atoms import Dictionary
+
+    d = str(tmp_path / "d.npz")
+    assert main(["learn", lf_file, "-o", d, "--patch", "3", "--atoms", "100", "--coreset", "300", "--random", "1000",
+                 "--epochs", "1", "--sparsity", "2", "--scales", "1", "0.5"]) == 0
+    assert "pixel scales 1, 0.5: 2 light fields" in capsys.readouterr().out
+    assert Dictionary.load(d).meta["scales"] == [1.0, 0.5]
+    assert main(["learn", lf_file, "-o", str(tmp_path / "e.npz"), "--scales", "0"]) == 2
