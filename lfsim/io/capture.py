@@ -28,6 +28,34 @@ from ..output import write_folder
 from .exr import read_image, write_image
 
 
+def _check_weights(path: str, w, per) -> np.ndarray:
+    """An operator read from a file: finite, non-negative, some light per shot, an honest period."""
+    w = np.asarray(w)
+    if w.ndim != 5 or not np.issubdtype(w.dtype, np.number):
+        raise LfsimError(f"{path}: operator weights must be a numeric (S, V, U, H, W) array, got shape {w.shape}")
+    w = w.astype(np.float32, copy=False)
+    if not np.isfinite(w).all():
+        raise LfsimError(f"{path}: operator weights contain NaN/Inf")
+    if w.size and w.min() < 0:
+        raise LfsimError(f"{path}: operator weights are negative (min {float(w.min()):.4g}); a mask only attenuates")
+    shot_light = w.sum(axis=(1, 2, 3, 4))
+    if not (shot_light > 0).all():
+        raise LfsimError(f"{path}: shot(s) {np.nonzero(shot_light <= 0)[0].tolist()} of the operator let no light through")
+    per = np.asarray(per).ravel()
+    if per.size != 2:
+        raise LfsimError(f"{path}: operator period must be two numbers, got {per.tolist()}")
+    if per[0] >= 0:
+        py, px = int(per[0]), int(per[1])
+        H, W = w.shape[3:]
+        if py < 1 or px < 1 or py > H or px > W:
+            raise LfsimError(f"{path}: operator period {py}x{px} does not fit its {H}x{W} sensor")
+        tol = 1e-5 * max(float(w.max()), 1e-30)
+        if (H > py and np.abs(w[..., py:, :] - w[..., :H - py, :]).max() > tol) or \
+                (W > px and np.abs(w[..., :, px:] - w[..., :, :W - px]).max() > tol):
+            raise LfsimError(f"{path}: the operator's weights do not repeat with its stated period {py}x{px}")
+    return w
+
+
 @dataclass
 class Capture:
     """Sensor images (S, H, W, C) and their forward model."""
@@ -90,6 +118,11 @@ class Capture:
             w, per, name = z["weights"], z["period"], str(z["name"])
         except Exception as e:
             raise LfsimError(f"{opath}: unreadable operator ({e})") from None
+        w = _check_weights(opath, w, per)
         op = PixelwiseOperator(w, None if per[0] < 0 else tuple(int(p) for p in per), name)
         shots = [read_image(os.path.join(folder, f"shot_{s:02d}.exr"))[0] for s in range(int(meta.get("shots", w.shape[0])))]
-        return cls(np.stack(shots), op, meta)
+        im = np.stack(shots)
+        if im.size and np.isfinite(im).all() and im.min() < -0.1 * max(float(np.abs(im).max()), 1e-30):
+            raise LfsimError(f"{folder}: sensor images go negative (min {float(im.min()):.4g}, max {float(im.max()):.4g}); "
+                             "radiance is >= 0 up to noise")
+        return cls(im, op, meta)

@@ -443,7 +443,7 @@ def reconstruct(capture, dictionary: Dictionary | None, solver: str = "omp", spa
     }
     geo = Geometry(source={"reconstruction": {k: report[k] for k in ("solver", "stride", "merge", "patch", "atoms")},
                            "capture": capture.meta.get("source")})
-    return LightField(data, geo), report
+    return LightField(data, geo, check=clip), report  # unclipped estimates may undershoot zero (finite: checked)
 
 
 def _run_dask(pb: _Problem, images: np.ndarray, tiles, scheduler: str):

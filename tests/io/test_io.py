@@ -144,3 +144,37 @@ def test_hci_parallax_sign(shared_lf_dir):
         c, r = lf.data[1, 1, ..., 1], lf.data[1, 2, ..., 1]
         errs = {s: np.abs(np.roll(c, -s, axis=1) - r)[region].mean() for s in range(-4, 5)}
         assert lo - 0.5 <= min(errs, key=errs.get) <= hi + 0.5
+
+
+def test_capture_files_that_lie_are_refused(tmp_path, rng):
+    from lfsim.capture import simulate_capture
+    from lfsim.io import Capture
+    from lfsim.lightfield import LightField
+    from lfsim.optics import get_design
+    from lfsim.sensor import IDEAL
+
+    lf = LightField(rng.uniform(0.1, 0.9, (3, 3, 22, 22, 1)).astype(np.float32))
+    cap = simulate_capture(lf, get_design("random", tile=5), IDEAL)
+    good = tmp_path / "good"
+    cap.save(str(good))
+    Capture.load(str(good))
+
+    def tamper(name, **arrays):
+        d = tmp_path / name
+        cap.save(str(d))
+        z = dict(np.load(d / "operator.npz"))
+        z.update(arrays)
+        np.savez_compressed(d / "operator.npz", **z)
+        return str(d)
+
+    w = cap.operator.weights
+    with pytest.raises(LfsimError, match="do not repeat with its stated period 4x4"):
+        Capture.load(tamper("period", period=np.array([4, 4])))
+    with pytest.raises(LfsimError, match="let no light through"):
+        Capture.load(tamper("zero", weights=np.zeros_like(w)))
+    with pytest.raises(LfsimError, match="negative"):
+        Capture.load(tamper("neg", weights=w - 1.0))
+    bad = tmp_path / "negimg"
+    Capture(-cap.images - 0.5, cap.operator, cap.meta).save(str(bad))
+    with pytest.raises(LfsimError, match="sensor images go negative"):
+        Capture.load(str(bad))

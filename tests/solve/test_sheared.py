@@ -149,3 +149,16 @@ def test_methods_and_bad_input(rng):
         ShearedPrior(np.ones((4, 4)), 5, DISP, [1e-3], 0.05)
     with pytest.raises(LfsimError, match="no texture"):
         autocovariance(np.ones((40, 40)), 5, 3.0)
+
+
+def test_unclipped_atoms_reconstruction_may_undershoot(rng):
+    from lfsim.atoms import analytic_dictionary
+    from lfsim.io import Capture
+
+    lf = rng.uniform(0, 0.05, (3, 3, 12, 12, 1)).astype(np.float32)
+    op = get_design("random").build(lf.shape[:4])
+    r, _ = reconstruct(Capture(op.forward(lf), op, {}), analytic_dictionary("dct", (4, 4, 3, 3)), sparsity=4,
+                       clip=False)
+    c, _ = reconstruct(Capture(op.forward(lf), op, {}), analytic_dictionary("dct", (4, 4, 3, 3)), sparsity=4)
+    assert r.data.min() < 0 <= c.data.min()
+    assert np.array_equal(np.maximum(r.data, 0), c.data)
