@@ -247,6 +247,15 @@ class Designs(Study):
                "psnr": rep["psnr_y_mean_views"], "psnr_worst_view": rep["psnr_worst_view"],
                "psnr_centre_view": rep["psnr_centre_view"], "ssim": rep["ssim_y_mean_views"],
                "solve_seconds": rep["time_reconstruct_s"], "mu_seconds": mu_s}
+        # the testbed's default reconstruction and the no-angle photo of the same capture
+        from lfsim.solve import no_angle, reconstruct
+        from lfsim.solve.reconstruct import DEFAULTS
+
+        t0 = time.perf_counter()
+        dr, _ = reconstruct(cap, D, method=DEFAULTS["method"], stride=DEFAULTS["stride"])
+        out.update({"default_" + k: v for k, v in score(lf, dr.data, p).items()})
+        out["default_seconds"] = time.perf_counter() - t0
+        out.update({"no_angle_" + k: v for k, v in score(lf, no_angle(cap.operator, cap.images), p).items()})
         sigma = max(float(cell["noise"]), 1e-3)
         t0 = time.perf_counter()
         rr = ridge_reconstruct_lightfield(cap.operator, cap.images, ctx.shared["X"], p, sigma=sigma)
@@ -488,7 +497,26 @@ def finish_designs(rows, ctx):
     fig.tight_layout()
     fig.savefig(ctx.outdir / "psnr_bars.png", dpi=130)
     plt.close(fig)
-    return findings(summ, opt_info, rand)
+    return findings(summ, opt_info, rand) + default_findings(rows)
+
+
+def default_findings(rows: list[dict]) -> list[str]:
+    """Every design under the default reconstruction beside its no-angle photo and the paper's OMP."""
+    from lfsim.solve.reconstruct import DEFAULTS
+
+    out = []
+    for nz in sorted({r["noise"] for r in rows if "default_psnr" in r}):
+        rs = [r for r in rows if r.get("noise") == nz and "default_psnr" in r]
+        parts = []
+        for d in DESIGNS:
+            dd = [r for r in rs if r["design"] == d]
+            if dd:
+                m = lambda k: float(np.mean([r[k] for r in dd]))  # noqa: E731
+                parts.append(f"{LABELS[d]} {m('default_psnr'):.2f} ({m('default_psnr') - m('no_angle_psnr'):+.2f} vs "
+                             f"no-angle, OMP {m('psnr'):.2f})")
+        out.append(f"default reconstruction ({DEFAULTS['method']}), read noise {nz:g}, dB mean over scenes: "
+                   + "; ".join(parts) + ".")
+    return out
 
 
 def findings(summ: list[dict], opt_info: dict, rand: dict | None = None) -> list[str]:
