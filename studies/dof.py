@@ -115,6 +115,13 @@ class DepthOfField(Study):
         rec, rep, cap = capture_and_reconstruct(gt, get_design("random"), ctx.shared["D"], solver="omp",
                                                 sparsity=c["K"], stride=1, merge="median")
         t_rec = time.perf_counter() - t0
+        # the testbed's default reconstruction of the same capture
+        from lfsim.solve import reconstruct
+        from lfsim.solve.reconstruct import DEFAULTS
+
+        t0 = time.perf_counter()
+        drec, _ = reconstruct(cap, ctx.shared["D"], method=DEFAULTS["method"], stride=DEFAULTS["stride"])
+        t_def = time.perf_counter() - t0
         # no angular information: the coded image with the mask divided out, as every view
         from lfsim.apps.undappling import divide_mask
 
@@ -123,12 +130,14 @@ class DepthOfField(Study):
         b = c["patch"]
         sc, sl = lf_scores(gt, rec, border=b), lf_scores(gt, len_lf, border=b)
         s2 = lf_scores(gt, flat, border=b)
+        sd = lf_scores(gt, drec.data, border=b)
         d = float(abs(disparity({**cam, "aperture": A}, cell["distance"])))
         tag = f"a{cell['aperture']:g}-z{cell['distance']:g}"
         np.save(ctx.outdir / f"centre-{tag}.npy", np.stack([gt[2, 2, :, :, 0], rec[2, 2, :, :, 0], len_lf[2, 2, :, :, 0]]))
         return {"aperture_m": A, "disparity_px": d, "in_training_range": bool(d <= TRAIN_DISPARITY + 1e-6),
                 "psnr_compressive": sc["psnr_rgb"], "psnr_lenslet": sl["psnr_rgb"],
-                "psnr_2d_baseline": s2["psnr_rgb"],
+                "psnr_2d_baseline": s2["psnr_rgb"], "psnr_default": sd["psnr_rgb"],
+                "angular_psnr_default": sd["angular_psnr_db"], "default_seconds": t_def,
                 "ssim_compressive": sc["ssim_y_mean_views"], "ssim_lenslet": sl["ssim_y_mean_views"],
                 "border_px": b, "reconstruct_seconds": t_rec}
 
@@ -148,6 +157,9 @@ class DepthOfField(Study):
             if all("psnr_2d_baseline" in r for r in ls):
                 series["no angle: mask divided out, every view"] = ([r["distance"] for r in ls],
                                                                    [r["psnr_2d_baseline"] for r in ls])
+            if all("psnr_default" in r for r in ls):
+                series["default reconstruction (sheared-capture), training aperture"] = (
+                    [r["distance"] for r in ls], [r["psnr_default"] for r in ls])
         viz.line_plot(ctx.outdir / "dof_psnr.png", series, "chart distance (m), focal plane at 1 m", "PSNR (dB)",
                       "Depth of field (dictionary trained at the middle aperture)", vlines=[FOCUS])
         figs.append("dof_psnr.png")
@@ -198,6 +210,10 @@ class DepthOfField(Study):
                        f"({'agrees' if drop > 0.5 else 'differs'} with 'a drop when parallax exceeds the training data'); "
                        f"per distance " + ", ".join(f"{z:g} m {g:+.1f}" for z, g in zip(near, gap))
                        + f" dB. Figures: {', '.join(figs)}.")
+        ls2 = sorted([r for r in rows if r["aperture"] == 1.0 and "psnr_default" in r], key=lambda r: r["distance"])
+        if ls2:
+            out.append("Default reconstruction (sheared-capture), training aperture, PSNR vs no-angle photo: " + ", ".join(
+                f"{r['distance']:g} m {r['psnr_default']:.2f} / {r['psnr_2d_baseline']:.2f}" for r in ls2) + " dB.")
         return out
 
 
