@@ -24,7 +24,7 @@ from .atoms.dictionary import Dictionary
 from .atoms.training import analytic_dictionary, demo_dictionary, learn_dictionary
 from .data import cache_dir
 from .errors import LfsimError
-from .output import check as check_output, write_json
+from .output import check as check_output, claim_folder, write_json
 from .io import write_lightfield
 from .lightfield import Geometry, LightField
 from .optics import get_design
@@ -61,7 +61,7 @@ DEMO_FILES = ("groundtruth.exr", "capture", "reconstruction.exr", "demo.png", "r
 def run_demo(outdir: str = "demo-out", quick: bool = False, force: bool = False) -> int:
     """The main job; ``outdir`` must be new, empty or a demo folder, which is re-written in place."""
     check_output(outdir, folder="report.json", reuse=True, own=DEMO_FILES)
-    os.makedirs(outdir, exist_ok=True)
+    claim_folder(outdir, "report.json")
     t_all = time.perf_counter()
     size = (160, 90) if quick else (240, 135)
     spp = 64

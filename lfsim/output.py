@@ -3,8 +3,10 @@
 * Nothing is deleted or replaced without ``force``; ``force`` replaces only what lfsim itself
   would write there: a regular file of the same kind (EXR, npz, PNG, JSON, text), or a folder
   lfsim wrote, recognised by its manifest (a capture's ``capture.json``, a rig's ``rig.json``,
-  ...).  Never an arbitrary folder, a symbolic link, the working directory, one of its
-  parents, or the home folder.
+  ...) *and* by the stamp file :data:`STAMP` that only lfsim writes into its folders (a rig
+  folder recorded by hardware has a ``rig.json`` but no stamp, so it is never replaced).
+  Never an arbitrary folder, a symbolic link, the working directory, one of its parents, or
+  the home folder.
 * No output lies inside (or replaces) one of the command's inputs.
 * Writes go to a temporary sibling ``.tmp-lfsim-<pid>-<random>-<name>`` (same suffix as the
   output, so numpy appends nothing), created with ``O_EXCL | O_NOFOLLOW`` (a planted symbolic
@@ -29,6 +31,8 @@ import stat
 from .errors import LfsimError
 
 PREFIX = ".tmp-lfsim-"
+#: the file lfsim writes into every folder it creates as an output (its claim to replace it)
+STAMP = ".lfsim-folder"
 _TMP = re.compile(r"^\.tmp-lfsim-(\d+)-[0-9a-f]+-(old-)?(.*)$")
 _MAGIC = {"exr": (b"\x76\x2f\x31\x01",), "npz": (b"PK\x03\x04", b"PK\x05\x06"), "png": (b"\x89PNG\r\n\x1a\n",)}
 _PLAIN = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.+-]*$")
@@ -56,10 +60,23 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+def _stamped(folder: str) -> bool:
+    """Does ``folder`` (a real folder, not a link) hold lfsim's stamp file?"""
+    s = os.path.join(folder, STAMP)
+    return os.path.isdir(folder) and not os.path.islink(folder) and os.path.isfile(s) and not os.path.islink(s)
+
+
+def _stamp(folder: str, marker: str) -> None:
+    with open(os.path.join(folder, STAMP), "w") as f:
+        f.write(f"written by lfsim; manifest {marker}\n")
+
+
 def _remove(path: str) -> None:
+    """Remove a temporary of a dead run: a file or link, or a folder lfsim stamped (never another folder)."""
     st = os.lstat(path)
     if stat.S_ISDIR(st.st_mode):
-        shutil.rmtree(path, ignore_errors=True)
+        if _stamped(path):
+            shutil.rmtree(path, ignore_errors=True)
     else:
         os.unlink(path)
 
@@ -177,14 +194,15 @@ def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, ki
             raise LfsimError(f"{dest}: cannot be read ({e.strerror})") from None
         if empty:
             return dest
-        ours = os.path.isfile(os.path.join(dest, folder)) and not os.path.islink(os.path.join(dest, folder))
+        ours = _stamped(dest) and os.path.isfile(os.path.join(dest, folder)) \
+            and not os.path.islink(os.path.join(dest, folder))
         if not ours and own:
-            ours = all(n in own or n.startswith(PREFIX) for n in os.listdir(dest))
+            ours = all(n in own or n.startswith(PREFIX) or n == STAMP for n in os.listdir(dest))
         if ours and (force or reuse):
             return dest
         if not ours:
-            raise LfsimError(f"{dest}: exists and is not a folder lfsim wrote (no {folder}); not replacing it"
-                             + (" even with --force" if force else ""))
+            raise LfsimError(f"{dest}: exists and is not a folder lfsim wrote (no {folder} with lfsim's {STAMP}); "
+                             "not replacing it" + (" even with --force" if force else ""))
         raise LfsimError(f"{dest}: exists; not replacing it (pass --force to replace it)")
     if stat.S_ISDIR(st.st_mode):
         raise LfsimError(f"{dest}: is a folder; the output must be a file")
@@ -306,6 +324,7 @@ def write_folder(dest, fill, *, marker: str, force: bool = False, inputs=(), reu
     except OSError as e:
         raise LfsimError(f"{parent}: cannot write here ({e.strerror})") from None
     try:
+        _stamp(tmp, marker)
         fill(tmp)
         if not os.path.isfile(os.path.join(tmp, marker)):
             raise LfsimError(f"{dest}: internal error, the folder written has no {marker}")
@@ -333,15 +352,31 @@ def _commit_folder(tmp: str, dest: str, marker: str, replace: bool) -> None:
             continue               # another writer moved it; try again
         try:
             os.rename(tmp, dest)
-        except OSError:
+        except BaseException as e:  # the new folder did not go in: the old one goes back at once
             try:
                 os.rename(old, dest)
             except OSError:
                 pass
+            if not isinstance(e, OSError):
+                raise
             continue
-        shutil.rmtree(old, ignore_errors=True)
+        if _stamped(old):  # it was checked as lfsim's before it was set aside
+            shutil.rmtree(old, ignore_errors=True)
         return
     raise LfsimError(f"{dest}: other processes keep writing it; not replacing it")
+
+
+def claim_folder(dest, marker: str) -> str:
+    """Create ``dest`` (already :func:`check`-ed) as a workspace folder lfsim may re-write in
+    place later (the demo's, a study's): it gets the stamp."""
+    dest = os.path.abspath(os.fspath(dest))
+    try:
+        os.makedirs(dest, exist_ok=True)
+        if not _stamped(dest):
+            _stamp(dest, marker)
+    except OSError as e:
+        raise LfsimError(f"{dest}: cannot create the output folder ({e.strerror})") from None
+    return dest
 
 
 def make_folder(dest, *, force: bool = False, inputs=()) -> str:

@@ -45,7 +45,7 @@ from pathlib import Path
 from ..data import DATASETS, available, cache_dir  # noqa: F401  (studies import cache_dir from here)
 from ..data import json_default as _json_default
 from ..errors import LfsimError
-from ..output import check as check_output, write_json, write_text
+from ..output import check as check_output, claim_folder, write_json, write_text
 
 STUDIES: dict[str, type["Study"]] = {}
 #: every real light field lfsim knows (a study's ``real_data`` when it reads any of them)
@@ -86,7 +86,7 @@ def _study_folder(out: Path, name: str, force: bool) -> None:
         if owner != name:
             raise LfsimError(f"{out}: is the folder of study {owner!r}, not {name!r}; choose another -o")
         return
-    out.mkdir(parents=True, exist_ok=True)
+    claim_folder(out, MANIFEST)
     write_json(m, {"kind": "lfsim-study", "study": name})
 
 

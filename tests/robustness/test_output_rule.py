@@ -204,6 +204,49 @@ def test_demo_and_study_folders_are_their_own_workspace(ws):
     with pytest.raises(LfsimError, match="not a folder lfsim wrote"):
         check("demo-out", folder="report.json", reuse=True, own=("groundtruth.exr", "capture"))
     (ws / "demo-out" / "report.json").write_text("{}")
-    assert check("demo-out", folder="report.json", reuse=True)
+    # a manifest's name alone does not make a folder lfsim's: the stamp lfsim writes does
+    with pytest.raises(LfsimError, match="not a folder lfsim wrote"):
+        check("demo-out", folder="report.json", reuse=True)
+    from lfsim.output import claim_folder
+
+    (ws / "demo2").mkdir()
+    claim_folder("demo2", "report.json")
+    (ws / "demo2" / "report.json").write_text("{}")
+    (ws / "demo2" / "extra.txt").write_text("x")
+    assert check("demo2", folder="report.json", reuse=True)
     with pytest.raises(LfsimError, match="home folder"):
         check(os.path.expanduser("~"), folder="report.json", force=True)
+
+
+def test_a_folder_lfsim_did_not_write_is_never_replaced_or_swept(ws):
+    """A rig folder recorded by hardware has a rig.json but no stamp: --force refuses it; a
+    user's folder that happens to look like a temporary of a dead run is not removed."""
+    import shutil as _sh
+
+    from lfsim.errors import LfsimError
+    from lfsim.output import STAMP, check, sweep, write_folder
+
+    (ws / "hw").mkdir()
+    (ws / "hw" / "rig.json").write_text("{}")
+    (ws / "hw" / "frame.png").write_bytes(b"data")
+    with pytest.raises(LfsimError, match="not a folder lfsim wrote.*even with --force"):
+        check("hw", folder="rig.json", force=True)
+
+    def fill(d):
+        with open(os.path.join(d, "rig.json"), "w") as f:
+            f.write("{}")
+
+    with pytest.raises(LfsimError, match="not a folder lfsim wrote"):
+        write_folder("hw", fill, marker="rig.json", force=True)
+    assert (ws / "hw" / "frame.png").read_bytes() == b"data"
+    # lfsim's own folder is stamped and can be replaced with force
+    write_folder("mine", fill, marker="rig.json")
+    assert (ws / "mine" / STAMP).is_file()
+    write_folder("mine", fill, marker="rig.json", force=True)
+    # a dead run's pattern on a folder lfsim did not stamp: kept
+    odd = ws / ".tmp-lfsim-999999999-abcd-precious"
+    odd.mkdir()
+    (odd / "keep.txt").write_text("x")
+    sweep(str(ws))
+    assert (odd / "keep.txt").exists()
+    _sh.rmtree(odd)
