@@ -216,6 +216,17 @@ def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, ki
 
 
 # -- files -------------------------------------------------------------------------------
+def _prepare(dest: str) -> str:
+    """The checked output's folder made, dead runs' temporaries there removed; the temporary's path."""
+    d = os.path.dirname(dest)
+    try:
+        os.makedirs(d, exist_ok=True)
+    except OSError as e:
+        raise LfsimError(f"{d}: cannot create the output folder ({e.strerror})") from None
+    sweep(d)
+    return _tmp_path(dest)
+
+
 def _create(tmp: str) -> int:
     return os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0), 0o666)
 
@@ -247,12 +258,7 @@ def write_file(dest, write, *, force: bool = False, inputs=(), kind: str | None 
     """
     dest = check(dest, force=force, inputs=inputs, kind=kind)
     d = os.path.dirname(dest)
-    try:
-        os.makedirs(d, exist_ok=True)
-    except OSError as e:
-        raise LfsimError(f"{d}: cannot create the output folder ({e.strerror})") from None
-    sweep(d)
-    tmp = _tmp_path(dest)
+    tmp = _prepare(dest)
     try:
         fd = _create(tmp)
     except OSError as e:
@@ -313,12 +319,7 @@ def write_folder(dest, fill, *, marker: str, force: bool = False, inputs=(), reu
     and only when it holds ``marker`` (lfsim wrote it); the old one is removed after the swap."""
     dest = check(dest, force=force, inputs=inputs, folder=marker, reuse=reuse)
     parent = os.path.dirname(dest)
-    try:
-        os.makedirs(parent, exist_ok=True)
-    except OSError as e:
-        raise LfsimError(f"{parent}: cannot create the output folder ({e.strerror})") from None
-    sweep(parent)
-    tmp = _tmp_path(dest)
+    tmp = _prepare(dest)
     try:
         os.mkdir(tmp, 0o777)
     except OSError as e:

@@ -26,19 +26,8 @@ import numpy as np
 from ..atoms.patches import LightFieldPatches
 from ..errors import LfsimError, check_array
 from ..atoms import DictionaryLearner
+from ..solve.baselines import REL_FLOOR, mask_projection  # noqa: F401  (re-exported)
 from ..sparse.coders import sparse_code
-
-#: projections below this fraction of the mean projection are treated as blocked
-REL_FLOOR = 0.1
-
-
-def mask_projection(op) -> np.ndarray:
-    """``sum_j phi_ij`` of a pixelwise operator: (S, H, W)."""
-    w = getattr(op, "weights", None)
-    if w is None:
-        raise LfsimError(f"undappling: operator {getattr(op, 'name', op)!r} has no per-pixel weights")
-    return np.asarray(w, np.float64).sum(axis=(1, 2)).astype(np.float32)
-
 
 def safe_inverse(proj, rel_floor: float = REL_FLOOR) -> tuple[np.ndarray, np.ndarray]:
     """``c = 1 / proj`` where ``proj >= rel_floor * mean(proj)``, else 0; returns (c, valid).

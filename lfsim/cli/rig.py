@@ -22,6 +22,7 @@ import time
 
 
 from ..errors import LfsimError
+from . import add_force
 
 
 def _refuse_existing(path: str, force: bool, inputs=(), kind: str | None = None) -> None:
@@ -297,7 +298,7 @@ def register(sub) -> None:
     p.add_argument("--train", nargs="*", help="training sources to record as pinhole scans (default: none)")
     p.add_argument("--spp", type=int, help="samples per pixel for rendered scenes (default: the renderer's)")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated noise (default: %(default)s)")
-    p.add_argument("--force", action="store_true", help="replace an existing rig folder (one holding rig.json; nothing else)")
+    add_force(p, "replace an existing rig folder (one holding rig.json; nothing else)")
     p.set_defaults(func=cmd_simulate)
 
     p = rs.add_parser("check", help="validate a rig folder: decode every frame, calibrate, read captures")
@@ -307,14 +308,14 @@ def register(sub) -> None:
     p = rs.add_parser("calibrate", help="measure the projection matrix from the pinhole scans")
     p.add_argument("folder", help="rig folder (holding rig.json)")
     p.add_argument("-o", "--output", required=True, help="calibration.npz")
-    p.add_argument("--force", action="store_true", help="replace an existing output")
+    add_force(p)
     p.set_defaults(func=cmd_calibrate)
 
     p = rs.add_parser("training", help="write the folder's training light fields as EXR files")
     p.add_argument("folder", help="rig folder (holding rig.json)")
     p.add_argument("-o", "--output", required=True, help="output directory")
     p.add_argument("--calibration", help="a saved calibration.npz")
-    p.add_argument("--force", action="store_true", help="replace an existing output that this command wrote (nothing else)")
+    add_force(p)
     p.set_defaults(func=cmd_training)
 
     p = rs.add_parser("capture", help="export a recorded capture as a capture folder (for lfsim reconstruct)")
@@ -323,7 +324,7 @@ def register(sub) -> None:
     p.add_argument("--capture", help="capture name (needed when the folder has several)")
     p.add_argument("--calibration", help="a saved calibration.npz")
     p.add_argument("--ideal", action="store_true", help="attach the nominal operator instead")
-    p.add_argument("--force", action="store_true", help="replace an existing output that this command wrote (nothing else)")
+    add_force(p)
     p.set_defaults(func=cmd_capture)
 
     p = rs.add_parser("compare", help="calibrated vs ideal vs aligned reconstructions of one simulated scene")
@@ -338,7 +339,7 @@ def register(sub) -> None:
     p.add_argument("--spp", type=int, help="samples per pixel for rendered scenes (default: the renderer's)")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated noise (default: %(default)s)")
     p.add_argument("--json", help="write the report here (default: none)")
-    p.add_argument("--force", action="store_true", help="replace an existing output that this command wrote (nothing else)")
+    add_force(p)
     p.set_defaults(func=cmd_compare)
 
     p = rs.add_parser("reconstruct", help="reconstruct a recorded capture with the calibrated operator")
@@ -349,5 +350,5 @@ def register(sub) -> None:
     p.add_argument("--calibration", help="a saved calibration.npz (default: calibrate from the folder)")
     p.add_argument("--ideal", action="store_true", help="use the nominal operator instead (for comparison)")
     _rig_solver_args(p)
-    p.add_argument("--force", action="store_true", help="replace an existing output that this command wrote (nothing else)")
+    add_force(p)
     p.set_defaults(func=cmd_reconstruct)

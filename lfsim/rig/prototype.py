@@ -78,24 +78,9 @@ class Prototype:
         LCoS response exponent (1 = linear).
     vignetting, angular_falloff : float
         Fractional losses at the image corner, see the module docstring.
-    bits : int
-        ADC bits; the white level is ``2**bits - 1`` DN.
-    black_level : float
-        DN recorded without light.
-    dsnu : float
-        Standard deviation of the fixed per-pixel dark offset, DN.
-    full_well : float or None
-        Photo-electrons at the white level; ``None`` disables shot noise.
-    read_noise : float
-        Gaussian read noise, DN.
-    encoding : {'linear', 'gamma', 'srgb'}
-        File encoding; 'linear' stores DN, the others a developed image.
-    gamma : float
-        Exponent of the 'gamma' encoding.
-    file_bits : int
-        Bit depth of the image files (8 or 16).
-    seed : int
-        Seed of the sensor's fixed pattern (dark offsets).
+    bits, black_level, dsnu, full_well, read_noise, encoding, gamma, file_bits, seed
+        The raw-DN sensor (:data:`SENSOR_FIELDS`), described and validated by
+        :class:`lfsim.sensor.RawSensor` (:attr:`sensor`).
     """
 
     views: int = 5
