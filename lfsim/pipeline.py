@@ -83,8 +83,8 @@ def baselines(capture, reference, prior: Dictionary | None, border: int, stride:
         return {**out, "lmmse": None, "lmmse_prior": None, "time_lmmse_s": 0.0}
     t0 = time.perf_counter()
     rec = lmmse_reconstruct(capture, prior, stride=stride)
-    return {**out, "lmmse": score(reference, rec, border), "lmmse_prior": prior.second_moments()[1] if
-            prior.moments is None else "training patches", "time_lmmse_s": time.perf_counter() - t0}
+    return {**out, "lmmse": score(reference, rec, border), "lmmse_prior": prior.moments_source,
+            "time_lmmse_s": time.perf_counter() - t0}
 
 
 def with_baselines(scores: dict, base: dict) -> dict:

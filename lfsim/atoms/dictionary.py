@@ -24,6 +24,7 @@ from ..output import write_npz
 from .sheared import ShearedPrior
 
 FORMAT = "lfsim-dictionary/1"
+GENERIC_PRIOR = "generic (exponential correlation, disparity -1..1 px)"
 
 
 def generic_moments(patch_shape, disparity=(-1.0, 1.0), rho: float = 0.85, mean_var: float = 0.1,
@@ -90,6 +91,11 @@ class Dictionary:
                 raise LfsimError(f"dictionary: moments factor has shape {F.shape}, expected ({A.shape[0]}, r)")
             self.moments = np.ascontiguousarray(F, np.float32)
 
+    @property
+    def moments_source(self) -> str:
+        """Where :meth:`second_moments` comes from, in words (no computation)."""
+        return "training patches" if self.moments is not None else GENERIC_PRIOR
+
     def second_moments(self) -> tuple[np.ndarray, str]:
         """The patch prior ``Sigma`` (n, n) of the linear-MMSE baseline and where it came from:
         the stored training moments, else the generic parallax prior of
@@ -97,8 +103,8 @@ class Dictionary:
         unit norms give the patch mean no more weight than any detail)."""
         if self.moments is not None:
             F = self.moments.astype(np.float64)
-            return F @ F.T, "training patches"
-        return generic_moments(self.patch_shape), "generic (exponential correlation, disparity -1..1 px)"
+            return F @ F.T, self.moments_source
+        return generic_moments(self.patch_shape), self.moments_source
 
     @property
     def n(self) -> int:

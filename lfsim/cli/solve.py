@@ -111,23 +111,17 @@ def cmd_evaluate(a) -> int:
     if not os.path.exists(a.lightfield):
         raise LfsimError(f"{a.lightfield}: no such light field (EXR file or folder)")
     _check_outputs(a, [a.lightfield, a.dictionary])
-    from .core import load_from_args
-    lf = load_from_args(a, a.lightfield, views=a.views)
-    from ..cli.core import design_from_args
     from ..solve.reconstruct import describe_settings
+    from .core import design_from_args, load_from_args
+
+    lf = load_from_args(a, a.lightfield, views=a.views)
 
     design = design_from_args(a)
     print(f"light field {a.lightfield}: {lf.V}x{lf.U} views of {lf.W}x{lf.H} px; design {design.label()}, "
           f"read noise {a.noise:g}; dictionary {a.dictionary}", flush=True)
     print(describe_settings(a.method, a.stride, a.solver, a.sparsity, a.merge, _lam(a)), flush=True)
-    kw = _solve_kw(a)
-    kw.setdefault("solver", a.solver)
-    kw.setdefault("sparsity", a.sparsity)
-    kw.pop("tol", None) if not a.method.startswith("atoms") else None
     rep, rec = evaluate(lf, design=design, dictionary=a.dictionary, noise=a.noise, stride=a.stride, seed=a.seed,
-                        border=a.border, patch=a.patch, method=a.method,
-                        **({"tol": a.tol, "max_iter": a.max_iter} if a.method.startswith("atoms") else {}),
-                        **{k: v for k, v in kw.items() if k in ("solver", "sparsity", "lam", "merge", "scheduler")})
+                        border=a.border, patch=a.patch, method=a.method, **_solve_kw(a))
     _print_scores(rep)
     print(f"  tau {rep['tau']:.3f}, mu {rep['mu']:.1f}; reconstruct {rep['time_reconstruct_s']:.1f} s, "
           f"linear MMSE {rep['time_lmmse_s']:.1f} s")

@@ -244,7 +244,7 @@ def describe_settings(method: str, stride: int, solver: str | None = None, spars
     return f"method {method} (stride {stride})"
 
 
-def _other_method(capture, dictionary, method, stride, progress, **kw):
+def _other_method(capture, dictionary, method, stride, progress, clip=True, **kw):
     t0 = time.perf_counter()
     op, images = capture.operator, np.asarray(capture.images, np.float32)
     info = {}
@@ -259,15 +259,16 @@ def _other_method(capture, dictionary, method, stride, progress, **kw):
             if prior is None:
                 raise LfsimError("reconstruct: method 'sheared' needs a dictionary file with a sheared prior "
                                  "(lfsim learn writes one); 'sheared-capture' needs none")
-        allowed = {"mode", "adapt", "hold_mean", "noise", "key_chunk", "min_weight", "oracle_disparity", "clip"}
+        allowed = {"mode", "adapt", "hold_mean", "noise", "key_chunk", "min_weight", "oracle_disparity", "pool"}
         bad = set(kw) - allowed
         if bad:
             raise LfsimError(f"reconstruct: method {method!r} takes no option(s) {', '.join(sorted(bad))}")
         if progress:
             print(f"  sheared Gaussian scale mixture, stride {stride}, prior "
                   f"{'from the capture' if prior is None else 'trained'}", flush=True)
-        data, info = reconstruct_sheared(capture, prior, stride=stride, **kw)
-    data = np.maximum(data, 0.0)  # radiance is non-negative (a linear estimate can undershoot)
+        data, info = reconstruct_sheared(capture, prior, stride=stride, clip=clip, **kw)
+    if clip:  # radiance is non-negative (a linear estimate can undershoot)
+        data = np.maximum(data, 0.0)
     dt = time.perf_counter() - t0
     report = {"method": method, "stride": int(stride), "time_total_s": dt, "time_solve_s": dt, "time_merge_s": 0.0,
               "shots": int(images.shape[0]), "channels": int(images.shape[-1]),
@@ -278,7 +279,7 @@ def _other_method(capture, dictionary, method, stride, progress, **kw):
                                            "p98": float(np.percentile(d, 98))}
     geo = Geometry(source={"reconstruction": {"method": method, "stride": int(stride)},
                            "capture": capture.meta.get("source")})
-    return LightField(np.ascontiguousarray(data, np.float32), geo), report
+    return LightField(np.ascontiguousarray(data, np.float32), geo, check=clip), report
 
 
 def reconstruct(capture, dictionary: Dictionary | None, solver: str = "omp", sparsity: int = 16,
@@ -336,7 +337,7 @@ def reconstruct(capture, dictionary: Dictionary | None, solver: str = "omp", spa
             raise LfsimError("reconstruct: expected a Dictionary")
         if method == "lmmse" and dictionary is None:
             raise LfsimError("reconstruct: method 'lmmse' needs a dictionary (its training moments)")
-        return _other_method(capture, dictionary, method, int(stride), progress, **method_kw)
+        return _other_method(capture, dictionary, method, int(stride), progress, clip=clip, **method_kw)
     if method_kw:
         raise LfsimError(f"reconstruct: method {method!r} takes no option(s) {', '.join(sorted(method_kw))}")
     if not isinstance(dictionary, Dictionary):
