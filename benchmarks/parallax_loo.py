@@ -20,7 +20,6 @@ disparity.  Nothing is tuned on a test light field.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import numpy as np

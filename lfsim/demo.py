@@ -14,11 +14,8 @@
 
 from __future__ import annotations
 
-import json
 import os
 import time
-
-import numpy as np
 
 from .atoms.dictionary import Dictionary
 from .atoms.training import analytic_dictionary, demo_dictionary, learn_dictionary
@@ -33,7 +30,6 @@ from .sensor import SensorModel
 from .solve import no_angle, reconstruct
 from .solve.reconstruct import DEFAULTS, describe_settings
 from .viz.demo import demo_figure
-from .render import render_lightfield
 from .render import render_capture, render_lightfield
 
 

@@ -35,7 +35,6 @@ from ..io.exr import read_image
 from ..io import import_lightfield, read_lightfield
 from ..data import read_json, regular_file
 from ..output import plain_name
-from ..io import read_lightfield
 from ..optics import get_design
 
 SPEC_FILE = "rig.json"

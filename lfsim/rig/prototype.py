@@ -45,7 +45,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import gaussian_filter, map_coordinates
 
-from ..colour import ENCODINGS, decode_curve, encode_curve  # noqa: F401  (re-exported)
 from ..errors import LfsimError
 from ..sensor import RawSensor
 
