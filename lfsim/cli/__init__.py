@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import sys
 
 from ..errors import LfsimError
@@ -37,6 +38,67 @@ COMMANDS = {
 COMMAND_MODULES = list(dict.fromkeys(m for m, _ in COMMANDS.values()))
 
 
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line, like every other lfsim error."""
+
+    def error(self, message):  # noqa: D401 - argparse's hook
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+class Number:
+    """An argparse ``type``: an int or float within stated bounds.  Every numeric option of every
+    command has one (``tests/cli/test_cli.py`` checks), so a size, count or weight out of range
+    is refused while parsing, with the range in the message, before anything is read or
+    allocated.  ``Number(int, 1, 64)``; ``Number(float, 0, 1, lo_open=True)`` is (0, 1]."""
+
+    def __init__(self, kind=int, lo=None, hi=None, *, lo_open=False, hi_open=False):
+        self.kind, self.lo, self.hi, self.lo_open, self.hi_open = kind, lo, hi, lo_open, hi_open
+
+    def describe(self) -> str:
+        what = "an integer" if self.kind is int else "a number"
+        if self.lo is not None and self.hi is not None:
+            return f"{what} in {'(' if self.lo_open else '['}{self.lo}, {self.hi}{')' if self.hi_open else ']'}"
+        if self.lo is not None:
+            return f"{what} {'>' if self.lo_open else '>='} {self.lo}"
+        if self.hi is not None:
+            return f"{what} {'<' if self.hi_open else '<='} {self.hi}"
+        return what
+
+    def __call__(self, s: str):
+        try:
+            v = self.kind(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {self.describe()}, got {s!r}") from None
+        ok = math.isfinite(v)
+        if ok and self.lo is not None:
+            ok = v > self.lo if self.lo_open else v >= self.lo
+        if ok and self.hi is not None:
+            ok = v < self.hi if self.hi_open else v <= self.hi
+        if not ok:
+            raise argparse.ArgumentTypeError(f"must be {self.describe()}, got {s}")
+        return v
+
+    def __repr__(self) -> str:
+        return f"Number({self.describe()})"
+
+
+#: the shared ranges, so every command bounds the same quantity the same way
+VIEWS = Number(int, 1, 64)          # views per side of a light field
+PIXELS = Number(int, 1, 16384)      # an image side in pixels
+PATCH = Number(int, 1, 64)          # a patch side in pixels
+SEED = Number(int, 0, 2**32 - 1)
+COUNT = Number(int, 1)              # a positive count (iterations, atoms, epochs, ...)
+NONNEG = Number(int, 0)
+SHOTS = Number(int, 1, 64)
+TILE = Number(int, 1, 8192)         # a mask tile side in mask pixels
+POSITIVE = Number(float, 0, lo_open=True)
+NONNEG_REAL = Number(float, 0)
+FRACTION = Number(float, 0, 1)
+TRANSMISSION = Number(float, 0, 1, lo_open=True)
+SCALE = Number(float, 0, 16, lo_open=True)
+BITS = Number(int, 1, 32)
+
+
 def add_force(p, help: str = "replace an existing output that this command wrote (nothing else)") -> None:
     """Every command that writes takes ``--force`` (the output rule: :mod:`lfsim.output`)."""
     p.add_argument("--force", action="store_true", help=help)
@@ -52,7 +114,7 @@ class _Only:
     def add_parser(self, name, **kw):
         if name in self._wanted:
             return self._sub.add_parser(name, **kw)
-        return argparse.ArgumentParser(prog=f"lfsim {name}", add_help=False)
+        return Parser(prog=f"lfsim {name}", add_help=False)
 
 
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
@@ -60,7 +122,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     (and only that command's module is imported); without, every command does."""
     from .. import __version__
 
-    p = argparse.ArgumentParser(prog="lfsim", description="Compressive light field camera testbed")
+    p = Parser(prog="lfsim", description="Compressive light field camera testbed")
     p.add_argument("--version", action="version", version=f"lfsim {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     if argv is None:
@@ -81,7 +143,10 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(argv)
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # --help, --version, or a one-line argument error (Parser.error)
+        return int(e.code or 0)
     if not getattr(args, "func", None):
         parser.print_help()
         return 1

@@ -6,7 +6,7 @@ import os
 import time
 
 from ..errors import LfsimError
-from . import COMMANDS, add_force
+from . import COMMANDS, COUNT, Number, PATCH, SCALE, SEED, VIEWS, add_force
 from .core import add_import_args, load_from_args
 
 
@@ -58,18 +58,18 @@ def register(sub) -> None:
     p = sub.add_parser("learn", help=COMMANDS["learn"][1])
     p.add_argument("lightfields", nargs="+", metavar="LF", help="EXR light fields or importable folders")
     p.add_argument("-o", "--output", required=True, help="dictionary file (.npz)")
-    p.add_argument("--patch", type=int, default=11, help="patch side in pixels (default: %(default)s)")
-    p.add_argument("--scales", type=float, nargs="+", metavar="S",
+    p.add_argument("--patch", type=PATCH, default=11, help="patch side in pixels (default: %(default)s)")
+    p.add_argument("--scales", type=SCALE, nargs="+", metavar="S",
                    help="train over several pixel scales: each light field resampled by each S (recorded in the "
                         "dictionary; default: as loaded)")
-    p.add_argument("--views", type=int, default=5, help="central N x N views used (default: %(default)s)")
-    p.add_argument("--atoms", type=int, default=5000, help="dictionary atoms (default: %(default)s)")
-    p.add_argument("--coreset", type=int, default=50000,
+    p.add_argument("--views", type=VIEWS, default=5, help="central N x N views used (default: %(default)s)")
+    p.add_argument("--atoms", type=Number(int, 1, 10**6), default=5000, help="dictionary atoms (default: %(default)s)")
+    p.add_argument("--coreset", type=COUNT, default=50000,
                    help="training patches kept, the highest-variance ones (default: %(default)s)")
-    p.add_argument("--random", type=int, help="random patches drawn before the coreset (default: 20 x coreset)")
-    p.add_argument("--sparsity", type=int, default=8, help="atoms per training patch (default: %(default)s)")
-    p.add_argument("--epochs", type=int, default=10, help="learning epochs (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="seed of patch sampling and learning (default: %(default)s)")
+    p.add_argument("--random", type=COUNT, help="random patches drawn before the coreset (default: 20 x coreset)")
+    p.add_argument("--sparsity", type=COUNT, default=8, help="atoms per training patch (default: %(default)s)")
+    p.add_argument("--epochs", type=COUNT, default=10, help="learning epochs (default: %(default)s)")
+    p.add_argument("--seed", type=SEED, default=0, help="seed of patch sampling and learning (default: %(default)s)")
     p.add_argument("--holdout", metavar="LF",
                    help="a light field to report the held-out representation error on (default: none)")
     p.add_argument("--figure", metavar="PNG", help="write an atom mosaic (default: none)")

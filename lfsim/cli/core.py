@@ -10,7 +10,7 @@ import numpy as np
 
 from ..capture import simulate_capture
 from ..errors import LfsimError
-from . import add_force
+from . import BITS, FRACTION, NONNEG_REAL, Number, PIXELS, POSITIVE, SCALE, SEED, SHOTS, TILE, TRANSMISSION, VIEWS, add_force
 
 
 def _grid(s: str | None):
@@ -41,7 +41,7 @@ def add_import_args(p, scale: bool = True) -> None:
     g.add_argument("--linear", action="store_true",
                    help="files hold linear values (default: sRGB-encoded, decoded to linear)")
     if scale:
-        g.add_argument("--scale", type=float, help="resample every view by this factor (default: 1, as stored)")
+        g.add_argument("--scale", type=SCALE, help="resample every view by this factor (default: 1, as stored)")
 
 
 def import_options(a) -> dict:
@@ -94,10 +94,10 @@ def add_design_args(p, required: bool = True) -> None:
                    metavar="NAME", help="camera design: " + ", ".join(names)
                    + ("" if required else " (default: %(default)s)") + "; `lfsim designs` describes them")
     p.add_argument("--mask", help="mask.npz with a 'tile' (from lfsim optimise-mask; designs optimised/custom)")
-    p.add_argument("--shots", type=int, default=1, help="coded shots (default: %(default)s)")
-    p.add_argument("--shear", type=float, help="mask shear s = d_l / d_a (default: the design's own)")
-    p.add_argument("--tile", type=int, help="mask tile side in mask pixels (default: the design's own)")
-    p.add_argument("--tau", type=float, help="transmission of random patterns (default: the design's own)")
+    p.add_argument("--shots", type=SHOTS, default=1, help="coded shots (default: %(default)s)")
+    p.add_argument("--shear", type=FRACTION, help="mask shear s = d_l / d_a (default: the design's own)")
+    p.add_argument("--tile", type=TILE, help="mask tile side in mask pixels (default: the design's own)")
+    p.add_argument("--tau", type=TRANSMISSION, help="transmission of random patterns (default: the design's own)")
 
 
 def design_from_args(a):
@@ -255,7 +255,7 @@ def register(sub) -> None:
     p = sub.add_parser("import", help=COMMANDS["import"][1])
     p.add_argument("folder", help="folder of view images (a known layout, or give --pattern)")
     p.add_argument("-o", "--output", required=True, help="light field file to write (EXR)")
-    p.add_argument("--views", type=int, help="keep the central N x N views (default: all)")
+    p.add_argument("--views", type=VIEWS, help="keep the central N x N views (default: all)")
     add_import_args(p)
     add_force(p)
     p.set_defaults(func=cmd_import)
@@ -264,25 +264,25 @@ def register(sub) -> None:
     p.add_argument("lightfield", nargs="?", help="EXR light field or importable folder (or give --physical SCENE)")
     p.add_argument("-o", "--output", required=True, help="capture folder to write")
     add_design_args(p)
-    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and random masks (default: %(default)s)")
-    p.add_argument("--views", type=int, help="keep the central N x N views (default: all; 5 with --physical)")
-    p.add_argument("--noise", type=float, default=0.0,
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the sensor noise and random masks (default: %(default)s)")
+    p.add_argument("--views", type=VIEWS, help="keep the central N x N views (default: all; 5 with --physical)")
+    p.add_argument("--noise", type=NONNEG_REAL, default=0.0,
                    help="Gaussian read noise, normalised units (default: %(default)s)")
-    p.add_argument("--photons", type=float, help="photo-electrons at full well, adds Poisson noise (default: none)")
-    p.add_argument("--bits", type=int, help="ADC bits (default: no quantisation)")
-    p.add_argument("--exposure", type=float, default=1.0, help="exposure multiplier (default: %(default)s)")
+    p.add_argument("--photons", type=POSITIVE, help="photo-electrons at full well, adds Poisson noise (default: none)")
+    p.add_argument("--bits", type=BITS, help="ADC bits (default: no quantisation)")
+    p.add_argument("--exposure", type=POSITIVE, default=1.0, help="exposure multiplier (default: %(default)s)")
     p.add_argument("--no-saturate", action="store_true", help="do not clip at full well (default: clip)")
     p.add_argument("--physical", metavar="SCENE", help="render the capture physically with Mitsuba (default: apply "
                                                        "the design's operator to the light field)")
-    p.add_argument("--spp", type=int, default=64, help="samples per pixel with --physical (default: %(default)s)")
-    p.add_argument("--size", type=int, nargs=2, metavar=("W", "H"),
+    p.add_argument("--spp", type=Number(int, 1, 2**20), default=64, help="samples per pixel with --physical (default: %(default)s)")
+    p.add_argument("--size", type=PIXELS, nargs=2, metavar=("W", "H"),
                    help="sensor size with --physical (default: the scene's)")
     add_import_args(p)
     add_force(p, "replace an existing capture folder (one holding capture.json; nothing else)")
     p.set_defaults(func=cmd_capture)
 
     p = sub.add_parser("designs", help=COMMANDS["designs"][1])
-    p.add_argument("--views", type=int, default=5, help="views per side the transmission is computed for "
+    p.add_argument("--views", type=VIEWS, default=5, help="views per side the transmission is computed for "
                                                         "(default: %(default)s)")
     p.add_argument("--json", metavar="FILE", help="also write the designs and their configurations (default: none)")
     add_force(p)

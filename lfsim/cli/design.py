@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from . import add_force
+from . import COUNT, NONNEG, Number, POSITIVE, SEED, SHOTS, TRANSMISSION, add_force
 
 
 def load_dictionary(path: str):
@@ -87,20 +87,20 @@ def register(sub) -> None:
     p = sub.add_parser("optimise-mask", help="optimise mask / aperture codes for a dictionary (min mu, Eq. 8)")
     p.add_argument("dictionary", help="dictionary .npz (lfsim learn)")
     p.add_argument("-o", "--output", required=True, help="mask .npz")
-    p.add_argument("--tau", type=float, default=0.5, help="minimum mean transmission (default: %(default)s)")
-    p.add_argument("--tile", type=int, default=11, help="mask tile period T (default: %(default)s)")
+    p.add_argument("--tau", type=TRANSMISSION, default=0.5, help="minimum mean transmission (default: %(default)s)")
+    p.add_argument("--tile", type=Number(int, 1, 1024), default=11, help="mask tile period T (default: %(default)s)")
     p.add_argument("--binary", action="store_true", help="binarise for a printable mask, reports mu before/after (default: continuous codes)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the initial codes (default: %(default)s)")
-    p.add_argument("--restarts", type=int, default=3, help="random restarts, the best kept (default: %(default)s)")
-    p.add_argument("--iterations", type=int, default=150, help="maximum iterations per restart (default: %(default)s)")
-    p.add_argument("--shots", type=int, default=1, help="optimise one code per shot (default: %(default)s)")
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the initial codes (default: %(default)s)")
+    p.add_argument("--restarts", type=COUNT, default=3, help="random restarts, the best kept (default: %(default)s)")
+    p.add_argument("--iterations", type=COUNT, default=150, help="maximum iterations per restart (default: %(default)s)")
+    p.add_argument("--shots", type=SHOTS, default=1, help="optimise one code per shot (default: %(default)s)")
     p.add_argument("--design", choices=["mask", "coded-aperture", "dual-layer"], default="mask",
                    help="what is optimised (default: %(default)s)")
-    p.add_argument("--aperture-tau", type=float, default=0.5, help="dual layer: aperture code transmission (default: %(default)s)")
-    p.add_argument("--positions", type=int,
+    p.add_argument("--aperture-tau", type=TRANSMISSION, default=0.5, help="dual layer: aperture code transmission (default: %(default)s)")
+    p.add_argument("--positions", type=COUNT,
                    help="use a seeded subset of the distinct patch positions, for speed (default: all)")
-    p.add_argument("--swaps", type=int, default=200, help="binarisation: maximum swap trials (default: %(default)s)")
-    p.add_argument("--time-limit", type=float, help="seconds per restart (default: no limit)")
+    p.add_argument("--swaps", type=NONNEG, default=200, help="binarisation: maximum swap trials (default: %(default)s)")
+    p.add_argument("--time-limit", type=POSITIVE, help="seconds per restart (default: no limit)")
     p.add_argument("--float32", action="store_true", help="single precision products, about 2x faster (default: double)")
     p.add_argument("--drop-zero", action="store_true",
                    help="leave zero-norm projected atoms out of mu (default: such atoms are an error)")

@@ -6,7 +6,7 @@ import json
 import time
 
 from ..errors import LfsimError
-from . import add_force
+from . import NONNEG, Number, PIXELS, POSITIVE, SEED, VIEWS, add_force
 
 
 def _params(pairs) -> dict:
@@ -85,17 +85,17 @@ def register(sub) -> None:
     p.add_argument("scene", nargs="?", help="scene name (--list shows them)")
     p.add_argument("-o", "--output", help="light field EXR to write")
     p.add_argument("--list", action="store_true", help="list the scenes and what each needs")
-    p.add_argument("--views", type=int, help="views per side (default: the scene's, 5)")
-    p.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), help="pixels per view (default: the scene's)")
-    p.add_argument("--spp", type=int, default=64, help="samples per pixel and view (default: %(default)s)")
-    p.add_argument("--focus", type=float, help="focal plane distance in metres (default: the scene's)")
-    p.add_argument("--aperture", type=float, help="aperture side in metres (default: the scene's)")
-    p.add_argument("--fov", type=float, help="horizontal field of view in degrees (default: the scene's)")
-    p.add_argument("--frame", type=int, default=0, help="frame of an animated scene (default: %(default)s)")
+    p.add_argument("--views", type=VIEWS, help="views per side (default: the scene's, 5)")
+    p.add_argument("--size", type=PIXELS, nargs=2, metavar=("W", "H"), help="pixels per view (default: the scene's)")
+    p.add_argument("--spp", type=Number(int, 1, 2**20), default=64, help="samples per pixel and view (default: %(default)s)")
+    p.add_argument("--focus", type=POSITIVE, help="focal plane distance in metres (default: the scene's)")
+    p.add_argument("--aperture", type=POSITIVE, help="aperture side in metres (default: the scene's)")
+    p.add_argument("--fov", type=Number(float, 0, 180, lo_open=True, hi_open=True), help="horizontal field of view in degrees (default: the scene's)")
+    p.add_argument("--frame", type=NONNEG, default=0, help="frame of an animated scene (default: %(default)s)")
     p.add_argument("--all-frames", action="store_true", help="render every frame to OUTPUT_fNNN.exr")
     p.add_argument("--view-model", choices=("pinhole", "box"), default="pinhole",
                    help="pinhole views or box views integrating over their sub-aperture (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="sampler seed (default: %(default)s)")
+    p.add_argument("--seed", type=SEED, default=0, help="sampler seed (default: %(default)s)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="scene parameter, repeatable (default: the scene's)")
     p.add_argument("--no-cache", action="store_true", help="render even when the cache has this render")
     add_force(p)
@@ -105,11 +105,11 @@ def register(sub) -> None:
     p.add_argument("scene", help="scene name (lfsim render --list)")
     p.add_argument("-o", "--output", required=True, help="PNG to write")
     p.add_argument("--design", default="random", help="camera design whose mask plane is drawn (default: %(default)s)")
-    p.add_argument("--focus", type=float, help="focal plane distance in metres (default: the scene's)")
-    p.add_argument("--aperture", type=float, help="aperture side in metres (default: the scene's)")
-    p.add_argument("--frame", type=int, default=0, help="frame of an animated scene (default: %(default)s)")
+    p.add_argument("--focus", type=POSITIVE, help="focal plane distance in metres (default: the scene's)")
+    p.add_argument("--aperture", type=POSITIVE, help="aperture side in metres (default: the scene's)")
+    p.add_argument("--frame", type=NONNEG, default=0, help="frame of an animated scene (default: %(default)s)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="scene parameter, repeatable (default: the scene's)")
-    p.add_argument("--window", type=int, nargs=2, default=(1200, 800), metavar=("W", "H"),
+    p.add_argument("--window", type=Number(int, 16, 8192), nargs=2, default=(1200, 800), metavar=("W", "H"),
                    help="image size in pixels (default: 1200 800)")
     add_force(p)
     p.set_defaults(func=cmd_show_setup)

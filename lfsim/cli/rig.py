@@ -22,7 +22,7 @@ import time
 
 
 from ..errors import LfsimError
-from . import add_force
+from . import BITS, COUNT, FRACTION, NONNEG, NONNEG_REAL, Number, PIXELS, POSITIVE, SEED, SHOTS, TILE, VIEWS, add_force
 
 
 def _refuse_existing(path: str, force: bool, inputs=(), kind: str | None = None) -> None:
@@ -212,31 +212,31 @@ def _rig_solver_args(p) -> None:
     from ..sparse.coders import METHODS
 
     p.add_argument("--solver", default="omp", choices=METHODS, help="sparse coder (default: %(default)s)")
-    p.add_argument("--sparsity", type=int, default=16, help="atoms per patch, greedy solvers (default: %(default)s)")
-    p.add_argument("--lam", type=float, help="L1 weight relative to each patch, lasso/fista (default: the solver's own)")
-    p.add_argument("--stride", type=int, default=1, help="patch stride in pixels (default: %(default)s)")
+    p.add_argument("--sparsity", type=COUNT, default=16, help="atoms per patch, greedy solvers (default: %(default)s)")
+    p.add_argument("--lam", type=POSITIVE, help="L1 weight relative to each patch, lasso/fista (default: the solver's own)")
+    p.add_argument("--stride", type=Number(int, 1, 64), default=1, help="patch stride in pixels (default: %(default)s)")
     p.add_argument("--merge", default="median", choices=["median", "mean"],
                    help="how overlapping patch estimates are merged (default: %(default)s)")
 
 
 def _add_prototype_args(p) -> None:
-    p.add_argument("--views", type=int, default=5, help="views per side (default: %(default)s)")
-    p.add_argument("--binning", type=int, default=4, help="LCoS pixels per macropixel, 4 in the paper (default: %(default)s)")
+    p.add_argument("--views", type=VIEWS, default=5, help="views per side (default: %(default)s)")
+    p.add_argument("--binning", type=Number(int, 1, 64), default=4, help="LCoS pixels per macropixel, 4 in the paper (default: %(default)s)")
     p.add_argument("--preset", choices=["typical", "ideal"], default="typical",
                    help="starting non-idealities, typical: lfsim.rig.Prototype.typical (default: %(default)s)")
     p.add_argument("--misalign", help="mask misalignment DY,DX[,ROT_DEG[,SCALE]] in macropixels and degrees (default: the preset's)")
-    p.add_argument("--blur", type=float, help="LCoS image blur sigma in LCoS pixels (default: the preset's)")
-    p.add_argument("--vignetting", type=float, help="radial fall-off at the corner, 0..1 (default: the preset's)")
-    p.add_argument("--angular-falloff", type=float, help="angle-dependent attenuation of outer views, 0..1 (default: the preset's)")
-    p.add_argument("--lcos-gamma", type=float, help="LCoS response exponent (default: the preset's)")
+    p.add_argument("--blur", type=NONNEG_REAL, help="LCoS image blur sigma in LCoS pixels (default: the preset's)")
+    p.add_argument("--vignetting", type=FRACTION, help="radial fall-off at the corner, 0..1 (default: the preset's)")
+    p.add_argument("--angular-falloff", type=FRACTION, help="angle-dependent attenuation of outer views, 0..1 (default: the preset's)")
+    p.add_argument("--lcos-gamma", type=POSITIVE, help="LCoS response exponent (default: the preset's)")
     p.add_argument("--encoding", choices=["linear", "gamma", "srgb"], help="file encoding (default: linear)")
-    p.add_argument("--gamma", type=float, help="exponent of --encoding gamma (default: 2.2)")
-    p.add_argument("--bits", type=int, help="ADC bits (default: 12)")
+    p.add_argument("--gamma", type=POSITIVE, help="exponent of --encoding gamma (default: 2.2)")
+    p.add_argument("--bits", type=BITS, help="ADC bits (default: 12)")
     p.add_argument("--file-bits", type=int, choices=[8, 16], help="bit depth of the written files (default: 16)")
-    p.add_argument("--black-level", type=float, help="linear DN without light (default: the preset's)")
-    p.add_argument("--full-well", type=float, help="electrons at the white level, 0: no shot noise (default: the preset's)")
-    p.add_argument("--read-noise", type=float, help="read noise in DN (default: the preset's)")
-    p.add_argument("--dsnu", type=float, help="fixed per-pixel dark offsets, DN rms (default: the preset's)")
+    p.add_argument("--black-level", type=NONNEG_REAL, help="linear DN without light (default: the preset's)")
+    p.add_argument("--full-well", type=NONNEG_REAL, help="electrons at the white level, 0: no shot noise (default: the preset's)")
+    p.add_argument("--read-noise", type=NONNEG_REAL, help="read noise in DN (default: the preset's)")
+    p.add_argument("--dsnu", type=NONNEG_REAL, help="fixed per-pixel dark offsets, DN rms (default: the preset's)")
 
 
 def cmd_capture(a) -> int:
@@ -287,17 +287,17 @@ def register(sub) -> None:
     p.add_argument("scene", nargs="+", help="scene name (rendered), light field EXR or importable folder")
     p.add_argument("-o", "--output", required=True, help="rig folder to create (must not exist or be empty)")
     p.add_argument("--design", default="random", help="mask-at-offset design (default: %(default)s)")
-    p.add_argument("--tile", type=int, help="mask tile side in macropixels (default: the design's)")
-    p.add_argument("--shots", type=int, help="coded shots per capture (default: the design's)")
-    p.add_argument("--design-seed", type=int, help="seed of the design's random patterns (default: the design's)")
-    p.add_argument("--size", type=int, nargs="+", default=[48, 48], metavar="N",
+    p.add_argument("--tile", type=TILE, help="mask tile side in macropixels (default: the design's)")
+    p.add_argument("--shots", type=SHOTS, help="coded shots per capture (default: the design's)")
+    p.add_argument("--design-seed", type=SEED, help="seed of the design's random patterns (default: the design's)")
+    p.add_argument("--size", type=PIXELS, nargs="+", default=[48, 48], metavar="N",
                    help="light field size W H after binning (default: 48 48)")
     _add_prototype_args(p)
-    p.add_argument("--dark-frames", type=int, default=4, help="dark frames per set (default: %(default)s)")
-    p.add_argument("--calibration-exposure", type=float, default=1.0, help="factor on the calibration exposure (default: %(default)s)")
+    p.add_argument("--dark-frames", type=Number(int, 0, 1000), default=4, help="dark frames per set (default: %(default)s)")
+    p.add_argument("--calibration-exposure", type=POSITIVE, default=1.0, help="factor on the calibration exposure (default: %(default)s)")
     p.add_argument("--train", nargs="*", help="training sources to record as pinhole scans (default: none)")
-    p.add_argument("--spp", type=int, help="samples per pixel for rendered scenes (default: the renderer's)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulated noise (default: %(default)s)")
+    p.add_argument("--spp", type=Number(int, 1, 2**20), help="samples per pixel for rendered scenes (default: the renderer's)")
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the simulated noise (default: %(default)s)")
     add_force(p, "replace an existing rig folder (one holding rig.json; nothing else)")
     p.set_defaults(func=cmd_simulate)
 
@@ -331,13 +331,13 @@ def register(sub) -> None:
     p.add_argument("scene", help="scene name (rendered), light field EXR or importable folder")
     p.add_argument("dictionary", help="dict.npz")
     p.add_argument("--design", default="random", help="mask-at-offset design (default: %(default)s)")
-    p.add_argument("--size", type=int, nargs="+", default=[48, 48], metavar="N",
+    p.add_argument("--size", type=PIXELS, nargs="+", default=[48, 48], metavar="N",
                    help="light field size W H after binning (default: 48 48)")
     _add_prototype_args(p)
     _rig_solver_args(p)
-    p.add_argument("--border", type=int, default=0, help="pixels excluded from the scores (default: %(default)s)")
-    p.add_argument("--spp", type=int, help="samples per pixel for rendered scenes (default: the renderer's)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulated noise (default: %(default)s)")
+    p.add_argument("--border", type=NONNEG, default=0, help="pixels excluded from the scores (default: %(default)s)")
+    p.add_argument("--spp", type=Number(int, 1, 2**20), help="samples per pixel for rendered scenes (default: the renderer's)")
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the simulated noise (default: %(default)s)")
     p.add_argument("--json", help="write the report here (default: none)")
     add_force(p)
     p.set_defaults(func=cmd_compare)

@@ -6,7 +6,7 @@ import os
 
 from ..errors import LfsimError
 from ..output import write_json
-from . import add_force
+from . import COUNT, NONNEG, NONNEG_REAL, Number, PATCH, POSITIVE, SCALE, SEED, VIEWS, add_force
 from .core import add_import_args
 from ..sparse.coders import METHODS
 
@@ -19,16 +19,16 @@ def _solver_args(p):
                         "mean to the data), the disparity-aware sheared Gaussian scale mixture (sheared: the "
                         "dictionary file's trained prior; sheared-capture: a prior from the capture alone), "
                         "linear MMSE (lmmse), or the no-angle baseline itself (default: %(default)s)")
-    p.add_argument("--stride", type=int, default=DEFAULTS["stride"], help="patch stride in pixels (default: %(default)s)")
+    p.add_argument("--stride", type=Number(int, 1, 64), default=DEFAULTS["stride"], help="patch stride in pixels (default: %(default)s)")
     g = p.add_argument_group("sparse coding (methods atoms, atoms+mean)")
     g.add_argument("--solver", default=DEFAULTS["solver"], choices=METHODS, help="sparse coder (default: %(default)s)")
-    g.add_argument("--sparsity", type=int, default=DEFAULTS["sparsity"],
+    g.add_argument("--sparsity", type=COUNT, default=DEFAULTS["sparsity"],
                    help="atoms per patch, greedy solvers (default: %(default)s)")
-    g.add_argument("--lam", type=float, help="L1 weight relative to each patch, lasso/fista (default: 0.02)")
-    g.add_argument("--tol", type=float, default=0.0, help="relative residual for early stopping (default: %(default)s)")
+    g.add_argument("--lam", type=POSITIVE, help="L1 weight relative to each patch, lasso/fista (default: 0.02)")
+    g.add_argument("--tol", type=Number(float, 0, 1, hi_open=True), default=0.0, help="relative residual for early stopping (default: %(default)s)")
     g.add_argument("--merge", default=DEFAULTS["merge"], choices=["median", "mean"],
                    help="how overlapping patch estimates are merged (default: %(default)s)")
-    g.add_argument("--max-iter", type=int, default=300, help="FISTA iterations (default: %(default)s)")
+    g.add_argument("--max-iter", type=COUNT, default=300, help="FISTA iterations (default: %(default)s)")
     g.add_argument("--scheduler", help="Dask: 'threads', 'processes' or a dask.distributed address (default: in-process)")
 
 
@@ -138,10 +138,10 @@ def register(sub) -> None:
     p.add_argument("capture")
     p.add_argument("dictionary", help="dictionary .npz, or dct | haar | pca | demo")
     p.add_argument("-o", "--output", required=True, help="reconstructed light field (EXR)")
-    p.add_argument("--patch", type=int, default=7, help="patch size of an analytic basis (default: %(default)s)")
+    p.add_argument("--patch", type=PATCH, default=7, help="patch size of an analytic basis (default: %(default)s)")
     p.add_argument("--truth", metavar="LF", help="ground-truth light field (EXR or folder): score the result beside "
                                                  "the no-angle and linear-MMSE baselines")
-    p.add_argument("--border", type=int, help="pixels excluded from the scores with --truth (default: patch size)")
+    p.add_argument("--border", type=NONNEG, help="pixels excluded from the scores with --truth (default: patch size)")
     p.add_argument("--json", help="write the reconstruction report")
     add_force(p)
     _solver_args(p)
@@ -155,12 +155,12 @@ def register(sub) -> None:
     add_design_args(p, required=False)
     p.add_argument("--dictionary", default="dct",
                    help="dictionary .npz, or dct | haar | pca | demo (default: %(default)s)")
-    p.add_argument("--patch", type=int, default=7, help="patch size of an analytic basis (default: %(default)s)")
-    p.add_argument("--views", type=int, default=5, help="keep the central N x N views (default: %(default)s)")
-    p.add_argument("--scale", type=float, help="resample the light field first (default: as stored)")
-    p.add_argument("--noise", type=float, default=0.0, help="Gaussian read noise, normalised units (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the noise and random masks (default: %(default)s)")
-    p.add_argument("--border", type=int, help="pixels excluded from the scores (default: patch size)")
+    p.add_argument("--patch", type=PATCH, default=7, help="patch size of an analytic basis (default: %(default)s)")
+    p.add_argument("--views", type=VIEWS, default=5, help="keep the central N x N views (default: %(default)s)")
+    p.add_argument("--scale", type=SCALE, help="resample the light field first (default: as stored)")
+    p.add_argument("--noise", type=NONNEG_REAL, default=0.0, help="Gaussian read noise, normalised units (default: %(default)s)")
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the noise and random masks (default: %(default)s)")
+    p.add_argument("--border", type=NONNEG, help="pixels excluded from the scores (default: patch size)")
     p.add_argument("--json", help="write the report")
     p.add_argument("-o", "--output", help="also write the reconstruction (EXR)")
     add_force(p)

@@ -46,7 +46,7 @@ def test_tau_one_reports_the_open_mask(tmp_path, dict_file, capsys):
     assert "only the open mask" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("args,msg", [(["--tau", "1.5"], "infeasible"), (["--tau", "0"], "infeasible"),
+@pytest.mark.parametrize("args,msg", [(["--tau", "1.5"], "--tau: must be"), (["--tau", "0"], "--tau: must be"),
                                       (["--tile", "0"], "tile")])
 def test_bad_input_exits_with_a_reason(tmp_path, dict_file, capsys, args, msg):
     rc = main(["optimise-mask", str(dict_file), "-o", str(tmp_path / "m.npz")] + args)

@@ -160,7 +160,7 @@ def test_cli_bad_input_exits_2_with_one_line(capsys):
     err = capsys.readouterr().err.strip()
     assert err.startswith("lfsim render: error: unknown scene") and "\n" not in err
     assert main(["render", "cards", "-o", "x.exr", "--spp", "-1"]) == 2
-    assert "spp must be" in capsys.readouterr().err
+    assert "--spp: must be" in capsys.readouterr().err
 
 
 @pytest.mark.render
