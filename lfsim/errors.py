@@ -45,3 +45,46 @@ def check_array(a, what: str, ndim: int | tuple[int, ...] | None = None, *, fini
     if hi is not None and arr.size and arr.max() > hi:
         raise LfsimError(f"{what}: values must lie in [{lo}, {hi}], max is {float(arr.max()):.4g}")
     return arr
+
+
+def available_memory() -> int:
+    """Bytes of memory available to a new allocation now (``MemAvailable`` of /proc/meminfo,
+    else physical memory), capped by the address-space limit when one is set."""
+    avail = None
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+                    break
+    except OSError:
+        pass
+    if avail is None:
+        try:
+            import os
+
+            avail = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        except (ValueError, OSError, AttributeError):  # pragma: no cover - exotic platforms
+            avail = 1 << 40
+    try:
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+        if soft != resource.RLIM_INFINITY:
+            avail = min(avail, soft)
+    except (ImportError, ValueError, OSError):  # pragma: no cover
+        pass
+    return int(avail)
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:.3g} GiB" if n >= 2**30 else f"{n / 2**20:.3g} MiB"
+
+
+def check_memory(nbytes: float, what: str, fraction: float = 0.8) -> None:
+    """Refuse a request whose working memory (an estimate, ``nbytes``) exceeds ``fraction`` of the
+    memory available, before anything is allocated; the message gives the estimate."""
+    avail = available_memory()
+    if not np.isfinite(nbytes) or nbytes > fraction * avail:
+        raise LfsimError(f"{what} needs about {_gib(float(nbytes))} of memory, more than the "
+                         f"{_gib(fraction * avail)} this machine can spare; make it smaller")

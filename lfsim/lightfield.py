@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import LfsimError, check_array
+from .errors import LfsimError, check_array, check_memory
 
 
 @dataclass(frozen=True)
@@ -195,6 +195,7 @@ class LightField:
         if not (np.isfinite(scale) and 0 < scale <= 16):
             raise LfsimError(f"resample: scale must lie in (0, 16], got {scale}")
         V, U = self.shape[:2]
+        check_memory(2.0 * self.data.nbytes * scale * scale, f"resampling a {V}x{U}-view light field by {scale:g}")
         data = np.stack([np.stack([resize_image(self.data[v, u], scale) for u in range(U)]) for v in range(V)])
         g = self.geometry
         src = {**g.source, "resampled": float(scale) * float(g.source.get("resampled", 1.0))}

@@ -180,7 +180,7 @@ def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, ki
     try:
         st = os.lstat(dest)
     except FileNotFoundError:
-        return dest
+        return _suffixed(dest, kind)
     except OSError as e:
         raise LfsimError(f"{dest}: cannot be written ({e.strerror})") from None
     if stat.S_ISLNK(st.st_mode):
@@ -212,6 +212,17 @@ def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, ki
         raise LfsimError(f"{dest}: exists; not replacing it (pass --force to replace it)")
     if not _sniff(dest, kind):
         raise LfsimError(f"{dest}: exists and is not {_what(kind)} lfsim would write; not replacing it even with --force")
+    return _suffixed(dest, kind)
+
+
+#: the suffix a file output of each kind must have (what is written is what the name says)
+SUFFIXES = {"exr": ".exr", "npz": ".npz", "png": ".png", "json": ".json"}
+
+
+def _suffixed(dest: str, kind: str | None) -> str:
+    suffix = SUFFIXES.get(kind or "")
+    if suffix and not dest.lower().endswith(suffix):
+        raise LfsimError(f"{dest}: {_what(kind)} is written here, so the name must end in {suffix}")
     return dest
 
 
@@ -277,12 +288,14 @@ def write_file(dest, write, *, force: bool = False, inputs=(), kind: str | None 
         if st.st_ino != ino:   # the writer re-created the file: give it the usual mode
             os.chmod(tmp, 0o666 & ~_umask())
         _commit_file(tmp, dest, force)
-    except BaseException:
+    except BaseException as e:
         try:
             if os.path.lexists(tmp):
                 os.unlink(tmp)
         except OSError:
             pass
+        if isinstance(e, OSError):   # a full disk, a read-only file system, a vanished folder
+            raise LfsimError(f"{dest}: could not be written ({e.strerror or e}); nothing was replaced") from None
         raise
     return dest
 
@@ -330,8 +343,10 @@ def write_folder(dest, fill, *, marker: str, force: bool = False, inputs=(), reu
         if not os.path.isfile(os.path.join(tmp, marker)):
             raise LfsimError(f"{dest}: internal error, the folder written has no {marker}")
         _commit_folder(tmp, dest, marker, force or reuse)
-    except BaseException:
+    except BaseException as e:
         shutil.rmtree(tmp, ignore_errors=True)
+        if isinstance(e, OSError):
+            raise LfsimError(f"{dest}: could not be written ({e.strerror or e}); nothing was replaced") from None
         raise
     return dest
 

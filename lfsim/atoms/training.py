@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from ..data import cache_dir  # noqa: F401
-from ..errors import LfsimError
+from ..errors import LfsimError, check_memory, require
 from ..io import load_lightfield  # noqa: F401  (re-exported for the studies)
 from ..metrics import luma
 from ..data import shared_lightfield
@@ -91,6 +91,22 @@ DEMO_SETTINGS = {"patch": 7, "views": 5, "atoms": 1225, "sparsity": 8, "random":
                  "epochs": 4, "seed": 0}
 
 
+def _check_settings(lfs, patch, atoms, coreset, n_random, sparsity, epochs) -> None:
+    """Every setting against the data and a memory estimate, before the first patch is drawn."""
+    for name, v in (("patch", patch), ("atoms", atoms), ("coreset", coreset), ("random patches", n_random),
+                    ("sparsity", sparsity), ("epochs", epochs)):
+        require(isinstance(v, (int, np.integer)) and v >= 1, f"training: {name} must be a positive integer, got {v!r}")
+    V, U = lfs[0].shape[:2]
+    side = min(min(np.shape(getattr(lf, "data", lf))[2:4]) for lf in lfs)
+    require(patch <= side, f"training: {patch} px patches do not fit the smallest training light field ({side} px)")
+    n = patch * patch * V * U
+    require(sparsity <= min(atoms, n), f"training: sparsity {sparsity} exceeds the atoms ({atoms}) or the "
+                                       f"patch dimension ({n}); it must be at most {min(atoms, n)}")
+    kept = min(coreset, n_random)
+    check_memory(4.0 * n * (kept + min(n_random, 20000) + 3 * atoms) + 8.0 * atoms * atoms,
+                 f"learning {atoms} atoms of {patch}x{patch}x{V}x{U} from {kept} patches")
+
+
 def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000, coreset_size: int = 50_000,
                      random_count: int | None = None, sparsity: int = 8, epochs: int = 10, seed: int = 0,
                      verbose: int = 0, scale: float | None = None, init: str = "dct",
@@ -114,6 +130,7 @@ def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000
         if lf.shape[:2] != (V, U):
             raise LfsimError(f"training: light fields have different view grids {lf.shape[:2]} and {(V, U)}")
     nr = random_count if random_count is not None else 20 * coreset_size
+    _check_settings(lfs, patch, atoms, coreset_size, nr, sparsity, epochs)
     t0 = time.perf_counter()
     X = training_patches(lfs, patch, nr, coreset_size, rng)
     if verbose:
@@ -174,6 +191,9 @@ def analytic_dictionary(name: str, patch_shape, training: np.ndarray | None = No
     """``dct``, ``haar`` or ``pca`` (``pca`` needs training patches (N, n), or uses the demo sources)."""
 
     ps = tuple(int(s) for s in patch_shape)
+    require(len(ps) == 4 and min(ps) >= 1, f"basis {name!r}: patch shape must be 4 positive sides, got {ps}")
+    n = int(np.prod(ps))
+    check_memory(16.0 * n * n, f"the {name} basis of {'x'.join(map(str, ps))} patches ({n} x {n})")
     if name == "dct":
         return Dictionary(dct4(ps), ps, {"kind": "dct"})
     if name == "haar":

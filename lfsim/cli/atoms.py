@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import time
 
-from ..errors import LfsimError
 from . import COMMANDS, COUNT, Number, PATCH, SCALE, SEED, VIEWS, add_force
 from .core import add_import_args, load_from_args
 
@@ -18,8 +17,6 @@ def cmd_learn(a) -> int:
 
     from ..output import check
 
-    if a.atoms < 1 or a.patch < 1 or a.coreset < 1:
-        raise LfsimError("--atoms, --patch and --coreset must be positive")
     inputs = list(a.lightfields) + [a.holdout]
     check(a.output, force=a.force, inputs=inputs, kind="npz")
     if a.figure:
@@ -29,8 +26,6 @@ def cmd_learn(a) -> int:
           flush=True)
     lfs = [load_from_args(a, s, views=a.views) for s in a.lightfields]
     if a.scales:
-        if any(not (0 < s <= 4) for s in a.scales):
-            raise LfsimError(f"--scales must lie in (0, 4], got {a.scales}")
         lfs = [lf.resample(s) if s != 1 else lf for lf in lfs for s in a.scales]
         print(f"training at pixel scales {', '.join(f'{s:g}' for s in a.scales)}: {len(lfs)} light fields", flush=True)
     D = learn_dictionary(lfs, patch=a.patch, views=a.views, atoms=a.atoms, coreset_size=a.coreset,

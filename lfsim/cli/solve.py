@@ -69,11 +69,8 @@ def _dictionary(spec: str, patch: int, views):
 
 def cmd_reconstruct(a) -> int:
     from ..io import Capture, write_lightfield
-    from ..solve.reconstruct import reconstruct
-
-    _check_outputs(a, [a.capture, a.dictionary])
     from ..pipeline import baselines, score, with_baselines
-    from ..solve.reconstruct import describe_settings
+    from ..solve.reconstruct import describe_settings, reconstruct
 
     _check_outputs(a, [a.capture, a.dictionary] + ([a.truth] if a.truth else []))
     cap = Capture.load(a.capture)

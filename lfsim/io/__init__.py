@@ -12,7 +12,8 @@ __all__ += ["import_lightfield", "detect_layout", "srgb_to_linear", "linear_to_s
 
 def load_lightfield(path, views: int | None = None, scale: float | None = None, **import_options):
     """A :class:`~lfsim.lightfield.LightField` from an EXR file or any folder ``lfsim import`` reads;
-    ``views`` keeps the central ``views x views`` views, ``scale`` resamples imported folders;
+    ``views`` keeps the central ``views x views`` views, ``scale`` resamples every view (EXR
+    light fields and folders alike);
     ``import_options`` (``fmt``, ``pattern``, ``grid``, ``index_base``, ``srgb``, ``progress``)
     go to :func:`~lfsim.io.importers.import_lightfield` for folders."""
     import os
@@ -25,6 +26,8 @@ def load_lightfield(path, views: int | None = None, scale: float | None = None, 
     lf = read_lightfield(path)
     if views is not None and (lf.V, lf.U) != (views, views):
         lf = lf.crop_views(views)
+    if scale is not None and scale != 1:
+        lf = lf.resample(scale)
     return lf
 
 

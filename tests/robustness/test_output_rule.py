@@ -98,10 +98,12 @@ def test_capture_refuses_then_force_replaces_only_its_own_folder(ws, capsys):
     assert not temporaries(ws)
 
 
-def test_npz_outputs_are_whole_files_with_their_own_name(ws):
-    assert main(["rig", "calibrate", "rig0", "-o", "cal.bin"]) == 0
-    assert os.path.getsize("cal.bin") > 1000
-    z = np.load("cal.bin")
+def test_npz_outputs_are_whole_files_with_their_own_name(ws, capsys):
+    assert main(["rig", "calibrate", "rig0", "-o", "cal.bin"]) == 2   # the name says what is written
+    assert "must end in .npz" in capsys.readouterr().err and not os.path.exists("cal.bin")
+    assert main(["rig", "calibrate", "rig0", "-o", "cal.npz"]) == 0
+    assert os.path.getsize("cal.npz") > 1000
+    z = np.load("cal.npz")
     assert any(k.startswith("w__") for k in z.files)
     assert not temporaries(ws)
     assert main(["rig", "training", "rig0", "-o", "train"]) == 0
