@@ -126,16 +126,22 @@ def json_default(o):
     return str(o)
 
 
-def read_json(path):
-    """A JSON file's content; a missing or corrupt file is a one-line :class:`LfsimError`."""
+def read_json(path, expect: type | None = dict):
+    """A JSON file's content (an object unless ``expect`` says otherwise); a missing, corrupt,
+    absurdly nested or wrongly typed file is a one-line :class:`LfsimError`."""
     import json
-
 
     regular_file(path)
     try:
         with open(path) as f:
-            return json.load(f)
+            out = json.load(f)
     except FileNotFoundError:
         raise LfsimError(f"{path}: no such file") from None
-    except ValueError as e:
+    except RecursionError:
+        raise LfsimError(f"{path}: corrupt JSON (nested too deeply)") from None
+    except (ValueError, UnicodeDecodeError) as e:
         raise LfsimError(f"{path}: corrupt JSON ({e})") from None
+    if expect is not None and not isinstance(out, expect):
+        raise LfsimError(f"{path}: expected a JSON {'object' if expect is dict else expect.__name__}, "
+                         f"got {type(out).__name__}")
+    return out

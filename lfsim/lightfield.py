@@ -59,6 +59,18 @@ class Geometry:
     pixel_pitch: float | None = None
     source: dict = field(default_factory=dict)
 
+    def __post_init__(self):
+        for name in ("focus", "aperture", "pixel_pitch"):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+                    or not np.isfinite(v) or v <= 0:
+                raise LfsimError(f"geometry: {name} must be a positive number of metres or null, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        if not isinstance(self.source, dict):
+            raise LfsimError(f"geometry: source must be an object, got {type(self.source).__name__}")
+
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 

@@ -46,6 +46,9 @@ class PatchGrid:
                 raise LfsimError(f"patch grid: {name} must be a positive integer, got {v}")
         if self.p > min(self.H, self.W):
             raise LfsimError(f"patch grid: patch size {self.p} is larger than the {self.W}x{self.H} image")
+        if self.stride > self.p:
+            raise LfsimError(f"patch grid: stride {self.stride} exceeds the patch size {self.p}; the pixels between "
+                             f"windows would get no estimate (use a stride of at most {self.p})")
 
     @property
     def ys(self) -> np.ndarray:

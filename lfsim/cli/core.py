@@ -137,6 +137,8 @@ def cmd_capture(a) -> int:
     design = design_from_args(a)
     sensor = sensor_from_args(a)
     t0 = time.perf_counter()
+    if a.physical and a.lightfield:
+        raise LfsimError(f"give a light field or --physical SCENE, not both ({a.lightfield} and {a.physical})")
     if a.physical:
         from .. import render
 

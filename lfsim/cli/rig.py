@@ -32,11 +32,9 @@ def _refuse_existing(path: str, force: bool, inputs=(), kind: str | None = None)
 
 
 def _size(vals) -> tuple[int, int]:
-    if len(vals) == 1:
-        vals = vals * 2
-    W, H = (int(v) for v in vals)
-    if W < 1 or H < 1:
-        raise LfsimError(f"--size must be positive, got {W} {H}")
+    if len(vals) not in (1, 2):
+        raise LfsimError(f"--size takes N (square) or W H, got {len(vals)} numbers")
+    W, H = (int(v) for v in (vals * 2 if len(vals) == 1 else vals))
     return H, W
 
 

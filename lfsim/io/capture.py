@@ -120,8 +120,15 @@ class Capture:
             raise LfsimError(f"{opath}: unreadable operator ({e})") from None
         w = _check_weights(opath, w, per)
         op = PixelwiseOperator(w, None if per[0] < 0 else tuple(int(p) for p in per), name)
-        shots = [read_image(os.path.join(folder, f"shot_{s:02d}.exr"))[0] for s in range(int(meta.get("shots", w.shape[0])))]
-        im = np.stack(shots)
+        shots = meta.get("shots", w.shape[0])
+        if not (isinstance(shots, int) and not isinstance(shots, bool) and shots == w.shape[0]):
+            raise LfsimError(f"{jpath}: 'shots' is {shots!r}, the operator has {w.shape[0]} shot(s)")
+        im = np.stack([read_image(os.path.join(folder, f"shot_{s:02d}.exr"))[0] for s in range(shots)])
+        said = meta.get("lf_shape")
+        if said is not None and (not isinstance(said, list) or said[:4] != list(op.ishape)
+                                 or (len(said) == 5 and said[4] != im.shape[-1]) or len(said) not in (4, 5)):
+            raise LfsimError(f"{jpath}: 'lf_shape' {str(said)[:80]} does not match the operator's light field "
+                             f"{list(op.ishape) + [im.shape[-1]]}")
         if im.size and np.isfinite(im).all() and im.min() < -0.1 * max(float(np.abs(im).max()), 1e-30):
             raise LfsimError(f"{folder}: sensor images go negative (min {float(im.min()):.4g}, max {float(im.max()):.4g}); "
                              "radiance is >= 0 up to noise")

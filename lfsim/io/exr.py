@@ -65,9 +65,18 @@ def read_lightfield(path: str) -> LightField:
     chans, meta = _read_channels(path)
     if meta.get("kind") != "lightfield" or "shape" not in meta:
         raise LfsimError(f"{path}: not an lfsim light field (no '{ATTR}' metadata with kind=lightfield)")
-    V, U, H, W, C = meta["shape"]
+    shape = meta["shape"]
+    if not (isinstance(shape, list) and len(shape) == 5
+            and all(isinstance(s, int) and not isinstance(s, bool) and s >= 1 for s in shape)):
+        raise LfsimError(f"{path}: metadata shape must be 5 positive integers (V, U, H, W, C), got {str(shape)[:80]}")
+    V, U, H, W, C = shape
     if C not in _CH:
         raise LfsimError(f"{path}: metadata says {C} channels, expected 1 or 3")
+    if V * U * C != len(chans):   # before allocating what the metadata claims
+        raise LfsimError(f"{path}: metadata says {V}x{U} views of {C} channel(s), the file has {len(chans)} channels")
+    geometry = meta.get("geometry")
+    if geometry is not None and not isinstance(geometry, dict):
+        raise LfsimError(f"{path}: metadata geometry must be an object, got {type(geometry).__name__}")
     data = np.empty((V, U, H, W, C), np.float32)
     for v in range(V):
         for u in range(U):
@@ -79,7 +88,11 @@ def read_lightfield(path: str) -> LightField:
                 if px.shape != (H, W):
                     raise LfsimError(f"{path}: channel {key} is {px.shape}, metadata says {(H, W)}")
                 data[v, u, :, :, c] = px
-    return LightField(data, Geometry.from_dict(meta.get("geometry")), check=False)
+    try:
+        geometry = Geometry.from_dict(geometry)
+    except (LfsimError, TypeError) as e:
+        raise LfsimError(f"{path}: {e}") from None
+    return LightField(data, geometry, check=False)
 
 
 def write_image(path: str, img: np.ndarray, meta: dict | None = None, *, force: bool = False) -> None:

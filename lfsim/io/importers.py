@@ -127,8 +127,11 @@ def _grid_layout(files: list[str]) -> dict[tuple[int, int], str] | None:
 def _pattern_regex(pattern: str) -> tuple[re.Pattern, list[str]]:
     """A regular expression matching the file names of ``pattern``, and its field names in order."""
     rx, names = "", []
-    for lit, field, _, _ in string.Formatter().parse(pattern):
+    for lit, field, spec, _ in string.Formatter().parse(pattern):
         rx += re.escape(lit)
+        width = max((int(w) for w in re.findall(r"\d+", spec or "")[:1]), default=0)
+        if width > 32:   # a file name holds at most 255 characters
+            raise ValueError(f"field {{{field}:{spec[:20]}}} is {width} characters wide")
         if field is not None:
             name = field.split(".")[0].split("[")[0]
             names.append(name)

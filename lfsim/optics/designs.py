@@ -39,7 +39,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..errors import LfsimError
+from ..errors import LfsimError, check_memory
 from . import patterns as P
 from .pixelwise import PixelwiseOperator
 
@@ -132,6 +132,7 @@ class CameraDesign:
         T = getattr(self, "tile", None)
         Ty, Tx = (11, 11) if T is None else ((T, T) if isinstance(T, int) else tuple(T))
         s = 2 * int(np.lcm(max(Ty, 1), views)), 2 * int(np.lcm(max(Tx, 1), views))
+        check_memory(8.0 * views * views * s[0] * s[1], f"the transmission of {self.kind} for {views}x{views} views")
         return self.build((views, views, *s)).tau()
 
 

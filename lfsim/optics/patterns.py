@@ -15,7 +15,14 @@ def _tile_shape(T) -> tuple[int, int]:
     Ty, Tx = (T, T) if np.isscalar(T) else tuple(T)
     if int(Ty) != Ty or int(Tx) != Tx or Ty < 1 or Tx < 1:
         raise LfsimError(f"tile period must be positive integers, got {T}")
+    if max(Ty, Tx) > MAX_TILE:
+        raise LfsimError(f"tile period {Ty}x{Tx}: at most {MAX_TILE} mask pixels a side")
     return int(Ty), int(Tx)
+
+
+#: the largest mask tile side (mask pixels): a tile repeats across the sensor, so a larger one
+#: would exceed any sensor lfsim simulates
+MAX_TILE = 8192
 
 
 def check_tau(tau: float) -> float:
@@ -113,6 +120,10 @@ def user_tile(tile) -> np.ndarray:
     a = check_array(tile, "mask tile", ndim=2, lo=0.0, hi=1.0)
     if a.size == 0:
         raise LfsimError("mask tile is empty")
+    if max(a.shape) > MAX_TILE:
+        raise LfsimError(f"mask tile is {a.shape[0]}x{a.shape[1]}; at most {MAX_TILE} mask pixels a side")
+    if not a.max() > 0:
+        raise LfsimError("mask tile lets no light through (transmission tau = 0)")
     return a
 
 

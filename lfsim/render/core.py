@@ -36,7 +36,7 @@ from . import sensors as S
 from .scenes import Scene, get_scene
 from .setup import init
 from ..optics.designs import CodedAperture, CodedLenslet, DualLayer, Lenslet, MaskAtOffset
-from ..errors import check_array
+from ..errors import check_array, check_memory
 from ..optics.designs import CameraDesign, get_design
 from ..io.capture import Capture
 
@@ -88,6 +88,11 @@ def camera(scene: Scene, *, views=None, size=None, focus=None, aperture=None, fo
     if fv >= 179:
         raise LfsimError(f"fov must lie in (0, 179) degrees, got {fv}")
     pf = 2 * F * math.tan(math.radians(fv) / 2) / W
+    rays = V * V * W * H   # one wavefront of one sample per ray at least, and the film
+    if rays > 2**31 - 1:
+        raise LfsimError(f"{V}x{V} views of {W}x{H} px are {rays} rays per sample, beyond the renderer's "
+                         f"2^31 limit; render fewer views or pixels")
+    check_memory(64.0 * rays, f"rendering {V}x{V} views of {W}x{H} px")
     return {"views": V, "size": [W, H], "focus": F, "aperture": A, "fov": fv, "footprint": pf}
 
 

@@ -9,6 +9,7 @@ becomes a one-line :class:`~lfsim.errors.LfsimError` naming the JSON path.
 from __future__ import annotations
 
 import json
+import math
 import os
 
 from ..errors import LfsimError
@@ -19,7 +20,7 @@ _TYPES = {
     "object": lambda x: isinstance(x, dict),
     "array": lambda x: isinstance(x, list),
     "string": lambda x: isinstance(x, str),
-    "number": lambda x: isinstance(x, (int, float)) and not isinstance(x, bool),
+    "number": lambda x: isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x),
     "integer": lambda x: (isinstance(x, int) and not isinstance(x, bool)) or (isinstance(x, float) and x.is_integer()),
     "boolean": lambda x: isinstance(x, bool),
     "null": lambda x: x is None,

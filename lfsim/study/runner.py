@@ -95,6 +95,22 @@ def _finished(p: Path) -> bool:
     return p.is_file() and not p.is_symlink()
 
 
+def _cached_cell(p: Path, log=print) -> dict | None:
+    """A finished cell's row, or None when the cell must be (re)computed: absent, not a regular
+    file, empty or corrupt (a run killed while an older lfsim wrote it, or a file put there)."""
+    if not _finished(p):
+        return None
+    try:
+        with open(p) as f:
+            row = json.load(f)
+    except (OSError, ValueError, RecursionError):
+        row = None
+    if not isinstance(row, dict):
+        log(f"  {p.name}: unreadable cell file; computing the cell again")
+        return None
+    return row
+
+
 @dataclass
 class Context:
     """What a study's cells share: output folder, size flag, a scratch dict for cached data."""
@@ -162,11 +178,12 @@ def run_study(name: str, outdir: str | Path | None = None, full: bool = False, l
     rows = []
     todo = []
     for cell in cells:
-        # cells computed on stand-ins are cached apart from cells computed on the real light fields
-        p = out / "cells" / f"{cell_key({**cell, '_stand_ins': absent} if absent else cell)}.json"
-        if not force and _finished(p):
-            with open(p) as f:
-                rows.append(json.load(f))
+        # cells computed on stand-ins, or at full size, are cached apart from the others
+        key = {**cell, **({"_stand_ins": absent} if absent else {}), **({"_full": True} if full else {})}
+        p = out / "cells" / f"{cell_key(key)}.json"
+        row = _cached_cell(p, log) if not force else None
+        if row is not None:
+            rows.append(row)
             done += 1
         else:
             todo.append((cell, p))

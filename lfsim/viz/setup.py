@@ -14,7 +14,7 @@ import os
 
 import numpy as np
 
-from ..errors import LfsimError
+from ..errors import LfsimError, check_memory
 from ..output import write_file
 from ..optics.designs import CameraDesign, MaskAtOffset, get_design
 from ..render.core import camera
@@ -48,7 +48,9 @@ def show_setup(scene, output: str, *, design="random", params=None, frame: int =
     os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
     import pyvista as pv
 
-
+    if len(window) != 2 or not all(isinstance(w, (int, np.integer)) and 16 <= w <= 8192 for w in window):
+        raise LfsimError(f"show-setup: window must be two integers in [16, 8192], got {tuple(window)}")
+    check_memory(96.0 * window[0] * window[1], f"a {window[0]}x{window[1]} off-screen window")
     sc = get_scene(scene)
     p = sc.params(params)
     d = get_design(design) if isinstance(design, str) else design
