@@ -10,16 +10,21 @@ decodes sparse codes and takes per-ray medians with a branch-free sorting networ
 Conventions: kernels work in place on the caller's state arrays; ``error_model="numpy"``
 (no Python division checks, so loops vectorise); ``fastmath`` only reassociates sums,
 never comparisons (the median's ``nnan`` is safe: its inputs are checked finite).  Each
-kernel is compiled on first use and cached on disk next to this file (or in numba's
-user cache when that is not writable).  Every kernel has a numpy reference it is tested
+kernel is compiled on first use and cached on disk next to this file (or, when that is not
+writable, in lfsim's cache folder: :func:`lfsim._paths.numba_cache`).  Every kernel has a numpy reference it is tested
 against, directly or through the solver it serves (bit-identical codes for OMP / ORMP).
 """
 
 from __future__ import annotations
 
 import numpy as np
-import numba
-from numba import njit, prange
+
+from ._paths import numba_cache
+
+numba_cache()   # before numba reads its configuration
+
+import numba  # noqa: E402
+from numba import njit, prange  # noqa: E402
 
 _INF = np.inf
 #: reassociation for dot products and rank-1 updates only (never for comparisons)

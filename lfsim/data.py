@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from ._paths import cache_root
 from .errors import LfsimError
 
 _REPO = Path(__file__).resolve().parent.parent
@@ -90,10 +91,13 @@ def available(names=None) -> dict[str, bool]:
 
 
 def cache_dir() -> Path:
-    """Root of every lfsim cache (renders, dictionaries, probes): ``$LFSIM_CACHE`` or ``~/.cache/lfsim``."""
-    p = Path(os.environ.get("LFSIM_CACHE") or Path.home() / ".cache" / "lfsim").expanduser().resolve()
-    p.mkdir(parents=True, exist_ok=True)
-    return p
+    """Root of every lfsim cache (renders, dictionaries, probes): ``$LFSIM_CACHE`` or ``~/.cache/lfsim``
+    (a private temporary folder when neither can be created: :func:`lfsim._paths.cache_root`)."""
+    root = cache_root()
+    if root is None:
+        raise LfsimError("no writable cache folder: neither $LFSIM_CACHE (or ~/.cache/lfsim) nor a private "
+                         "temporary folder can be created; set LFSIM_CACHE to a writable folder")
+    return root
 
 
 def regular_file(path, what: str | None = None) -> str:

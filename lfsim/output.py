@@ -193,13 +193,13 @@ def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, ki
         except OSError as e:
             raise LfsimError(f"{dest}: cannot be read ({e.strerror})") from None
         if empty:
-            return dest
+            return _writable(dest)
         ours = _stamped(dest) and os.path.isfile(os.path.join(dest, folder)) \
             and not os.path.islink(os.path.join(dest, folder))
         if not ours and own:
             ours = all(n in own or n.startswith(PREFIX) or n == STAMP for n in os.listdir(dest))
         if ours and (force or reuse):
-            return dest
+            return _writable(dest)
         if not ours:
             raise LfsimError(f"{dest}: exists and is not a folder lfsim wrote (no {folder} with lfsim's {STAMP}); "
                              "not replacing it" + (" even with --force" if force else ""))
@@ -223,7 +223,27 @@ def _suffixed(dest: str, kind: str | None) -> str:
     suffix = SUFFIXES.get(kind or "")
     if suffix and not dest.lower().endswith(suffix):
         raise LfsimError(f"{dest}: {_what(kind)} is written here, so the name must end in {suffix}")
+    return _writable(dest)
+
+
+def _writable(dest: str) -> str:
+    """Refuse now, before any work, an output whose folder (or nearest existing ancestor) cannot
+    be written: no permission, or a read-only file system."""
+    d = os.path.dirname(dest)
+    while d and not os.path.lexists(d):
+        d = os.path.dirname(d) if os.path.dirname(d) != d else ""
+    if d and not (os.path.isdir(d) and os.access(d, os.W_OK | os.X_OK)):
+        why = "not a folder" if not os.path.isdir(d) else (
+            "read-only file system" if _read_only_fs(d) else "permission denied")
+        raise LfsimError(f"{d}: cannot write here ({why})")
     return dest
+
+
+def _read_only_fs(d: str) -> bool:
+    try:
+        return bool(os.statvfs(d).f_flag & getattr(os, "ST_RDONLY", 1))
+    except (OSError, AttributeError):
+        return False
 
 
 # -- files -------------------------------------------------------------------------------
@@ -347,6 +367,8 @@ def write_folder(dest, fill, *, marker: str, force: bool = False, inputs=(), reu
         shutil.rmtree(tmp, ignore_errors=True)
         if isinstance(e, OSError):
             raise LfsimError(f"{dest}: could not be written ({e.strerror or e}); nothing was replaced") from None
+        if isinstance(e, LfsimError) and tmp in str(e):   # name the folder the user asked for
+            raise LfsimError(str(e).replace(tmp, dest)) from None
         raise
     return dest
 

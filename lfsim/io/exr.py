@@ -9,6 +9,8 @@ written atomically (a temporary file renamed into place).
 from __future__ import annotations
 
 import json
+import os
+import shutil
 
 import numpy as np
 
@@ -26,7 +28,17 @@ def _write_channels(path: str, channels: dict, meta: dict, force: bool = False, 
 
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
               ATTR: json.dumps(meta)}
-    write_file(path, lambda tmp: OpenEXR.File(header, channels).write(tmp), force=force, inputs=inputs, kind="exr")
+
+    def write(tmp):
+        try:
+            OpenEXR.File(header, channels).write(tmp)
+        except RuntimeError as e:   # OpenEXR's own error for a full disk or a failed write
+            free = shutil.disk_usage(os.path.dirname(tmp)).free
+            why = "failed to write pixel data" if "pixel data" in str(e) else type(e).__name__
+            raise LfsimError(f"{path}: could not be written ({why}; {free / 2**20:.1f} MiB free there); "
+                             "nothing was replaced") from None
+
+    write_file(path, write, force=force, inputs=inputs, kind="exr")
 
 
 def _read_channels(path: str) -> tuple[dict, dict]:
@@ -88,6 +100,12 @@ def read_lightfield(path: str) -> LightField:
                 if px.shape != (H, W):
                     raise LfsimError(f"{path}: channel {key} is {px.shape}, metadata says {(H, W)}")
                 data[v, u, :, :, c] = px
+    bad = int((~np.isfinite(data)).sum())
+    if bad:
+        raise LfsimError(f"{path}: the light field holds {bad} NaN/Inf values")
+    if data.size and data.min() < -0.1 * max(float(data.max()), 1e-30):
+        raise LfsimError(f"{path}: the light field goes negative (min {float(data.min()):.4g}, max "
+                         f"{float(data.max()):.4g}); radiance is >= 0 up to noise")
     try:
         geometry = Geometry.from_dict(geometry)
     except (LfsimError, TypeError) as e:

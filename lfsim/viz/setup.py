@@ -42,6 +42,20 @@ def _colour(obj) -> tuple[np.ndarray | None, tuple]:
     return None, {"dielectric": (0.7, 0.85, 1.0), "roughconductor": (0.85, 0.7, 0.3)}.get(b.get("type"), (0.6, 0.6, 0.6))
 
 
+def _hit_distances(mi, mscene, O: np.ndarray, D: np.ndarray, miss: float) -> np.ndarray:
+    """Distance along each ray (origins ``O``, directions ``D``) to the first surface, ``miss``
+    where it hits nothing; one vectorised query, or ray by ray in a scalar variant."""
+    if mi.variant().startswith("scalar"):
+        out = []
+        for o, d in zip(O, D):
+            si = mscene.ray_intersect(mi.Ray3f(mi.Point3f(*map(float, o)), mi.Vector3f(*map(float, d))))
+            out.append(float(si.t) if bool(si.is_valid()) else miss)
+        return np.array(out, np.float64)
+    ray = mi.Ray3f(mi.Point3f(*(mi.Float(O[:, i]) for i in range(3))), mi.Vector3f(*(mi.Float(D[:, i]) for i in range(3))))
+    si = mscene.ray_intersect(ray)
+    return np.where(np.array(si.is_valid(), bool), np.array(si.t, np.float64), miss)
+
+
 def show_setup(scene, output: str, *, design="random", params=None, frame: int = 0, focus=None, aperture=None,
                window=(1200, 800), bundles: int = 5, force: bool = False) -> dict:
     """Draw ``scene`` and the camera to ``output`` (PNG); returns what was drawn."""
@@ -119,9 +133,7 @@ def show_setup(scene, output: str, *, design="random", params=None, frame: int =
                 sensor_pts.append(xs)
     O = np.array(origins, np.float32)
     D = np.array(dirs, np.float32)
-    ray = mi.Ray3f(mi.Point3f(*(mi.Float(O[:, i]) for i in range(3))), mi.Vector3f(*(mi.Float(D[:, i]) for i in range(3))))
-    si = mscene.ray_intersect(ray)
-    ts = np.where(np.array(si.is_valid(), bool), np.array(si.t, np.float64), 1.3 * F)
+    ts = _hit_distances(mi, mscene, O, D, 1.3 * F)
     lines = []
     for o, dvec, xs, t in zip(O, D, sensor_pts, ts):
         lines.append((xs, o))
