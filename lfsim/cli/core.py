@@ -18,9 +18,12 @@ def _grid(s: str | None):
         return None
     try:
         v, u = s.lower().split("x")
-        return int(v), int(u)
+        v, u = int(v), int(u)
     except ValueError:
         raise LfsimError(f"--grid must look like 9x9, got {s!r}") from None
+    if not (1 <= v <= 64 and 1 <= u <= 64):
+        raise LfsimError(f"--grid must be 1..64 views a side, got {s!r}")
+    return v, u
 
 
 IMPORT_FORMATS = ["hci", "grid", "lytro", "stanford"]

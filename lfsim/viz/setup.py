@@ -59,12 +59,11 @@ def _hit_distances(mi, mscene, O: np.ndarray, D: np.ndarray, miss: float) -> np.
 def show_setup(scene, output: str, *, design="random", params=None, frame: int = 0, focus=None, aperture=None,
                window=(1200, 800), bundles: int = 5, force: bool = False) -> dict:
     """Draw ``scene`` and the camera to ``output`` (PNG); returns what was drawn."""
-    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
-    import pyvista as pv
-
     if len(window) != 2 or not all(isinstance(w, (int, np.integer)) and 16 <= w <= 8192 for w in window):
         raise LfsimError(f"show-setup: window must be two integers in [16, 8192], got {tuple(window)}")
     check_memory(96.0 * window[0] * window[1], f"a {window[0]}x{window[1]} off-screen window")
+    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    import pyvista as pv
     sc = get_scene(scene)
     p = sc.params(params)
     d = get_design(design) if isinstance(design, str) else design

@@ -31,7 +31,52 @@ def base(tmp_path_factory):
     simulate_capture(lf, get_design("random"), SensorModel(), 0).save(str(root / "cap0"))
     os.makedirs(root / "views")
     (root / "views" / "notes.txt").write_text("not a view\n")
+    _hostile_files(root, lf)
     return root
+
+
+def _hostile_files(root, lf):
+    """Files that lie: EXR metadata, capture manifests, dictionaries, rig folders, masks."""
+    import json
+
+    import OpenEXR
+
+    write_lightfield(str(root / "big.exr"), LightField(np.random.default_rng(6).uniform(
+        0.1, 0.9, (5, 5, 40, 40, 1)).astype(np.float32)))
+    raw = (root / "lf.exr").read_bytes()
+    lies = {"neg_shape": (b'"shape": [5, 5, 12, 12, 1]', b'"shape": [5, 5, 12, -1, 1]'),
+            "more_views": (b'"shape": [5, 5, 12, 12, 1]', b'"shape": [9, 9, 12, 12, 1]'),
+            "far": (b'"focus": null', b'"focus":"far"')}
+    for name, (a, b) in lies.items():
+        assert a in raw
+        (root / f"{name}.exr").write_bytes(raw.replace(a, b))
+    f = OpenEXR.File(str(root / "lf.exr"), separate_channels=True)
+    header, ch = f.header(), {k: np.array(v.pixels) for k, v in f.channels().items()}
+    for name, value in (("nan", np.nan), ("negative", -5.0)):
+        bad = {k: v.copy() for k, v in ch.items()}
+        bad["v0u0.Y"][3, 3] = value
+        OpenEXR.File(header, bad).write(str(root / f"{name}.exr"))
+
+    good = json.loads((root / "cap0" / "capture.json").read_text())
+    for name, text in {"cap_list": "[]", "cap_brace": "{", "cap_deep": "[" * 100000 + "]" * 100000,
+                       "cap_shots": json.dumps({**good, "shots": 1000}),
+                       "cap_lfshape": json.dumps({**good, "lf_shape": [5, 5, 120000000, 12, 1]})}.items():
+        shutil.copytree(root / "cap0", root / name)
+        (root / name / "capture.json").write_text(text)
+
+    np.savez(root / "d_junk.npz", foo=np.ones(3))
+    (root / "d_bytes.npz").write_bytes(b"PK\x03\x04garbage" * 10)
+    z = dict(np.load(root / "dict.npz"))
+    np.savez(root / "d_shape.npz", **{**z, "atoms": np.ones((7, 3), np.float32)})
+    np.savez(root / "zero_mask.npz", tile=np.zeros((5, 5), np.float32))
+
+    spec = json.loads((root / "rig0" / "rig.json").read_text())
+    for name, text in {"rig_deep": "[" * 100000 + "]" * 100000,
+                       "rig_inf": json.dumps(spec).replace('"white_radiance": 1.0', '"white_radiance": Infinity'),
+                       "rig_dirpattern": json.dumps({**spec, "patterns": {k: "masks" for k in spec["patterns"]}})}.items():
+        shutil.copytree(root / "rig0", root / name)
+        (root / name / "rig.json").write_text(text)
+    os.makedirs(root / "adir")
 
 
 @pytest.fixture
