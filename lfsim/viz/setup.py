@@ -113,6 +113,18 @@ def show_setup(scene, output: str, *, design="random", params=None, frame: int =
     hwf, hhf = W * pf / 2, H * pf / 2
     pl.add_mesh(pv.Plane(center=(0, 0, -F), direction=(0, 0, 1), i_size=2 * hwf, j_size=2 * hhf).extract_feature_edges(),
                 color=(0.1, 0.3, 0.9), line_width=2)
+    # labels: the small parts near the camera get theirs on a leader line, apart from each other
+    marks = [((hx, -hy, L), f"sensor ({W}x{H} px)"), ((0.0, -6.0 * hy, 0.0), f"aperture, {V}x{V} views (A = {A:g} m)"),
+             ((hwf, hhf, -F), f"focal plane (F = {F:g} m)")]
+    leaders = [((0.0, -A / 2, 0.0), marks[1][0])]
+    if s > 0:
+        marks.insert(1, ((0.0, 3.5 * hy, L * (1 - s)), f"mask ({d.label()}, s = {s:g})"))
+        leaders.append(((0.0, my, L * (1 - s)), marks[1][0]))
+    for a0, a1 in leaders:
+        pl.add_mesh(pv.Line(a0, a1), color="black", line_width=1)
+    for at, text in marks:   # one actor each: VTK would drop labels that overlap within one
+        pl.add_point_labels(np.array([at], float), [text], font_size=16, point_size=6, point_color="black",
+                            text_color="black", shape_color="white", shape_opacity=0.8, always_visible=True)
     # ray bundles
     import mitsuba as mi
 
@@ -141,8 +153,9 @@ def show_setup(scene, output: str, *, design="random", params=None, frame: int =
     cells = np.hstack([[2, 2 * i, 2 * i + 1] for i in range(len(lines))])
     pl.add_mesh(pv.PolyData(seg, lines=cells), color=(0.95, 0.6, 0.0), line_width=1.5)
     pl.camera_position = [(1.2 * F, 0.6 * F, 0.9 * F), (0, 0, -0.6 * F), (0, 1, 0)]
-    pl.add_text(f"{sc.name}: F = {F:g} m, A = {A:g} m, {V}x{V} views, {d.label()} (s = {s:g})", font_size=10,
-                color="black")
+    pl.add_text(f"{sc.name}: F = {F:g} m, A = {A:g} m, {V}x{V} views, {d.label()} (s = {s:g})\n"
+                f"grey: sensor, red: mask, green: aperture, blue: focal plane, orange: rays of the corner "
+                f"views\n(sensor distance drawn at {L / F:g} F, not to scale)", font_size=10, color="black")
     write_file(output, lambda tmp: pl.screenshot(tmp), force=force, kind="png")
     pl.close()
     return {"shapes": n_shapes, "bundles": len(pts), "camera": {k: cam[k] for k in ("focus", "aperture", "views")},
