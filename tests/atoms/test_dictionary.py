@@ -117,8 +117,12 @@ def test_representation_error_orthonormal_full_sparsity(rng):
 def test_atom_mosaic(tmp_path, rng):
     D = Dictionary(rng.standard_normal((3 * 3 * 2 * 4, 20)).astype(np.float32), (3, 3, 2, 4), {"kind": "test"})
     img = atom_mosaic(D, 20)
-    # 5 x 4 atoms, each (2*3) x (4*3) plus 1-pixel gaps
-    assert img.shape == (4 * 7 + 1, 5 * 13 + 1) and img.min() >= 0 and img.max() <= 1
+    # 5 x 4 atoms, each 2 x 4 views of 3 x 3 px with 1-pixel gaps between views, 4 between atoms
+    assert img.shape == (4 * (2 * 3 + 1 + 4) + 4, 5 * (4 * 3 + 3 + 4) + 4) and img.min() >= 0 and img.max() <= 1
+    one = np.zeros((3, 3, 2, 4), np.float32)
+    one[1, 2, 1, 3] = 1.0                      # pixel (1, 2) of view (v=1, u=3) only
+    tile = atom_mosaic(Dictionary(one.reshape(-1, 1), (3, 3, 2, 4), {"kind": "test"}), 1, gap=0)
+    assert np.argwhere(tile == 1.0).tolist() == [[1 * (3 + 1) + 1, 3 * (3 + 1) + 2]]
     assert plot_atoms(D, str(tmp_path / "a.png")) and (tmp_path / "a.png").stat().st_size > 1000
 
 
