@@ -181,20 +181,27 @@ def pareto_front(cost, value) -> np.ndarray:
 
 def pareto_plot(path, cost, value, groups: Sequence[str], xlabel: str = "wall time (s)",
                 ylabel: str = "PSNR (dB)", title: str | None = None, labels: Sequence[str] | None = None) -> str:
-    """Scatter coloured by group, Pareto front drawn as a step line and its points labelled."""
+    """Scatter coloured by group, Pareto front drawn as a step line; the front's points are
+    numbered on the plot and named in a key beside it (long labels never overlap the data)."""
     plt = _plt()
     c = np.asarray(cost, float)
     v = np.asarray(value, float)
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=90)
+    f = pareto_front(c, v)
+    keyed = labels is not None and len(f)
+    fig, ax = plt.subplots(figsize=(9.5 if keyed else 6, 4.5), dpi=90)
     for g in dict.fromkeys(groups):
         sel = np.array([x == g for x in groups])
         ax.scatter(c[sel], v[sel], s=16, label=str(g))
-    f = pareto_front(c, v)
     if len(f):
         ax.step(c[f], v[f], where="post", color="k", lw=1, label="Pareto front")
-        if labels is not None:
-            for i in f:
-                ax.annotate(labels[i], (c[i], v[i]), fontsize=5.5, xytext=(3, -6), textcoords="offset points")
+        if keyed:
+            key = []
+            for n, i in enumerate(f, 1):
+                ax.annotate(str(n), (c[i], v[i]), fontsize=7, xytext=(4, -9 if n % 2 else 4),
+                            textcoords="offset points")
+                key.append(f"{n}: {labels[i]}  ({v[i]:.2f}, {c[i]:.3g} s)")
+            fig.subplots_adjust(right=0.58)
+            fig.text(0.6, 0.88, "Pareto front\n" + "\n".join(key), fontsize=7, va="top", family="monospace")
     ax.set_xscale("log")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
