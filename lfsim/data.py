@@ -68,6 +68,20 @@ def stand_in_label(name: str) -> str:
     return f"rendered {scene!r} scene{extra} for {name}"
 
 
+def shown_name(name: str) -> str:
+    """How a figure or finding names the light field a study used: ``"HCI antinous"`` when the
+    real one is present, ``"'cards' stand-in for hci-antinous"`` when it is not."""
+    if available([name])[name]:
+        return DATASET_TITLES.get(name, name)
+    scene, _ = STAND_INS[name]
+    return f"rendered {scene!r} stand-in for {name}"
+
+
+#: short titles of the real light fields for figures
+DATASET_TITLES = {"hci-antinous": "HCI antinous", "illum-bikes_4_eslf": "Illum bikes",
+                  "illum-IMG_0288_eslf": "Illum IMG_0288", "lytro1-img0001": "Lytro img0001"}
+
+
 def shared_lightfields_dir() -> Path | None:
     """The data folder: ``$LFSIM_SHARED_LIGHTFIELDS`` when set (authoritative: a set variable
     naming no folder means no data), else ``../shared/data/lightfields`` beside the checkout."""

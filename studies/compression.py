@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lfsim.data import shown_name
 from lfsim.study import REAL_LIGHTFIELDS, Study, register
 
 KAPPAS = (1, 2, 4, 8, 16, 32, 64)
@@ -83,7 +84,7 @@ class Compression(Study):
         viz.line_plot(ctx.outdir / "compression_psnr_kappa.png",
                       {("light field atoms" if b == "atoms" else "4D DCT"): ([r["kappa"] for r in v], [r["psnr"] for r in v])
                        for b, v in by.items()}, "coefficients per 9x9x5x5 patch (kappa)", "PSNR (dB)",
-                      "Compression of a held-out light field (HCI antinous, luma)", logx=True)
+                      f"Compression of a held-out light field ({shown_name('hci-antinous')}, luma)", logx=True)
         viz.line_plot(ctx.outdir / "compression_psnr_bits.png",
                       {("light field atoms" if b == "atoms" else "4D DCT"): ([r["bits_per_ray"] for r in v], [r["psnr"] for r in v])
                        for b, v in by.items()}, "bits per ray (16-bit values + indices)", "PSNR (dB)",

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lfsim.data import shown_name
 from lfsim.study import REAL_LIGHTFIELDS, Study, register
 
 SIGMAS = (0.02, 0.05, 0.1, 0.2)
@@ -98,7 +99,7 @@ class Denoising(Study):
         series = {m: ([s for s in SIGMAS if (s, m) in get], [get[(s, m)]["psnr"] for s in SIGMAS if (s, m) in get])
                   for m in METHODS}
         viz.line_plot(ctx.outdir / "denoising_psnr.png", series, "noise sigma", "PSNR (dB)",
-                      "Denoising a held-out light field (HCI antinous, luma)", logx=True)
+                      f"Denoising a held-out light field ({shown_name('hci-antinous')}, luma)", logx=True)
         figs = ["denoising_psnr.png"]
         try:
             imgs = [ctx.shared["test"][2, 2, :, :, 0]] if "test" in ctx.shared else []

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lfsim.data import shown_name
 from lfsim.study import REAL_LIGHTFIELDS, Study, register
 
 RATIOS = (0.5, 1, 2, 5, 10)
@@ -215,7 +216,7 @@ class Overcompleteness(Study):
                 series[case] = ([r["overcompleteness"] for r in rs], [r["psnr"] for r in rs])
         if series:
             viz.line_plot(ctx.outdir / "overcompleteness_psnr.png", series, "overcompleteness d / n", "PSNR (dB)",
-                          "Reconstruction from one coded projection (held-out HCI antinous)", logx=True)
+                          f"Reconstruction from one coded projection (held-out {shown_name('hci-antinous')})", logx=True)
             figs.insert(0, "overcompleteness_psnr.png")
         if out:
             out[-1] += f" Figures: {', '.join(figs)}."

@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 
 
+from lfsim.data import shown_name
 from lfsim.study import REAL_LIGHTFIELDS, Study, register
 
 
@@ -114,7 +115,8 @@ class Runtime(Study):
         t = [r["seconds"] for r in rows]
         q = [r["psnr"] for r in rows]
         viz.pareto_plot(ctx.outdir / "runtime_pareto.png", t, q, [r["group"] for r in rows],
-                        title="Reconstruction PSNR against wall time (held-out HCI antinous, 64x64, 2 cores)",
+                        title=f"Reconstruction PSNR against wall time (held-out {shown_name('hci-antinous')}, 64x64, "
+                              f"{os.cpu_count()} cores)",
                         labels=[label(r) for r in rows])
         front = viz.pareto_front(t, q)
         out = ["Pareto front (fastest to best): " + "; ".join(f"{label(rows[i])}: {rows[i]['psnr']:.2f} dB in "

@@ -17,6 +17,7 @@ import warnings
 
 import numpy as np
 
+from lfsim.data import shown_name
 from lfsim.study import REAL_LIGHTFIELDS, Study, register
 
 
@@ -156,7 +157,7 @@ class Stability(Study):
                    f"{len(refused)} refused with a message, {len(bad)} crashed or produced NaN/Inf"
                    + (": " + ", ".join(r["case"] for r in bad) if bad else "") + ".")
         if base:
-            out.append(f"Base (random mask, s=0.5, tau=0.5, no noise, OMP K=8, 48x48 held-out HCI antinous): "
+            out.append(f"Base (random mask, s=0.5, tau=0.5, no noise, OMP K=8, 48x48 held-out {shown_name('hci-antinous')}): "
                        f"{base['psnr']:.2f} dB.")
         for fam in ("shear", "tau", "noise", "scene", "lambda", "K", "singular"):
             rs = fams.get(fam, [])
