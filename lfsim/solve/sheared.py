@@ -35,7 +35,7 @@ from threadpoolctl import threadpool_limits
 
 from ..atoms.patches import PatchGrid
 from ..atoms.sheared import ShearedPrior, autocovariance, capture_prior, sheared_covariance
-from ..errors import LfsimError
+from ..errors import LfsimError, available_memory
 from .baselines import hold_view_mean, view_mean
 from .lmmse import noise_sigma
 
@@ -137,7 +137,6 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     if not (nrm > 0).all():
         raise LfsimError("sheared reconstruction: a patch receives no light through the mask")
     q = Mk / nrm
-    Pi = np.eye(m)[None] - q[:, :, None] * q[:, None, :]
     disp, sc = prior.disparities, prior.scales
     sigma = noise_sigma(capture) if noise is None else float(noise)
     tau = sigma ** 2 + 1e-12
@@ -147,9 +146,10 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     order = np.argsort(key_of, kind="stable")  # patches grouped by patch matrix
     bounds = np.searchsorted(key_of[order], np.arange(K_all + 1))
     groups = [order[bounds[k]:bounds[k + 1]] for k in range(K_all)]
-    Wr = np.ascontiguousarray(Wk.transpose(0, 2, 3, 1).reshape(K_all * P, J, S))  # per (key, pixel): J x S
+    Wk32 = Wk.astype(np.float32)
+    Wr = np.ascontiguousarray(Wk32.transpose(0, 2, 3, 1).reshape(K_all * P, J, S))  # per (key, pixel): J x S
     cache_bytes = nD * K_all * m * m * 4
-    cache = cache_bytes <= 512 * 2 ** 20  # keep the eigenvectors between the passes when they fit
+    cache = cache_bytes <= 0.25 * available_memory()  # keep the eigenvectors between the passes when they fit
     PUc = np.zeros((nD, K_all, m, m), np.float32) if cache else None
 
     def covariance(delta):
@@ -157,15 +157,20 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
 
     def key_mats(Sd, ks):
         """Eigen-decompositions of Pi Phi_k (Sigma_delta + rho I) Phi_k^T Pi for keys ``ks``."""
-        Wc = Wk[ks]  # (K, S, P, J)
+        Wc = Wk32[ks]  # (K, S, P, J); the products in single precision (half the memory traffic)
         K = Wc.shape[0]
-        T1 = np.matmul(Wc.transpose(2, 0, 1, 3).reshape(P, K * S, J), Sd.reshape(P, J, n))  # (P_x, K S, P_y J)
+        T1 = np.matmul(Wc.transpose(2, 0, 1, 3).reshape(P, K * S, J), Sd.astype(np.float32).reshape(P, J, n))
         T1 = T1.reshape(P, K, S, P, J).transpose(1, 3, 2, 0, 4).reshape(K * P, S * P, J)  # (K P_y, S P_x, J)
         A = np.matmul(T1, Wr[ks.start * P:ks.stop * P])  # (K P_y, S P_x, S_t)
-        A = A.reshape(K, P, S, P, S).transpose(0, 2, 3, 4, 1).reshape(K, m, m)
-        Ap = Pi[ks] @ A @ Pi[ks]
-        lam, Uv = np.linalg.eigh(0.5 * (Ap + Ap.transpose(0, 2, 1)))
-        return np.maximum(lam, 0.0), Pi[ks] @ Uv
+        A = A.reshape(K, P, S, P, S).transpose(0, 2, 3, 4, 1).reshape(K, m, m).astype(np.float64)
+        A = 0.5 * (A + A.transpose(0, 2, 1))
+        qk = q[ks]  # Pi = I - q q^T is a rank-one update: Pi A Pi in O(m^2) per key, not two m^3 products
+        Aq = np.einsum("kij,kj->ki", A, qk)
+        qAq = np.einsum("ki,ki->k", qk, Aq)
+        Ap = A - qk[:, :, None] * Aq[:, None, :] - Aq[:, :, None] * qk[:, None, :] \
+            + qAq[:, None, None] * qk[:, :, None] * qk[:, None, :]
+        lam, Uv = np.linalg.eigh(Ap)
+        return np.maximum(lam, 0.0), Uv - qk[:, :, None] * np.einsum("ki,kij->kj", qk, Uv)[:, None, :]
 
     def chunks():
         for k0 in range(0, K_all, key_chunk):
