@@ -158,7 +158,8 @@ def score(lf, rec, border) -> dict:
 
     s = lf_scores(lf, rec, border=border)
     return {"psnr": s["psnr_y_mean_views"], "psnr_worst_view": s["psnr_worst_view"],
-            "psnr_centre_view": s["psnr_centre_view"], "ssim": s["ssim_y_mean_views"]}
+            "psnr_centre_view": s["psnr_centre_view"], "ssim": s["ssim_y_mean_views"],
+            "angular_psnr": s["angular_psnr_db"]}
 
 
 def lenslet_upsample(images: np.ndarray, V: int, U: int, H: int, W: int) -> np.ndarray:

@@ -137,6 +137,7 @@ class Shots(Study):
         D, _ = dm.load_dictionary(c, ctx.log)
         ctx.shared["D"] = D
         ctx.shared["lfs"] = dm.test_lightfields(c, ctx.log)
+        ctx.shared["X"] = dm.training_patches(c)
         ctx.shared["codes"] = optimised_tiles(c, D, ctx.outdir / "codes", ctx.log)
         ctx.shared["mu"] = {}
 
@@ -164,9 +165,26 @@ class Shots(Study):
             ctx.shared["mu"][key] = design_mu(design.build((c["views"], c["views"], n, n)), D.atoms, p,
                                               max_patches=128, zero_columns="drop")
         rep, rec, cap = dm.evaluate_design(lf, design, D, cell["noise"])
-        return {"label": LABELS[cell["pattern"]], "tau": rep["tau"], "mu": ctx.shared["mu"][key],
-                "sparsity": rep["sparsity"], "psnr": rep["psnr_y_mean_views"], "psnr_worst_view": rep["psnr_worst_view"],
-                "ssim": rep["ssim_y_mean_views"], "solve_seconds": rep["time_reconstruct_s"]}
+        out = {"label": LABELS[cell["pattern"]], "tau": rep["tau"], "mu": ctx.shared["mu"][key],
+               "sparsity": rep["sparsity"], "psnr": rep["psnr_y_mean_views"], "psnr_worst_view": rep["psnr_worst_view"],
+               "ssim": rep["ssim_y_mean_views"], "angular_psnr": rep["angular_psnr_db"],
+               "solve_seconds": rep["time_reconstruct_s"]}
+        # the testbed's default reconstruction and the baselines of the same capture
+        import time
+
+        from lfsim.solve import no_angle, reconstruct
+        from lfsim.solve.lmmse import ridge_reconstruct_lightfield
+        from lfsim.solve.reconstruct import DEFAULTS
+
+        t0 = time.perf_counter()
+        dr, _ = reconstruct(cap, D, method=DEFAULTS["method"], stride=DEFAULTS["stride"])
+        out.update({"default_" + k: v for k, v in dm.score(lf, dr.data, p).items()})
+        out["default_seconds"] = time.perf_counter() - t0
+        out.update({"no_angle_" + k: v for k, v in dm.score(lf, no_angle(cap.operator, cap.images), p).items()})
+        rr = ridge_reconstruct_lightfield(cap.operator, cap.images, ctx.shared["X"], p,
+                                          sigma=max(float(cell["noise"]), 1e-3))
+        out.update({"ridge_" + k: v for k, v in dm.score(lf, rr, p).items()})
+        return out
 
     def finish(self, rows, ctx):
         import csv
@@ -189,9 +207,14 @@ class Shots(Study):
                 for s in SHOTS:
                     rs = [r for r in rows if r["pattern"] == pt and r["shots"] == s and r["noise"] == nz]
                     if rs:
-                        table.append({"pattern": pt, "shots": s, "noise": nz, "psnr": float(np.mean([r["psnr"] for r in rs])),
-                                      "ssim": float(np.mean([r["ssim"] for r in rs])), "mu": rs[0]["mu"],
-                                      "tau": rs[0]["tau"], "scenes": len(rs)})
+                        m = lambda k: float(np.mean([r[k] for r in rs])) if all(k in r for r in rs) \
+                            else float("nan")  # noqa: E731
+                        table.append({"pattern": pt, "shots": s, "noise": nz, "psnr": m("psnr"), "ssim": m("ssim"),
+                                      "angular_psnr": m("angular_psnr"), "default_psnr": m("default_psnr"),
+                                      "default_angular_psnr": m("default_angular_psnr"),
+                                      "default_seconds": m("default_seconds"), "no_angle_psnr": m("no_angle_psnr"),
+                                      "ridge_psnr": m("ridge_psnr"), "mu": rs[0]["mu"], "tau": rs[0]["tau"],
+                                      "scenes": len(rs)})
         with open(ctx.outdir / "summary.csv", "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(table[0]))
             w.writeheader()
@@ -209,17 +232,22 @@ class Shots(Study):
         for nz in noises:
             fig = plt.figure(figsize=(9.0, 7.6))
             ax = fig.add_axes([0.08, 0.45, 0.6, 0.5])
-            for pt in PATTERNS:
+            for i, pt in enumerate(PATTERNS):
                 ts = [t for t in table if t["pattern"] == pt and t["noise"] == nz]
-                ax.plot([t["shots"] for t in ts], [t["psnr"] for t in ts], "o-", label=LABELS[pt],
-                        lw=2.2 if pt == "optimised" else 1.4)
+                col = f"C{i}"
+                ax.plot([t["shots"] for t in ts], [t["psnr"] for t in ts], "o-", color=col,
+                        label=LABELS[pt] + ": OMP (paper)", lw=2.2 if pt == "optimised" else 1.4)
+                ax.plot([t["shots"] for t in ts], [t["default_psnr"] for t in ts], "s--", color=col, lw=1.2,
+                        label="  default reconstruction")
+                ax.plot([t["shots"] for t in ts], [t["no_angle_psnr"] for t in ts], ":", color=col, lw=1.0,
+                        label="  no-angle baseline")
             ax.set_xticks(SHOTS)
             ax.set_xlabel("number of shots")
             ax.set_ylabel("PSNR (dB, luma, mean of views and scenes)")
             ax.set_title("Multi-shot reconstruction (cf. Marwah et al. 2013, Fig. 6)"
                          + ("" if nz == 0 else f", read noise {nz:g}"), fontsize=10)
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=8, loc="upper left")
+            ax.legend(fontsize=6, loc="upper left", ncol=2)
             # insets: the first shot's tile of each pattern, then the jointly optimised 5-shot tiles
             insets = [(LABELS[pt].split(" (")[0], pattern_tiles(pt, 1, codes)[0]) for pt in PATTERNS
                       if pt != "optimised" or 1 in codes]
@@ -238,7 +266,10 @@ class Shots(Study):
             for pt in PATTERNS:
                 vals = [t for t in table if t["pattern"] == pt and t["noise"] == nz]
                 lines.append(LABELS[pt].split(" (")[0])
-                lines.append("   " + "  ".join(f"{t['psnr']:.2f}" for t in vals))
+                lines.append("   OMP      " + "  ".join(f"{t['psnr']:.2f}" for t in vals))
+                lines.append("   default  " + "  ".join(f"{t['default_psnr']:.2f}" for t in vals))
+                lines.append("   no-angle " + "  ".join(f"{t['no_angle_psnr']:.2f}" for t in vals))
+                lines.append("   LMMSE    " + "  ".join(f"{t['ridge_psnr']:.2f}" for t in vals))
                 lines.append("   tau " + "  ".join(f"{t['tau']:.2f}" for t in vals))
             side.text(0, 1, "\n".join(lines), va="top", family="monospace", fontsize=7)
             fig.savefig(ctx.outdir / ("fig6_shots.png" if nz == 0 else f"fig6_shots_noise{nz:g}.png"), dpi=130)
@@ -247,9 +278,25 @@ class Shots(Study):
 
 
 def shots_findings(table: list[dict]) -> list[str]:
+    from lfsim.solve.reconstruct import DEFAULTS
+
     out = []
     for nz in sorted({t["noise"] for t in table}):
         tag = "noiseless" if nz == 0 else f"read noise {nz:g}"
+        ts = [t for t in table if t["noise"] == nz and np.isfinite(t.get("default_psnr", np.nan))]
+        if ts:
+            out.append(f"({tag}) default reconstruction ({DEFAULTS['method']}) beside the baselines, dB at "
+                       + "/".join(map(str, SHOTS)) + " shots: " + "; ".join(
+                           f"{pt}: " + " / ".join(f"{t['default_psnr']:.2f}" for t in ts if t["pattern"] == pt)
+                           + " (no-angle " + " / ".join(f"{t['no_angle_psnr']:.2f}" for t in ts if t["pattern"] == pt)
+                           + ", LMMSE " + " / ".join(f"{t['ridge_psnr']:.2f}" for t in ts if t["pattern"] == pt)
+                           + ", angular " + " / ".join(f"{t['default_angular_psnr']:+.2f}" for t in ts
+                                                       if t["pattern"] == pt) + ")"
+                           for pt in PATTERNS if any(t["pattern"] == pt for t in ts)) + ".")
+            wins = [t for t in ts if t["default_psnr"] > t["no_angle_psnr"]]
+            out.append(f"({tag}) the default reconstruction beats the no-angle photo of the same capture in "
+                       f"{len(wins)} of {len(ts)} pattern/shot cells; the paper's OMP does in "
+                       f"{sum(t['psnr'] > t['no_angle_psnr'] for t in ts)}.")
         P = {(t["pattern"], t["shots"]): t["psnr"] for t in table if t["noise"] == nz}
         rising = {pt: all(P[(pt, a)] < P[(pt, b)] for a, b in zip(SHOTS, SHOTS[1:]) if (pt, a) in P and (pt, b) in P)
                   for pt in PATTERNS}
