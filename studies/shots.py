@@ -9,15 +9,17 @@ Masks at an offset with 1, 2 and 5 shots, each shot a different pattern:
   patch matrix of all shots).
 
 Each capture is reconstructed from held-out light fields with the same learned dictionary
-and OMP (atoms per patch = a quarter of the measurements: 6, 12, 31 for 1, 2, 5 shots of
-5x5 pixels), stride 1, median merge; noiseless sensor.  Output: PSNR table and the Fig. 6
-plot with the first shot's tile of each pattern as insets.
+and OMP (the paper's method: atoms per patch = a quarter of the measurements, 6, 12, 31 for
+1, 2, 5 shots of 5x5 pixels), stride 1, median merge; noiseless sensor; and with the
+testbed's default reconstruction, beside the no-angle and linear-MMSE baselines of the same
+capture and the angular PSNR.  Output: PSNR table and the Fig. 6 plot with the first shot's
+tile of each pattern as insets.
 
     python studies/shots.py            # or: lfsim study shots [--full]
 
-Default size: 3.5 minutes on 2 cores when they are free (measured 3 min 33 s, of which 2 min
-optimise the 5-shot tiles), up to 10 minutes on a busy machine; the dictionary is shared with
-``designs``;
+Default size: about 12 minutes on 2 cores (measured 12 min 10 s on a shared machine: 2 min
+optimise the 5-shot tiles, the default reconstruction takes 4 / 10 / 41 s per cell at 1 / 2 /
+5 shots); the dictionary is shared with ``designs``;
 ``--full`` uses 11x11x5x5 atoms, 5000 atoms, 128x128 crops and adds a read-noise level.
 """
 
@@ -119,7 +121,7 @@ class Shots(Study):
     paper_claim = ("Quality rises with the number of shots for every code, with little gain from two to five; "
                    "optimised masks give single-shot quality that other patterns reach only with several shots; "
                    "more shots with optimised masks add little (Fig. 6).")
-    runtime = "3.5 min at the default size on 2 free cores, up to 10 min on a busy machine (dictionary shared with designs)"
+    runtime = "12 min at the default size on 2 cores (dictionary shared with designs)"
     data = ("as designs: rendered scenes plus hci-antinous, atoms from illum-bikes_4_eslf, illum-IMG_0288_eslf, "
             "lytro1-img0001; without the real light fields the hci-antinous cells are skipped and the atoms are "
             "learned from rendered 'training' scenes")
