@@ -106,7 +106,8 @@ def main(argv=None) -> int:
                     skipped.append(cmd + "   (no shared light fields here)")
                     continue
                 words = [w.replace("../shared/data/lightfields", str(data)) for w in words]
-            if path[0] == "info" and not os.path.exists(os.path.join(work, words[-1])):
+            inp = next((w for w in words[1 + len(path):] if not w.startswith("-")), None)
+            if path[0] in ("info", "capture") and inp and not os.path.exists(os.path.join(work, inp)):
                 skipped.append(cmd + "   (its input was not made here)")
                 continue
             r = run(words[1:], work)
