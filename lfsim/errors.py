@@ -26,8 +26,9 @@ def check_array(a, what: str, ndim: int | tuple[int, ...] | None = None, *, fini
         arr = np.asarray(a)
     except Exception as e:  # pragma: no cover - exotic inputs
         raise LfsimError(f"{what}: cannot be read as an array ({e})") from None
-    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
-        raise LfsimError(f"{what}: expected a numeric array, got dtype {arr.dtype}")
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool) \
+            or np.issubdtype(arr.dtype, np.complexfloating):
+        raise LfsimError(f"{what}: expected a real numeric array, got dtype {arr.dtype}")
     if ndim is not None:
         nd = (ndim,) if isinstance(ndim, int) else tuple(ndim)
         if arr.ndim not in nd:

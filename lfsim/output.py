@@ -330,11 +330,30 @@ def write_text(dest, text: str, **kw) -> str:
     return write_file(dest, lambda f: f.write(text), fileobj=True, text=True, **{"kind": "text", **kw})
 
 
+def _finite(o, default=None):
+    """``o`` with every non-finite number replaced by null (JSON has no Infinity or NaN)."""
+    if isinstance(o, dict):
+        return {k: _finite(v, default) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(v, default) for v in o]
+    if isinstance(o, float) or type(o).__name__.startswith("float"):
+        try:
+            f = float(o)
+        except (TypeError, ValueError):
+            return o
+        return f if f == f and f not in (float("inf"), float("-inf")) else None
+    return o
+
+
 def write_json(dest, obj, *, indent=2, default=None, **kw) -> str:
+    """Strict JSON (non-finite numbers written as null)."""
     import json
 
-    return write_file(dest, lambda f: json.dump(obj, f, indent=indent, default=default), fileobj=True, text=True,
-                      **{"kind": "json", **kw})
+    def dump(f):
+        json.dump(_finite(obj), f, indent=indent, default=(lambda o: _finite(default(o))) if default else None,
+                  allow_nan=False)
+
+    return write_file(dest, dump, fileobj=True, text=True, **{"kind": "json", **kw})
 
 
 def write_npz(dest, arrays: dict, *, compressed: bool = True, **kw) -> str:

@@ -106,11 +106,18 @@ def verdict(scores: dict) -> str:
     parts = [f"{r:.2f} dB Y mean of views", f"no-angle baseline {na:.2f} dB ({r - na:+.2f} dB)"]
     if lm is not None:
         parts.append(f"linear MMSE {lm:.2f} dB ({r - lm:+.2f} dB)")
-    parts.append(f"angular PSNR {scores['angular_psnr_db']:+.2f} dB, angular correlation "
-                 f"{scores['angular_correlation']:.2f}")
+    ap, ac = scores.get("angular_psnr_db"), scores.get("angular_correlation")
+    if ap is None or not np.isfinite(ap):
+        parts.append("no angular detail to score (one view, or identical views)")
+    else:
+        parts.append(f"angular PSNR {ap:+.2f} dB, angular correlation {ac:.2f}")
+    if not all(np.isfinite(x) for x in [r, na] + ([lm] if lm is not None else [])):
+        return ", ".join(parts) + "; not comparable (a score is not finite)"
     best = max([("no-angle", na)] + ([("linear MMSE", lm)] if lm is not None else []), key=lambda kv: kv[1])
-    tail = (f"; below the {best[0]} baseline" if r < best[1] else "; beats both baselines" if lm is not None
-            else "; beats the no-angle baseline")
+    margin = 0.005  # a reconstruction that is its own baseline neither wins nor loses
+    tail = (f"; below the {best[0]} baseline" if r < best[1] - margin
+            else f"; level with the {best[0]} baseline" if r <= best[1] + margin
+            else "; beats both baselines" if lm is not None else "; beats the no-angle baseline")
     return ", ".join(parts) + tail
 
 

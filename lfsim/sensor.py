@@ -51,6 +51,14 @@ class SensorModel:
     saturate: bool = True
 
     def __post_init__(self):
+        for name in ("exposure", "photons", "read_noise", "bits"):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating))):
+                raise LfsimError(f"sensor: {name} must be a number, got {v!r}")
+        if not isinstance(self.saturate, (bool, np.bool_)):
+            raise LfsimError(f"sensor: saturate must be true or false, got {self.saturate!r}")
+        if not (np.isfinite(self.exposure) and 0 < self.exposure <= 1e6):
+            raise LfsimError(f"sensor: exposure must lie in (0, 1e6], got {self.exposure}")
         if not (np.isfinite(self.exposure) and self.exposure > 0):
             raise LfsimError(f"sensor: exposure must be > 0, got {self.exposure}")
         if self.photons is not None and not (np.isfinite(self.photons) and self.photons > 0):

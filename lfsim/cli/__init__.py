@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import math
+import os
 import sys
 
 from ..errors import LfsimError
@@ -41,8 +42,13 @@ COMMAND_MODULES = list(dict.fromkeys(m for m, _ in COMMANDS.values()))
 class Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line, like every other lfsim error."""
 
+    #: the command named on the command line, so that the top-level parser's errors
+    #: (``unrecognized arguments``) name it too
+    command: str | None = None
+
     def error(self, message):  # noqa: D401 - argparse's hook
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        prog = self.prog if self.prog != "lfsim" or not Parser.command else f"lfsim {Parser.command}"
+        self.exit(2, f"{prog}: error: {message} (see {prog} --help)\n")
 
 
 class Number:
@@ -143,21 +149,35 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(argv)
+    Parser.command = next((x for x in argv if not x.startswith("-")), None)
+    if Parser.command not in COMMANDS:
+        Parser.command = None
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:  # --help, --version, or a one-line argument error (Parser.error)
         return int(e.code or 0)
+    finally:
+        Parser.command = None
     if not getattr(args, "func", None):
         parser.print_help()
         return 1
+    name = " ".join([args.command] + ([args.rig_command] if getattr(args, "rig_command", None) else []))
     try:
         rc = args.func(args)
+        sys.stdout.flush()
     except LfsimError as e:
-        print(f"lfsim {args.command}: error: {e}", file=sys.stderr)
+        print(f"lfsim {name}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"lfsim {args.command}: interrupted", file=sys.stderr)
+        print(f"lfsim {name}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of our output went away (``lfsim info x | head``): stop quietly
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return 141
     return int(rc or 0)
 
 

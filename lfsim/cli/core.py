@@ -110,11 +110,14 @@ def design_from_args(a):
     if getattr(a, "mask", None):
         if not os.path.exists(a.mask):
             raise LfsimError(f"{a.mask}: no such mask file")
+        from ..errors import check_array
+
         try:
-            z = np.load(a.mask)
+            z = np.load(a.mask, allow_pickle=False)
             tile = z["tile"]
         except Exception as e:
-            raise LfsimError(f"{a.mask}: not a mask file with a 'tile' array ({e})") from None
+            raise LfsimError(f"{a.mask}: not a mask file with a 'tile' array ({type(e).__name__})") from None
+        tile = check_array(tile, f"{a.mask}: tile", ndim=2, lo=0.0, hi=1.0)
     over = {"shots": a.shots, "seed": a.seed}
     if a.shear is not None:
         over["shear"] = a.shear
@@ -275,7 +278,7 @@ def register(sub) -> None:
                    help="Gaussian read noise, normalised units (default: %(default)s)")
     p.add_argument("--photons", type=POSITIVE, help="photo-electrons at full well, adds Poisson noise (default: none)")
     p.add_argument("--bits", type=BITS, help="ADC bits (default: no quantisation)")
-    p.add_argument("--exposure", type=POSITIVE, default=1.0, help="exposure multiplier (default: %(default)s)")
+    p.add_argument("--exposure", type=Number(float, 0, 1e6, lo_open=True), default=1.0, help="exposure multiplier (default: %(default)s)")
     p.add_argument("--no-saturate", action="store_true", help="do not clip at full well (default: clip)")
     p.add_argument("--physical", metavar="SCENE", help="render the capture physically with Mitsuba (default: apply "
                                                        "the design's operator to the light field)")

@@ -75,10 +75,21 @@ def cmd_reconstruct(a) -> int:
     _check_outputs(a, [a.capture, a.dictionary] + ([a.truth] if a.truth else []))
     cap = Capture.load(a.capture)
     D = _dictionary(a.dictionary, a.patch, cap.operator.ishape[:2])
+    gt = None
+    if a.truth:  # read and checked before any work, so a bad --truth writes nothing
+        from .core import load_from_args
+
+        gt = load_from_args(a, a.truth)
+        if gt.shape != cap.lf_shape:
+            raise LfsimError(f"{a.truth}: ground truth has shape {gt.shape}, the capture's light field {cap.lf_shape}")
     print(f"capture {a.capture}: {cap.images.shape[0]} shot(s) of {cap.images.shape[2]}x{cap.images.shape[1]} px, "
           f"{cap.images.shape[3]} channel(s); dictionary {D}", flush=True)
     print(describe_settings(a.method, a.stride, a.solver, a.sparsity, a.merge, _lam(a)), flush=True)
     lf, rep = reconstruct(cap, D, stride=a.stride, method=a.method, progress=True, **_solve_kw(a))
+    scores = None
+    if gt is not None:
+        b = D.p if a.border is None else a.border
+        scores = with_baselines(score(gt, lf, b), baselines(cap, gt, D, b, stride=a.stride))
     write_lightfield(a.output, lf, force=a.force, inputs=[a.capture, a.dictionary])
     if a.method.startswith("atoms"):
         print(f"{rep['patches']} patches ({rep['solved']} solved, {rep['flat']} flat, {rep['dark']} dark) with "
@@ -86,14 +97,7 @@ def cmd_reconstruct(a) -> int:
               f"wrote {a.output}")
     else:
         print(f"reconstructed in {rep['time_total_s']:.1f} s; wrote {a.output}")
-    if a.truth:
-        from .core import load_from_args
-
-        gt = load_from_args(a, a.truth)
-        if gt.shape != lf.shape:
-            raise LfsimError(f"{a.truth}: ground truth has shape {gt.shape}, the reconstruction {lf.shape}")
-        b = D.p if a.border is None else a.border
-        scores = with_baselines(score(gt, lf, b), baselines(cap, gt, D, b, stride=a.stride))
+    if scores is not None:
         _print_scores(scores)
         rep = {**rep, "scores": scores}
     if a.json:

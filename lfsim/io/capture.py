@@ -15,6 +15,7 @@ with ``force`` and only when it is a capture folder (it holds ``capture.json``).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from dataclasses import dataclass, field
@@ -25,14 +26,15 @@ from ..data import read_json, regular_file
 from ..errors import LfsimError
 from ..optics.pixelwise import PixelwiseOperator
 from ..output import write_folder
+from ..sensor import SensorModel
 from .exr import read_image, write_image
 
 
 def _check_weights(path: str, w, per) -> np.ndarray:
     """An operator read from a file: finite, non-negative, some light per shot, an honest period."""
     w = np.asarray(w)
-    if w.ndim != 5 or not np.issubdtype(w.dtype, np.number):
-        raise LfsimError(f"{path}: operator weights must be a numeric (S, V, U, H, W) array, got shape {w.shape}")
+    if w.ndim != 5 or not np.issubdtype(w.dtype, np.number) or np.issubdtype(w.dtype, np.complexfloating):
+        raise LfsimError(f"{path}: operator weights must be a real (S, V, U, H, W) array, got {w.dtype} {w.shape}")
     w = w.astype(np.float32, copy=False)
     if not np.isfinite(w).all():
         raise LfsimError(f"{path}: operator weights contain NaN/Inf")
@@ -42,8 +44,9 @@ def _check_weights(path: str, w, per) -> np.ndarray:
     if not (shot_light > 0).all():
         raise LfsimError(f"{path}: shot(s) {np.nonzero(shot_light <= 0)[0].tolist()} of the operator let no light through")
     per = np.asarray(per).ravel()
-    if per.size != 2:
-        raise LfsimError(f"{path}: operator period must be two numbers, got {per.tolist()}")
+    if per.size != 2 or not np.issubdtype(per.dtype, np.integer) and not (
+            np.issubdtype(per.dtype, np.floating) and np.isfinite(per).all() and (per == np.round(per)).all()):
+        raise LfsimError(f"{path}: operator period must be two integers, got {str(per.tolist())[:60]}")
     if per[0] >= 0:
         py, px = int(per[0]), int(per[1])
         H, W = w.shape[3:]
@@ -120,6 +123,15 @@ class Capture:
             raise LfsimError(f"{opath}: unreadable operator ({e})") from None
         w = _check_weights(opath, w, per)
         op = PixelwiseOperator(w, None if per[0] < 0 else tuple(int(p) for p in per), name)
+        sensor = meta.get("sensor")
+        if sensor is not None:
+            known = {f.name for f in dataclasses.fields(SensorModel)}
+            if not isinstance(sensor, dict):
+                raise LfsimError(f"{jpath}: 'sensor' must be an object, got {type(sensor).__name__}")
+            try:
+                SensorModel(**{k: v for k, v in sensor.items() if k in known})
+            except LfsimError as e:
+                raise LfsimError(f"{jpath}: {e}") from None
         shots = meta.get("shots", w.shape[0])
         if not (isinstance(shots, int) and not isinstance(shots, bool) and shots == w.shape[0]):
             raise LfsimError(f"{jpath}: 'shots' is {shots!r}, the operator has {w.shape[0]} shot(s)")

@@ -28,6 +28,7 @@ import string
 
 import numpy as np
 
+from ..progress import progress_bar
 from ..colour import linear_to_srgb, srgb_to_linear  # noqa: F401  (re-exported)
 from ..data import regular_file
 from ..errors import LfsimError
@@ -268,8 +269,7 @@ def import_lightfield(folder: str, views: int | None = None, scale: float | None
     keys = [(v, u) for v in range(v0, v0 + nv) for u in range(u0, u0 + nu)]
     it = keys
     if progress:
-        from tqdm import tqdm
-        it = tqdm(keys, desc="import", unit="view", leave=False)
+        it = progress_bar(keys, desc="import", unit="view", leave=False)
     imgs = {}
     shape = None
     for k in it:

@@ -29,6 +29,7 @@ import time
 
 import numpy as np
 
+from ..progress import progress_bar
 from ..errors import LfsimError
 from ..lightfield import Geometry, LightField
 from . import cache as C
@@ -124,9 +125,7 @@ def _passes(spp: int, pixels: int, sampler: str | None) -> tuple[int, int, str]:
 
 
 def _progress(total, desc, on):
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, desc=desc, unit="pass", disable=not on, leave=False)
+    return progress_bar(total=total, desc=desc, unit="pass", disable=not on, leave=False)
 
 
 def _scene_spec(scene: Scene, params: dict, frame: int) -> dict:

@@ -24,6 +24,7 @@ import os
 
 import numpy as np
 
+from ..progress import progress_bar
 from ..errors import LfsimError
 from ..io.capture import Capture
 from ..lightfield import Geometry, LightField
@@ -425,8 +426,7 @@ class Recording:
         weights, stats = {}, {}
         items = list(scans.items())
         if progress:
-            from tqdm import tqdm
-            items = tqdm(items, desc="calibrate", unit="pattern", leave=False)
+            items = progress_bar(items, desc="calibrate", unit="pattern", leave=False)
         nominal = {p: self.ideal_weights(p) for p in self.pattern_names()}
         for name, frames in items:
             what = f"calibration scans of pattern {name!r}"

@@ -18,6 +18,7 @@ import zlib
 
 import numpy as np
 
+from ..progress import progress_bar
 from ..errors import LfsimError
 from ..lightfield import LightField
 from ..optics.designs import MaskAtOffset
@@ -330,8 +331,7 @@ class SimulatedRig:
         truths = {}
         items = list(lfs.items())
         if progress:
-            from tqdm import tqdm
-            items = tqdm(items, desc="record", unit="scene", leave=False)
+            items = progress_bar(items, desc="record", unit="scene", leave=False)
         for (kind, name), lf in items:
             truth_rel = f"truth/{name}.exr"
             truths[truth_rel] = LightField(bin_lightfield(lf.data, p.binning), lf.geometry, check=False)

@@ -42,6 +42,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..progress import progress_bar
 from ..data import DATASETS, available, cache_dir  # noqa: F401  (studies import cache_dir from here)
 from ..data import json_default as _json_default
 from ..errors import LfsimError
@@ -190,9 +191,7 @@ def run_study(name: str, outdir: str | Path | None = None, full: bool = False, l
     log(f"study {name}: {len(cells)} cells, {done} already done" + (" (--full)" if full else ""))
     if todo:
         study.setup(ctx)
-    from tqdm import tqdm
-
-    for cell, p in tqdm(todo, desc=name, unit="cell", disable=not todo):
+    for cell, p in progress_bar(todo, desc=name, unit="cell", disable=not todo):
         t0 = time.perf_counter()
         metrics = study.run_cell(cell, ctx)
         row = {**cell, **metrics, "cell_seconds": round(time.perf_counter() - t0, 3)}
