@@ -60,6 +60,14 @@ class Scene:
                 known = ", ".join(sorted(p)) or "none"
                 raise LfsimError(f"scene {self.name!r} has no parameter {k!r} (parameters: {known})")
             p[k] = _coerce(self.name, k, v, p[k])
+            lo_hi = self.manifest.get("ranges", {}).get(k)
+            if lo_hi is not None:
+                vals = p[k] if isinstance(p[k], list) else [p[k]]
+                if not all(lo_hi[0] <= x <= lo_hi[1] for x in vals):
+                    raise LfsimError(f"scene {self.name!r}: parameter {k} must lie in [{lo_hi[0]}, {lo_hi[1]}], "
+                                     f"got {p[k]}")
+                if isinstance(p[k], list) and vals != sorted(vals):
+                    raise LfsimError(f"scene {self.name!r}: parameter {k} must be ascending, got {p[k]}")
         return p
 
     def n_frames(self, params: dict) -> int:
@@ -80,7 +88,11 @@ def _coerce(scene, key, value, default):
             if not isinstance(value, bool):
                 raise ValueError
         elif isinstance(default, (int, float)) and not isinstance(default, bool):
-            value = type(default)(value) if isinstance(default, float) else int(value)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError
+            if isinstance(default, int) and value != int(value):   # 1.5 frames is not an integer
+                raise ValueError
+            value = float(value) if isinstance(default, float) else int(value)
         elif isinstance(default, list):
             value = [float(x) for x in value]
             if len(value) != len(default):

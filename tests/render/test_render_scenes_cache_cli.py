@@ -192,3 +192,23 @@ def test_show_setup_draws_a_png(tmp_path):
 
     im = np.asarray(Image.open(out).convert("RGB"), np.float32)
     assert im.shape == (300, 400, 3) and im.std() > 5   # something was drawn on the white page
+
+
+def test_every_numeric_scene_parameter_has_a_range_its_default_lies_in():
+    from lfsim.render.scenes import get_scene, scene_names
+
+    for name in scene_names():
+        sc = get_scene(name)
+        ranges = sc.manifest.get("ranges", {})
+        for k, v in sc.manifest.get("params", {}).items():
+            if isinstance(v, bool) or not isinstance(v, (int, float, list)):
+                continue
+            assert k in ranges, f"{name}: parameter {k} has no range"
+            lo, hi = ranges[k]
+            assert all(lo <= x <= hi for x in (v if isinstance(v, list) else [v])), (name, k)
+    with pytest.raises(LfsimError, match=r"leaves must lie in \[0, 5000\]"):
+        get_scene("occluded").params({"leaves": "100000000"})
+    with pytest.raises(LfsimError, match="frames=1.5 is not a valid int"):
+        get_scene("carousel").params({"frames": "1.5"})
+    with pytest.raises(LfsimError, match="must be ascending"):
+        get_scene("training").params({"parallax": "[1.5, -1.5]"})
