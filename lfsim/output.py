@@ -436,9 +436,11 @@ def claim_folder(dest, marker: str) -> str:
     return dest
 
 
-def make_folder(dest, *, force: bool = False, inputs=()) -> str:
+def make_folder(dest, *, force: bool = False, inputs=(), own=()) -> str:
     """Create (or accept an existing) folder to put outputs in one by one (``rig training``):
-    the files themselves follow the output rule."""
+    the files themselves follow the output rule.  An existing folder is accepted when it is
+    empty, when lfsim made it (its stamp), or when it holds nothing but the names in ``own``
+    (what the command writes); a user's folder with other files in it is refused."""
     dest = os.path.abspath(os.fspath(dest))
     real = _real(dest)
     if os.path.lexists(dest) and os.path.islink(dest):
@@ -451,8 +453,17 @@ def make_folder(dest, *, force: bool = False, inputs=()) -> str:
             raise LfsimError(f"{dest}: lies inside the input {os.fspath(inp)}; write the output elsewhere")
     if os.path.exists(dest) and not os.path.isdir(dest):
         raise LfsimError(f"{dest}: exists and is not a folder")
+    if os.path.isdir(dest) and not _stamped(dest):
+        other = [n for n in os.listdir(dest) if n not in own and not n.startswith(PREFIX)]
+        if other:
+            raise LfsimError(f"{dest}: exists and holds files lfsim did not write ({other[0]}"
+                             f"{' ...' if len(other) > 1 else ''}); choose a new or empty folder")
+    _writable(os.path.join(dest, "x"))
     try:
+        new = not os.path.isdir(dest)
         os.makedirs(dest, exist_ok=True)
+        if new or not os.listdir(dest):
+            _stamp(dest, "")
     except OSError as e:
         raise LfsimError(f"{dest}: cannot create the output folder ({e.strerror})") from None
     return dest

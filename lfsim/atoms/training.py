@@ -97,6 +97,9 @@ def _check_settings(lfs, patch, atoms, coreset, n_random, sparsity, epochs) -> N
                     ("sparsity", sparsity), ("epochs", epochs)):
         require(isinstance(v, (int, np.integer)) and v >= 1, f"training: {name} must be a positive integer, got {v!r}")
     V, U = lfs[0].shape[:2]
+    require(V * U >= 2, f"training: a {V}x{U}-view light field has no angular dimension; give at least 2 views")
+    require(coreset <= n_random, f"training: the coreset ({coreset}) cannot be larger than the random patches it "
+                                 f"is drawn from ({n_random}); raise --random or lower --coreset")
     side = min(min(np.shape(getattr(lf, "data", lf))[2:4]) for lf in lfs)
     require(patch <= side, f"training: {patch} px patches do not fit the smallest training light field ({side} px)")
     n = patch * patch * V * U

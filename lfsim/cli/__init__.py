@@ -105,7 +105,9 @@ SCALE = Number(float, 0, 16, lo_open=True)
 BITS = Number(int, 1, 32)
 
 
-def add_force(p, help: str = "replace an existing output that this command wrote (nothing else)") -> None:
+def add_force(p, help: str = "replace an existing output file of the kind this command writes (an EXR, npz, "
+                              "PNG or JSON file, recognised by its content; never a folder, a link or "
+                              "another kind of file)") -> None:
     """Every command that writes takes ``--force`` (the output rule: :mod:`lfsim.output`)."""
     p.add_argument("--force", action="store_true", help=help)
 

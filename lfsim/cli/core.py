@@ -240,6 +240,8 @@ def cmd_info(a) -> int:
 def cmd_study(a) -> int:
     from ..study import load_studies, run_study
 
+    if a.name and a.name not in load_studies():
+        raise LfsimError(f"unknown study {a.name!r}; known: {', '.join(sorted(load_studies()))}")
     if a.list or not a.name:
         studies = load_studies()
         for name, cls in sorted(studies.items()):

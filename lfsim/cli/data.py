@@ -6,9 +6,16 @@ from __future__ import annotations
 def cmd_data(a) -> int:
     from ..data import DATASETS, available, shared_lightfields_dir
 
+    import os
+
     root = shared_lightfields_dir()
-    print(f"data folder: {root if root else 'none'} (set LFSIM_SHARED_LIGHTFIELDS, or place "
-          f"../shared/data/lightfields beside the checkout)")
+    env = os.environ.get("LFSIM_SHARED_LIGHTFIELDS")
+    if env and root is None:
+        print(f"data folder: none: LFSIM_SHARED_LIGHTFIELDS={env} names no folder (unset it to use "
+              f"../shared/data/lightfields beside the checkout)")
+    else:
+        print(f"data folder: {root if root else 'none'} (set LFSIM_SHARED_LIGHTFIELDS, or place "
+              f"../shared/data/lightfields beside the checkout)")
     have = available()
     for name, d in DATASETS.items():
         print(f"\n{name}  [{'present' if have[name] else 'missing'}]")

@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 
+from ..errors import LfsimError
 from . import COUNT, NONNEG, Number, POSITIVE, SEED, SHOTS, TRANSMISSION, add_force
 
 
@@ -25,6 +26,8 @@ def load_dictionary(path: str):
     from ..atoms.dictionary import Dictionary
 
     d = Dictionary.load(path)
+    if d.d < 2:
+        raise LfsimError(f"{path}: {d.d} atom; the coherence mu (Eq. 8) needs at least 2 atoms")
     prov = {"path": os.path.abspath(path), "atoms": d.d, "patch_shape": list(d.patch_shape), **d.meta}
     return np.asarray(d.atoms), tuple(d.patch_shape), prov
 

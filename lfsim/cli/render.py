@@ -40,6 +40,8 @@ def cmd_render(a) -> int:
         raise LfsimError(f"output must be an .exr file, got {a.output!r}")
     t0 = time.perf_counter()
     params = _params(a.set)
+    if a.all_frames and a.frame != 0:
+        raise LfsimError("give --frame N or --all-frames, not both")
     if a.all_frames:
         sc = get_scene(a.scene)
         frames = list(range(sc.n_frames(sc.params(params))))

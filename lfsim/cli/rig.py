@@ -47,6 +47,10 @@ def _misalign(s: str | None) -> dict:
         raise LfsimError(f"--misalign must be DY,DX[,ROT_DEG[,SCALE]] numbers, got {s!r}") from None
     if len(parts) < 2 or len(parts) > 4:
         raise LfsimError(f"--misalign must be DY,DX[,ROT_DEG[,SCALE]], got {s!r}")
+    if not all(abs(x) <= 100 for x in parts[:2]) or (len(parts) > 2 and abs(parts[2]) > 45) \
+            or (len(parts) > 3 and not 0.5 <= parts[3] <= 2) or not all(x == x for x in parts):
+        raise LfsimError(f"--misalign: shifts must lie in [-100, 100] macropixels, rotation in [-45, 45] deg, "
+                         f"scale in [0.5, 2]; got {s!r}")
     out = {"shift": (parts[0], parts[1])}
     if len(parts) > 2:
         out["rotation"] = parts[2]
@@ -58,6 +62,8 @@ def _misalign(s: str | None) -> dict:
 def _prototype(a):
     from ..rig.prototype import Prototype
 
+    if a.gamma is not None and a.encoding != "gamma":
+        raise LfsimError("--gamma is the exponent of --encoding gamma; give both (or neither)")
     base = Prototype.typical if a.preset == "typical" else Prototype.ideal
     kw = {"views": a.views, "binning": a.binning, "seed": a.seed, **_misalign(a.misalign)}
     for arg, key in (("blur", "blur"), ("vignetting", "vignetting"), ("angular_falloff", "angular_falloff"),
@@ -172,7 +178,7 @@ def cmd_training(a) -> int:
     paths = [os.path.join(a.output, plain_name(n, "training name") + ".exr") for n in names]
     for p in paths:
         _refuse_existing(p, a.force, inputs, "exr")
-    make_folder(a.output, inputs=[i for i in inputs if i])
+    make_folder(a.output, inputs=[i for i in inputs if i], own={os.path.basename(p) for p in paths})
     for n, lf, p in zip(names, rig.training_lightfields(), paths):
         write_lightfield(p, lf, force=a.force)
         print(f"wrote {p}: {lf}")
@@ -188,6 +194,8 @@ def cmd_reconstruct(a) -> int:
     inputs = [a.folder, a.calibration, a.dictionary]
     _refuse_existing(a.output, a.force, inputs, "exr")
     rig = FolderRig(a.folder, calibration=a.calibration)
+    if a.ideal and a.calibration:
+        raise LfsimError("--ideal uses the nominal operator, --calibration a measured one: give one of them")
     cap = rig.capture(scene=a.capture, operator="ideal" if a.ideal else "calibrated")
     d = Dictionary.load(a.dictionary)
     t0 = time.perf_counter()
@@ -223,7 +231,7 @@ def _add_prototype_args(p) -> None:
     p.add_argument("--preset", choices=["typical", "ideal"], default="typical",
                    help="starting non-idealities, typical: lfsim.rig.Prototype.typical (default: %(default)s)")
     p.add_argument("--misalign", help="mask misalignment DY,DX[,ROT_DEG[,SCALE]] in macropixels and degrees (default: the preset's)")
-    p.add_argument("--blur", type=NONNEG_REAL, help="LCoS image blur sigma in LCoS pixels (default: the preset's)")
+    p.add_argument("--blur", type=Number(float, 0, 50), help="LCoS image blur sigma in LCoS pixels (default: the preset's)")
     p.add_argument("--vignetting", type=FRACTION, help="radial fall-off at the corner, 0..1 (default: the preset's)")
     p.add_argument("--angular-falloff", type=FRACTION, help="angle-dependent attenuation of outer views, 0..1 (default: the preset's)")
     p.add_argument("--lcos-gamma", type=POSITIVE, help="LCoS response exponent (default: the preset's)")
@@ -245,6 +253,8 @@ def cmd_capture(a) -> int:
     inputs = [i for i in (a.folder, a.calibration) if i]
     check(a.output, force=a.force, inputs=inputs, folder="capture.json")
     rig = FolderRig(a.folder, calibration=a.calibration)
+    if a.ideal and a.calibration:
+        raise LfsimError("--ideal uses the nominal operator, --calibration a measured one: give one of them")
     cap = rig.capture(scene=a.capture, operator="ideal" if a.ideal else "calibrated")
     cap.save(a.output, force=a.force, inputs=inputs)
     st = cap.stats()

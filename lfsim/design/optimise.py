@@ -64,7 +64,7 @@ from threadpoolctl import threadpool_limits
 
 from ..data import json_default as _json_default, regular_file
 from ..output import write_npz
-from ..errors import LfsimError
+from ..errors import LfsimError, check_memory
 from ..optics.designs import CameraDesign, CodedAperture, DualLayer, MaskAtOffset
 from ..optics.pixelwise import PixelwiseOperator
 from .coherence import coherence
@@ -382,6 +382,8 @@ def mask_model(dictionary_shape, tile=11, tau=0.5, shots: int = 1, shared: bool 
     rng = np.random.default_rng([seed, 99])
     ref, pos = _ref_geometry(tpl, (V, U), p, positions, rng)
     Ty, Tx = (tpl.tile, tpl.tile) if isinstance(tpl.tile, int) else tuple(tpl.tile)
+    check_memory(2 * 8.0 * Ty * Tx * float(np.prod(ref)) * (shots if shared else 1),
+                 f"optimising a {Ty}x{Tx} mask tile for {p}x{p}x{V}x{U} atoms")
     if shared:
         tplS = tpl.replace(shots=shots)
         basis = [_mask_basis(tplS, ref, s) for s in range(shots)]

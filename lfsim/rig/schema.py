@@ -20,8 +20,10 @@ _TYPES = {
     "object": lambda x: isinstance(x, dict),
     "array": lambda x: isinstance(x, list),
     "string": lambda x: isinstance(x, str),
-    "number": lambda x: isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x),
-    "integer": lambda x: (isinstance(x, int) and not isinstance(x, bool)) or (isinstance(x, float) and x.is_integer()),
+    "number": lambda x: not isinstance(x, bool) and ((isinstance(x, int) and abs(x) < 2**53)
+                                                     or (isinstance(x, float) and math.isfinite(x))),
+    "integer": lambda x: ((isinstance(x, int) and not isinstance(x, bool)) or (isinstance(x, float) and x.is_integer()))
+    and abs(x) < 2**53,
     "boolean": lambda x: isinstance(x, bool),
     "null": lambda x: x is None,
 }

@@ -109,7 +109,8 @@ def test_npz_outputs_are_whole_files_with_their_own_name(ws, capsys):
     assert main(["rig", "training", "rig0", "-o", "train"]) == 0
     assert main(["rig", "training", "rig0", "-o", "train"]) == 2
     assert main(["rig", "training", "rig0", "-o", "train", "--force"]) == 0
-    assert sorted(os.listdir("train")) == ["t.exr"]
+    assert sorted(os.listdir("train")) == [".lfsim-folder", "t.exr"]
+    assert main(["rig", "training", "rig0", "-o", "keep"]) == 2    # a user's folder with other files
 
 
 @pytest.mark.parametrize("umask,fmode,dmode", [(0o022, 0o644, 0o755), (0o002, 0o664, 0o775)])
