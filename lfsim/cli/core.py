@@ -104,20 +104,35 @@ def add_design_args(p, required: bool = True) -> None:
 
 
 def design_from_args(a):
+    """The design of ``--design`` and its options; an option the design would ignore is refused."""
     from ..optics import get_design
 
     tile = None
     if getattr(a, "mask", None):
-        if not os.path.exists(a.mask):
-            raise LfsimError(f"{a.mask}: no such mask file")
+        if a.design not in ("optimised", "custom"):
+            raise LfsimError(f"--mask goes with --design optimised or custom, not {a.design!r}")
+        from ..design.optimise import load_mask
         from ..errors import check_array
+        from ..optics.designs import CodedAperture, DualLayer
 
-        try:
-            z = np.load(a.mask, allow_pickle=False)
-            tile = z["tile"]
-        except Exception as e:
-            raise LfsimError(f"{a.mask}: not a mask file with a 'tile' array ({type(e).__name__})") from None
-        tile = check_array(tile, f"{a.mask}: tile", ndim=2, lo=0.0, hi=1.0)
+        z = load_mask(a.mask)
+        if "tiles" in z and len(z["tiles"]) > 1:
+            raise LfsimError(f"{a.mask}: holds {len(z['tiles'])} jointly optimised tiles, one per shot; a capture "
+                             "uses one tile for every shot (optimise one with --shots 1)")
+        aps = check_array(z["aperture_codes"], f"{a.mask}: aperture codes", ndim=3, lo=0.0, hi=1.0) \
+            if "aperture_codes" in z else None
+        tile = check_array(z["tile"], f"{a.mask}: tile", ndim=2, lo=0.0, hi=1.0) if "tile" in z else None
+        if aps is not None:   # a coded aperture, or a dual layer (tile + aperture codes)
+            if a.tile is not None or a.tau is not None:
+                raise LfsimError(f"{a.mask}: the codes and their transmission come from the file; drop --tile/--tau")
+            if a.shots != len(aps):
+                raise LfsimError(f"{a.mask}: holds codes for {len(aps)} shot(s), --shots is {a.shots}")
+            if tile is None:
+                return CodedAperture(codes=aps.tolist(), shots=len(aps))
+            kw = {} if a.shear is None else {"shear": a.shear}
+            return DualLayer(pattern="custom", custom=tile.tolist(), aperture_codes=aps.tolist(), shots=len(aps), **kw)
+    if a.design in ("optimised", "custom") and (a.tile is not None or a.tau is not None):
+        raise LfsimError("the tile and its transmission come from the mask file; drop --tile/--tau")
     over = {"shots": a.shots, "seed": a.seed}
     if a.shear is not None:
         over["shear"] = a.shear
@@ -145,6 +160,8 @@ def cmd_capture(a) -> int:
     t0 = time.perf_counter()
     if a.physical and a.lightfield:
         raise LfsimError(f"give a light field or --physical SCENE, not both ({a.lightfield} and {a.physical})")
+    if not a.physical and (a.size is not None or a.spp != 64):
+        raise LfsimError("--size and --spp set the physical render; they go with --physical SCENE")
     if a.physical:
         from .. import render
 

@@ -186,6 +186,8 @@ def cmd_training(a) -> int:
 
 
 def cmd_reconstruct(a) -> int:
+    if a.ideal and a.calibration:
+        raise LfsimError("--ideal uses the nominal operator, --calibration a measured one: give one of them")
     from ..atoms import Dictionary
     from ..io import write_lightfield
     from ..solve import reconstruct
@@ -194,8 +196,6 @@ def cmd_reconstruct(a) -> int:
     inputs = [a.folder, a.calibration, a.dictionary]
     _refuse_existing(a.output, a.force, inputs, "exr")
     rig = FolderRig(a.folder, calibration=a.calibration)
-    if a.ideal and a.calibration:
-        raise LfsimError("--ideal uses the nominal operator, --calibration a measured one: give one of them")
     cap = rig.capture(scene=a.capture, operator="ideal" if a.ideal else "calibrated")
     d = Dictionary.load(a.dictionary)
     t0 = time.perf_counter()
@@ -246,6 +246,8 @@ def _add_prototype_args(p) -> None:
 
 
 def cmd_capture(a) -> int:
+    if a.ideal and a.calibration:
+        raise LfsimError("--ideal uses the nominal operator, --calibration a measured one: give one of them")
     from ..rig.folder import FolderRig
 
     from ..output import check
@@ -253,8 +255,6 @@ def cmd_capture(a) -> int:
     inputs = [i for i in (a.folder, a.calibration) if i]
     check(a.output, force=a.force, inputs=inputs, folder="capture.json")
     rig = FolderRig(a.folder, calibration=a.calibration)
-    if a.ideal and a.calibration:
-        raise LfsimError("--ideal uses the nominal operator, --calibration a measured one: give one of them")
     cap = rig.capture(scene=a.capture, operator="ideal" if a.ideal else "calibrated")
     cap.save(a.output, force=a.force, inputs=inputs)
     st = cap.stats()

@@ -477,7 +477,18 @@ def get_design(name: str, mask_tile: np.ndarray | None = None, **overrides) -> C
     bad = set(overrides) - fields
     if bad:
         raise LfsimError(f"design {name!r} has no parameter(s) {sorted(bad)}; it has {sorted(fields)}")
+    pattern = getattr(d, "pattern", None)
+    if "transmission" in overrides and pattern is not None and pattern not in RANDOM_PATTERNS:
+        raise LfsimError(f"design {name!r}: its {pattern} pattern has a fixed transmission; a transmission "
+                         f"(--tau) applies to {', '.join(RANDOM_PATTERNS)} patterns")
+    if "tile" in overrides and pattern in ("open", "custom"):
+        raise LfsimError(f"design {name!r} has no tile to set" if pattern == "open"
+                         else f"design {name!r}: the tile comes from the mask file")
     return dataclasses.replace(d, **overrides) if overrides else d
+
+
+#: the patterns whose transmission is a free parameter
+RANDOM_PATTERNS = ("random", "random-binary")
 
 
 def design_from_dict(d: dict) -> CameraDesign:
