@@ -30,7 +30,7 @@ from ..sensor import SensorModel
 from .exr import read_image, write_image
 
 
-def _check_weights(path: str, w, per) -> np.ndarray:
+def check_operator_weights(path: str, w, per) -> np.ndarray:
     """An operator read from a file: finite, non-negative, some light per shot, an honest period."""
     w = np.asarray(w)
     if w.ndim != 5 or not np.issubdtype(w.dtype, np.number) or np.issubdtype(w.dtype, np.complexfloating):
@@ -121,7 +121,7 @@ class Capture:
             w, per, name = z["weights"], z["period"], str(z["name"])
         except Exception as e:
             raise LfsimError(f"{opath}: unreadable operator ({e})") from None
-        w = _check_weights(opath, w, per)
+        w = check_operator_weights(opath, w, per)
         op = PixelwiseOperator(w, None if per[0] < 0 else tuple(int(p) for p in per), name)
         sensor = meta.get("sensor")
         if sensor is not None:

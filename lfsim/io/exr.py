@@ -103,6 +103,9 @@ def read_lightfield(path: str) -> LightField:
     bad = int((~np.isfinite(data)).sum())
     if bad:
         raise LfsimError(f"{path}: the light field holds {bad} NaN/Inf values")
+    if data.size and float(np.abs(data).max()) > 1e15:   # float32 holds 3e38, but sums and means overflow
+        raise LfsimError(f"{path}: implausibly large radiance (max {float(np.abs(data).max()):.3g}); "
+                         "scale the light field to a sane range")
     if data.size and data.min() < -0.1 * max(float(data.max()), 1e-30):
         raise LfsimError(f"{path}: the light field goes negative (min {float(data.min()):.4g}, max "
                          f"{float(data.max()):.4g}); radiance is >= 0 up to noise")

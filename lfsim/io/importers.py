@@ -44,6 +44,8 @@ def read_png(path: str, srgb: bool = True) -> np.ndarray:
     regular_file(path)  # a FIFO or device is refused before it is opened
     try:
         with Image.open(path) as im:
+            if im.mode in ("P", "PA", "CMYK", "YCbCr", "LAB", "HSV"):   # decode to colour values, not indices
+                im = im.convert("RGBA" if im.mode == "PA" or "transparency" in im.info else "RGB")
             a = np.asarray(im)
     except FileNotFoundError:
         raise LfsimError(f"{path}: no such file") from None
@@ -55,8 +57,13 @@ def read_png(path: str, srgb: bool = True) -> np.ndarray:
         x = a.astype(np.float32) / 65535.0
     elif a.dtype == bool:
         x = a.astype(np.float32)
-    else:
+    elif np.issubdtype(a.dtype, np.floating):   # float images (TIFF 'F', ...): values as stored, checked
         x = a.astype(np.float32)
+        if not np.isfinite(x).all() or x.min() < 0 or x.max() > 1:
+            raise LfsimError(f"{path}: a float image must hold values in [0, 1] (found "
+                             f"[{float(np.nanmin(x)):.3g}, {float(np.nanmax(x)):.3g}]); convert it first")
+    else:
+        raise LfsimError(f"{path}: unsupported pixel type {a.dtype}")
     if x.ndim == 2:
         x = x[..., None]
     if x.shape[-1] in (2, 4):  # drop alpha
@@ -190,6 +197,10 @@ def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None = Non
                                  f"form a square grid; give --grid VxU")
             grid = (side, side)
         V, U = grid
+        if V * U < n:   # a smaller grid over a row-major index would scramble the rows
+            raise LfsimError(f"{folder}: pattern {pattern!r} finds {n} views (indices {base}..{base + n - 1}) but "
+                             f"--grid {_grid_text(grid)} holds {V * U}; leave --grid out, or import every view "
+                             f"and crop with --views")
         out = {(v, u): name(k=v * U + u + base) for v in range(V) for u in range(U)}
     else:
         spans = (max(i["v"] for i in idx) - base + 1, max(i["u"] for i in idx) - base + 1)

@@ -31,6 +31,7 @@ import numpy as np
 from ..errors import LfsimError
 from ..optics.pixelwise import PixelwiseOperator
 from ..data import regular_file
+from ..io.capture import check_operator_weights
 from ..output import write_npz
 
 
@@ -180,9 +181,18 @@ class Calibration:
             weights = {k[3:]: z[k] for k in z.files if k.startswith("w__")}
         except Exception as e:
             raise LfsimError(f"{path}: not an lfsim calibration ({e})") from None
-        if meta.get("kind") != "lfsim-rig-calibration":
-            raise LfsimError(f"{path}: not an lfsim calibration (kind {meta.get('kind')!r})")
-        return cls(weights, meta)
+        if not isinstance(meta, dict) or meta.get("kind") != "lfsim-rig-calibration":
+            raise LfsimError(f"{path}: not an lfsim calibration (kind {meta.get('kind') if isinstance(meta, dict) else meta!r})")
+        for k, w in weights.items():   # the same checks as any operator read from a file
+            check_operator_weights(f"{path} (pattern {k})", np.asarray(w)[None], [-1, -1])
+        cal = cls(weights, meta)
+        V, U = cal.shape[:2]
+        if "views" in meta and meta["views"] != V:
+            raise LfsimError(f"{path}: meta says {meta['views']} views, the weights have {V}x{U}")
+        wr = meta.get("white_radiance", 1.0)
+        if isinstance(wr, bool) or not isinstance(wr, (int, float)) or not np.isfinite(wr) or wr <= 0:
+            raise LfsimError(f"{path}: white_radiance must be a positive number, got {wr!r}")
+        return cal
 
     def __repr__(self) -> str:
         V, U, H, W = self.shape

@@ -248,6 +248,9 @@ def _other_method(capture, dictionary, method, stride, progress, clip=True, **kw
     t0 = time.perf_counter()
     op, images = capture.operator, np.asarray(capture.images, np.float32)
     info = {}
+    if dictionary is not None and method in ("lmmse", "sheared") and dictionary.views != tuple(op.ishape[:2]):
+        raise LfsimError(f"reconstruct: dictionary has {dictionary.views[0]}x{dictionary.views[1]} views, "
+                         f"the capture {op.ishape[0]}x{op.ishape[1]}")
     if method == "no-angle":
         data = no_angle(op, images)
     elif method == "lmmse":
