@@ -37,6 +37,7 @@ from ..io import import_lightfield, read_lightfield
 from ..data import read_json, regular_file
 from ..output import plain_name
 from ..optics import get_design
+from ..optics.designs import design_from_dict
 
 SPEC_FILE = "rig.json"
 IMAGE_EXT = (".png", ".tif", ".tiff", ".exr")
@@ -628,6 +629,11 @@ class FolderRig(Recording):
         for kind in ("captures", "training"):
             for n in self.spec.get(kind, {}):
                 plain_name(n, f"{path}: {kind} name")
+        if self.spec.get("design") is not None:  # an lfsim design description must be one lfsim can build
+            try:
+                design_from_dict(self.spec["design"])
+            except (LfsimError, TypeError, ValueError) as e:
+                raise LfsimError(f"{path}: design: {e}") from None
         rels = self.referenced_files()
         rels += [t["lightfield"] for t in self.spec.get("training", {}).values() if "lightfield" in t]
         for r in rels:
