@@ -36,7 +36,23 @@ def _lam(a):
     return a.lam if a.lam is not None else (0.02 if a.solver not in ("omp", "ormp", "sklearn-omp", "spams-omp") else None)
 
 
+#: the sparse-coding options and their defaults (they apply to the atoms methods only)
+_CODING = {"solver": "omp", "sparsity": 8, "lam": None, "tol": 0.0, "merge": "median", "max_iter": 300,
+           "scheduler": None}
+
+
 def _solve_kw(a) -> dict:
+    from ..solve.reconstruct import DEFAULTS
+
+    if not a.method.startswith("atoms"):   # an option the method would ignore is refused
+        defaults = {**_CODING, **{k: DEFAULTS[k] for k in ("solver", "sparsity", "merge")}}
+        given = [k for k, v in defaults.items() if getattr(a, k, v) != v]
+        if given:
+            raise LfsimError(f"--{given[0].replace('_', '-')} sets the sparse coder of the atoms methods; "
+                             f"method {a.method!r} does not use it")
+        return {}
+    if a.solver in ("omp", "ormp", "sklearn-omp", "spams-omp") and (a.lam is not None or a.max_iter != 300):
+        raise LfsimError(f"--lam and --max-iter go with the L1 solvers; {a.solver} takes --sparsity")
     if a.method.startswith("atoms"):
         return {"solver": a.solver, "sparsity": a.sparsity, "lam": _lam(a), "tol": a.tol, "merge": a.merge,
                 "max_iter": a.max_iter, "scheduler": a.scheduler}
@@ -73,6 +89,7 @@ def cmd_reconstruct(a) -> int:
     from ..solve.reconstruct import describe_settings, reconstruct
 
     _check_outputs(a, [a.capture, a.dictionary] + ([a.truth] if a.truth else []))
+    kw = _solve_kw(a)
     cap = Capture.load(a.capture)
     D = _dictionary(a.dictionary, a.patch, cap.operator.ishape[:2])
     gt = None
@@ -85,7 +102,7 @@ def cmd_reconstruct(a) -> int:
     print(f"capture {a.capture}: {cap.images.shape[0]} shot(s) of {cap.images.shape[2]}x{cap.images.shape[1]} px, "
           f"{cap.images.shape[3]} channel(s); dictionary {D}", flush=True)
     print(describe_settings(a.method, a.stride, a.solver, a.sparsity, a.merge, _lam(a)), flush=True)
-    lf, rep = reconstruct(cap, D, stride=a.stride, method=a.method, progress=True, **_solve_kw(a))
+    lf, rep = reconstruct(cap, D, stride=a.stride, method=a.method, progress=True, **kw)
     scores = None
     if gt is not None:
         b = D.p if a.border is None else a.border
@@ -111,6 +128,7 @@ def cmd_evaluate(a) -> int:
     if not os.path.exists(a.lightfield):
         raise LfsimError(f"{a.lightfield}: no such light field (EXR file or folder)")
     _check_outputs(a, [a.lightfield, a.dictionary])
+    kw = _solve_kw(a)
     from ..solve.reconstruct import describe_settings
     from .core import design_from_args, load_from_args
 
@@ -121,7 +139,7 @@ def cmd_evaluate(a) -> int:
           f"read noise {a.noise:g}; dictionary {a.dictionary}", flush=True)
     print(describe_settings(a.method, a.stride, a.solver, a.sparsity, a.merge, _lam(a)), flush=True)
     rep, rec = evaluate(lf, design=design, dictionary=a.dictionary, noise=a.noise, stride=a.stride, seed=a.seed,
-                        border=a.border, patch=a.patch, method=a.method, **_solve_kw(a))
+                        border=a.border, patch=a.patch, method=a.method, **kw)
     _print_scores(rep)
     print(f"  tau {rep['tau']:.3f}, mu {rep['mu']:.1f}; reconstruct {rep['time_reconstruct_s']:.1f} s, "
           f"linear MMSE {rep['time_lmmse_s']:.1f} s")

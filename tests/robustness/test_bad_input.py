@@ -98,6 +98,9 @@ CASES = [
     (["learn", "big.exr", "-o", "d.npz", "--coreset", "500", "--random", "100"], "coreset (500) cannot be larger"),
     (["learn", "big.exr", "-o", "d.npz", "--views", "1"], "no angular dimension"),
     (["study", "nosuch", "--list"], "unknown study 'nosuch'"),
+    (["reconstruct", "cap0", "dict.npz", "--sparsity", "3", "-o", "r.exr"], "method 'sheared-capture' does not use it"),
+    (["evaluate", "lf.exr", "--method", "no-angle", "--solver", "lasso"], "--solver sets the sparse coder"),
+    (["reconstruct", "cap0", "dct", "--method", "atoms", "--lam", "0.5", "-o", "r.exr"], "--lam and --max-iter go with"),
     (["capture", *LF, "-o", "o", "--bogus"], "lfsim capture: error: unrecognized arguments: --bogus"),
     # outputs that name an existing folder
     (["evaluate", "lf.exr", "--json", "adir"], "is a folder; the output must be a file"),
