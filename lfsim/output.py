@@ -164,6 +164,10 @@ def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, ki
     """
     if dest is None or os.fspath(dest) == "":
         raise LfsimError("empty output path")
+    try:
+        os.getcwd()
+    except FileNotFoundError:
+        raise LfsimError("the working directory no longer exists; change to an existing folder") from None
     dest = os.path.abspath(os.fspath(dest))
     real = _real(dest)
     if _protected(real):
@@ -427,11 +431,14 @@ def claim_folder(dest, marker: str) -> str:
     """Create ``dest`` (already :func:`check`-ed) as a workspace folder lfsim may re-write in
     place later (the demo's, a study's): it gets the stamp."""
     dest = os.path.abspath(os.fspath(dest))
+    new = not os.path.lexists(dest)
     try:
         os.makedirs(dest, exist_ok=True)
         if not _stamped(dest):
             _stamp(dest, marker)
     except OSError as e:
+        if new:   # a folder this call made (a full disk): nothing is left behind
+            shutil.rmtree(dest, ignore_errors=True)
         raise LfsimError(f"{dest}: cannot create the output folder ({e.strerror})") from None
     return dest
 

@@ -61,8 +61,8 @@ class SensorModel:
             raise LfsimError(f"sensor: exposure must lie in (0, 1e6], got {self.exposure}")
         if not (np.isfinite(self.exposure) and self.exposure > 0):
             raise LfsimError(f"sensor: exposure must be > 0, got {self.exposure}")
-        if self.photons is not None and not (np.isfinite(self.photons) and self.photons > 0):
-            raise LfsimError(f"sensor: photons must be > 0, got {self.photons}")
+        if self.photons is not None and not (np.isfinite(self.photons) and 0 < self.photons <= 1e15):
+            raise LfsimError(f"sensor: photons must lie in (0, 1e15], got {self.photons}")
         if not (np.isfinite(self.read_noise) and self.read_noise >= 0):
             raise LfsimError(f"sensor: read noise must be >= 0, got {self.read_noise}")
         if self.bits is not None and not (int(self.bits) == self.bits and 1 <= self.bits <= 32):
@@ -153,8 +153,8 @@ class RawSensor:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise LfsimError(f"sensor: {name} must be >= 0, got {v}")
-        if self.full_well is not None and not self.full_well > 0:
-            raise LfsimError(f"sensor: full_well must be > 0, got {self.full_well}")
+        if self.full_well is not None and not (np.isfinite(self.full_well) and 0 < self.full_well <= 1e12):
+            raise LfsimError(f"sensor: full_well must lie in (0, 1e12] electrons, got {self.full_well}")
         if self.encoding == "gamma" and not (np.isfinite(self.gamma) and self.gamma > 0):
             raise LfsimError(f"sensor: gamma must be > 0, got {self.gamma}")
         if self.black_level >= self.white_level / 2:

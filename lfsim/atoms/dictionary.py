@@ -69,7 +69,11 @@ class Dictionary:
     sheared: ShearedPrior | None = None
 
     def __post_init__(self):
-        ps = tuple(int(s) for s in self.patch_shape)
+        try:
+            ps = tuple(int(s) for s in self.patch_shape)
+        except (TypeError, ValueError):
+            raise LfsimError(f"dictionary: patch shape must be 4 integers (p, p, V, U), got {self.patch_shape!r}") \
+                from None
         if len(ps) != 4 or ps[0] != ps[1] or min(ps) < 1:
             raise LfsimError(f"dictionary: patch shape must be (p, p, V, U), got {self.patch_shape}")
         A = check_array(self.atoms, "dictionary atoms", 2)

@@ -88,6 +88,9 @@ class ShearedPrior:
             lp = np.asarray(self.log_prior, np.float64).ravel()
             if lp.shape != self.disparities.shape or np.isnan(lp).any():
                 raise LfsimError(f"sheared prior: log_prior has shape {lp.shape}, expected {self.disparities.shape}")
+            if not np.isfinite(lp).all():
+                raise LfsimError("sheared prior: log_prior must be finite (a disparity ruled out entirely is "
+                                 "a very negative number, not -inf)")
             self.log_prior = lp
 
     @property

@@ -100,7 +100,7 @@ TILE = Number(int, 1, 8192)         # a mask tile side in mask pixels
 POSITIVE = Number(float, 0, lo_open=True)
 NONNEG_REAL = Number(float, 0)
 FRACTION = Number(float, 0, 1)
-TRANSMISSION = Number(float, 0, 1, lo_open=True)
+TRANSMISSION = Number(float, 0.001, 1)
 SCALE = Number(float, 0, 16, lo_open=True)
 BITS = Number(int, 1, 32)
 
@@ -151,9 +151,10 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(argv)
-    Parser.command = next((x for x in argv if not x.startswith("-")), None)
-    if Parser.command not in COMMANDS:
-        Parser.command = None
+    words = [x for x in argv if not x.startswith("-")]
+    Parser.command = words[0] if words and words[0] in COMMANDS else None
+    if Parser.command == "rig" and len(words) > 1:
+        Parser.command = f"rig {words[1]}"
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:  # --help, --version, or a one-line argument error (Parser.error)
@@ -166,7 +167,8 @@ def main(argv: list[str] | None = None) -> int:
     name = " ".join([args.command] + ([args.rig_command] if getattr(args, "rig_command", None) else []))
     try:
         rc = args.func(args)
-        sys.stdout.flush()
+        if sys.stdout is not None:
+            sys.stdout.flush()
     except LfsimError as e:
         print(f"lfsim {name}: error: {e}", file=sys.stderr)
         return 2
@@ -180,6 +182,13 @@ def main(argv: list[str] | None = None) -> int:
         except (OSError, ValueError):
             pass
         return 141
+    except OSError as e:  # the environment failed us (a full disk under stdout, a vanished folder): one line
+        where = f" ({e.filename})" if getattr(e, "filename", None) else ""
+        try:
+            print(f"lfsim {name}: error: {e.strerror or e}{where}", file=sys.stderr)
+        except OSError:
+            pass
+        return 2
     return int(rc or 0)
 
 

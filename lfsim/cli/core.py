@@ -131,6 +131,8 @@ def design_from_args(a):
                 return CodedAperture(codes=aps.tolist(), shots=len(aps))
             kw = {} if a.shear is None else {"shear": a.shear}
             return DualLayer(pattern="custom", custom=tile.tolist(), aperture_codes=aps.tolist(), shots=len(aps), **kw)
+    if a.design == "open" and a.shear is not None:
+        raise LfsimError("design 'open' has no mask, so no shear to set")
     if a.design in ("optimised", "custom") and (a.tile is not None or a.tau is not None):
         raise LfsimError("the tile and its transmission come from the mask file; drop --tile/--tau")
     over = {"shots": a.shots, "seed": a.seed}
@@ -295,7 +297,7 @@ def register(sub) -> None:
     p.add_argument("--views", type=VIEWS, help="keep the central N x N views (default: all; 5 with --physical)")
     p.add_argument("--noise", type=NONNEG_REAL, default=0.0,
                    help="Gaussian read noise, normalised units (default: %(default)s)")
-    p.add_argument("--photons", type=POSITIVE, help="photo-electrons at full well, adds Poisson noise (default: none)")
+    p.add_argument("--photons", type=Number(float, 0, 1e15, lo_open=True), help="photo-electrons at full well, adds Poisson noise (default: none)")
     p.add_argument("--bits", type=BITS, help="ADC bits (default: no quantisation)")
     p.add_argument("--exposure", type=Number(float, 0, 1e6, lo_open=True), default=1.0, help="exposure multiplier (default: %(default)s)")
     p.add_argument("--no-saturate", action="store_true", help="do not clip at full well (default: clip)")

@@ -198,6 +198,10 @@ def cmd_reconstruct(a) -> int:
     rig = FolderRig(a.folder, calibration=a.calibration)
     cap = rig.capture(scene=a.capture, operator="ideal" if a.ideal else "calibrated")
     d = Dictionary.load(a.dictionary)
+    truth = rig.truth(cap.meta["capture"])
+    if truth is not None and truth.shape != cap.lf_shape:   # before any work: nothing is written on a mismatch
+        raise LfsimError(f"{a.folder}: the recorded ground truth of {cap.meta['capture']!r} has shape {truth.shape}, "
+                         f"the capture's light field {cap.lf_shape}")
     t0 = time.perf_counter()
     lf, report = reconstruct(cap, d, solver=a.solver, sparsity=a.sparsity, lam=a.lam, stride=a.stride,
                              merge=a.merge, progress=True)
@@ -206,11 +210,11 @@ def cmd_reconstruct(a) -> int:
                      inputs=[i for i in inputs if i])
     print(f"reconstructed {cap.meta['capture']} with the {cap.meta['forward_model']} operator in "
           f"{time.perf_counter() - t0:.1f} s -> {a.output}: {lf}")
-    truth = rig.truth(cap.meta["capture"])
     if truth is not None:
-        from ..metrics import psnr
+        from ..pipeline import baselines, score, verdict, with_baselines
 
-        print(f"PSNR against the recorded ground truth: {psnr(truth.data, lf.data):.2f} dB")
+        scores = with_baselines(score(truth, lf, d.p), baselines(cap, truth, d, d.p, stride=a.stride))
+        print(f"against the recorded ground truth (border {d.p} px): {verdict(scores)}")
     return 0
 
 
@@ -240,7 +244,7 @@ def _add_prototype_args(p) -> None:
     p.add_argument("--bits", type=BITS, help="ADC bits (default: 12)")
     p.add_argument("--file-bits", type=int, choices=[8, 16], help="bit depth of the written files (default: 16)")
     p.add_argument("--black-level", type=NONNEG_REAL, help="linear DN without light (default: the preset's)")
-    p.add_argument("--full-well", type=NONNEG_REAL, help="electrons at the white level, 0: no shot noise (default: the preset's)")
+    p.add_argument("--full-well", type=Number(float, 0, 1e12), help="electrons at the white level, 0: no shot noise (default: the preset's)")
     p.add_argument("--read-noise", type=NONNEG_REAL, help="read noise in DN (default: the preset's)")
     p.add_argument("--dsnu", type=NONNEG_REAL, help="fixed per-pixel dark offsets, DN rms (default: the preset's)")
 

@@ -92,6 +92,17 @@ def _square(n: int, what: str) -> int:
     return r
 
 
+def _views(pairs, where: str) -> dict:
+    """``{view: file}`` from ``(view, file)`` pairs; two files for one view is an error, not a guess."""
+    out: dict = {}
+    for key, f in pairs:
+        if key in out:
+            a, b = sorted((out[key], f))
+            raise LfsimError(f"{where}: two files for view {key}: {a} and {b}; remove one")
+        out[key] = f
+    return out
+
+
 def detect_layout(folder: str) -> tuple[str, dict[tuple[int, int], str]]:
     """Return (format name, {(v, u): filename}) for a known layout, 0-based views."""
     files = _files(folder)
@@ -104,18 +115,20 @@ def detect_layout(folder: str) -> tuple[str, dict[tuple[int, int], str]]:
         return "hci", {(k // n, k % n): f"input_Cam{k:03d}.png" for k in ks}
     stan = [f for f in files if _STANFORD.match(f)]
     if stan:
-        return "stanford", {(int(m.group(1)), int(m.group(2))): f for f in stan for m in [_STANFORD.match(f)]}
+        return "stanford", _views((((int(m.group(1)), int(m.group(2))), f) for f in stan
+                                   for m in [_STANFORD.match(f)]), folder)
     ly = [f for f in files if _LYTRO.match(f)]
     if ly:
-        return "lytro", {(int(m.group(2)) - 1, int(m.group(3)) - 1): f for f in ly for m in [_LYTRO.match(f)]}
-    grid = _grid_layout(files)
+        return "lytro", _views((((int(m.group(2)) - 1, int(m.group(3)) - 1), f) for f in ly
+                                for m in [_LYTRO.match(f)]), folder)
+    grid = _grid_layout(files, folder)
     if grid:
         return "grid", grid
     raise LfsimError(f"{folder}: unknown layout ({files[0]} ...); give --pattern, e.g. 'view-{{k:02d}}.png' or "
                      f"'img_{{v}}_{{u}}.png' (the grid and index base are then read from the file names)")
 
 
-def _grid_layout(files: list[str]) -> dict[tuple[int, int], str] | None:
+def _grid_layout(files: list[str], where: str = "folder") -> dict[tuple[int, int], str] | None:
     """``PREFIX{v}_{u}.EXT`` files sharing one prefix and extension, 0- or 1-based: the largest
     such family in ``files`` mapped to 0-based views, or ``None``."""
     fam: dict[tuple[str, str], list] = {}
@@ -129,7 +142,7 @@ def _grid_layout(files: list[str]) -> dict[tuple[int, int], str] | None:
     base = min(min(v for v, _, _ in items), min(u for _, u, _ in items))
     if base not in (0, 1):
         return None
-    return {(v - base, u - base): f for v, u, f in items}
+    return _views((((v - base, u - base), f) for v, u, f in items), where)
 
 
 def _pattern_regex(pattern: str) -> tuple[re.Pattern, list[str]]:
@@ -176,7 +189,11 @@ def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None = Non
     for f in sorted(files):
         m = rx.match(f)
         if m:  # '{v}' also matches a zero-padded 'TM_01_01.png'
-            found.setdefault(tuple(int(g) for g in m.groups()), f)
+            key = tuple(int(g) for g in m.groups())
+            if key in found:
+                raise LfsimError(f"{folder}: two files for index {key} of pattern {pattern!r}: {found[key]} and {f}; "
+                                 "remove one")
+            found[key] = f
     if not found:
         raise LfsimError(f"{folder}: no file matches pattern {pattern!r} (files: {', '.join(sorted(files)[:3]) or 'none'}"
                          f"{' ...' if len(files) > 3 else ''})")

@@ -26,8 +26,8 @@ MAX_TILE = 8192
 
 
 def check_tau(tau: float) -> float:
-    if not (np.isfinite(tau) and 0 < tau <= 1):
-        raise LfsimError(f"transmission tau must lie in (0, 1], got {tau}")
+    if not (np.isfinite(tau) and 1e-3 <= tau <= 1):
+        raise LfsimError(f"transmission tau must lie in [0.001, 1], got {tau}")
     return float(tau)
 
 

@@ -41,8 +41,20 @@ from ..errors import check_array, check_memory
 from ..optics.designs import CameraDesign, get_design
 from ..io.capture import Capture
 
-#: samples (pixels x spp) rendered per pass; bounds the memory of one Mitsuba launch
-PASS_SAMPLES = int(os.environ.get("LFSIM_PASS_SAMPLES", 1 << 26))
+def _pass_samples() -> int:
+    """Samples (pixels x spp) rendered per pass, ``$LFSIM_PASS_SAMPLES`` or 2^26: bounds the
+    memory of one Mitsuba launch."""
+    v = os.environ.get("LFSIM_PASS_SAMPLES")
+    if v is None:
+        return 1 << 26
+    try:
+        n = int(v)
+    except ValueError:
+        n = 0
+    if not 1 <= n <= 1 << 34:
+        raise LfsimError(f"LFSIM_PASS_SAMPLES must be an integer in [1, 2^34], got {v!r}")
+    return n
+
 
 
 # -- validation ----------------------------------------------------------------------------
@@ -112,7 +124,7 @@ def _to_world():
 
 def _passes(spp: int, pixels: int, sampler: str | None) -> tuple[int, int, str]:
     """(passes, spp per pass, sampler type)."""
-    cap = max(1, PASS_SAMPLES // max(pixels, 1))
+    cap = max(1, _pass_samples() // max(pixels, 1))
     small = [d for d in range(1, math.isqrt(spp) + 1) if spp % d == 0]
     divs = [d for d in set(small + [spp // d for d in small]) if d <= cap] or [1]
     best = max(divs)

@@ -296,7 +296,7 @@ def test_cli_reconstruct_a_recorded_capture(good, tmp_path, capsys):
     assert main(args) == 0
     lf = read_lightfield(str(out))
     assert lf.shape == (5, 5, 12, 12, 1)
-    assert "PSNR against the recorded ground truth" in capsys.readouterr().out
+    assert "against the recorded ground truth" in capsys.readouterr().out
     assert main(args) == 2
 
 

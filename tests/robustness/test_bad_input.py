@@ -38,7 +38,7 @@ CASES = [
     (["optimise-mask", "dict.npz", "-o", "m.npz", "--tile", "-4"], "--tile: must be"),
     (["optimise-mask", "dict.npz", "-o", "m.npz", "--shots", "0"], "--shots: must be"),
     (["optimise-mask", "dict.npz", "-o", "m.npz", "--iterations", "-5"], "--iterations: must be an integer >= 1"),
-    (["optimise-mask", "dict.npz", "-o", "m.npz", "--tau", "0"], "--tau: must be a number in (0, 1]"),
+    (["optimise-mask", "dict.npz", "-o", "m.npz", "--tau", "0"], "--tau: must be a number in [0.001, 1]"),
     (["render", "cards", "--size", "100000", "100000", "-o", "r.exr"], "--size: must be an integer in [1, 16384]"),
     (["render", "cards", "--views", "1000", "-o", "r.exr"], "--views: must be an integer in [1, 64]"),
     (["designs", "--views", "100000"], "--views: must be"),
@@ -98,6 +98,11 @@ CASES = [
     (["learn", "big.exr", "-o", "d.npz", "--coreset", "500", "--random", "100"], "coreset (500) cannot be larger"),
     (["learn", "big.exr", "-o", "d.npz", "--views", "1"], "no angular dimension"),
     (["study", "nosuch", "--list"], "unknown study 'nosuch'"),
+    (["rig", "capture", "rig0", "-o", "c", "--bogus"], "lfsim rig capture: error: unrecognized arguments"),
+    (["capture", "lf.exr", "--design", "open", "--shear", "0.3", "-o", "o"], "no shear to set"),
+    (["capture", *LF, "--tau", "1e-320", "-o", "o"], "--tau: must be a number in [0.001, 1]"),
+    (["capture", *LF, "--photons", "1e20", "-o", "o"], "--photons: must be"),
+    (["rig", "simulate", "cards", "--full-well", "1e300", "-o", "rr"], "--full-well: must be"),
     (["reconstruct", "cap0", "dict.npz", "--sparsity", "3", "-o", "r.exr"], "method 'sheared-capture' does not use it"),
     (["evaluate", "lf.exr", "--method", "no-angle", "--solver", "lasso"], "--solver sets the sparse coder"),
     (["reconstruct", "cap0", "dct", "--method", "atoms", "--lam", "0.5", "-o", "r.exr"], "--lam and --max-iter go with"),
@@ -199,3 +204,28 @@ def test_every_number_in_a_rig_folder_is_finite():
     from lfsim.rig.schema import _TYPES
 
     assert _TYPES["number"](1.5) and not _TYPES["number"](float("inf")) and not _TYPES["number"](float("nan"))
+
+
+def test_two_files_for_one_view_are_an_error_not_a_guess(ws, capsys):
+    import shutil
+
+    from PIL import Image
+
+    os.makedirs("grid")
+    for v in range(2):
+        for u in range(2):
+            Image.fromarray(np.full((4, 4, 3), 40 * (v + u), np.uint8)).save(f"grid/lf_{v}_{u}.png")
+    shutil.copy("grid/lf_1_1.png", "grid/lf_1_1.PNG")
+    assert main(["import", "grid", "-o", "g.exr"]) == 2
+    err = capsys.readouterr().err
+    assert one_line_error(err) and "two files for view (1, 1)" in err, err
+    assert main(["import", "grid", "--pattern", "lf_{v}_{u}.png", "-o", "g.exr"]) == 0
+
+
+def test_a_bad_pass_size_in_the_environment_is_refused(monkeypatch):
+    from lfsim.errors import LfsimError
+    from lfsim.render import core
+
+    monkeypatch.setenv("LFSIM_PASS_SAMPLES", "abc")
+    with pytest.raises(LfsimError, match="LFSIM_PASS_SAMPLES must be an integer"):
+        core._passes(64, 100, None)
