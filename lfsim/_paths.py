@@ -1,6 +1,6 @@
-"""Where lfsim keeps its caches: ``$LFSIM_CACHE``, else ``~/.cache/lfsim``; when neither can be
-created (a read-only home, a service account), a private folder in the system's temporary
-directory, so that a cache never stops a command.  Imports nothing of lfsim (layer 0)."""
+"""Where lfsim keeps its caches: ``$LFSIM_CACHE`` (an error when it cannot be used), else
+``~/.cache/lfsim``; when that cannot be created (a read-only home, a service account), a
+private folder in the system's temporary directory, so that a cache never stops a command.  Imports nothing of lfsim (layer 0)."""
 
 from __future__ import annotations
 
@@ -24,6 +24,8 @@ def cache_root() -> Path | None:
     first = Path(env or Path.home() / ".cache" / "lfsim").expanduser().resolve()
     if _usable(first):
         return first
+    if env:   # a folder the user named is not silently replaced by another
+        return None
     uid = os.getuid() if hasattr(os, "getuid") else 0
     fallback = Path(tempfile.gettempdir()) / f"lfsim-cache-{uid}"
     try:

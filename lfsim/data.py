@@ -108,6 +108,9 @@ def cache_dir() -> Path:
     """Root of every lfsim cache (renders, dictionaries, probes): ``$LFSIM_CACHE`` or ``~/.cache/lfsim``
     (a private temporary folder when neither can be created: :func:`lfsim._paths.cache_root`)."""
     root = cache_root()
+    if root is None and os.environ.get("LFSIM_CACHE"):
+        raise LfsimError(f"LFSIM_CACHE={os.environ['LFSIM_CACHE']} cannot be created or written; "
+                         "point it at a writable folder or unset it")
     if root is None:
         raise LfsimError("no writable cache folder: neither $LFSIM_CACHE (or ~/.cache/lfsim) nor a private "
                          "temporary folder can be created; set LFSIM_CACHE to a writable folder")
@@ -150,9 +153,17 @@ def read_json(path, expect: type | None = dict):
     import json
 
     regular_file(path)
+
+    def no_duplicates(pairs):
+        keys = [k for k, _ in pairs]
+        dup = next((k for k in keys if keys.count(k) > 1), None)
+        if dup is not None:
+            raise ValueError(f"key {dup!r} appears twice")
+        return dict(pairs)
+
     try:
         with open(path) as f:
-            out = json.load(f)
+            out = json.load(f, object_pairs_hook=no_duplicates)
     except FileNotFoundError:
         raise LfsimError(f"{path}: no such file") from None
     except RecursionError:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import time
 
+from ..errors import LfsimError
 from . import COMMANDS, COUNT, Number, PATCH, SCALE, SEED, VIEWS, add_force
 from .core import add_import_args, load_from_args
 
@@ -17,6 +18,8 @@ def cmd_learn(a) -> int:
 
     from ..output import check
 
+    if a.scales and len(set(a.scales)) != len(a.scales):
+        raise LfsimError(f"--scales repeats a scale ({' '.join(f'{s:g}' for s in a.scales)}); give each once")
     inputs = list(a.lightfields) + [a.holdout]
     check(a.output, force=a.force, inputs=inputs, kind="npz")
     if a.figure:

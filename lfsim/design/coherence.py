@@ -21,7 +21,7 @@ def normalised_projection(Phi: np.ndarray, D: np.ndarray, zero_columns: str = "e
     if tiny.any():
         if zero_columns == "error":
             raise LfsimError(f"mu: {int(tiny.sum())} of {G.shape[1]} projected atoms have zero norm "
-                             "(the mask blocks them entirely); use zero_columns='drop' to ignore them")
+                             "(the mask blocks them entirely); use zero_columns='drop' (lfsim optimise-mask --drop-zero) to ignore them")
         G, norms = G[:, ~tiny], norms[~tiny]
     return G / norms
 

@@ -496,7 +496,7 @@ class CoherenceObjective(Objective):
         zero_atoms = np.linalg.norm(np.asarray(D, np.float64), axis=0) == 0
         if zero_atoms.any() and zero_columns == "error":
             raise LfsimError(f"the dictionary has {int(zero_atoms.sum())} all-zero atoms: their projections have zero "
-                             "norm for every mask; remove them or use zero_columns='drop'")
+                             "norm for every mask; remove them or use zero_columns='drop' (--drop-zero)")
         self.n_evals = 0
         self.chunk_bytes = 64 * 2**20
         # the per-position products are small (m x d): one BLAS thread avoids the
@@ -518,7 +518,7 @@ class CoherenceObjective(Objective):
         if ntiny:
             if self.zero_columns == "error" or ntiny == len(c):
                 raise LfsimError(f"{ntiny} of {len(c)} projected atoms have zero norm (the code blocks their "
-                                 "support entirely); raise tau, or use zero_columns='drop' to leave them out of mu")
+                                 "support entirely); raise tau, or use zero_columns='drop' (lfsim optimise-mask --drop-zero) to leave them out of mu")
         inv = np.where(tiny, 0.0, 1.0 / np.where(tiny, 1.0, c))
         G = R * inv
         M = G @ G.T

@@ -467,7 +467,7 @@ def get_design(name: str, mask_tile: np.ndarray | None = None, **overrides) -> C
     overrides = {k: v for k, v in overrides.items() if v is not None}
     if name in ("optimised", "custom"):
         if mask_tile is None:
-            raise LfsimError(f"design {name!r} needs a mask tile (--mask mask.npz)")
+            raise LfsimError(f"design {name!r} needs a mask tile (capture and evaluate take --mask mask.npz)")
         d: CameraDesign = MaskAtOffset(pattern="custom", custom=np.asarray(mask_tile).tolist())
     elif name in CATALOGUE:
         d = CATALOGUE[name]

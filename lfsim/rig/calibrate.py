@@ -187,7 +187,7 @@ class Calibration:
             check_operator_weights(f"{path} (pattern {k})", np.asarray(w)[None], [-1, -1])
         cal = cls(weights, meta)
         V, U = cal.shape[:2]
-        if "views" in meta and meta["views"] != V:
+        if "views" in meta and (isinstance(meta["views"], bool) or meta["views"] != V):
             raise LfsimError(f"{path}: meta says {meta['views']} views, the weights have {V}x{U}")
         wr = meta.get("white_radiance", 1.0)
         if isinstance(wr, bool) or not isinstance(wr, (int, float)) or not np.isfinite(wr) or wr <= 0:

@@ -82,8 +82,8 @@ def _study_folder(out: Path, name: str, force: bool) -> None:
         try:
             with open(m) as f:
                 owner = json.load(f).get("study")
-        except (OSError, ValueError, AttributeError):
-            owner = None
+        except (OSError, ValueError, AttributeError, RecursionError):
+            raise LfsimError(f"{m}: unreadable study manifest; remove the folder or choose another -o") from None
         if owner != name:
             raise LfsimError(f"{out}: is the folder of study {owner!r}, not {name!r}; choose another -o")
         return
