@@ -102,3 +102,27 @@ def test_bad_inputs():
         psnr(np.zeros((3, 3)), np.full((3, 3), np.nan))
     with pytest.raises(LfsimError, match="V, U, H, W, C"):
         lf_scores(np.zeros((3, 3, 4, 4)), np.zeros((3, 3, 4, 4)))
+
+
+def test_angular_psnr_of_invented_parallax_on_a_flat_truth_is_minus_infinity():
+    from lfsim.metrics import angular_scores
+
+    flat = np.full((3, 3, 8, 8), 0.5)
+    wobbly = flat.copy()
+    wobbly[0, 0] += 0.1
+    assert angular_scores(flat, wobbly)["angular_psnr_db"] == float("-inf")
+    assert angular_scores(flat, flat)["angular_psnr_db"] == float("inf")
+
+
+def test_the_centre_view_score_is_the_middle_view():
+    from lfsim.metrics import lf_scores
+
+    rng = np.random.default_rng(0)
+    a = rng.uniform(0.2, 0.8, (5, 5, 16, 16, 1)).astype(np.float32)
+    b = a.copy()
+    b[2, 2] += 0.01 * rng.standard_normal((16, 16, 1)).astype(np.float32)
+    s = lf_scores(a, b, border=0)
+    assert np.isfinite(s["psnr_centre_view"]) and s["psnr_centre_view"] < 60
+    b2 = a.copy()
+    b2[1, 1] += 0.01
+    assert lf_scores(a, b2, border=0)["psnr_centre_view"] == float("inf")

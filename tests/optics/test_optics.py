@@ -341,3 +341,20 @@ def test_structured_shots_are_distinct_cyclic_shifts(name, shots):
     op = d.build(SHAPE)
     assert all(not np.allclose(op.weights[i], op.weights[0]) for i in range(1, shots))
     assert np.allclose(op.weights.sum(axis=(1, 2)).mean(axis=(1, 2)), op.tau(), rtol=0.05)
+
+
+def test_structured_multi_shot_tiles_are_the_first_shifted_by_a_share_of_the_period():
+    d = get_design("mura", shots=3)
+    t0 = np.asarray(d.mask_tile(0))
+    T = t0.shape[0]
+    for k in (1, 2):
+        assert np.array_equal(np.asarray(d.mask_tile(k)), np.roll(t0, (k * (T // 3), k * (T // 3)), axis=(0, 1)))
+    assert d.label() == "mura x3" and get_design("mura").label() == "mura"
+
+
+def test_transmission_is_refused_beyond_the_memory_available(monkeypatch):
+    monkeypatch.setattr("lfsim.errors.available_memory", lambda: 2**30)
+    d = get_design("random")
+    assert 0.4 < d.tau(views=5) < 0.6
+    with pytest.raises(LfsimError, match="needs about"):
+        d.tau(views=64)

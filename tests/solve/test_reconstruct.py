@@ -341,3 +341,30 @@ def test_flat_value_does_not_depend_on_the_transmission(rng, design, over):
     rec, rep = reconstruct(cap, analytic_dictionary("dct", (4, 4, 3, 3)), sparsity=3, stride=2)
     assert rep["flat"] == rep["patches"]
     assert np.abs(rec.data - 0.5).max() < 1e-4
+
+
+def test_settings_are_described_by_what_the_solver_takes():
+    from lfsim.solve.reconstruct import describe_settings
+
+    assert "omp K = 8" in describe_settings("atoms", 2, "omp", 8, "median", None)
+    assert "lasso lam = 0.02" in describe_settings("atoms", 2, "lasso", 8, "median", 0.02)
+    assert describe_settings("sheared-capture", 2) == "method sheared-capture (stride 2)"
+
+
+def test_linear_methods_refuse_a_dictionary_of_other_views_and_report_without_maps():
+    from lfsim.atoms.bases import dct4
+    from lfsim.atoms.dictionary import Dictionary
+    from lfsim.capture import simulate_capture
+    from lfsim.lightfield import LightField
+    from lfsim.optics import get_design
+    from lfsim.sensor import SensorModel
+    from lfsim.solve import reconstruct
+
+    rng = np.random.default_rng(3)
+    lf = LightField(rng.uniform(0.2, 0.8, (5, 5, 24, 24, 1)).astype(np.float32))
+    cap = simulate_capture(lf, get_design("random"), SensorModel(), 0)
+    D3 = Dictionary(dct4((3, 3, 3, 3)), (3, 3, 3, 3), {"kind": "dct"})
+    with pytest.raises(LfsimError, match="dictionary has 3x3 views, the capture 5x5"):
+        reconstruct(cap, D3, method="lmmse")
+    _, rep = reconstruct(cap, None, method="sheared-capture", stride=4)
+    assert "noise_sigma" in rep and "disparity" not in rep and "positions" not in rep
