@@ -106,6 +106,8 @@ def _check_settings(lfs, patch, atoms, coreset, n_random, sparsity, epochs) -> N
     require(sparsity <= min(atoms, n), f"training: sparsity {sparsity} exceeds the atoms ({atoms}) or the "
                                        f"patch dimension ({n}); it must be at most {min(atoms, n)}")
     kept = min(coreset, n_random)
+    require(atoms <= kept, f"training: {atoms} atoms from {kept} training patches; an atom needs patches to be "
+                           f"learned from (raise --coreset/--random or lower --atoms)")
     check_memory(4.0 * n * (kept + min(n_random, 20000) + 3 * atoms) + 8.0 * atoms * atoms,
                  f"learning {atoms} atoms of {patch}x{patch}x{V}x{U} from {kept} patches")
 

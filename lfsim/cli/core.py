@@ -261,6 +261,8 @@ def cmd_study(a) -> int:
 
     if a.name and a.name not in load_studies():
         raise LfsimError(f"unknown study {a.name!r}; known: {', '.join(sorted(load_studies()))}")
+    if not a.name and (a.force or a.full or a.output):
+        raise LfsimError("--force, --full and -o go with a study name (lfsim study NAME ...)")
     if a.list or not a.name:
         studies = load_studies()
         for name, cls in sorted(studies.items()):

@@ -54,7 +54,12 @@ REAL_LIGHTFIELDS = tuple(DATASETS)
 
 
 def studies_dir() -> Path:
-    return Path(os.environ.get("LFSIM_STUDIES", Path(__file__).resolve().parents[2] / "studies"))
+    """The folder of study scripts: ``$LFSIM_STUDIES`` (which must name a folder), else ``studies/``
+    beside the package."""
+    env = os.environ.get("LFSIM_STUDIES")
+    if env is not None and not os.path.isdir(env):
+        raise LfsimError(f"LFSIM_STUDIES={env} names no folder of study scripts; unset it or point it at one")
+    return Path(env) if env is not None else Path(__file__).resolve().parents[2] / "studies"
 
 
 def register(cls: type["Study"]) -> type["Study"]:
