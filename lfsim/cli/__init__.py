@@ -148,7 +148,20 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     return p
 
 
+def _one_line_warnings() -> None:
+    """Warnings on the command line are one line each (the message, not Python's source line)."""
+    import warnings
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = str(message).strip().splitlines()[0] if str(message).strip() else category.__name__
+        print(text if text.startswith("lfsim") else f"lfsim: warning: {text}", file=file or sys.stderr)
+
+    warnings.showwarning = show
+
+
 def main(argv: list[str] | None = None) -> int:
+    if argv is None:   # the console script (tests call main with a list and keep Python's warnings)
+        _one_line_warnings()
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(argv)
     words = [x for x in argv if not x.startswith("-")]

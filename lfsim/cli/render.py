@@ -25,6 +25,8 @@ def cmd_render(a) -> int:
     from ..render.core import render_lightfield
     from ..render.scenes import get_scene, scene_names
 
+    if a.list and (a.scene or a.output):
+        raise LfsimError("--list lists the scenes; give it alone, or a SCENE and -o without it")
     if a.list:
         for n in scene_names():
             sc = get_scene(n)
