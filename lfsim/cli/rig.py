@@ -138,7 +138,12 @@ def cmd_check(a) -> int:
                   + ("  <- check mask.origin" if max(abs(cy), abs(cx)) > 0.5 else ""))
     for n in rig.capture_names():
         cap = rig.capture(scene=n)
-        print(f"  capture {n}: {cap.images.shape[0]} shot(s), saturated pixels {cap.meta['saturated_pixels']}")
+        truth = rig.truth(n)
+        if truth is not None and truth.shape != cap.lf_shape:
+            raise LfsimError(f"{a.folder}: the recorded ground truth of capture {n!r} has shape {truth.shape}, "
+                             f"its light field {cap.lf_shape}")
+        print(f"  capture {n}: {cap.images.shape[0]} shot(s), saturated pixels {cap.meta['saturated_pixels']}"
+              + (", ground truth recorded" if truth is not None else ""))
     for lf, n in zip(rig.training_lightfields(), rig.training_names()):
         print(f"  training {n}: {lf}")
     print("ok")
