@@ -500,6 +500,11 @@ class Recording:
         """Use a saved calibration instead of calibrating from this folder's scans."""
         if tuple(cal.shape) != self.shape:
             raise LfsimError(f"calibration is for a {cal.shape} light field, this rig records {self.shape}")
+        ours = {"binning": self.binning, "origin": list(self.origin), "spacing": list(self.spacing),
+                "view_shift": self.view_shift}
+        for k, v in ours.items():   # the geometry the weights were measured with must be this rig's
+            if k in cal.meta and cal.meta[k] != v:
+                raise LfsimError(f"calibration was made with {k} {cal.meta[k]}, this rig's {SPEC_FILE} says {v}")
         for p, h in cal.meta.get("pattern_hashes", {}).items():
             if p in self.pattern_names() + ["open"] and _hash(self.pattern(p)) != h:
                 raise LfsimError(f"calibration was made with a different pattern {p!r} than {SPEC_FILE} shows")
