@@ -27,6 +27,7 @@ import re
 import secrets
 import shutil
 import stat
+import warnings
 
 from .errors import LfsimError
 
@@ -66,16 +67,55 @@ def _stamped(folder: str) -> bool:
     return os.path.isdir(folder) and not os.path.islink(folder) and os.path.isfile(s) and not os.path.islink(s)
 
 
-def _stamp(folder: str, marker: str) -> None:
+def _stamp(folder: str, marker: str, contents=None) -> None:
+    """Write the stamp; ``contents`` (relative paths) records every file lfsim put in the folder."""
     with open(os.path.join(folder, STAMP), "w") as f:
         f.write(f"written by lfsim; manifest {marker}\n")
+        for rel in contents or ():
+            f.write(f"file {rel}\n")
 
 
-def _remove(path: str) -> None:
-    """Remove a temporary of a dead run: a file or link, or a folder lfsim stamped (never another folder)."""
+def _files_in(folder: str) -> set[str]:
+    """Every entry below ``folder`` but the stamp, as relative paths (links and folders included)."""
+    out = set()
+    for d, dirs, files in os.walk(folder):
+        for n in dirs + files:
+            rel = os.path.relpath(os.path.join(d, n), folder)
+            if rel != STAMP:
+                out.add(rel)
+    return out
+
+
+def _foreign(folder: str) -> list[str]:
+    """What ``folder`` holds beyond the files its stamp records lfsim wrote (everything, when the
+    stamp records none): the user's additions, which a replacement must never delete."""
+    try:
+        with open(os.path.join(folder, STAMP)) as f:
+            recorded = {ln[5:].rstrip("\n") for ln in f if ln.startswith("file ")}
+    except OSError:
+        recorded = set()
+    parents = {os.path.dirname(r) for r in recorded}
+    while "" in parents:
+        parents.discard("")
+    for r in list(parents):   # the folders holding recorded files count as recorded
+        while r:
+            recorded.add(r)
+            r = os.path.dirname(r)
+    return sorted(_files_in(folder) - recorded)
+
+
+def _ours(folder: str) -> bool:
+    """A folder lfsim wrote whole and nobody added to: it may be removed after a replacement."""
+    return _stamped(folder) and not _foreign(folder)
+
+
+def _remove(path: str, set_aside: bool = False) -> None:
+    """Remove a temporary of a dead run: a file or link, or a folder lfsim stamped (never another
+    folder).  A folder set aside by a replacement (``set_aside``) was an output the user could
+    see; it goes only when it holds nothing but what lfsim recorded writing."""
     st = os.lstat(path)
     if stat.S_ISDIR(st.st_mode):
-        if _stamped(path):
+        if _ours(path) if set_aside else _stamped(path):
             shutil.rmtree(path, ignore_errors=True)
     else:
         os.unlink(path)
@@ -98,7 +138,7 @@ def sweep(directory: str) -> list[str]:
             if m.group(2) and m.group(3) and not os.path.lexists(os.path.join(directory, m.group(3))):
                 os.rename(p, os.path.join(directory, m.group(3)))
             else:
-                _remove(p)
+                _remove(p, set_aside=bool(m.group(2)))
             done.append(n)
         except OSError:
             pass
@@ -202,7 +242,13 @@ def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, ki
             and not os.path.islink(os.path.join(dest, folder))
         if not ours and own:
             ours = all(n in own or n.startswith(PREFIX) or n == STAMP for n in os.listdir(dest))
-        if ours and (force or reuse):
+        if ours and reuse:   # a workspace, re-written in place: nothing in it is removed
+            return _writable(dest)
+        if ours and force:
+            extra = _foreign(dest)
+            if extra:
+                raise LfsimError(f"{dest}: holds files lfsim did not write ({extra[0]}"
+                                 f"{' ...' if len(extra) > 1 else ''}); not replacing it even with --force")
             return _writable(dest)
         if not ours:
             raise LfsimError(f"{dest}: exists and is not a folder lfsim wrote (no {folder} with lfsim's {STAMP}); "
@@ -385,6 +431,7 @@ def write_folder(dest, fill, *, marker: str, force: bool = False, inputs=(), reu
         fill(tmp)
         if not os.path.isfile(os.path.join(tmp, marker)):
             raise LfsimError(f"{dest}: internal error, the folder written has no {marker}")
+        _stamp(tmp, marker, sorted(_files_in(tmp)))
         _commit_folder(tmp, dest, marker, force or reuse)
     except BaseException as e:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -407,22 +454,25 @@ def _commit_folder(tmp: str, dest: str, marker: str, replace: bool) -> None:
         # dest is there and not empty (maybe it appeared while we wrote)
         check(dest, force=replace, folder=marker)
         old = _tmp_path(dest, "old-")
+        moved = False
         try:
             os.rename(dest, old)
-        except FileNotFoundError:
-            continue               # another writer moved it; try again
-        try:
+            moved = True
             os.rename(tmp, dest)
         except BaseException as e:  # the new folder did not go in: the old one goes back at once
-            try:
-                os.rename(old, dest)
-            except OSError:
-                pass
+            if moved:
+                try:
+                    os.rename(old, dest)
+                except OSError:
+                    pass
             if not isinstance(e, OSError):
                 raise
-            continue
-        if _stamped(old):  # it was checked as lfsim's before it was set aside
+            continue               # another writer moved or took it; try again
+        if _ours(old):  # checked as lfsim's before it was set aside; checked again now, after the move
             shutil.rmtree(old, ignore_errors=True)
+        else:              # something was added in between: kept, beside the new folder
+            warnings.warn(f"{dest}: the folder replaced had gained files meanwhile; it is kept as {old}",
+                          RuntimeWarning, stacklevel=3)
         return
     raise LfsimError(f"{dest}: other processes keep writing it; not replacing it")
 
@@ -431,14 +481,21 @@ def claim_folder(dest, marker: str) -> str:
     """Create ``dest`` (already :func:`check`-ed) as a workspace folder lfsim may re-write in
     place later (the demo's, a study's): it gets the stamp."""
     dest = os.path.abspath(os.fspath(dest))
-    new = not os.path.lexists(dest)
+    made = False
     try:
-        os.makedirs(dest, exist_ok=True)
+        if not os.path.isdir(dest):
+            os.makedirs(os.path.dirname(dest), exist_ok=True)
+            os.mkdir(dest)      # fails if it appeared meanwhile: then it is not ours to clean up
+            made = True
         if not _stamped(dest):
             _stamp(dest, marker)
     except OSError as e:
-        if new:   # a folder this call made (a full disk): nothing is left behind
-            shutil.rmtree(dest, ignore_errors=True)
+        if made:   # a folder this call made (a full disk): take back the stamp and the empty folder only
+            for undo in (os.unlink, os.rmdir):
+                try:
+                    undo(os.path.join(dest, STAMP) if undo is os.unlink else dest)
+                except OSError:
+                    pass
         raise LfsimError(f"{dest}: cannot create the output folder ({e.strerror})") from None
     return dest
 

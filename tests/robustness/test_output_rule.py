@@ -253,3 +253,45 @@ def test_a_folder_lfsim_did_not_write_is_never_replaced_or_swept(ws):
     sweep(str(ws))
     assert (odd / "keep.txt").exists()
     _sh.rmtree(odd)
+
+
+def test_files_a_user_added_to_an_lfsim_folder_are_never_removed(ws, capsys, monkeypatch):
+    """--force replaces only what lfsim recorded writing: a capture folder the user added notes
+    to is refused; a set-aside folder that gained files is neither removed by the replacement
+    nor by a later sweep; a workspace made on a full disk takes back only what it made."""
+    import shutil as _sh
+
+    from lfsim import output as O
+    from lfsim.errors import LfsimError
+
+    assert main(["capture", *LF, "-o", "out"]) == 0
+    (ws / "out" / "notes.txt").write_text("mine")
+    (ws / "out" / "sub").mkdir()
+    before = snapshot(ws / "out")
+    assert main(["capture", *LF, "-o", "out", "--force"]) == 2
+    err = capsys.readouterr().err
+    assert one_line_error(err) and "holds files lfsim did not write (notes.txt ...)" in err, err
+    assert snapshot(ws / "out") == before
+    (ws / "out" / "notes.txt").unlink()
+    (ws / "out" / "sub").rmdir()
+    assert main(["capture", *LF, "-o", "out", "--force"]) == 0          # clean again: replaced
+    # a set-aside copy (a dead run's "old-" temporary) that holds a user's file survives the sweep
+    old = ws / ".tmp-lfsim-999999999-abcd-old-out2"
+    _sh.copytree(ws / "out", old)
+    (old / "notes.txt").write_text("mine")
+    (ws / "out2").mkdir()
+    O.sweep(str(ws))
+    assert (old / "notes.txt").read_text() == "mine"
+    (old / "notes.txt").unlink()
+    O.sweep(str(ws))
+    assert not old.exists()                                            # clean: removed
+    # claim_folder on a full disk: an existing folder is left as it was
+    (ws / "ws2").mkdir()
+    (ws / "ws2" / "a.txt").write_text("a")
+    monkeypatch.setattr(O, "_stamp", lambda *a, **k: (_ for _ in ()).throw(OSError(28, "No space left on device")))
+    with pytest.raises(LfsimError, match="No space left"):
+        O.claim_folder(str(ws / "ws2"), "report.json")
+    assert (ws / "ws2" / "a.txt").read_text() == "a"
+    with pytest.raises(LfsimError, match="No space left"):
+        O.claim_folder(str(ws / "ws3"), "report.json")
+    assert not (ws / "ws3").exists()
