@@ -153,6 +153,28 @@ def evaluate_design(lf: np.ndarray, design, D, noise: float, seed: int = 7):
     return rep, rec.data, cap
 
 
+def default_and_baselines(lf, cap, D, X, noise: float) -> dict:
+    """The testbed's default reconstruction of ``cap`` and the baselines of the same capture
+    (no-angle photo, ridge LMMSE with training patches ``X``), scored with a border of one
+    patch: ``default_*``, ``no_angle_*``, ``ridge_*`` and their seconds (shared with shots)."""
+    from lfsim.solve import no_angle, reconstruct
+    from lfsim.solve.lmmse import ridge_reconstruct_lightfield
+    from lfsim.solve.reconstruct import DEFAULTS
+
+    p = D.p
+    out = {}
+    t0 = time.perf_counter()
+    dr, _ = reconstruct(cap, D, method=DEFAULTS["method"], stride=DEFAULTS["stride"])
+    out.update({"default_" + k: v for k, v in score(lf, dr.data, p).items()})
+    out["default_seconds"] = time.perf_counter() - t0
+    out.update({"no_angle_" + k: v for k, v in score(lf, no_angle(cap.operator, cap.images), p).items()})
+    t0 = time.perf_counter()
+    rr = ridge_reconstruct_lightfield(cap.operator, cap.images, X, p, sigma=max(float(noise), 1e-3))
+    out.update({"ridge_" + k: v for k, v in score(lf, rr, p).items()})
+    out["ridge_seconds"] = time.perf_counter() - t0
+    return out
+
+
 def score(lf, rec, border) -> dict:
     from lfsim.metrics import lf_scores
 
@@ -225,7 +247,6 @@ class Designs(Study):
 
     def _run_cell(self, cell, ctx):
         from lfsim.design.coherence import design_mu
-        from lfsim.solve.lmmse import ridge_reconstruct_lightfield
 
         c = ctx.shared["cfg"]
         D = ctx.shared["D"]
@@ -249,20 +270,7 @@ class Designs(Study):
                "psnr": rep["psnr_y_mean_views"], "psnr_worst_view": rep["psnr_worst_view"],
                "psnr_centre_view": rep["psnr_centre_view"], "ssim": rep["ssim_y_mean_views"],
                "solve_seconds": rep["time_reconstruct_s"], "mu_seconds": mu_s}
-        # the testbed's default reconstruction and the no-angle photo of the same capture
-        from lfsim.solve import no_angle, reconstruct
-        from lfsim.solve.reconstruct import DEFAULTS
-
-        t0 = time.perf_counter()
-        dr, _ = reconstruct(cap, D, method=DEFAULTS["method"], stride=DEFAULTS["stride"])
-        out.update({"default_" + k: v for k, v in score(lf, dr.data, p).items()})
-        out["default_seconds"] = time.perf_counter() - t0
-        out.update({"no_angle_" + k: v for k, v in score(lf, no_angle(cap.operator, cap.images), p).items()})
-        sigma = max(float(cell["noise"]), 1e-3)
-        t0 = time.perf_counter()
-        rr = ridge_reconstruct_lightfield(cap.operator, cap.images, ctx.shared["X"], p, sigma=sigma)
-        out.update({"ridge_" + k: v for k, v in score(lf, rr, p).items()})
-        out["ridge_seconds"] = time.perf_counter() - t0
+        out.update(default_and_baselines(lf, cap, D, ctx.shared["X"], cell["noise"]))
         if name == "lenslet":
             up = lenslet_upsample(cap.images, shape[0], shape[1], shape[2], shape[3])
             out.update({"upsample_" + k: v for k, v in score(lf, up, p).items()})

@@ -171,21 +171,7 @@ class Shots(Study):
                "sparsity": rep["sparsity"], "psnr": rep["psnr_y_mean_views"], "psnr_worst_view": rep["psnr_worst_view"],
                "ssim": rep["ssim_y_mean_views"], "angular_psnr": rep["angular_psnr_db"],
                "solve_seconds": rep["time_reconstruct_s"]}
-        # the testbed's default reconstruction and the baselines of the same capture
-        import time
-
-        from lfsim.solve import no_angle, reconstruct
-        from lfsim.solve.lmmse import ridge_reconstruct_lightfield
-        from lfsim.solve.reconstruct import DEFAULTS
-
-        t0 = time.perf_counter()
-        dr, _ = reconstruct(cap, D, method=DEFAULTS["method"], stride=DEFAULTS["stride"])
-        out.update({"default_" + k: v for k, v in dm.score(lf, dr.data, p).items()})
-        out["default_seconds"] = time.perf_counter() - t0
-        out.update({"no_angle_" + k: v for k, v in dm.score(lf, no_angle(cap.operator, cap.images), p).items()})
-        rr = ridge_reconstruct_lightfield(cap.operator, cap.images, ctx.shared["X"], p,
-                                          sigma=max(float(cell["noise"]), 1e-3))
-        out.update({"ridge_" + k: v for k, v in dm.score(lf, rr, p).items()})
+        out.update(dm.default_and_baselines(lf, cap, D, ctx.shared["X"], cell["noise"]))
         return out
 
     def finish(self, rows, ctx):

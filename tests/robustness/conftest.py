@@ -123,6 +123,18 @@ def temporaries(root):
             for n in dirs + files if n.startswith(".tmp-")]
 
 
+def assert_refused(ws, capsys, argv, message) -> None:
+    """``lfsim ARGV`` exits 2 with one line saying ``message`` and changes nothing under ``ws``."""
+    from lfsim.cli import main
+
+    before = snapshot(ws)
+    rc = main(argv)
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert one_line_error(err) and message in err, err
+    assert snapshot(ws) == before
+
+
 def one_line_error(err: str) -> bool:
     lines = err.strip().splitlines()
     return len(lines) == 1 and "Traceback" not in err and ": error: " in lines[0]

@@ -12,7 +12,7 @@ import pytest
 
 from lfsim.cli import main
 
-from .conftest import one_line_error, snapshot
+from .conftest import assert_refused, one_line_error
 
 LF = ["lf.exr", "--design", "random"]
 ONE_GIB = 2**30
@@ -127,12 +127,7 @@ def little_memory(monkeypatch):
 
 @pytest.mark.parametrize("argv,message", CASES, ids=[" ".join(a)[:80] for a, _ in CASES])
 def test_refused_in_one_line_and_nothing_changed(ws, capsys, little_memory, argv, message):
-    before = snapshot(ws)
-    rc = main(argv)
-    err = capsys.readouterr().err
-    assert rc == 2, err
-    assert one_line_error(err) and message in err, err
-    assert snapshot(ws) == before
+    assert_refused(ws, capsys, argv, message)
 
 
 def test_memory_estimates_name_the_request(little_memory):

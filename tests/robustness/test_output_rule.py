@@ -14,7 +14,7 @@ import pytest
 from lfsim.cli import main
 from lfsim.io import Capture
 
-from .conftest import one_line_error, snapshot, temporaries
+from .conftest import assert_refused, one_line_error, snapshot, temporaries
 
 LF = ["lf.exr", "--design", "random"]
 
@@ -64,12 +64,7 @@ REFUSED = [
 @pytest.mark.parametrize("argv,message", REFUSED, ids=[" ".join(a) for a, _ in REFUSED])
 def test_refused_and_nothing_changed(ws, capsys, argv, message):
     os.symlink("precious", ws / "link")
-    before = snapshot(ws)
-    rc = main(argv)
-    err = capsys.readouterr().err
-    assert rc == 2, err
-    assert one_line_error(err) and message in err, err
-    assert snapshot(ws) == before
+    assert_refused(ws, capsys, argv, message)
 
 
 def test_every_writing_command_takes_force():
