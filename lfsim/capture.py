@@ -11,16 +11,11 @@ from __future__ import annotations
 import numpy as np
 
 from .io import Capture
-from .optics.pixelwise import PixelwiseOperator
 
 
 def simulate_capture(lf, design, sensor, seed: int = 0, source: dict | None = None):
     """Discrete capture: ``sensor(Phi l)`` with the design's operator."""
     op = design.build(lf.shape)
-    per = getattr(op, "period", None)
-    H, W = lf.shape[2:4]
-    if per and (per[0] > H or per[1] > W):   # the tile does not repeat within the sensor: no period
-        op = PixelwiseOperator(op.weights, None, op.name)
     clean = op.forward(lf.data)
     images = sensor.apply(clean, np.random.default_rng(seed))
     meta = {"design": design.to_dict(), "sensor": sensor.to_dict(), "seed": seed, "path": "discrete",

@@ -25,6 +25,7 @@ class PixelwiseOperator(LinearOperator):
     period : (int, int) or None
         Spatial period of the weights, if any: ``w[..., y + Py, x] == w[..., y, x]``.  A
         tiled mask has ``Py x Px`` distinct patch matrices; ``None`` means every patch differs.
+        A period larger than the sensor does not repeat within it and is stored as ``None``.
     name : str
     """
 
@@ -39,7 +40,8 @@ class PixelwiseOperator(LinearOperator):
         S, V, U, H, W = w.shape
         super().__init__((V, U, H, W), (S, H, W), name)
         self.weights = np.ascontiguousarray(w)
-        self.period = None if period is None else (int(period[0]), int(period[1]))
+        per = None if period is None else (int(period[0]), int(period[1]))
+        self.period = None if per is None or per[0] > H or per[1] > W else per
 
     def _forward(self, x):
         # x (V, U, H, W, C) -> (S, H, W, C)

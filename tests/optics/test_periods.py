@@ -56,8 +56,12 @@ def test_multishot_designs_keep_non_square_periods():
         assert op.period == per and op.oshape[0] == d.shots
         assert is_period(op.weights, *per)
     # two designs of different periods stacked: lcm per axis
+    op = get_design("ura").build((3, 3, 40, 84)).stack(get_design("random", tile=(4, 6)).build((3, 3, 40, 84)))
+    assert op.period == (20, 42) and is_period(op.weights, 20, 42)
+    # a period that does not repeat within the sensor is no period
     op = get_design("ura").build((3, 3, 24, 30)).stack(get_design("random", tile=(4, 6)).build((3, 3, 24, 30)))
-    assert op.period == (20, 42)
+    assert op.period is None
+    assert get_design("random").build((3, 3, 8, 8)).period is None
 
 
 def test_patch_keys_of_a_non_square_period(rng):
