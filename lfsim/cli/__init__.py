@@ -36,18 +36,17 @@ COMMANDS = {
     "data": ("lfsim.cli.data", "list the real light fields lfsim knows, their sources and licences, "
                                "and which are present"),
 }
-COMMAND_MODULES = list(dict.fromkeys(m for m, _ in COMMANDS.values()))
 
 
 class Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line, like every other lfsim error."""
 
-    #: the command named on the command line, so that the top-level parser's errors
-    #: (``unrecognized arguments``) name it too
+    #: the command named on the command line (set by :func:`build_parser`), so that the
+    #: top-level parser's errors (``unrecognized arguments``) name it too
     command: str | None = None
 
     def error(self, message):  # noqa: D401 - argparse's hook
-        prog = self.prog if self.prog != "lfsim" or not Parser.command else f"lfsim {Parser.command}"
+        prog = f"lfsim {self.command}" if self.command else self.prog
         self.exit(2, f"{prog}: error: {message} (see {prog} --help)\n")
 
 
@@ -136,8 +135,11 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     if argv is None:
         wanted = set(COMMANDS)
     else:
-        first = next((x for x in argv if not x.startswith("-")), None)
+        words = [x for x in argv if not x.startswith("-")]
+        first = words[0] if words else None
         wanted = {first} if first in COMMANDS else set()
+        if wanted:
+            p.command = f"rig {words[1]}" if first == "rig" and len(words) > 1 else first
     done = set()
     for name, (module, help) in COMMANDS.items():
         if name not in wanted:
@@ -164,16 +166,10 @@ def main(argv: list[str] | None = None) -> int:
         _one_line_warnings()
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(argv)
-    words = [x for x in argv if not x.startswith("-")]
-    Parser.command = words[0] if words and words[0] in COMMANDS else None
-    if Parser.command == "rig" and len(words) > 1:
-        Parser.command = f"rig {words[1]}"
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:  # --help, --version, or a one-line argument error (Parser.error)
         return int(e.code or 0)
-    finally:
-        Parser.command = None
     if not getattr(args, "func", None):
         parser.print_help()
         return 1
