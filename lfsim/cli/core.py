@@ -133,8 +133,6 @@ def design_from_args(a):
             return DualLayer(pattern="custom", custom=tile.tolist(), aperture_codes=aps.tolist(), shots=len(aps), **kw)
     if a.design == "open" and a.shear is not None:
         raise LfsimError("design 'open' has no mask, so no shear to set")
-    if a.design in ("optimised", "custom") and (a.tile is not None or a.tau is not None):
-        raise LfsimError("the tile and its transmission come from the mask file; drop --tile/--tau")
     over = {"shots": a.shots, "seed": a.seed}
     if a.shear is not None:
         over["shear"] = a.shear
@@ -157,13 +155,13 @@ def cmd_capture(a) -> int:
 
     inputs = [a.lightfield, a.mask]
     check(a.output, force=a.force, inputs=inputs, folder="capture.json")
-    design = design_from_args(a)
-    sensor = sensor_from_args(a)
-    t0 = time.perf_counter()
     if a.physical and a.lightfield:
         raise LfsimError(f"give a light field or --physical SCENE, not both ({a.lightfield} and {a.physical})")
     if not a.physical and (a.size is not None or a.spp != 64):
         raise LfsimError("--size and --spp set the physical render; they go with --physical SCENE")
+    design = design_from_args(a)
+    sensor = sensor_from_args(a)
+    t0 = time.perf_counter()
     if a.physical:
         from .. import render
 
@@ -259,12 +257,12 @@ def cmd_info(a) -> int:
 def cmd_study(a) -> int:
     from ..study import load_studies, run_study
 
-    if a.name and a.name not in load_studies():
-        raise LfsimError(f"unknown study {a.name!r}; known: {', '.join(sorted(load_studies()))}")
+    studies = load_studies()
+    if a.name and a.name not in studies:
+        raise LfsimError(f"unknown study {a.name!r}; known: {', '.join(sorted(studies))}")
     if not a.name and (a.force or a.full or a.output):
         raise LfsimError("--force, --full and -o go with a study name (lfsim study NAME ...)")
     if a.list or not a.name:
-        studies = load_studies()
         for name, cls in sorted(studies.items()):
             print(f"{name:18s} {cls.description}")
             print(f"{'':18s}   data: {cls.data}" + (f"; run time: {cls.runtime}" if cls.runtime else ""))

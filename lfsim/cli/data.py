@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
+import os
+
 
 def cmd_data(a) -> int:
     from ..data import DATASETS, available, shared_lightfields_dir
-
-    import os
 
     root = shared_lightfields_dir()
     env = os.environ.get("LFSIM_SHARED_LIGHTFIELDS")
