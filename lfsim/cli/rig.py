@@ -138,10 +138,7 @@ def cmd_check(a) -> int:
                   + ("  <- check mask.origin" if max(abs(cy), abs(cx)) > 0.5 else ""))
     for n in rig.capture_names():
         cap = rig.capture(scene=n)
-        truth = rig.truth(n)
-        if truth is not None and truth.shape != cap.lf_shape:
-            raise LfsimError(f"{a.folder}: the recorded ground truth of capture {n!r} has shape {truth.shape}, "
-                             f"its light field {cap.lf_shape}")
+        truth = rig.truth_of(cap)
         print(f"  capture {n}: {cap.images.shape[0]} shot(s), saturated pixels {cap.meta['saturated_pixels']}"
               + (", ground truth recorded" if truth is not None else ""))
     for lf, n in zip(rig.training_lightfields(), rig.training_names()):
@@ -203,10 +200,7 @@ def cmd_reconstruct(a) -> int:
     rig = FolderRig(a.folder, calibration=a.calibration)
     cap = rig.capture(scene=a.capture, operator="ideal" if a.ideal else "calibrated")
     d = Dictionary.load(a.dictionary)
-    truth = rig.truth(cap.meta["capture"])
-    if truth is not None and truth.shape != cap.lf_shape:   # before any work: nothing is written on a mismatch
-        raise LfsimError(f"{a.folder}: the recorded ground truth of {cap.meta['capture']!r} has shape {truth.shape}, "
-                         f"the capture's light field {cap.lf_shape}")
+    truth = rig.truth_of(cap)   # before any work: nothing is written on a mismatch
     t0 = time.perf_counter()
     lf, report = reconstruct(cap, d, solver=a.solver, sparsity=a.sparsity, lam=a.lam, stride=a.stride,
                              merge=a.merge, progress=True)

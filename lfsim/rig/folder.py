@@ -553,6 +553,16 @@ class Recording:
             return None
         return self._truth(entry["truth"])
 
+    def truth_of(self, cap: Capture) -> LightField | None:
+        """The recorded ground truth of capture ``cap`` (from :meth:`capture`), checked against
+        the light field the capture measures; None when none was recorded."""
+        name = cap.meta["capture"]
+        truth = self.truth(name)
+        if truth is not None and truth.shape != cap.lf_shape:
+            raise LfsimError(f"{self.where}: the recorded ground truth of capture {name!r} has shape {truth.shape}, "
+                             f"its light field {cap.lf_shape}")
+        return truth
+
     def _truth(self, rel: str) -> LightField:  # pragma: no cover - abstract
         raise NotImplementedError
 
