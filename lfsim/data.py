@@ -155,11 +155,12 @@ def read_json(path, expect: type | None = dict):
     regular_file(path)
 
     def no_duplicates(pairs):
-        keys = [k for k, _ in pairs]
-        dup = next((k for k in keys if keys.count(k) > 1), None)
-        if dup is not None:
+        out = dict(pairs)
+        if len(out) != len(pairs):
+            seen = set()
+            dup = next(k for k, _ in pairs if k in seen or seen.add(k))
             raise ValueError(f"key {dup!r} appears twice")
-        return dict(pairs)
+        return out
 
     try:
         with open(path) as f:

@@ -8,7 +8,18 @@ from ..errors import LfsimError
 from ..output import write_json
 from . import COUNT, NONNEG, NONNEG_REAL, Number, PATCH, POSITIVE, SCALE, SEED, VIEWS, add_force
 from .core import add_import_args
-from ..sparse.coders import METHODS
+from ..sparse.coders import GREEDY, METHODS
+
+
+#: the defaults of the sparse-coding options beyond the shared DEFAULTS (solver, sparsity, merge)
+_CODING = {"lam": None, "tol": 0.0, "max_iter": 300, "scheduler": None}
+
+
+def _coding_defaults() -> dict:
+    """Every sparse-coding option (they apply to the atoms methods only) and its default."""
+    from ..solve.reconstruct import DEFAULTS
+
+    return {**{k: DEFAULTS[k] for k in ("solver", "sparsity", "merge")}, **_CODING}
 
 
 def _solver_args(p):
@@ -25,38 +36,30 @@ def _solver_args(p):
     g.add_argument("--sparsity", type=COUNT, default=DEFAULTS["sparsity"],
                    help="atoms per patch, greedy solvers (default: %(default)s)")
     g.add_argument("--lam", type=POSITIVE, help="L1 weight relative to each patch, lasso/fista (default: 0.02)")
-    g.add_argument("--tol", type=Number(float, 0, 1, hi_open=True), default=0.0, help="relative residual for early stopping (default: %(default)s)")
+    g.add_argument("--tol", type=Number(float, 0, 1, hi_open=True), default=_CODING["tol"], help="relative residual for early stopping (default: %(default)s)")
     g.add_argument("--merge", default=DEFAULTS["merge"], choices=["median", "mean"],
                    help="how overlapping patch estimates are merged (default: %(default)s)")
-    g.add_argument("--max-iter", type=COUNT, default=300, help="FISTA iterations (default: %(default)s)")
+    g.add_argument("--max-iter", type=COUNT, default=_CODING["max_iter"], help="FISTA iterations (default: %(default)s)")
     g.add_argument("--scheduler", help="Dask: 'threads', 'processes' or a dask.distributed address (default: in-process)")
 
 
 def _lam(a):
-    return a.lam if a.lam is not None else (0.02 if a.solver not in ("omp", "ormp", "sklearn-omp", "spams-omp") else None)
-
-
-#: the sparse-coding options and their defaults (they apply to the atoms methods only)
-_CODING = {"solver": "omp", "sparsity": 8, "lam": None, "tol": 0.0, "merge": "median", "max_iter": 300,
-           "scheduler": None}
+    return a.lam if a.lam is not None else (None if a.solver in GREEDY else 0.02)
 
 
 def _solve_kw(a) -> dict:
-    from ..solve.reconstruct import DEFAULTS
-
-    if not a.method.startswith("atoms"):   # an option the method would ignore is refused
-        defaults = {**_CODING, **{k: DEFAULTS[k] for k in ("solver", "sparsity", "merge")}}
-        given = [k for k, v in defaults.items() if getattr(a, k, v) != v]
+    """The sparse coder's settings of the atoms methods; an option the chosen method or solver
+    would ignore (differing from its default) is refused."""
+    if not a.method.startswith("atoms"):
+        given = [k for k, v in _coding_defaults().items() if getattr(a, k) != v]
         if given:
             raise LfsimError(f"--{given[0].replace('_', '-')} sets the sparse coder of the atoms methods; "
                              f"method {a.method!r} does not use it")
         return {}
-    if a.solver in ("omp", "ormp", "sklearn-omp", "spams-omp") and (a.lam is not None or a.max_iter != 300):
+    if a.solver in GREEDY and (a.lam is not None or a.max_iter != _CODING["max_iter"]):
         raise LfsimError(f"--lam and --max-iter go with the L1 solvers; {a.solver} takes --sparsity")
-    if a.method.startswith("atoms"):
-        return {"solver": a.solver, "sparsity": a.sparsity, "lam": _lam(a), "tol": a.tol, "merge": a.merge,
-                "max_iter": a.max_iter, "scheduler": a.scheduler}
-    return {}
+    return {"solver": a.solver, "sparsity": a.sparsity, "lam": _lam(a), "tol": a.tol, "merge": a.merge,
+            "max_iter": a.max_iter, "scheduler": a.scheduler}
 
 
 def _print_scores(rep: dict) -> None:
