@@ -185,15 +185,9 @@ def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None = Non
     if index_base not in (None, 0, 1):
         raise LfsimError(f"--index-base must be 0 or 1, got {index_base}")
     files = set(_files(folder))
-    found: dict[tuple[int, ...], str] = {}  # index tuple (in ``names`` order) -> file name
-    for f in sorted(files):
-        m = rx.match(f)
-        if m:  # '{v}' also matches a zero-padded 'TM_01_01.png'
-            key = tuple(int(g) for g in m.groups())
-            if key in found:
-                raise LfsimError(f"{folder}: two files for index {key} of pattern {pattern!r}: {found[key]} and {f}; "
-                                 "remove one")
-            found[key] = f
+    # index tuple (in ``names`` order) -> file name; '{v}' also matches a zero-padded 'TM_01_01.png'
+    found = _views(((tuple(int(g) for g in m.groups()), f) for f in sorted(files) for m in [rx.match(f)] if m),
+                   f"{folder}: pattern {pattern!r}")
     if not found:
         raise LfsimError(f"{folder}: no file matches pattern {pattern!r} (files: {', '.join(sorted(files)[:3]) or 'none'}"
                          f"{' ...' if len(files) > 3 else ''})")
@@ -208,10 +202,7 @@ def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None = Non
     if fields == {"k"}:
         n = max(i["k"] for i in idx) - base + 1
         if grid is None:
-            side = int(round(np.sqrt(max(n, 1))))
-            if side * side != n:
-                raise LfsimError(f"{folder}: pattern {pattern!r} indices {base}..{base + n - 1} ({n} views) do not "
-                                 f"form a square grid; give --grid VxU")
+            side = _square(n, f"{folder}: pattern {pattern!r} indices {base}..{base + n - 1}")
             grid = (side, side)
         V, U = grid
         if V * U < n:   # a smaller grid over a row-major index would scramble the rows
