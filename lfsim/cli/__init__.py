@@ -15,6 +15,7 @@ import os
 import sys
 
 from ..errors import LfsimError
+from ..optics.patterns import MAX_TILE
 
 #: every command: name -> (the module that registers it, its one-line help).  ``lfsim --help``
 #: and a command's own parsing read this table and import only the module of the command
@@ -95,7 +96,7 @@ SEED = Number(int, 0, 2**32 - 1)
 COUNT = Number(int, 1)              # a positive count (iterations, atoms, epochs, ...)
 NONNEG = Number(int, 0)
 SHOTS = Number(int, 1, 64)
-TILE = Number(int, 1, 8192)         # a mask tile side in mask pixels
+TILE = Number(int, 1, MAX_TILE)     # a mask tile side in mask pixels
 POSITIVE = Number(float, 0, lo_open=True)
 NONNEG_REAL = Number(float, 0)
 FRACTION = Number(float, 0, 1)

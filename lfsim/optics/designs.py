@@ -43,6 +43,9 @@ from ..errors import LfsimError, check_memory
 from . import patterns as P
 from .pixelwise import PixelwiseOperator
 
+#: the patterns whose transmission is a free parameter (the others have a fixed one)
+RANDOM_PATTERNS = ("random", "random-binary")
+
 
 def _check_shape(shape) -> tuple[int, int, int, int]:
     shape = tuple(int(s) for s in shape)
@@ -244,7 +247,7 @@ class MaskAtOffset(CameraDesign):
                 raise LfsimError("untiled mask: give the light field shape")
             T = self._untiled_size(shape)
         tile = _pattern_tile(self.pattern, T, self.transmission, rng, self.custom)
-        if k and self.pattern not in ("random", "random-binary"):
+        if k and self.pattern not in RANDOM_PATTERNS:
             # structured patterns: each further shot is the tile cyclically shifted
             Ty, Tx = tile.shape
             tile = np.roll(tile, (k * max(1, Ty // self.shots), k * max(1, Tx // self.shots)), axis=(0, 1))
@@ -486,9 +489,6 @@ def get_design(name: str, mask_tile: np.ndarray | None = None, **overrides) -> C
                          else f"design {name!r}: the tile comes from the mask file")
     return dataclasses.replace(d, **overrides) if overrides else d
 
-
-#: the patterns whose transmission is a free parameter
-RANDOM_PATTERNS = ("random", "random-binary")
 
 
 def design_from_dict(d: dict) -> CameraDesign:
