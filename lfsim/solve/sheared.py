@@ -234,15 +234,16 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
         gain = sc[None, None, :] / (sc[None, None, :] * lams[di][key_of][:, :, None] + tau)  # (N, m, nS)
         coef = np.einsum("nkc,ncs,nks->nkc", Zs[di], post[:, :, di, :], gain)  # (N, m, C)
         b = np.empty_like(coef)
+        Sd = covariance(dl)   # once per class: for the eigenvectors (when not cached) and the estimate
         with threadpool_limits(1):
             for ks in chunks():
-                PU = PUc[di, ks] if cache else key_mats(covariance(dl), ks)[1]
+                PU = PUc[di, ks] if cache else key_mats(Sd, ks)[1]
                 for kk in range(ks.stop - ks.start):
                     pts = groups[ks.start + kk]
                     if pts.size:
                         b[pts] = np.einsum("mk,nkc->nmc", PU[kk], coef[pts])
         u = np.einsum("nspj,nspc->npjc", Wn, b.reshape(Npt, S, P, C)).reshape(Npt, n, C)  # Phi^T b
-        F += np.einsum("ij,njc->nic", covariance(dl), u, optimize=True)
+        F += np.einsum("ij,njc->nic", Sd, u, optimize=True)
     # the patch mean by least squares on the residual, then the overlap average
     Fr = F.reshape(Npt, P, J, C)
     PhiF = np.einsum("nspj,npjc->nspc", Wk[key_of], Fr).reshape(Npt, m, C)
