@@ -48,7 +48,12 @@ def real_lightfield(name: str, views: int = 5, scale: float = 0.25, mono: bool =
     """A real light field (central ``views x views``, resampled by ``scale``), optionally its
     luma only, centre-cropped to ``size = (H, W)`` and scaled so its 99.5th percentile is 0.9
     (dark captures would otherwise score high PSNR for nothing)."""
-    lf = _real(name, int(views), float(scale))
+    return _as_studied(name, _real(name, int(views), float(scale)), mono, size, normalise)
+
+
+def _as_studied(name: str, lf: LightField, mono: bool, size, normalise: bool) -> LightField:
+    """``lf`` as the studies use it: luma only (``mono``), centre-cropped to ``size = (H, W)``,
+    scaled so its 99.5th percentile is 0.9 (``normalise``)."""
     a = lf.data
     if mono and a.shape[-1] == 3:
         a = luma(a)[..., None]
@@ -60,8 +65,7 @@ def real_lightfield(name: str, views: int = 5, scale: float = 0.25, mono: bool =
         y0, x0 = (H - h) // 2, (W - w) // 2
         a = a[:, :, y0:y0 + h, x0:x0 + w]
     if normalise:
-        a = a * (0.9 / max(float(np.percentile(a, 99.5)), 1e-6))
-        a = np.clip(a, 0, 1)
+        a = np.clip(a * (0.9 / max(float(np.percentile(a, 99.5)), 1e-6)), 0, 1)
     return LightField(np.ascontiguousarray(a, np.float32), lf.geometry, check=False)
 
 
@@ -92,18 +96,7 @@ def study_lightfield(name: str, views: int = 5, scale: float = 0.25, mono: bool 
         log(f"  {name} absent: {stand_in_label(name)}, {views}x{views} views of {W}x{H} px at {spp} spp")
         _STAND_INS[key] = render_lightfield(scene, views=int(views), size=(W, H), spp=int(spp),
                                             params=dict(params) or None)
-    lf = _STAND_INS[key]
-    a = lf.data
-    if mono and a.shape[-1] == 3:
-        a = luma(a)[..., None]
-    if size is not None:
-        h, w = int(size[0]), int(size[1])
-        y0, x0 = (H - h) // 2, (W - w) // 2
-        a = a[:, :, y0:y0 + h, x0:x0 + w]
-    if normalise:
-        a = np.clip(a * (0.9 / max(float(np.percentile(a, 99.5)), 1e-6)), 0, 1)
-    geo = lf.geometry
-    return LightField(np.ascontiguousarray(a, np.float32), geo, check=False)
+    return _as_studied(name, _STAND_INS[key], mono, size, normalise)
 
 
 def _key(cfg: dict) -> str:
