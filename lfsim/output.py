@@ -8,12 +8,17 @@
   Never an arbitrary folder, a symbolic link, the working directory, one of its parents, or
   the home folder.
 * No output lies inside (or replaces) one of the command's inputs.
-* Writes go to a temporary sibling ``.tmp-lfsim-<pid>-<random>-<name>`` (same suffix as the
-  output, so numpy appends nothing), created with ``O_EXCL | O_NOFOLLOW`` (a planted symbolic
-  link is never followed), then renamed into place; without ``force`` the rename never
-  replaces (``link`` for files, ``rename`` onto a non-empty folder fails), so concurrent
-  writers cannot clobber each other.  On any failure the temporary is removed; a temporary
-  left by a killed run (its pid is dead) is removed by the next write beside it.
+* Writes go to a temporary sibling ``.tmp-lfsim-<pid>-<nonce>-<seal>-<name>`` (same suffix as
+  the output, so numpy appends nothing), created with ``O_EXCL | O_NOFOLLOW`` (a planted
+  symbolic link is never followed), then renamed into place; without ``force`` the rename
+  never replaces (``link`` for files, ``rename`` onto a non-empty folder fails), so concurrent
+  writers cannot clobber each other.  On any failure the temporary is removed.
+* A temporary left by a killed run is removed by the next write beside it only when lfsim can
+  prove it made it: its pid is dead *and* its ``seal`` is the HMAC, under a private key kept in
+  the cache folder (:data:`KEY`, mode 0600), of its pid, nonce and name.  A user's file that
+  merely looks like a temporary is never touched; without a usable key nothing is swept (a
+  stale temporary is harmless, a deleted file is not).  Output names in the temporary
+  namespace (starting with :data:`PREFIX`) are refused.
 * Files are created ``0666`` and folders ``0777`` minus the umask, like any other tool.
 
 :func:`plain_name` validates names taken from input files before they become file names.
@@ -22,6 +27,8 @@
 from __future__ import annotations
 
 import errno
+import hashlib
+import hmac
 import os
 import re
 import secrets
@@ -29,12 +36,15 @@ import shutil
 import stat
 import warnings
 
+from ._paths import cache_root
 from .errors import LfsimError
 
 PREFIX = ".tmp-lfsim-"
 #: the file lfsim writes into every folder it creates as an output (its claim to replace it)
 STAMP = ".lfsim-folder"
-_TMP = re.compile(r"^\.tmp-lfsim-(\d+)-[0-9a-f]+-(old-)?(.*)$")
+#: the private key that seals lfsim's temporaries, in the cache folder
+KEY = "temporaries.key"
+_TMP = re.compile(r"^\.tmp-lfsim-(\d+)-([0-9a-f]{8})-([0-9a-f]{16})-((old-)?(.*))$")
 _MAGIC = {"exr": (b"\x76\x2f\x31\x01",), "npz": (b"PK\x03\x04", b"PK\x05\x06"), "png": (b"\x89PNG\r\n\x1a\n",)}
 _PLAIN = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.+-]*$")
 
@@ -129,30 +139,91 @@ def sweep(directory: str) -> list[str]:
         names = os.listdir(directory)
     except OSError:
         return done
+    key = _key()
+    if key is None:
+        return done
     for n in names:
         m = _TMP.match(n)
-        if not m or _pid_alive(int(m.group(1))):
+        if not m or not hmac.compare_digest(m.group(3), _seal(key, int(m.group(1)), m.group(2), m.group(4))) \
+                or _pid_alive(int(m.group(1))):
             continue
         p = os.path.join(directory, n)
+        aside, name = bool(m.group(5)), m.group(6)
         try:
-            if m.group(2) and m.group(3) and not os.path.lexists(os.path.join(directory, m.group(3))):
-                os.rename(p, os.path.join(directory, m.group(3)))
+            if aside and name and not os.path.lexists(os.path.join(directory, name)):
+                os.rename(p, os.path.join(directory, name))
             else:
-                _remove(p, set_aside=bool(m.group(2)))
+                _remove(p, set_aside=aside)
             done.append(n)
         except OSError:
             pass
     return done
 
 
-def _tmp_path(dest: str, tag: str = "") -> str:
+_KEYS: dict = {}
+
+
+def _key() -> bytes | None:
+    """The private key sealing this user's temporaries (made once, atomically, mode 0600); None
+    when the cache folder cannot hold it (then temporaries carry a random seal and are never swept)."""
+    root = cache_root()
+    if root is None:
+        return None
+    path = os.path.join(str(root), KEY)
+    if path in _KEYS:
+        return _KEYS[path]
+    key = None
+    try:
+        if not os.path.lexists(path):
+            tmp = f"{path}.{os.getpid()}-{secrets.token_hex(4)}"
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
+            try:
+                os.write(fd, secrets.token_bytes(32))
+            finally:
+                os.close(fd)
+            try:
+                os.link(tmp, path)     # never replaces a key another process made meanwhile
+            except FileExistsError:
+                pass
+            finally:
+                os.unlink(tmp)
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW)
+        try:
+            st = os.fstat(fd)
+            if stat.S_ISREG(st.st_mode) and not st.st_mode & 0o077:
+                key = os.read(fd, 33)
+        finally:
+            os.close(fd)
+    except OSError:
+        key = None
+    key = key if key is not None and len(key) == 32 else None
+    _KEYS[path] = key
+    return key
+
+
+def _seal(key: bytes | None, pid: int, nonce: str, name: str) -> str:
+    if key is None:
+        return secrets.token_hex(8)
+    return hmac.new(key, f"{pid}-{nonce}-{name}".encode("utf-8", "surrogateescape"), hashlib.sha256).hexdigest()[:16]
+
+
+def _tmp_path(dest: str, tag: str = "", pid: int | None = None) -> str:
+    """A sealed temporary beside ``dest`` (``tag`` ``"old-"`` for a folder set aside)."""
     base = os.path.basename(dest)
     if len(base) > 120:
         base = base[-120:]
-    return os.path.join(os.path.dirname(dest), f"{PREFIX}{os.getpid()}-{secrets.token_hex(4)}-{tag}{base}")
+    pid = os.getpid() if pid is None else pid
+    nonce = secrets.token_hex(4)
+    name = f"{tag}{base}"
+    return os.path.join(os.path.dirname(dest), f"{PREFIX}{pid}-{nonce}-{_seal(_key(), pid, nonce, name)}-{name}")
 
 
 # -- the checks --------------------------------------------------------------------------
+def _not_temporary(dest: str) -> None:
+    if os.path.basename(dest).startswith(PREFIX):
+        raise LfsimError(f"{dest}: names starting with {PREFIX!r} are lfsim's temporaries; choose another name")
+
+
 def _real(p: str) -> str:
     return os.path.realpath(os.path.abspath(p))
 
@@ -209,6 +280,7 @@ def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, ki
     except FileNotFoundError:
         raise LfsimError("the working directory no longer exists; change to an existing folder") from None
     dest = os.path.abspath(os.fspath(dest))
+    _not_temporary(dest)
     real = _real(dest)
     if _protected(real):
         raise LfsimError(f"{dest}: is the working directory, one of its parents or the home folder; "
@@ -506,6 +578,7 @@ def make_folder(dest, *, force: bool = False, inputs=(), own=()) -> str:
     empty, when lfsim made it (its stamp), or when it holds nothing but the names in ``own``
     (what the command writes); a user's folder with other files in it is refused."""
     dest = os.path.abspath(os.fspath(dest))
+    _not_temporary(dest)
     real = _real(dest)
     if os.path.lexists(dest) and os.path.islink(dest):
         raise LfsimError(f"{dest}: is a symbolic link; choose a real folder")

@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -160,11 +161,11 @@ def test_kill_9_mid_write_leaves_nothing_after_the_next_run(ws):
 
 
 def test_an_interrupted_forced_replacement_gives_the_old_folder_back(ws):
-    from lfsim.output import PREFIX, sweep
+    from lfsim.output import _tmp_path, sweep
 
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
-    aside = ws / f"{PREFIX}{dead.pid}-00ff-old-mine"
+    aside = Path(_tmp_path(str(ws / "mine"), "old-", pid=dead.pid))
     aside.mkdir()
     (aside / "capture.json").write_text("{}")
     sweep(str(ws))
@@ -271,7 +272,7 @@ def test_files_a_user_added_to_an_lfsim_folder_are_never_removed(ws, capsys, mon
     (ws / "out" / "sub").rmdir()
     assert main(["capture", *LF, "-o", "out", "--force"]) == 0          # clean again: replaced
     # a set-aside copy (a dead run's "old-" temporary) that holds a user's file survives the sweep
-    old = ws / ".tmp-lfsim-999999999-abcd-old-out2"
+    old = Path(O._tmp_path(str(ws / "out2"), "old-", pid=999999999))
     _sh.copytree(ws / "out", old)
     (old / "notes.txt").write_text("mine")
     (ws / "out2").mkdir()
@@ -290,3 +291,37 @@ def test_files_a_user_added_to_an_lfsim_folder_are_never_removed(ws, capsys, mon
     with pytest.raises(LfsimError, match="No space left"):
         O.claim_folder(str(ws / "ws3"), "report.json")
     assert not (ws / "ws3").exists()
+
+
+def test_only_temporaries_lfsim_sealed_are_swept(ws, capsys):
+    """A dead run's temporary goes only when its seal proves lfsim made it: a user's file or
+    folder named like one survives every write beside it, and an output name in the
+    temporary namespace is refused before any work."""
+    from lfsim import output as O
+
+    assert main(["capture", *LF, "-o", "out"]) == 0
+    mine = ws / "out2" / ".tmp-lfsim-4000000-cafe-notes.txt"
+    mine.parent.mkdir()
+    mine.write_text("data")
+    forged = ws / "out2" / f".tmp-lfsim-4000001-0000cafe-{'0' * 16}-r.exr"   # the right shape, no seal
+    forged.write_text("data")
+    sealed = Path(O._tmp_path(str(ws / "out2" / "r.exr"), pid=999999999))   # lfsim's own, of a dead run
+    sealed.write_bytes(b"partial")
+    assert main(["reconstruct", "cap0", "dct", "--method", "no-angle", "-o", "out2/r.exr"]) == 0
+    assert mine.read_text() == "data" and forged.read_text() == "data" and not sealed.exists()
+    for name in (".tmp-lfsim-4000002-aa-mine.exr", f"{O.PREFIX}x.exr"):
+        assert_refused(ws, capsys, ["reconstruct", "cap0", "dct", "--method", "no-angle", "-o", f"out2/{name}"],
+                       "lfsim's temporaries")
+    assert_refused(ws, capsys, ["capture", *LF, "-o", f"{O.PREFIX}1-2-old-cap"], "lfsim's temporaries")
+    assert mine.read_text() == "data"
+
+
+def test_without_a_key_nothing_is_swept(ws, monkeypatch):
+    """No usable key (a cache folder that cannot hold it): temporaries still work, none is removed."""
+    from lfsim import output as O
+
+    monkeypatch.setattr(O, "_key", lambda: None)
+    t = Path(O._tmp_path(str(ws / "x.exr"), pid=999999999))
+    t.write_text("x")
+    assert O.sweep(str(ws)) == [] and t.exists()
+    assert O.write_text(str(ws / "y.txt"), "y") and (ws / "y.txt").read_text() == "y"
