@@ -425,7 +425,44 @@ class DualLayer(MaskAtOffset):
         return PixelwiseOperator((M * a[:, :, None, None])[None] / (V * U), per, self.label())
 
 
-KINDS = {c.kind: c for c in (MaskAtOffset, CodedAperture, Lenslet, CodedLenslet, DualLayer)}
+@dataclass(frozen=True)
+class IdealPerView(CameraDesign):
+    """The reference ceiling: an independent random code for every pixel *and* every view,
+    ``phi_j(x) = c_j(x mod T) / (V U)`` with ``c`` i.i.d. uniform of mean ``transmission``.
+
+    No single attenuating layer can make it (a mask at an offset ties the views' codes together:
+    view ``j`` sees the same mask shifted by ``s r_j``); it is what a physically unconstrained
+    per-ray modulator offers, and what learned end-to-end methods such as the deep unrolling of
+    Le Guludec and Guillemot (2022) assume.  Beside the ``random`` mask it shows what the
+    shifted-mask constraint costs.  Tiled with period ``T x T`` (each shot its own codes), so a
+    reconstruction meets ``T x T`` distinct patch matrices, like a tiled mask's.  Simulated
+    only: it has no physical layout to render."""
+
+    kind: ClassVar[str] = "ideal-per-view"
+    transmission: float = 0.5
+    tile: int = 11
+
+    def __post_init__(self):
+        super().__post_init__()
+        P.check_tau(self.transmission)
+        if int(self.tile) != self.tile or self.tile < 1:
+            raise LfsimError(f"{self.kind}: tile must be a positive integer, got {self.tile}")
+
+    def physical_layout(self, cam: dict) -> dict:
+        raise LfsimError(f"{self.kind}: a per-ray code has no physical layout (one attenuating layer cannot "
+                         "code each view independently); simulate it with 'lfsim capture'")
+
+    def _build_shot(self, shape, k):
+        V, U, H, W = shape
+        T = int(self.tile)
+        code = P.random_uniform((V * U * T, T), self.transmission, np.random.default_rng([self.seed, k, 11]))
+        code = code.reshape(V, U, T, T)
+        w = np.tile(code, (1, 1, H // T + 1, W // T + 1))[:, :, :H, :W] / (V * U)
+        return PixelwiseOperator(np.ascontiguousarray(w, np.float32)[None], (T, T),
+                                 self.label())
+
+
+KINDS = {c.kind: c for c in (MaskAtOffset, CodedAperture, Lenslet, CodedLenslet, DualLayer, IdealPerView)}
 
 #: one default instance per design name (the paper's Fig. 8 and the broadband codes of Fig. 6)
 CATALOGUE: dict[str, CameraDesign] = {
@@ -440,6 +477,7 @@ CATALOGUE: dict[str, CameraDesign] = {
     "lenslet": Lenslet(),
     "coded-lenslet": CodedLenslet(),
     "dual-layer": DualLayer(),
+    "ideal-per-view": IdealPerView(),
 }
 
 DESCRIPTIONS = {
@@ -454,6 +492,7 @@ DESCRIPTIONS = {
     "lenslet": "lenslet array, p_v x p_v pixels per lenslet",
     "coded-lenslet": "lenslet array with randomly coded pixels",
     "dual-layer": "coded aperture x random mask at offset (Xu & Lam 2012)",
+    "ideal-per-view": "reference ceiling: independent random code per pixel and view (no physical layout)",
     "optimised": "mask at offset with an optimised tile (needs --mask mask.npz)",
     "custom": "mask at offset with a user tile (needs --mask FILE)",
 }

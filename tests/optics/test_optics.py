@@ -358,3 +358,23 @@ def test_transmission_is_refused_beyond_the_memory_available(monkeypatch):
     assert 0.4 < d.tau(views=5) < 0.6
     with pytest.raises(LfsimError, match="needs about"):
         d.tau(views=64)
+
+
+def test_ideal_per_view_codes_each_view_independently():
+    """The reference ceiling: no view's code is a shift of another's (a mask at an offset's are),
+    each shot has its own codes, the mean transmission is the one asked for, and it has no
+    physical layout to render."""
+    from lfsim.errors import LfsimError
+
+    d = get_design("ideal-per-view", shots=2)
+    w = d.build((3, 3, 22, 22)).weights * 9          # (S, V, U, H, W) codes in [0, 1]
+    a, b = w[0, 0, 0], w[0, 1, 1]
+    best = max(np.corrcoef(a.ravel(), np.roll(b, (dy, dx), (0, 1)).ravel())[0, 1]
+               for dy in range(-3, 4) for dx in range(-3, 4))
+    assert best < 0.5                                  # no shift of one view's code gives another's
+    m = get_design("random").build((3, 3, 22, 22)).weights[0] * 9
+    assert np.allclose(m[0, 0, :, 1:], m[0, 1, :, :-1])  # a mask at s = 0.5: the views' codes are shifts
+    assert not np.allclose(w[0], w[1])
+    assert abs(w.mean() - 0.5) < 0.05
+    with pytest.raises(LfsimError, match="no physical layout"):
+        d.physical_layout({"aperture": 0.02, "views": 3, "footprint": 1e-4, "focus": 1.0})
