@@ -118,26 +118,59 @@ class ShearedPrior:
                    float(header["rho"]), lp, meta)
 
 
-def autocovariance(img: np.ndarray, lag: int, highpass: float) -> np.ndarray:
-    """Normalised autocovariance (2 lag + 1, 2 lag + 1) of a 2D image after removing its local
-    mean (Gaussian of sigma ``highpass``); unbiased (divided by the overlap count)."""
+def autocovariance(img: np.ndarray, lag: int, highpass: float, noise_var: float = 0.0) -> np.ndarray:
+    """Normalised autocovariance (2 lag + 1, 2 lag + 1) of a 2D image's texture, positive
+    semi-definite by construction.
+
+    The estimate is the inverse Fourier transform of a spectrum that is non-negative at every
+    frequency: the Hann-tapered periodogram of the mean-removed image, zero-padded so that all
+    lags ``-(N-1) .. N-1`` are linear (no periodic wrap), minus the white floor of the image's
+    own noise (``noise_var``, per-pixel variance; what remains is clipped at zero, which keeps
+    it a power spectrum), times ``|1 - G_hp|^2``, the removal of the local mean by a Gaussian of
+    sigma ``highpass`` (the window mean has its own flat prior).  No sample autocovariance is
+    truncated or clipped on the way, so no spurious fine-scale power appears: that power would
+    be expected at full strength by the disparity-0 class and not by a sheared one, and would
+    bias the evidence away from the focal plane.
+
+    Parameters
+    ----------
+    img : ndarray of shape (H, W)
+    lag : int
+        Lags ``-lag .. lag`` are returned (``lag <= min(H, W) - 1``).
+    highpass : float
+        Sigma (px) of the local-mean removal; ``inf`` keeps only the global mean removed.
+    noise_var : float
+        Variance of white noise in ``img`` (subtracted from the periodogram).
+    """
     x = np.asarray(img, np.float64)
     if x.ndim != 2:
         raise LfsimError(f"autocovariance: expected a 2D image, got shape {x.shape}")
-    x = x - gaussian_filter(x, highpass, mode="reflect")
     H, W = x.shape
-    if 2 * lag + 1 > min(H, W):
-        raise LfsimError(f"autocovariance: lag {lag} needs an image of at least {2 * lag + 1} px, got {W}x{H}")
-    F = np.fft.rfft2(x, s=(2 * H, 2 * W))
-    ac = np.fft.irfft2(np.abs(F) ** 2, s=(2 * H, 2 * W))
-    one = np.fft.rfft2(np.ones_like(x), s=(2 * H, 2 * W))
-    cnt = np.fft.irfft2(np.abs(one) ** 2, s=(2 * H, 2 * W))
-    ac = np.fft.fftshift(ac / np.maximum(cnt, 1.0))
-    R = ac[H - lag:H + lag + 1, W - lag:W + lag + 1]
+    if not 0 <= lag <= min(H, W) - 1:
+        raise LfsimError(f"autocovariance: lag {lag} needs an image of at least {lag + 1} px, got {W}x{H}")
+    if not (highpass > 0 and np.isfinite(noise_var) and noise_var >= 0):
+        raise LfsimError(f"autocovariance: highpass must be > 0 and noise_var finite and >= 0, got "
+                         f"{highpass}, {noise_var}")
+    taper = np.outer(np.hanning(H + 2)[1:-1], np.hanning(W + 2)[1:-1])
+    x = (x - (taper * x).sum() / taper.sum()) * taper
+    Ny, Nx = 2 * H - 1, 2 * W - 1
+    P = np.abs(np.fft.rfft2(x, s=(Ny, Nx))) ** 2 / (taper ** 2).sum()
+    P = np.maximum(P - float(noise_var), 0.0)
+    ky = 2 * np.pi * np.fft.fftfreq(Ny)[:, None]
+    kx = 2 * np.pi * np.fft.rfftfreq(Nx)[None, :]
+    if np.isfinite(highpass):
+        P *= (1.0 - np.exp(-0.5 * (ky ** 2 + kx ** 2) * float(highpass) ** 2)) ** 2
+    ac = np.fft.fftshift(np.fft.irfft2(P, s=(Ny, Nx)))
+    R = ac[H - 1 - lag:H + lag, W - 1 - lag:W + lag]
     R = 0.5 * (R + R[::-1, ::-1])
-    if not R[lag, lag] > 0:
-        raise LfsimError("autocovariance: the image has no texture (zero variance after the local mean)")
+    if not R[lag, lag] > 1e-30 * max(float(np.abs(x).max()) ** 2, 1e-300):
+        raise LfsimError("autocovariance: the image has no texture (zero variance after the local mean"
+                         + (" and the noise floor)" if noise_var > 0 else ")"))
     return R / R[lag, lag]
+
+
+#: the widest lag a texture autocovariance keeps (beyond it the high-passed texture has decayed)
+MAX_LAG = 48
 
 
 def prior_lag(patch: int, views: int, disparities) -> int:
@@ -147,37 +180,65 @@ def prior_lag(patch: int, views: int, disparities) -> int:
 
 def fit_disparities(disparities, patch: int, views: int, side: int) -> np.ndarray:
     """The classes of ``disparities`` whose autocovariance lags fit an image of ``side`` px
-    (``2 lag + 1 <= side``); raises when not even disparity 0 fits."""
+    (``lag <= side - 1``); raises when not even disparity 0 fits."""
     d = np.asarray(disparities, np.float64)
-    room = (side - 1) // 2 - (patch - 1) - 2
+    room = (side - 1) - (patch - 1) - 2
     if room < 0:
         raise LfsimError(f"sheared prior: a {side} px image is too small for {patch} px windows "
-                         f"(needs at least {2 * (patch + 1) + 1} px)")
+                         f"(needs at least {patch + 2} px)")
     return d[np.ceil((views - 1) * np.abs(d)) <= room]
 
 
-def _spectrum(R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Non-negative Fourier weights of ``R`` on its (2L+1)^2 grid and their frequencies."""
+def texture_lag(patch: int, views: int, disparities, side: int) -> int:
+    """The lags a texture autocovariance keeps: what the classes need (:func:`prior_lag`), and at
+    least :data:`MAX_LAG` where the image allows, so that its Fourier series (:func:`_spectrum`)
+    neither truncates nor wraps a texture that has not decayed."""
+    return int(min(side - 1, max(prior_lag(patch, views, disparities), MAX_LAG)))
+
+
+#: regulariser of the view-average deblurring of a capture's texture spectrum
+DEBLUR_EPS = 0.01
+
+
+def view_blur(k: np.ndarray, delta: float, views: int) -> np.ndarray:
+    """``B_delta(k) = mean_v exp(i k delta r_v)`` (real: the offsets are symmetric), the blur that
+    averaging ``views`` views of a plane at disparity ``delta`` applies along one axis."""
+    r = np.arange(views) - (views - 1) / 2
+    return np.cos(np.outer(k, delta * r)).mean(axis=1)
+
+
+def _spectrum(R: np.ndarray, delta: float | None = None, views: tuple[int, int] | None = None):
+    """Non-negative Fourier weights of ``R`` on its (2L+1)^2 grid and their frequencies.
+
+    With ``delta`` and ``views`` the weights are those of the *sharp* texture under the
+    hypothesis that ``R`` was measured on the view average of a plane at disparity ``delta``
+    (the no-angle image): ``S (|B|^2 + eps) / (|B|^4 + eps)`` with ``B`` the view-average blur
+    (:func:`view_blur`, :data:`DEBLUR_EPS`), a regularised inverse of ``S |B|^2``."""
     N = R.shape[0]
     L = (N - 1) // 2
     S = np.real(np.fft.fft2(np.fft.ifftshift(R)))  # R is symmetric: a real spectrum
     S = np.maximum(S, 0.0)
     S = S / max(S.sum(), 1e-300) * R[L, L]  # the clipped series keeps R's value at lag 0
     k = 2 * np.pi * np.fft.fftfreq(N)
+    if delta is not None and views is not None and delta != 0:
+        B2 = np.outer(view_blur(k, delta, views[0]) ** 2, view_blur(k, delta, views[1]) ** 2)
+        S = S * (B2 + DEBLUR_EPS) / (B2 * B2 + DEBLUR_EPS)
     return S, k, L
 
 
-def sheared_covariance(R: np.ndarray, p: int, V: int, U: int, delta: float) -> np.ndarray:
+def sheared_covariance(R: np.ndarray, p: int, V: int, U: int, delta: float, deblur: bool = False) -> np.ndarray:
     """``Sigma_delta`` (n, n), ``n = p p V U``, rows ordered (py, px, v, u): the covariance of a
     texture with autocovariance ``R`` seen through ``V x U`` views at disparity ``delta``.
 
     The lag between samples ``(y, j)`` and ``(x, k)`` is ``y - x + delta (r_j - r_k)``: only
     ``(2V-1)(2U-1)`` view differences and ``(2p-1)^2`` pixel differences occur.  ``R`` is
-    evaluated at those (fractional) lags by its Fourier series with the negative spectral
-    weights of the sampled ``R`` clipped to zero, so every ``Sigma_delta`` is positive
-    semi-definite (Bochner); plain spline interpolation is not, and a non-PSD covariance makes
-    spurious near-zero-variance directions that the evidence then rewards."""
-    S, k, L = _spectrum(np.asarray(R, np.float64))
+    evaluated at those (fractional) lags by its Fourier series (non-negative weights, so every
+    ``Sigma_delta`` is positive semi-definite by Bochner's theorem; plain spline interpolation
+    is not, and a non-PSD covariance makes spurious near-zero-variance directions that the
+    evidence then rewards).  ``deblur``: ``R`` was measured on the view average (a capture's
+    no-angle image), so under disparity ``delta`` the texture is the sharper one of
+    :func:`_spectrum`."""
+    S, k, L = _spectrum(np.asarray(R, np.float64), delta if deblur else None, (V, U))
     dv = np.arange(-(V - 1), V, dtype=np.float64)
     du = np.arange(-(U - 1), U, dtype=np.float64)
     lag = np.arange(-(p - 1), p, dtype=np.float64)
@@ -266,8 +327,9 @@ def train_sheared_prior(lightfields, patch: int = 7, disparities=None, scales=No
     disp = default_disparities() if disparities is None else np.asarray(disparities, np.float64)
     sc = np.geomspace(1e-6, 0.1, 16) if scales is None else np.asarray(scales, np.float64)
     V = lfs[0].shape[0]
-    disp = fit_disparities(disp, patch, V, min(min(a.shape[2:4]) for a in lfs))
-    L = prior_lag(patch, V, disp)
+    side = min(min(a.shape[2:4]) for a in lfs)
+    disp = fit_disparities(disp, patch, V, side)
+    L = texture_lag(patch, V, disp, side)
     hp = float(patch if highpass is None else highpass)
     Rs, rhos = [], []
     hist = np.zeros(len(disp))
@@ -310,13 +372,17 @@ def train_sheared_prior(lightfields, patch: int = 7, disparities=None, scales=No
 
 
 def capture_prior(image: np.ndarray, patch: int = 7, views: int = 5, disparities=None, scales=None,
-                  rho: float = 0.06, highpass: float | None = None) -> ShearedPrior:
+                  rho: float = 0.06, highpass: float | None = None, noise_var: float = 0.0) -> ShearedPrior:
     """A prior from one 2D image alone (the no-angle image of a capture): its own texture
-    statistics, uniform ``p(delta)`` and a stated ``rho``.  No training data; the pixel scale
-    is the capture's own."""
+    statistics (its noise floor ``noise_var`` removed; marked ``blurred``: the no-angle image
+    is a view average, so each disparity class deblurs them, :func:`sheared_covariance`),
+    uniform ``p(delta)`` and a stated ``rho``.  No training data; the pixel scale is the
+    capture's own."""
     disp = default_disparities() if disparities is None else np.asarray(disparities, np.float64)
-    disp = fit_disparities(disp, patch, views, min(np.shape(image)))
+    side = min(np.shape(image))
+    disp = fit_disparities(disp, patch, views, side)
     sc = np.geomspace(1e-6, 0.1, 16) if scales is None else np.asarray(scales, np.float64)
     hp = float(patch if highpass is None else highpass)
-    R = autocovariance(image, prior_lag(patch, views, disp), hp)
-    return ShearedPrior(R, int(patch), disp, sc, float(rho), None, {"source": "capture", "highpass": hp})
+    R = autocovariance(image, texture_lag(patch, views, disp, side), hp, noise_var)
+    return ShearedPrior(R, int(patch), disp, sc, float(rho), None,
+                        {"source": "capture", "highpass": hp, "blurred": True})

@@ -448,6 +448,9 @@ class IdealPerView(CameraDesign):
         if int(self.tile) != self.tile or self.tile < 1:
             raise LfsimError(f"{self.kind}: tile must be a positive integer, got {self.tile}")
 
+    #: no layer of real optics codes each view independently: simulated only
+    physical = False
+
     def physical_layout(self, cam: dict) -> dict:
         raise LfsimError(f"{self.kind}: a per-ray code has no physical layout (one attenuating layer cannot "
                          "code each view independently); simulate it with 'lfsim capture'")

@@ -262,7 +262,8 @@ def _other_method(capture, dictionary, method, stride, progress, clip=True, **kw
             if prior is None:
                 raise LfsimError("reconstruct: method 'sheared' needs a dictionary file with a sheared prior "
                                  "(lfsim learn writes one); 'sheared-capture' needs none")
-        allowed = {"mode", "adapt", "hold_mean", "noise", "key_chunk", "min_weight", "oracle_disparity", "pool"}
+        allowed = {"mode", "adapt", "hold_mean", "noise", "key_chunk", "min_weight", "oracle_disparity", "pool",
+                   "still", "temper", "decoys", "alpha", "region"}
         bad = set(kw) - allowed
         if bad:
             raise LfsimError(f"reconstruct: method {method!r} takes no option(s) {', '.join(sorted(bad))}")
@@ -275,9 +276,11 @@ def _other_method(capture, dictionary, method, stride, progress, clip=True, **kw
     dt = time.perf_counter() - t0
     report = {"method": method, "stride": int(stride), "time_total_s": dt, "time_solve_s": dt, "time_merge_s": 0.0,
               "shots": int(images.shape[0]), "channels": int(images.shape[-1]),
-              **{k: v for k, v in info.items() if k not in ("disparity", "positions")}}
+              **{k: v for k, v in info.items() if k not in ("disparity", "positions", "p_parallax")}}
     if "disparity" in info:
         d = info["disparity"]
+        if info.get("p_parallax") is not None:
+            report["parallax_fraction"] = float((info["p_parallax"] > 0.5).mean())
         report["disparity_px_per_view"] = {"median": float(np.median(d)), "p2": float(np.percentile(d, 2)),
                                            "p98": float(np.percentile(d, 98))}
     geo = Geometry(source={"reconstruction": {"method": method, "stride": int(stride)},

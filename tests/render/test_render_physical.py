@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from lfsim.errors import LfsimError
 from lfsim.optics.designs import CATALOGUE, MaskAtOffset, get_design
 from lfsim.render import render_capture, render_lightfield
 
@@ -47,7 +48,17 @@ def test_aligned_capture_agrees_within_monte_carlo_error_falling_as_inverse_sqrt
     assert 3.3 < e4 / e64 < 4.8
 
 
-@pytest.mark.parametrize("name", sorted(CATALOGUE))
+PHYSICAL = sorted(n for n in CATALOGUE if getattr(get_design(n), "physical", True))
+
+
+def test_a_design_without_optics_is_refused_by_the_renderer(reference):
+    """``ideal-per-view`` is a reference ceiling with no physical layout: rendering it is a clear error."""
+    assert "ideal-per-view" not in PHYSICAL
+    with pytest.raises(LfsimError, match="no physical layout"):
+        _errors(get_design("ideal-per-view"), reference[0], 4)
+
+
+@pytest.mark.parametrize("name", PHYSICAL)
 def test_every_design_renders_physically_and_matches_its_operator(name, reference):
     """Point aperture: for every (aligned) catalogue design the capture is Phi l up to MC error."""
     d = get_design(name)

@@ -74,20 +74,77 @@ def test_planted_parallax_is_recovered(delta, rng):
     assert np.sign(np.median(info["disparity"])) == np.sign(delta)
 
 
-def test_no_parallax_is_not_invented_on_fine_texture(rng):
-    """A plane at the focal plane with fine texture: the pooled evidence settles on disparity 0
-    and the result matches the no-angle photo (smoother textures at disparity 0 are a known
-    failure: the evidence then prefers about +0.5 px/view, see the README)."""
-    gt = lambertian(rng, 0.0, smooth=0.5)
-    cap = _capture(gt)
-    pr = capture_prior(view_mean(cap.operator, cap.images)[..., 0], patch=5, disparities=DISP)
-    rec, info = reconstruct_sheared(cap, pr, stride=2)
-    base = lf_scores(gt, no_angle(cap.operator, cap.images), 5)["psnr_y_mean_views"]
-    assert lf_scores(gt, rec, 5)["psnr_y_mean_views"] > base - 0.3
-    assert abs(np.median(info["disparity"])) < 0.1
-    # a patch alone cannot tell small disparities apart: without pooling parallax is invented
-    rec0, _ = reconstruct_sheared(cap, pr, stride=2, pool=0)
-    assert lf_scores(gt, rec0, 5)["psnr_y_mean_views"] < base - 3
+def _plane(delta, smooth, n=56, V=5, seed=0):
+    """A fronto-parallel Gaussian-noise texture at disparity ``delta`` px per view step, each
+    view an exact (Fourier) shift of one periodic texture."""
+    r = np.random.default_rng(seed)
+    t = gaussian_filter(r.standard_normal((n, n)), smooth, mode="wrap")
+    t = np.clip(0.5 + 0.12 * t / t.std(), 0.02, None)
+    k = np.fft.fftfreq(n)
+    T = np.fft.fft2(t)
+    lf = np.empty((V, V, n, n, 1), np.float32)
+    for v in range(V):
+        for u in range(V):
+            ph = np.exp(2j * np.pi * delta * ((v - V // 2) * k[:, None] + (u - V // 2) * k[None, :]))
+            lf[v, u, :, :, 0] = np.real(np.fft.ifft2(T * ph))
+    return lf
+
+
+def _plane_case(delta, smooth, design="random", noise=0.002):
+    gt = _plane(delta, smooth)
+    cap = simulate_capture(LightField(gt), get_design(design, shear=0.5), SensorModel(read_noise=noise), 0)
+    rec, info = reconstruct_sheared(cap, None)
+    photo = min(lf_scores(gt, no_angle(cap.operator, cap.images), 7)["psnr_y_mean_views"], 60.0)
+    got = min(lf_scores(gt, rec, 7)["psnr_y_mean_views"], 60.0)  # above 60 dB both are exact
+    sel = info["p_parallax"] > 0.5
+    d = np.median(info["disparity"][sel]) if sel.any() else 0.0
+    return got, photo, d, sel.mean(), info
+
+
+@pytest.mark.parametrize("smooth", [1.0, 4.0])
+def test_a_plane_without_parallax_stays_the_photo(smooth):
+    """At the focal plane the decoy-calibrated test keeps the photo's hypothesis: the result is
+    the photo, whatever the texture (the uncalibrated evidence invents parallax here)."""
+    got, photo, d, frac, info = _plane_case(0.0, smooth)
+    assert got >= photo - 0.1 and frac < 0.02
+    assert abs(np.median(info["disparity"])) < 0.05
+
+
+@pytest.mark.parametrize("delta,smooth", [(0.5, 1.0), (-1.0, 1.0), (-0.5, 4.0), (1.0, 4.0)])
+def test_a_plane_with_parallax_is_found(delta, smooth):
+    got, photo, d, frac, _ = _plane_case(delta, smooth)
+    assert frac > 0.5, "the test found no parallax"
+    assert d == pytest.approx(delta, abs=0.1)
+    assert got > photo + 3.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("noise", [0.0, 0.002])
+@pytest.mark.parametrize("design", ["random", "random-binary", "mura"])
+@pytest.mark.parametrize("smooth", [1.0, 4.0])
+def test_planted_planes_every_mask_and_noise(design, smooth, noise):
+    """The planted-plane grid: never below the photo at disparity 0, found with a gain of
+    3 dB at 0.5 and 1 px/view (2 px/view on fine texture is not reliably found: see README)."""
+    got, photo, d, frac, _ = _plane_case(0.0, smooth, design, noise)
+    assert got >= photo - 0.1
+    for delta in (0.5, -0.5, 1.0, -1.0):
+        got, photo, d, frac, _ = _plane_case(delta, smooth, design, noise)
+        assert got > photo + 3.0, (delta, got, photo)
+        assert d == pytest.approx(delta, abs=0.1), (delta, d)
+
+
+def test_without_the_test_the_evidence_invents_parallax():
+    """What the calibration protects against: with no decoys (``decoys=0``) the uncalibrated
+    evidence of a sharp, high-contrast texture at the focal plane prefers some parallax."""
+    r = np.random.default_rng(3)
+    t = np.clip(0.05 + (r.random((56, 56)) < 0.08) * 0.8, 0, 1)  # sparse bright dots: not Gaussian
+    gt = np.broadcast_to(t[None, None, :, :, None], (5, 5, 56, 56, 1)).astype(np.float32)
+    cap = simulate_capture(LightField(gt), get_design("random", shear=0.5), SensorModel(read_noise=0.002), 0)
+    photo = lf_scores(gt, no_angle(cap.operator, cap.images), 7)["psnr_y_mean_views"]
+    rec, _ = reconstruct_sheared(cap, None)
+    rec0, _ = reconstruct_sheared(cap, None, decoys=0)
+    assert lf_scores(gt, rec, 7)["psnr_y_mean_views"] >= photo - 0.1
+    assert lf_scores(gt, rec0, 7)["psnr_y_mean_views"] < lf_scores(gt, rec, 7)["psnr_y_mean_views"] - 1.0
 
 
 def test_the_result_explains_the_coded_image(rng):
@@ -144,7 +201,7 @@ def test_methods_and_bad_input(rng):
     with pytest.raises(LfsimError, match="mode"):
         reconstruct_sheared(cap, None, mode="best")
     with pytest.raises(LfsimError, match="too small"):
-        fit_disparities(DISP, 7, 5, 10)
+        fit_disparities(DISP, 7, 5, 8)
     with pytest.raises(LfsimError, match="R must be square"):
         ShearedPrior(np.ones((4, 4)), 5, DISP, [1e-3], 0.05)
     with pytest.raises(LfsimError, match="no texture"):
