@@ -1,7 +1,8 @@
 """Where does a coded camera beat a conventional photo?  The break-even map.
 
 For each design (lenslet, coded aperture, URA, MURA, random mask, optimised mask, dual layer,
-open), 1, 2 and 5 shots, and scenes with controlled parallax -- rendered ``training`` scenes
+the ``ideal-per-view`` reference ceiling -- an independent code per pixel and view, what no
+single shifted mask can do -- and open), 1, 2 and 5 shots, and scenes with controlled parallax -- rendered ``training`` scenes
 (procedural textures) whose planes span +-D px per view step, D = 0, 0.5, 1, 2, 3, and the
 real light fields (held out: every prior here is learned from rendered scenes only) -- the
 capture is reconstructed by every method that applies:
@@ -35,11 +36,12 @@ import numpy as np
 
 from lfsim.study import Study, register
 
-DESIGNS = ("lenslet", "coded-aperture", "ura", "mura", "random", "optimised", "dual-layer", "open")
+DESIGNS = ("lenslet", "coded-aperture", "ura", "mura", "random", "optimised", "dual-layer", "ideal-per-view", "open")
 SHOTS = (1, 2, 5)
 DISPARITIES = (0.0, 0.5, 1.0, 2.0, 3.0)
 LABELS = {"lenslet": "lenslet", "coded-aperture": "coded aperture", "ura": "URA mask", "mura": "MURA mask",
-          "random": "random mask", "optimised": "optimised mask", "dual-layer": "dual layer", "open": "open (no code)"}
+          "random": "random mask", "optimised": "optimised mask", "dual-layer": "dual layer",
+          "ideal-per-view": "ideal per-view code (reference ceiling)", "open": "open (no code)"}
 NOISE = 0.002
 #: a design "beats the conventional photo" when a reconstruction (not its own no-angle image) gains this much
 WIN_DB = 0.5
