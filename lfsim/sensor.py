@@ -26,6 +26,9 @@ from .colour import ENCODINGS, encode_curve
 from .errors import LfsimError, check_array
 
 
+#: the largest read noise a sensor model takes, in units of its white level
+MAX_READ_NOISE = 1e3
+
 @dataclass(frozen=True)
 class SensorModel:
     """Sensor settings.
@@ -63,8 +66,9 @@ class SensorModel:
             raise LfsimError(f"sensor: exposure must be > 0, got {self.exposure}")
         if self.photons is not None and not (np.isfinite(self.photons) and 0 < self.photons <= 1e15):
             raise LfsimError(f"sensor: photons must lie in (0, 1e15], got {self.photons}")
-        if not (np.isfinite(self.read_noise) and self.read_noise >= 0):
-            raise LfsimError(f"sensor: read noise must be >= 0, got {self.read_noise}")
+        if not (np.isfinite(self.read_noise) and 0 <= self.read_noise <= MAX_READ_NOISE):
+            raise LfsimError(f"sensor: read noise must lie in [0, {MAX_READ_NOISE:g}] (units of the white level), "
+                             f"got {self.read_noise}")
         if self.bits is not None and not (int(self.bits) == self.bits and 1 <= self.bits <= 32):
             raise LfsimError(f"sensor: bits must be an integer in 1..32, got {self.bits}")
 

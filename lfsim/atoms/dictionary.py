@@ -27,6 +27,10 @@ FORMAT = "lfsim-dictionary/1"
 GENERIC_PRIOR = "generic (exponential correlation, disparity -1..1 px)"
 
 
+#: the least mean second moment per ray a stored prior may have (radiance is O(1) in lfsim's units)
+MIN_MOMENT = 1e-12
+
+
 def generic_moments(patch_shape, disparity=(-1.0, 1.0), rho: float = 0.85, mean_var: float = 0.1,
                     detail_var: float = 0.01, steps: int = 9) -> np.ndarray:
     """Second moments (n, n) of a generic light field patch prior: a constant term
@@ -93,6 +97,10 @@ class Dictionary:
             F = check_array(self.moments, "dictionary moments", 2)
             if F.shape[0] != A.shape[0] or F.shape[1] < 1:
                 raise LfsimError(f"dictionary: moments factor has shape {F.shape}, expected ({A.shape[0]}, r)")
+            power = float(np.square(F, dtype=np.float64).sum()) / F.shape[0]  # mean diagonal of F F^T
+            if not power > MIN_MOMENT:
+                raise LfsimError(f"dictionary: the stored second moments are degenerate (mean {power:.3g} per ray; "
+                                 f"a prior of radiance needs more than {MIN_MOMENT:g})")
             self.moments = np.ascontiguousarray(F, np.float32)
 
     @property
@@ -158,6 +166,8 @@ class Dictionary:
         try:
             z = np.load(path, allow_pickle=False)
             atoms, header = z["atoms"], json.loads(str(z["header"]))
+            if not isinstance(header, dict):
+                raise LfsimError(f"the header is a JSON {type(header).__name__}, not an object")
             moments = z["moments"] if "moments" in z.files else None
             sheared = ShearedPrior.from_arrays(z, header["sheared_prior"]) if "sheared_prior" in header else None
         except LfsimError as e:

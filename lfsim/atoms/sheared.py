@@ -75,6 +75,10 @@ class ShearedPrior:
         self.R = check_array(np.asarray(self.R, np.float64), "sheared prior R", 2)
         if self.R.shape[0] != self.R.shape[1] or self.R.shape[0] % 2 == 0:
             raise LfsimError(f"sheared prior: R must be square with odd side, got {self.R.shape}")
+        L = (self.R.shape[0] - 1) // 2
+        if not (abs(self.R[L, L] - 1.0) < 1e-6 and np.abs(self.R).max() <= 1.0 + 1e-6):
+            raise LfsimError(f"sheared prior: R is not a normalised autocovariance (R at lag 0 is {self.R[L, L]:.6g}, "
+                             f"must be 1, and |R| at most 1; max |R| {np.abs(self.R).max():.6g})")
         self.disparities = check_array(np.asarray(self.disparities, np.float64).ravel(), "sheared prior disparities")
         self.scales = check_array(np.asarray(self.scales, np.float64).ravel(), "sheared prior scales", nonneg=True)
         if self.disparities.size < 1 or self.scales.size < 1 or not (self.scales > 0).all():

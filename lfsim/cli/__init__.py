@@ -99,6 +99,7 @@ SHOTS = Number(int, 1, 64)
 TILE = Number(int, 1, MAX_TILE)     # a mask tile side in mask pixels
 POSITIVE = Number(float, 0, lo_open=True)
 NONNEG_REAL = Number(float, 0)
+NOISE = Number(float, 0, 1e3)       # read noise, units of the white level (lfsim.sensor.MAX_READ_NOISE)
 FRACTION = Number(float, 0, 1)
 TRANSMISSION = Number(float, 0.001, 1)
 SCALE = Number(float, 0, 16, lo_open=True)

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..capture import simulate_capture
 from ..errors import LfsimError
-from . import BITS, FRACTION, NONNEG_REAL, Number, PIXELS, POSITIVE, SCALE, SEED, SHOTS, TILE, TRANSMISSION, VIEWS, add_force
+from . import BITS, FRACTION, NOISE, Number, PIXELS, POSITIVE, SCALE, SEED, SHOTS, TILE, TRANSMISSION, VIEWS, add_force
 
 
 def _grid(s: str | None):
@@ -235,7 +235,13 @@ def cmd_info(a) -> int:
             raise LfsimError(f"{p}: not a readable npz file ({type(e).__name__})") from None
         print(f"npz {p}:")
         for k in z.files:
-            v = z[k]
+            try:
+                v = z[k]
+            except ValueError:  # object arrays would need pickle, which lfsim never loads
+                print(f"  {k}: object array (not read: it would need pickle)")
+                continue
+            except Exception as e:
+                raise LfsimError(f"{p}: entry {k!r} is not readable ({type(e).__name__})") from None
             print(f"  {k}: {v.dtype} {v.shape}" + (f" = {v.item()!s:.120}" if v.ndim == 0 else ""))
         return 0
     from ..io.exr import _read_channels
@@ -295,7 +301,7 @@ def register(sub) -> None:
     add_design_args(p)
     p.add_argument("--seed", type=SEED, default=0, help="seed of the sensor noise and random masks (default: %(default)s)")
     p.add_argument("--views", type=VIEWS, help="keep the central N x N views (default: all; 5 with --physical)")
-    p.add_argument("--noise", type=NONNEG_REAL, default=0.0,
+    p.add_argument("--noise", type=NOISE, default=0.0,
                    help="Gaussian read noise, normalised units (default: %(default)s)")
     p.add_argument("--photons", type=Number(float, 0, 1e15, lo_open=True), help="photo-electrons at full well, adds Poisson noise (default: none)")
     p.add_argument("--bits", type=BITS, help="ADC bits (default: no quantisation)")

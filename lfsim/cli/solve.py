@@ -6,7 +6,7 @@ import os
 
 from ..errors import LfsimError
 from ..output import write_json
-from . import COUNT, NONNEG, NONNEG_REAL, Number, PATCH, POSITIVE, SCALE, SEED, VIEWS, add_force
+from . import COUNT, NOISE, NONNEG, Number, PATCH, POSITIVE, SCALE, SEED, VIEWS, add_force
 from .core import add_import_args
 from ..sparse.coders import GREEDY, METHODS
 
@@ -180,7 +180,7 @@ def register(sub) -> None:
     p.add_argument("--patch", type=PATCH, default=7, help="patch size of an analytic basis (default: %(default)s)")
     p.add_argument("--views", type=VIEWS, default=5, help="keep the central N x N views (default: %(default)s)")
     p.add_argument("--scale", type=SCALE, help="resample the light field first (default: as stored)")
-    p.add_argument("--noise", type=NONNEG_REAL, default=0.0, help="Gaussian read noise, normalised units (default: %(default)s)")
+    p.add_argument("--noise", type=NOISE, default=0.0, help="Gaussian read noise, normalised units (default: %(default)s)")
     p.add_argument("--seed", type=SEED, default=0, help="seed of the noise and random masks (default: %(default)s)")
     p.add_argument("--border", type=NONNEG, help="pixels excluded from the scores (default: patch size)")
     p.add_argument("--json", help="write the report")

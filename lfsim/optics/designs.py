@@ -215,8 +215,9 @@ class MaskAtOffset(CameraDesign):
     def view_shift(self) -> float:
         if self.shear == 0:
             return 0.0
-        delta = self.aperture_cell if self.aperture_cell is not None else self.q / self.shear
-        return self.shear * delta / self.q
+        if self.aperture_cell is None:  # s (q / s) / q, without forming q / s (it overflows for tiny s)
+            return 1.0
+        return self.shear * self.aperture_cell / self.q
 
     @property
     def aligned(self) -> bool:

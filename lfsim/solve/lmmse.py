@@ -13,6 +13,7 @@ import numpy as np
 
 from ..atoms.patches import PatchGrid, SensorPatches, merge_mean
 from ..errors import LfsimError
+from ..sensor import MAX_READ_NOISE
 
 
 def ridge_reconstruct_lightfield(op, images: np.ndarray, X_train: np.ndarray | None, p: int, sigma: float = 0.01,
@@ -88,8 +89,16 @@ def noise_sigma(capture, floor: float = 1e-3) -> float:
     sensor metadata (read noise, shot noise at the mean signal, quantisation), at least
     ``floor`` times the mean image (a model-error allowance)."""
     sens = (capture.meta or {}).get("sensor") or {}
-    exp = float(sens.get("exposure") or 1.0)
-    var = float(sens.get("read_noise") or 0.0) ** 2
+    try:
+        exp = float(sens.get("exposure") or 1.0)
+        rn = float(sens.get("read_noise") or 0.0)
+    except (TypeError, ValueError):
+        raise LfsimError(f"capture: sensor exposure / read_noise are not numbers ({sens.get('exposure')!r}, "
+                         f"{sens.get('read_noise')!r})") from None
+    if not (np.isfinite(exp) and 0 < exp <= 1e6 and np.isfinite(rn) and 0 <= rn <= MAX_READ_NOISE):
+        raise LfsimError(f"capture: sensor exposure {exp:g} or read_noise {rn:g} out of range "
+                         f"((0, 1e6] and [0, {MAX_READ_NOISE:g}])")
+    var = rn ** 2
     if sens.get("bits"):
         var += (1.0 / (2 ** int(sens["bits"]) - 1)) ** 2 / 12
     mean = float(np.mean(capture.images))

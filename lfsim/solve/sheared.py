@@ -43,7 +43,7 @@ from scipy.ndimage import uniform_filter
 from threadpoolctl import threadpool_limits
 
 from ..atoms.patches import PatchGrid
-from ..atoms.sheared import ShearedPrior, autocovariance, capture_prior, sheared_covariance
+from ..atoms.sheared import ShearedPrior, autocovariance, capture_prior, prior_lag, sheared_covariance
 from ..errors import LfsimError, available_memory
 from .baselines import hold_view_mean, view_mean, view_mean_weights
 from .lmmse import noise_sigma
@@ -281,6 +281,10 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     p = prior.patch
     if p > min(H, W):
         raise LfsimError(f"sheared reconstruction: patch {p} larger than the {W}x{H} sensor")
+    need = prior_lag(p, max(V, U), prior.disparities)
+    if prior.lag < need:
+        raise LfsimError(f"sheared prior: R covers lags +-{prior.lag}; {p} px windows over {V}x{U} views with "
+                         f"disparities up to +-{np.abs(prior.disparities).max():g} px/view need +-{need}")
     grid = PatchGrid(H, W, p, int(stride))
     P, J = p * p, V * U
     n, m = P * J, S * P

@@ -45,6 +45,9 @@ CASES = [
     (["rig", "simulate", "cards", "--encoding", "gamma", "--gamma", "0", "-o", "rr"], "--gamma: must be a number > 0"),
     (["show-setup", "cards", "--window", "100000", "100000", "-o", "s.png"], "--window: must be"),
     (["evaluate", "lf.exr", "--border", "-5"], "--border: must be an integer >= 0"),
+    # extreme floats the arithmetic downstream cannot carry: refused where they enter
+    (["capture", *LF, "-o", "o", "--noise", "1e308"], "--noise: must be a number in [0, 1000"),
+    (["evaluate", "lf.exr", "--noise", "1e308"], "--noise: must be a number in [0, 1000"),
     (["rig", "compare", "cards", "dict.npz", "--border", "-5"], "--border: must be"),
     (["evaluate", "lf.exr", "--scale", "0"], "--scale: must be a number in (0, 16]"),
     # settings checked against the data

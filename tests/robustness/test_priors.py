@@ -1,0 +1,90 @@
+"""Priors are checked where they enter: a dictionary's stored second moments and a sheared
+prior's texture autocovariance must be finite, non-degenerate and the right size, or the load
+(or the reconstruction that would use them) is a one-line error -- never a silent all-zero or
+exploding light field."""
+
+import json
+
+import numpy as np
+import pytest
+
+from lfsim.atoms import Dictionary
+from lfsim.atoms.bases import dct4
+from lfsim.atoms.sheared import ShearedPrior, autocovariance, capture_prior
+from lfsim.capture import simulate_capture
+from lfsim.errors import LfsimError
+from lfsim.lightfield import LightField
+from lfsim.optics import get_design
+from lfsim.sensor import SensorModel
+from lfsim.solve.baselines import view_mean
+from lfsim.solve.sheared import reconstruct_sheared
+
+SHAPE = (5, 5, 5, 5)
+
+
+def _capture(rng, n=24):
+    c = rng.uniform(0.2, 0.8, (n, n))
+    lf = np.broadcast_to(c[None, None, :, :, None], (5, 5, n, n, 1)).astype(np.float32)
+    return simulate_capture(LightField(lf), get_design("random", shear=0.5), SensorModel(read_noise=0.002), 0)
+
+
+@pytest.mark.parametrize("scale", [0.0, 1e-25])
+def test_degenerate_second_moments_are_refused(rng, scale, tmp_path):
+    F = rng.standard_normal((625, 8)).astype(np.float32) * 0.1
+    Dictionary(dct4(SHAPE), SHAPE, {"kind": "dct"}, F)  # a sound prior loads
+    with pytest.raises(LfsimError, match="second moments are degenerate"):
+        Dictionary(dct4(SHAPE), SHAPE, {"kind": "dct"}, F * scale)
+
+
+def test_a_dictionary_whose_header_is_not_an_object_is_refused(tmp_path):
+    D = Dictionary(dct4(SHAPE), SHAPE, {"kind": "dct"})
+    D.save(str(tmp_path / "d.npz"))
+    z = dict(np.load(tmp_path / "d.npz"))
+    z["header"] = np.array(json.dumps([1, 2, 3]))
+    np.savez(tmp_path / "bad.npz", **z)
+    with pytest.raises(LfsimError, match="header is a JSON list"):
+        Dictionary.load(str(tmp_path / "bad.npz"))
+
+
+def test_a_negated_or_unnormalised_autocovariance_is_refused(rng):
+    R = autocovariance(rng.standard_normal((40, 40)), 10, 5.0)
+    ShearedPrior(R, 5, [0.0], [1e-3], 0.05)
+    for bad in (-R, 3 * R, R + 2 * (np.abs(R) < 0.5)):
+        with pytest.raises(LfsimError, match="not a normalised autocovariance"):
+            ShearedPrior(bad, 5, [0.0], [1e-3], 0.05)
+
+
+def test_an_autocovariance_too_small_for_the_windows_is_refused(rng):
+    cap = _capture(rng)
+    pr = capture_prior(view_mean(cap.operator, cap.images)[..., 0], patch=5, disparities=[-1.0, 0.0, 1.0])
+    L = pr.lag
+    small = pr.replace(R=pr.R[L - 2:L + 3, L - 2:L + 3])  # 5x5 where 2 L + 1 are needed
+    with pytest.raises(LfsimError, match=r"R covers lags \+-2"):
+        reconstruct_sheared(cap, small, adapt=0)
+    rec, _ = reconstruct_sheared(cap, pr, adapt=0)
+    assert np.isfinite(rec).all()
+
+
+def test_a_vanishing_shear_is_carried_and_a_huge_read_noise_refused(rng):
+    """``--shear 1e-320`` once overflowed the view shift (q / s); a read noise of 1e308 in a
+    capture's metadata once overflowed the noise estimate."""
+    from lfsim.io import Capture
+    from lfsim.solve.lmmse import noise_sigma
+
+    d = get_design("random", shear=1e-320)
+    assert d.view_shift == 1.0 and np.isfinite(d.build((3, 3, 12, 12)).weights).all()
+    with pytest.raises(LfsimError, match="read noise must lie in"):
+        SensorModel(read_noise=1e308)
+    cap = _capture(rng)
+    bad = Capture(cap.images, cap.operator, {**cap.meta, "sensor": {"read_noise": 1e308}})
+    with pytest.raises(LfsimError, match="out of range"):
+        noise_sigma(bad)
+
+
+def test_info_on_an_npz_with_an_object_array_is_one_line(tmp_path, capsys):
+    from lfsim.cli import main
+
+    np.savez(tmp_path / "obj.npz", a=np.array([{"x": 1}], dtype=object), b=np.arange(3))
+    assert main(["info", str(tmp_path / "obj.npz")]) == 0
+    out = capsys.readouterr().out
+    assert "object array (not read" in out and "b: int64 (3,)" in out
