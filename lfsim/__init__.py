@@ -1,6 +1,6 @@
 """lfsim: a physically simulated virtual camera testbed for compressive light field photography.
 
-Importing lfsim is cheap: the search for a usable LLVM (>= 17) for drjit happens when
+Importing lfsim is cheap (the public names load on first use): the search for a usable LLVM (>= 17) for drjit happens when
 rendering code is first imported (:mod:`lfsim.render.setup`, before drjit is loaded; when none
 exists, one warning says so and rendering falls back to Mitsuba's ``scalar_rgb`` variant).
 Importing lfsim asks OpenMP threads to sleep, not spin, between parallel regions
@@ -17,7 +17,16 @@ _os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 __version__ = "0.1.0"
 
-from .errors import LfsimError  # noqa: E402
-from .lightfield import LightField, Geometry  # noqa: E402
-
 __all__ = ["LightField", "Geometry", "LfsimError", "__version__"]
+
+
+def __getattr__(name: str):
+    """The public names load on first use, so that ``import lfsim`` (and the console command's
+    guard, :mod:`lfsim._entry`) costs nothing until numpy is needed."""
+    if name == "LfsimError":
+        from .errors import LfsimError
+        return LfsimError
+    if name in ("LightField", "Geometry"):
+        from . import lightfield
+        return getattr(lightfield, name)
+    raise AttributeError(f"module 'lfsim' has no attribute {name!r}")

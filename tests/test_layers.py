@@ -18,7 +18,7 @@ LAYERS = {
     "solve": 6, "design": 6,
     "pipeline": 7,
     "rig": 8, "apps": 8, "study": 8, "viz": 8,
-    "demo": 9, "cli": 10,
+    "demo": 9, "cli": 10, "_entry": 11,
 }
 #: third-party modules that stay lazy (slow to import, or optional)
 LAZY_OK = {"mitsuba", "drjit", "pyvista", "vtk", "matplotlib", "distributed", "spams", "PIL", "OpenEXR", "Imath",
@@ -117,11 +117,12 @@ def test_no_package_cycle():
 def test_function_body_imports_only_for_lazy_dependencies():
     """Inside the package, lfsim's own modules are imported at the top of a module; only the
     command line (``lfsim.cli``, which loads a command's code when the command runs, so that
-    ``lfsim --help`` stays fast) imports them lazily.  Third-party imports in function bodies
-    are limited to :data:`LAZY_OK`."""
+    ``lfsim --help`` stays fast), the console command's guard (``lfsim._entry``) and the package
+    root's lazy public names import them lazily.  Third-party imports in function bodies are
+    limited to :data:`LAZY_OK`."""
     bad = []
     for f, parts, node, tgt, lazy in _edges():
-        if not lazy or (parts and parts[0] == "cli"):
+        if not lazy or not parts or parts[0] in ("cli", "_entry"):
             continue
         if tgt is not None:
             bad.append(f"{'.'.join(parts)}:{node.lineno} imports lfsim.{'.'.join(tgt)} inside a function")

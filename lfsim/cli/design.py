@@ -49,6 +49,13 @@ def cmd_optimise_mask(a) -> int:
     from ..design import optimise as O
     from ..output import check
 
+    uses = {"mask": ("tile", "positions"), "coded-aperture": (), "dual-layer": ("tile", "positions", "aperture_tau")}
+    for opt in ("tile", "positions", "aperture_tau"):  # an option the design ignores is refused, not dropped
+        if getattr(a, opt) is not None and opt not in uses[a.design]:
+            raise LfsimError(f"--{opt.replace('_', '-')} does not apply to --design {a.design} (it would be "
+                             f"ignored); drop it")
+    a.tile = 11 if a.tile is None else a.tile
+    a.aperture_tau = 0.5 if a.aperture_tau is None else a.aperture_tau
     check(a.output, force=a.force, inputs=[a.dictionary], kind="npz")
     t0 = time.perf_counter()
     D, ps, prov = load_dictionary(a.dictionary)
@@ -91,7 +98,7 @@ def register(sub) -> None:
     p.add_argument("dictionary", help="dictionary .npz (lfsim learn)")
     p.add_argument("-o", "--output", required=True, help="mask .npz")
     p.add_argument("--tau", type=TRANSMISSION, default=0.5, help="minimum mean transmission (default: %(default)s)")
-    p.add_argument("--tile", type=Number(int, 1, 1024), default=11, help="mask tile period T (default: %(default)s)")
+    p.add_argument("--tile", type=Number(int, 1, 1024), help="mask tile period T (mask and dual layer; default: 11)")
     p.add_argument("--binary", action="store_true", help="binarise for a printable mask, reports mu before/after (default: continuous codes)")
     p.add_argument("--seed", type=SEED, default=0, help="seed of the initial codes (default: %(default)s)")
     p.add_argument("--restarts", type=COUNT, default=3, help="random restarts, the best kept (default: %(default)s)")
@@ -99,7 +106,7 @@ def register(sub) -> None:
     p.add_argument("--shots", type=SHOTS, default=1, help="optimise one code per shot (default: %(default)s)")
     p.add_argument("--design", choices=["mask", "coded-aperture", "dual-layer"], default="mask",
                    help="what is optimised (default: %(default)s)")
-    p.add_argument("--aperture-tau", type=TRANSMISSION, default=0.5, help="dual layer: aperture code transmission (default: %(default)s)")
+    p.add_argument("--aperture-tau", type=TRANSMISSION, help="dual layer: aperture code transmission (default: 0.5)")
     p.add_argument("--positions", type=COUNT,
                    help="use a seeded subset of the distinct patch positions, for speed (default: all)")
     p.add_argument("--swaps", type=NONNEG, default=200, help="binarisation: maximum swap trials (default: %(default)s)")

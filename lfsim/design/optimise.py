@@ -665,7 +665,20 @@ def load_mask(path: str) -> dict:
         raise LfsimError(f"{path}: unreadable mask file ({e})") from None
     if "tile" not in out and "aperture_codes" not in out:
         raise LfsimError(f"{path}: not a mask file (no 'tile' or 'aperture_codes')")
-    out["meta"] = json.loads(str(out["meta"])) if "meta" in out else {}
+    for key, ndim in (("tile", (2,)), ("tiles", (3,)), ("aperture_codes", (2, 3))):
+        if key in out and (out[key].ndim not in ndim or out[key].dtype.kind not in "fiub"):
+            raise LfsimError(f"{path}: '{key}' must be a numeric array of {' or '.join(f'{d}' for d in ndim)} "
+                             f"dimensions, got {out[key].dtype} of shape {out[key].shape}")
+    if "meta" in out:
+        try:
+            meta = json.loads(str(out["meta"]))
+        except ValueError:
+            raise LfsimError(f"{path}: its 'meta' entry is not JSON") from None
+        if not isinstance(meta, dict):
+            raise LfsimError(f"{path}: its 'meta' entry is a JSON {type(meta).__name__}, not an object")
+        out["meta"] = meta
+    else:
+        out["meta"] = {}
     return out
 
 

@@ -35,7 +35,8 @@ def test_optimise_mask_command(tmp_path, dict_file, capsys):
 @pytest.mark.parametrize("design", ["coded-aperture", "dual-layer"])
 def test_optimise_other_designs(tmp_path, dict_file, design):
     out = tmp_path / f"{design}.npz"
-    assert main(["optimise-mask", str(dict_file), "-o", str(out), "--design", design, "--tile", "3",
+    tile = ["--tile", "3"] if design == "dual-layer" else []  # a coded aperture has no mask tile to set
+    assert main(["optimise-mask", str(dict_file), "-o", str(out), "--design", design, *tile,
                  "--shots", "2", "--restarts", "1", "--iterations", "10"]) == 0
     z = np.load(out)
     assert z["aperture_codes"].shape == (2, 3, 3)

@@ -88,3 +88,36 @@ def test_info_on_an_npz_with_an_object_array_is_one_line(tmp_path, capsys):
     assert main(["info", str(tmp_path / "obj.npz")]) == 0
     out = capsys.readouterr().out
     assert "object array (not read" in out and "b: int64 (3,)" in out
+
+
+@pytest.mark.parametrize("arrays,message", [
+    ({"tile": np.array(0.5)}, "'tile' must be a numeric array of 2 dimensions"),
+    ({"tile": np.ones((11, 11), np.float32), "tiles": np.ones(3)}, "'tiles' must be a numeric array of 3"),
+    ({"tile": np.ones((11, 11), np.float32), "meta": np.array("not json{")}, "'meta' entry is not JSON"),
+    ({"tile": np.ones((11, 11), np.float32), "meta": np.array("[1, 2]")}, "'meta' entry is a JSON list"),
+])
+def test_a_malformed_mask_file_is_one_line(tmp_path, arrays, message):
+    from lfsim.design.optimise import load_mask
+
+    np.savez(tmp_path / "m.npz", **arrays)
+    with pytest.raises(LfsimError, match=message):
+        load_mask(str(tmp_path / "m.npz"))
+
+
+def test_ctrl_c_while_the_modules_load_is_one_line():
+    """The console command imports lfsim inside a guard (``lfsim._entry``): an interrupt during
+    the imports is "interrupted", exit 130, like one later on."""
+    import subprocess
+    import sys
+
+    code = ("import builtins, sys\n"
+            "real = builtins.__import__\n"
+            "def imp(name, *a, **k):\n"
+            "    if name == 'lfsim.cli':\n"
+            "        raise KeyboardInterrupt\n"
+            "    return real(name, *a, **k)\n"
+            "builtins.__import__ = imp\n"
+            "import lfsim._entry\n"
+            "sys.exit(lfsim._entry.main())\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 130 and r.stderr.strip() == "lfsim: interrupted", (r.returncode, r.stderr)
