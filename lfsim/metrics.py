@@ -72,7 +72,10 @@ def lf_scores(ref, rec, border: int = 0) -> dict:
     Returns ``psnr_rgb`` (whole light field, all channels), ``psnr_y_mean_views`` (mean over
     views of per-view luma PSNR), ``psnr_worst_view``, ``psnr_centre_view`` (luma),
     ``ssim_y_mean_views``, ``angular_psnr_db``, ``angular_correlation`` (see the module
-    docstring) and ``border_px``.
+    docstring), ``border_px``, the ``scored_range`` [0, 1] (values are clipped to it), the shares
+    of the reference and the reconstruction outside it and ``warnings`` (in words) when either
+    share exceeds :data:`RANGE_TOLERANCE` -- a score of clipped values says nothing of what
+    was clipped.
     """
     a = np.asarray(ref, np.float32)
     b = np.asarray(rec, np.float32)
@@ -88,6 +91,14 @@ def lf_scores(ref, rec, border: int = 0) -> dict:
     ss = np.array([[ssim(ya[v, u], yb[v, u]) for u in range(U)] for v in range(V)])
     cv, cu = V // 2, U // 2
     finite = per[np.isfinite(per)]
+    out_ref, out_rec = _outside(a), _outside(b)
+    warnings = []
+    if out_ref > RANGE_TOLERANCE:
+        warnings.append(f"{100 * out_ref:.2f} % of the reference lies outside the scored range [0, 1] (min "
+                        f"{float(a.min()):.3g}, max {float(a.max()):.3g}): the scores compare clipped values")
+    if out_rec > RANGE_TOLERANCE:
+        warnings.append(f"{100 * out_rec:.2f} % of the reconstruction lies outside the scored range [0, 1] "
+                        f"(min {float(b.min()):.3g}, max {float(b.max()):.3g}): the scores compare clipped values")
     return {
         "psnr_rgb": psnr(a, b),
         "psnr_y_mean_views": float(finite.mean()) if finite.size else float("inf"),
@@ -96,7 +107,21 @@ def lf_scores(ref, rec, border: int = 0) -> dict:
         "ssim_y_mean_views": float(ss.mean()),
         **angular_scores(ya, yb),
         "border_px": int(border),
+        "scored_range": [0.0, 1.0],
+        "reference_outside_range": out_ref,
+        "reconstruction_outside_range": out_rec,
+        "warnings": warnings,
     }
+
+
+#: the share of values outside the scored range [0, 1] above which a score warns
+RANGE_TOLERANCE = 1e-3
+
+
+def _outside(x: np.ndarray) -> float:
+    """Share of ``x`` outside [0, 1] (beyond float rounding); NaN counts as outside."""
+    x = np.asarray(x)
+    return float((~((x >= -1e-6) & (x <= 1 + 1e-6))).mean()) if x.size else 0.0
 
 
 def angular_scores(ya, yb) -> dict:

@@ -91,8 +91,13 @@ def with_baselines(scores: dict, base: dict) -> dict:
     """``scores`` plus the flat baseline keys of the reports (see the module docstring)."""
     na = base["no_angle"]["psnr_y_mean_views"]
     lm = base["lmmse"]["psnr_y_mean_views"] if base.get("lmmse") else None
-    out = {**scores, "psnr_no_angle_y_mean_views": na, "gain_over_no_angle_db": scores["psnr_y_mean_views"] - na,
-           "psnr_lmmse_y_mean_views": lm, "gain_over_lmmse_db": None if lm is None else scores["psnr_y_mean_views"] - lm,
+    r = scores["psnr_y_mean_views"]
+
+    def gain(x):  # a gain between two infinite (or undefined) scores is not a number: None, never NaN
+        return None if x is None or not np.isfinite(r - x) else float(r - x)
+
+    out = {**scores, "psnr_no_angle_y_mean_views": na, "gain_over_no_angle_db": gain(na),
+           "psnr_lmmse_y_mean_views": lm, "gain_over_lmmse_db": gain(lm),
            "angular_psnr_lmmse_db": base["lmmse"]["angular_psnr_db"] if base.get("lmmse") else None,
            "lmmse_prior": base.get("lmmse_prior")}
     return out
@@ -103,22 +108,27 @@ def verdict(scores: dict) -> str:
     r = scores["psnr_y_mean_views"]
     na = scores["psnr_no_angle_y_mean_views"]
     lm = scores.get("psnr_lmmse_y_mean_views")
-    parts = [f"{r:.2f} dB Y mean of views", f"no-angle baseline {na:.2f} dB ({r - na:+.2f} dB)"]
+
+    def gain(x, y):
+        return f"{x - y:+.2f} dB" if np.isfinite(x - y) else "gain not defined"
+
+    parts = [f"{r:.2f} dB Y mean of views", f"no-angle baseline {na:.2f} dB ({gain(r, na)})"]
     if lm is not None:
-        parts.append(f"linear MMSE {lm:.2f} dB ({r - lm:+.2f} dB)")
+        parts.append(f"linear MMSE {lm:.2f} dB ({gain(r, lm)})")
     ap, ac = scores.get("angular_psnr_db"), scores.get("angular_correlation")
     if ap is None or not np.isfinite(ap):
         parts.append("no angular detail to score (one view, or identical views)")
     else:
         parts.append(f"angular PSNR {ap:+.2f} dB, angular correlation {ac:.2f}")
+    warn = "".join(f"; WARNING: {w}" for w in scores.get("warnings") or [])
     if not all(np.isfinite(x) for x in [r, na] + ([lm] if lm is not None else [])):
-        return ", ".join(parts) + "; not comparable (a score is not finite)"
+        return ", ".join(parts) + "; not comparable (a score is not finite)" + warn
     best = max([("no-angle", na)] + ([("linear MMSE", lm)] if lm is not None else []), key=lambda kv: kv[1])
     margin = 0.005  # a reconstruction that is its own baseline neither wins nor loses
     tail = (f"; below the {best[0]} baseline" if r < best[1] - margin
             else f"; level with the {best[0]} baseline" if r <= best[1] + margin
             else "; beats both baselines" if lm is not None else "; beats the no-angle baseline")
-    return ", ".join(parts) + tail
+    return ", ".join(parts) + tail + warn
 
 
 def run(lf, design, dictionary: Dictionary, sensor: SensorModel | None = None, seed: int = 0,

@@ -14,6 +14,7 @@ import numpy as np
 from ..atoms.patches import PatchGrid, SensorPatches, merge_mean
 from ..errors import LfsimError
 from ..sensor import MAX_READ_NOISE
+from .baselines import view_mean
 
 
 def ridge_reconstruct_lightfield(op, images: np.ndarray, X_train: np.ndarray | None, p: int, sigma: float = 0.01,
@@ -115,4 +116,18 @@ def lmmse_reconstruct(capture, prior, stride: int = 1, sigma: float | None = Non
     S, how = prior.second_moments()
     s = noise_sigma(capture) if sigma is None else float(sigma)
     return ridge_reconstruct_lightfield(capture.operator, capture.images, None, prior.p, sigma=s, stride=stride,
-                                        moments=S)
+                                        moments=S * capture_scale(capture, S) ** 2)
+
+
+def capture_scale(capture, moments) -> float:
+    """The capture's radiance scale relative to a prior's: RMS of its no-angle image over the
+    prior's RMS ray (``sqrt(trace / n)`` of its second moments).  Moments learned on normalised
+    light fields are scaled by its square, so that the estimate is scale-equivariant
+    (``rec(a y) = a rec(y)`` up to the sensor's absolute noise): a rig delivering raw counts
+    gets the same reconstruction, in counts, as one delivering normalised radiance."""
+    m = view_mean(capture.operator, capture.images)
+    level = float(np.sqrt(np.mean(np.square(m, dtype=np.float64))))
+    prior_level = float(np.sqrt(np.trace(moments) / moments.shape[0]))
+    if not (level > 0 and prior_level > 0 and np.isfinite(level)):
+        return 1.0
+    return level / prior_level

@@ -1,0 +1,69 @@
+"""Scores say their range: values are clipped to [0, 1] before scoring, so a reference or a
+reconstruction outside it is reported (in the scores, their JSON and the printed verdict),
+and a gain between infinite scores is "not defined", never NaN."""
+
+import numpy as np
+
+from lfsim.metrics import lf_scores
+from lfsim.pipeline import verdict, with_baselines
+
+
+def _lf(rng, scale=1.0):
+    return (rng.uniform(0.1, 0.9, (3, 3, 16, 16, 1)) * scale).astype(np.float32)
+
+
+def test_in_range_scores_carry_no_warning(rng):
+    a = _lf(rng)
+    s = lf_scores(a, a + 0.01, 2)
+    assert s["warnings"] == [] and s["reference_outside_range"] == 0 and s["scored_range"] == [0.0, 1.0]
+
+
+def test_a_reference_far_outside_the_range_is_reported_not_called_perfect(rng):
+    a = _lf(rng, 6e13)
+    b = np.full_like(a, 2.0)  # a failed reconstruction: both clip to 1 and the PSNR is infinite
+    s = lf_scores(a, b, 2)
+    assert s["psnr_y_mean_views"] == float("inf")
+    assert s["reference_outside_range"] == 1.0 and any("reference lies outside" in w for w in s["warnings"])
+    base = {"no_angle": s, "lmmse": None, "lmmse_prior": None}
+    out = with_baselines(s, base)
+    assert out["gain_over_no_angle_db"] is None  # inf - inf: not a number, so not one in the JSON
+    line = verdict(out)
+    assert "nan" not in line.lower() and "gain not defined" in line and "WARNING" in line
+
+
+def test_an_overshooting_reconstruction_is_reported(rng):
+    a = _lf(rng)
+    s = lf_scores(a, a * 1.6, 2)
+    assert s["reconstruction_outside_range"] > 0.1 and any("reconstruction lies outside" in w for w in s["warnings"])
+
+
+def test_every_estimator_is_scale_equivariant(rng):
+    """Real rigs deliver raw counts: the same capture with its images times 1e4 (and the operator
+    unchanged) reconstructs to 1e4 times the light field, for every reconstruction method."""
+    from lfsim.atoms import Dictionary, analytic_dictionary
+    from lfsim.capture import simulate_capture
+    from lfsim.io import Capture
+    from lfsim.lightfield import LightField
+    from lfsim.optics import get_design
+    from lfsim.sensor import SensorModel
+    from lfsim.solve import reconstruct
+    from lfsim.solve.reconstruct import RECONSTRUCTIONS
+
+    from scipy.ndimage import gaussian_filter
+    t = gaussian_filter(rng.standard_normal((40, 40)), 1.5)
+    t = 0.5 + 0.1 * t / t.std()
+    lf = np.broadcast_to(t[None, None, :, :, None], (5, 5, 40, 40, 1)).astype(np.float32)
+    cap = simulate_capture(LightField(lf), get_design("random", shear=0.5), SensorModel(read_noise=0.002), 0)
+    D = analytic_dictionary("dct", (5, 5, 5, 5))
+    X = rng.uniform(0, 1, (2000, 625)).astype(np.float32)
+    D = Dictionary(D.atoms, D.patch_shape, D.meta, X[:200].T / np.sqrt(200))
+    k = 1e4
+    big = Capture(cap.images * k, cap.operator, cap.meta)
+    for method in RECONSTRUCTIONS:
+        if method == "sheared":
+            continue  # needs a trained sheared prior; sheared-capture covers the estimator
+        kw = {"sparsity": 4} if method.startswith("atoms") else {}
+        a, _ = reconstruct(cap, D, method=method, stride=3, **kw)
+        b, _ = reconstruct(big, D, method=method, stride=3, **kw)
+        ratio = float(b.data.mean() / a.data.mean())
+        assert abs(ratio / k - 1) < 0.02, (method, ratio)
