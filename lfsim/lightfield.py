@@ -86,6 +86,10 @@ class Geometry:
         return cls(**kw)
 
 
+#: the largest resampling factor of a light field's views (the importers and the command line use it too)
+MAX_SCALE = 16
+
+
 class LightField:
     """A 4D light field with ``C`` colour channels.
 
@@ -204,8 +208,8 @@ class LightField:
     def resample(self, scale: float) -> "LightField":
         """Every view resampled by ``scale`` (box filter); the pixel pitch grows by 1 / scale,
         disparities in pixels shrink by ``scale``."""
-        if not (np.isfinite(scale) and 0 < scale <= 16):
-            raise LfsimError(f"resample: scale must lie in (0, 16], got {scale}")
+        if not (np.isfinite(scale) and 0 < scale <= MAX_SCALE):
+            raise LfsimError(f"resample: scale must lie in (0, {MAX_SCALE:g}], got {scale}")
         V, U = self.shape[:2]
         check_memory(2.0 * self.data.nbytes * scale * scale, f"resampling a {V}x{U}-view light field by {scale:g}")
         data = np.stack([np.stack([resize_image(self.data[v, u], scale) for u in range(U)]) for v in range(V)])

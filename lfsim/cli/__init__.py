@@ -102,7 +102,7 @@ NONNEG_REAL = Number(float, 0)
 NOISE = Number(float, 0, 1e3)       # read noise, units of the white level (lfsim.sensor.MAX_READ_NOISE)
 FRACTION = Number(float, 0, 1)
 TRANSMISSION = Number(float, 0.001, 1)
-SCALE = Number(float, 0, 16, lo_open=True)
+SCALE = Number(float, 0, 16, lo_open=True)  # lfsim.lightfield.MAX_SCALE (the importers' and resample's bound)
 BITS = Number(int, 1, 32)
 
 

@@ -32,7 +32,7 @@ from ..progress import progress_bar
 from ..colour import linear_to_srgb, srgb_to_linear  # noqa: F401  (re-exported)
 from ..data import regular_file
 from ..errors import LfsimError
-from ..lightfield import Geometry, LightField, resize_image
+from ..lightfield import MAX_SCALE, Geometry, LightField, resize_image
 
 IMAGE_EXT = (".png", ".tif", ".tiff", ".jpg", ".jpeg")
 
@@ -283,8 +283,8 @@ def import_lightfield(folder: str, views: int | None = None, scale: float | None
         if views < 1 or views > min(V, U):
             raise LfsimError(f"--views {views}: the folder has a {V}x{U} grid")
         v0, u0, nv, nu = (V - views) // 2, (U - views) // 2, views, views
-    if scale is not None and not (0 < scale <= 4):
-        raise LfsimError(f"--scale must lie in (0, 4], got {scale}")
+    if scale is not None and not (0 < scale <= MAX_SCALE):
+        raise LfsimError(f"--scale must lie in (0, {MAX_SCALE:g}], got {scale}")
     keys = [(v, u) for v in range(v0, v0 + nv) for u in range(u0, u0 + nu)]
     it = keys
     if progress:

@@ -178,3 +178,16 @@ def test_capture_files_that_lie_are_refused(tmp_path, rng):
     Capture(-cap.images - 0.5, cap.operator, cap.meta).save(str(bad))
     with pytest.raises(LfsimError, match="sensor images go negative"):
         Capture.load(str(bad))
+
+
+def test_one_scale_bound_for_the_parser_the_importer_and_resample(tmp_path, rng):
+    """``import --scale 8`` is inside the command line's (0, 16]; the importer and
+    ``LightField.resample`` take the same bound (:data:`lfsim.lightfield.MAX_SCALE`)."""
+    from lfsim.cli import SCALE
+    from lfsim.lightfield import MAX_SCALE
+
+    assert SCALE.hi == MAX_SCALE
+    _write_pngs(tmp_path / "vu", [f"img_{v}_{u}.png" for v in range(2) for u in range(2)], rng, size=(3, 4))
+    assert import_lightfield(str(tmp_path / "vu"), pattern="img_{v}_{u}.png", grid=(2, 2), scale=8).shape == (2, 2, 24, 32, 3)
+    with pytest.raises(LfsimError, match=r"\(0, 16\]"):
+        import_lightfield(str(tmp_path / "vu"), pattern="img_{v}_{u}.png", grid=(2, 2), scale=17)
