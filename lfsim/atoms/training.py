@@ -120,7 +120,9 @@ def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000
     the atoms, the training patches' second moments (the linear-MMSE baseline's prior) and,
     with ``sheared``, the disparity-aware prior (:func:`lfsim.atoms.sheared.train_sheared_prior`,
     on the luma of the training light fields, same patch size)."""
-
+    if sheared and not (int(patch) == patch and patch >= 2):  # before any work: the epochs are the slow part
+        raise LfsimError(f"training: patch {patch} is too small for the sheared prior the dictionary file carries "
+                         f"(it needs at least 2 px); use a larger --patch")
     rng = np.random.default_rng(seed)
     lfs, names = [], []
     for s in sources:

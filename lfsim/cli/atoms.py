@@ -28,6 +28,7 @@ def cmd_learn(a) -> int:
     print(f"learning {a.atoms} atoms of {a.patch}x{a.patch}x{a.views}x{a.views} from {len(a.lightfields)} light field(s)",
           flush=True)
     lfs = [load_from_args(a, s, views=a.views) for s in a.lightfields]
+    held = load_from_args(a, a.holdout, views=a.views) if a.holdout else None  # read (or refused) before training
     if a.scales:
         lfs = [lf.resample(s) if s != 1 else lf for lf in lfs for s in a.scales]
         print(f"training at pixel scales {', '.join(f'{s:g}' for s in a.scales)}: {len(lfs)} light fields", flush=True)
@@ -36,9 +37,8 @@ def cmd_learn(a) -> int:
     D.meta["sources"] = [os.path.abspath(s) for s in a.lightfields]
     D.meta["scales"] = [float(s) for s in (a.scales or [1.0])]
     line = f"final training representation error {D.meta['train_error']:.4f} (relative, {a.sparsity} atoms/patch)"
-    if a.holdout:
-        lf = load_from_args(a, a.holdout, views=a.views)
-        X = training_patches([lf], a.patch, 20000, 5000, np.random.default_rng(a.seed + 1))
+    if held is not None:
+        X = training_patches([held], a.patch, 20000, 5000, np.random.default_rng(a.seed + 1))
         err = representation_error(D.atoms, X, a.sparsity)
         D.meta["holdout"] = {"source": os.path.abspath(a.holdout), "error": err}
         line += f"; held-out {err:.4f}"

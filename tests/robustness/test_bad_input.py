@@ -29,6 +29,9 @@ CASES = [
     (["learn", "big.exr", "-o", "d.npz", "--epochs", "0"], "--epochs: must be an integer >= 1"),
     (["learn", "big.exr", "-o", "d.npz", "--random", "0"], "--random: must be"),
     (["learn", "big.exr", "-o", "d.npz", "--atoms", "10000000"], "--atoms: must be an integer in [1, 1000000]"),
+    # refused before the training epochs, naming the real cause
+    (["learn", "big.exr", "-o", "d.npz", "--patch", "1"], "patch 1 is too small for the sheared prior"),
+    (["learn", "big.exr", "-o", "d.npz", "--holdout", "nan"], "nan: no such light field"),
     (["learn", "big.exr", "-o", "d.npz", "--scales", "0.5", "-2"], "--scales: must be"),
     (["import", "views", "--grid", "0x0", "-o", "x.exr"], "--grid"),
     (["reconstruct", "cap0", "dct", "--patch", "0", "-o", "r.exr"], "--patch: must be an integer in [1, 64]"),
