@@ -136,6 +136,30 @@ def regular_file(path, what: str | None = None) -> str:
     return p
 
 
+def open_npz(path, what: str = "npz"):
+    """``numpy.load`` of an ``.npz`` archive that must be one: a regular file (:func:`regular_file`)
+    that starts with a zip header -- anything else (a text file, a bare ``.npy``) is a one-line
+    :class:`LfsimError` naming what was found, never numpy's guess that it is pickled data.
+    Pickles are never loaded; an entry that would need one fails when it is read."""
+    import numpy as np
+
+    p = regular_file(path)
+    try:
+        with open(p, "rb") as f:
+            head = f.read(6)
+    except OSError as e:
+        raise LfsimError(f"{p}: cannot be read ({e.strerror})") from None
+    art = "an" if what[:1].lower() in "aeiou" else "a"
+    if head[:4] != b"PK\x03\x04":
+        found = ("a single .npy array" if head == b"\x93NUMPY" else "an empty file" if not head
+                 else "text" if all(32 <= c < 127 or c in (9, 10, 13) for c in head) else "not a zip archive")
+        raise LfsimError(f"{p}: not {art} {what} file (an .npz zip archive); found {found}")
+    try:
+        return np.load(p, allow_pickle=False)
+    except Exception as e:
+        raise LfsimError(f"{p}: not {art} {what} file (a damaged archive: {type(e).__name__}: {e})") from None
+
+
 def json_default(o):
     """``json.dump(default=...)`` for numpy scalars and arrays (anything else: ``str``)."""
     import numpy as np

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import LfsimError, check_array
-from ..data import regular_file
+from ..data import open_npz
 from ..output import write_npz
 from .sheared import ShearedPrior
 
@@ -162,9 +162,8 @@ class Dictionary:
     def load(cls, path: str) -> "Dictionary":
         if not os.path.exists(path):
             raise LfsimError(f"{path}: no such dictionary file")
-        regular_file(path)
+        z = open_npz(path, "dictionary")
         try:
-            z = np.load(path, allow_pickle=False)
             atoms, header = z["atoms"], json.loads(str(z["header"]))
             if not isinstance(header, dict):
                 raise LfsimError(f"the header is a JSON {type(header).__name__}, not an object")

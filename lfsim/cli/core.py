@@ -226,13 +226,9 @@ def cmd_info(a) -> int:
               f"(view (0, 0): {first}, view ({V - 1}, {U - 1}): {mapping[(V - 1, U - 1)]})")
         return 0
     if p.endswith(".npz"):
-        from ..data import regular_file
+        from ..data import open_npz
 
-        regular_file(p)
-        try:
-            z = np.load(p, allow_pickle=False)
-        except Exception as e:
-            raise LfsimError(f"{p}: not a readable npz file ({type(e).__name__})") from None
+        z = open_npz(p)
         print(f"npz {p}:")
         for k in z.files:
             try:

@@ -62,7 +62,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from ..data import json_default as _json_default, regular_file
+from ..data import json_default as _json_default, open_npz, regular_file
 from ..output import write_npz
 from ..errors import LfsimError, check_memory
 from ..optics.designs import CameraDesign, CodedAperture, DualLayer, MaskAtOffset
@@ -659,8 +659,10 @@ def load_mask(path: str) -> dict:
         raise LfsimError(f"{path}: no such mask file")
     regular_file(path)
     try:
-        z = np.load(path, allow_pickle=False)
+        z = open_npz(path, "mask")
         out = {k: z[k] for k in z.files}
+    except LfsimError:
+        raise
     except Exception as e:
         raise LfsimError(f"{path}: unreadable mask file ({e})") from None
     if "tile" not in out and "aperture_codes" not in out:

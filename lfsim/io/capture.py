@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..data import read_json, regular_file
+from ..data import open_npz, read_json, regular_file
 from ..errors import LfsimError
 from ..optics.pixelwise import PixelwiseOperator
 from ..output import write_folder
@@ -117,8 +117,10 @@ class Capture:
             regular_file(p)
         meta = read_json(jpath)
         try:
-            z = np.load(opath, allow_pickle=False)
+            z = open_npz(opath, "operator")
             w, per, name = z["weights"], z["period"], str(z["name"])
+        except LfsimError:
+            raise
         except Exception as e:
             raise LfsimError(f"{opath}: unreadable operator ({e})") from None
         w = check_operator_weights(opath, w, per)

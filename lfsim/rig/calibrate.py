@@ -30,7 +30,7 @@ import numpy as np
 
 from ..errors import LfsimError
 from ..optics.pixelwise import PixelwiseOperator
-from ..data import regular_file
+from ..data import open_npz, regular_file
 from ..io.capture import check_operator_weights
 from ..output import write_npz
 
@@ -176,9 +176,11 @@ class Calibration:
             raise LfsimError(f"{path}: no such calibration file")
         regular_file(path)
         try:
-            z = np.load(path, allow_pickle=False)
+            z = open_npz(path, "calibration")
             meta = json.loads(str(z["meta"]))
             weights = {k[3:]: z[k] for k in z.files if k.startswith("w__")}
+        except LfsimError:
+            raise
         except Exception as e:
             raise LfsimError(f"{path}: not an lfsim calibration ({e})") from None
         if not isinstance(meta, dict) or meta.get("kind") != "lfsim-rig-calibration":

@@ -121,3 +121,23 @@ def test_ctrl_c_while_the_modules_load_is_one_line():
             "sys.exit(lfsim._entry.main())\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 130 and r.stderr.strip() == "lfsim: interrupted", (r.returncode, r.stderr)
+
+
+@pytest.mark.parametrize("content,found", [(b"hello\n", "found text"), (b"", "found an empty file"),
+                                           (None, "found a single .npy array")])
+def test_a_file_that_is_not_an_npz_archive_is_named_for_what_it_is(tmp_path, content, found):
+    """Every npz reader (masks, dictionaries, operators, calibrations, ``lfsim info``) goes
+    through one check: a text file or a bare .npy is not reported as "pickled data"."""
+    from lfsim.atoms import Dictionary
+    from lfsim.data import open_npz
+    from lfsim.design.optimise import load_mask
+
+    p = tmp_path / "x.npz"
+    if content is None:
+        np.save(tmp_path / "x.npy", np.ones(3))
+        (tmp_path / "x.npy").rename(p)
+    else:
+        p.write_bytes(content)
+    for load, what in ((open_npz, "npz"), (load_mask, "mask"), (Dictionary.load, "dictionary")):
+        with pytest.raises(LfsimError, match=f"not an? {what} file .*{found}"):
+            load(str(p))
