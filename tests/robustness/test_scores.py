@@ -67,3 +67,15 @@ def test_every_estimator_is_scale_equivariant(rng):
         b, _ = reconstruct(big, D, method=method, stride=3, **kw)
         ratio = float(b.data.mean() / a.data.mean())
         assert abs(ratio / k - 1) < 0.02, (method, ratio)
+
+
+def test_capture_without_clipping_does_not_report_saturation(tmp_path, capsys, rng):
+    from lfsim.cli import main
+    from lfsim.io import write_lightfield
+    from lfsim.lightfield import LightField
+
+    write_lightfield(str(tmp_path / "lf.exr"), LightField(_lf(rng)))
+    assert main(["capture", str(tmp_path / "lf.exr"), "-o", str(tmp_path / "c"), "--design", "random",
+                 "--no-saturate", "--exposure", "1e6"]) == 0
+    out = capsys.readouterr().out
+    assert "not clipped" in out and "saturated 100" not in out
