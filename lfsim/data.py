@@ -99,9 +99,30 @@ def shared_lightfield(name: str) -> Path:
 
 
 def available(names=None) -> dict[str, bool]:
-    """Which of ``names`` (default: every known dataset) are present."""
+    """Which of ``names`` (default: every known dataset) are present: a folder of that name
+    holding at least :data:`MIN_VIEWS` PNG views (an empty folder, or a link to some other
+    folder, is not a light field)."""
     d = shared_lightfields_dir()
-    return {n: bool(d is not None and (d / n).is_dir()) for n in (names or DATASETS)}
+    return {n: bool(d is not None and _holds_views(d / n)) for n in (names or DATASETS)}
+
+
+#: the fewest PNG views a dataset folder must hold to count as present (a 2x2 grid)
+MIN_VIEWS = 4
+
+
+def _holds_views(folder: Path) -> bool:
+    try:
+        if not folder.is_dir():
+            return False
+        count = 0
+        for e in os.scandir(folder):
+            if e.name.lower().endswith(".png") and e.is_file():
+                count += 1
+                if count >= MIN_VIEWS:
+                    return True
+    except OSError:
+        return False
+    return False
 
 
 def cache_dir() -> Path:

@@ -79,3 +79,19 @@ def test_capture_without_clipping_does_not_report_saturation(tmp_path, capsys, r
                  "--no-saturate", "--exposure", "1e6"]) == 0
     out = capsys.readouterr().out
     assert "not clipped" in out and "saturated 100" not in out
+
+
+def test_an_empty_or_foreign_dataset_folder_is_not_present(tmp_path, monkeypatch):
+    from PIL import Image
+
+    from lfsim.data import available
+
+    (tmp_path / "hci-antinous").mkdir()                       # empty
+    (tmp_path / "lytro1-img0001").symlink_to("/usr/bin")       # a link to a system folder
+    good = tmp_path / "illum-bikes_4_eslf"
+    good.mkdir()
+    for k in range(4):
+        Image.fromarray(np.zeros((4, 4, 3), np.uint8)).save(good / f"lf_1_{k + 1}.png")
+    monkeypatch.setenv("LFSIM_SHARED_LIGHTFIELDS", str(tmp_path))
+    have = available(["hci-antinous", "lytro1-img0001", "illum-bikes_4_eslf"])
+    assert have == {"hci-antinous": False, "lytro1-img0001": False, "illum-bikes_4_eslf": True}
