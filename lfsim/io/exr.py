@@ -60,10 +60,31 @@ def _read_channels(path: str) -> tuple[dict, dict]:
     return chans, meta
 
 
+#: the largest radiance a light field file may hold: float32 carries 3e38, but sums and means overflow
+MAX_RADIANCE = 1e15
+
+
+def check_radiance(data: np.ndarray, where: str) -> None:
+    """The rule every light field file obeys, applied by the reader and the writer alike (so
+    lfsim never writes what it would refuse to read): finite, at most :data:`MAX_RADIANCE`,
+    non-negative up to noise (min >= -0.1 max)."""
+    bad = int((~np.isfinite(data)).sum())
+    if bad:
+        raise LfsimError(f"{where}: the light field holds {bad} NaN/Inf values")
+    if data.size and float(np.abs(data).max()) > MAX_RADIANCE:
+        raise LfsimError(f"{where}: implausibly large radiance (max {float(np.abs(data).max()):.3g}, more than "
+                         f"{MAX_RADIANCE:g}); scale the light field (or the capture it came from) to a sane range")
+    if data.size and data.min() < -0.1 * max(float(data.max()), 1e-30):
+        raise LfsimError(f"{where}: the light field goes negative (min {float(data.min()):.4g}, max "
+                         f"{float(data.max()):.4g}); radiance is >= 0 up to noise")
+
+
 def write_lightfield(path: str, lf: LightField, extra: dict | None = None, *, force: bool = False,
                      inputs=()) -> None:
     """Write ``lf`` to ``path`` (one layer per view, JSON metadata) under the output rule
-    (:mod:`lfsim.output`: an existing file is replaced only with ``force``)."""
+    (:mod:`lfsim.output`: an existing file is replaced only with ``force``) and the reader's
+    rule (:func:`check_radiance`: nothing is written that :func:`read_lightfield` would refuse)."""
+    check_radiance(np.asarray(lf.data), f"{path} (not written)")
     V, U, H, W, C = lf.shape
     names = _CH[C]
     chans = {f"v{v}u{u}.{n}": np.ascontiguousarray(lf.data[v, u, :, :, c])
@@ -100,15 +121,7 @@ def read_lightfield(path: str) -> LightField:
                 if px.shape != (H, W):
                     raise LfsimError(f"{path}: channel {key} is {px.shape}, metadata says {(H, W)}")
                 data[v, u, :, :, c] = px
-    bad = int((~np.isfinite(data)).sum())
-    if bad:
-        raise LfsimError(f"{path}: the light field holds {bad} NaN/Inf values")
-    if data.size and float(np.abs(data).max()) > 1e15:   # float32 holds 3e38, but sums and means overflow
-        raise LfsimError(f"{path}: implausibly large radiance (max {float(np.abs(data).max()):.3g}); "
-                         "scale the light field to a sane range")
-    if data.size and data.min() < -0.1 * max(float(data.max()), 1e-30):
-        raise LfsimError(f"{path}: the light field goes negative (min {float(data.min()):.4g}, max "
-                         f"{float(data.max()):.4g}); radiance is >= 0 up to noise")
+    check_radiance(data, path)
     try:
         geometry = Geometry.from_dict(geometry)
     except (LfsimError, TypeError) as e:

@@ -95,3 +95,20 @@ def test_an_empty_or_foreign_dataset_folder_is_not_present(tmp_path, monkeypatch
     monkeypatch.setenv("LFSIM_SHARED_LIGHTFIELDS", str(tmp_path))
     have = available(["hci-antinous", "lytro1-img0001", "illum-bikes_4_eslf"])
     assert have == {"hci-antinous": False, "lytro1-img0001": False, "illum-bikes_4_eslf": True}
+
+
+def test_the_writer_applies_the_readers_rule(tmp_path):
+    """A light field lfsim would refuse to read is refused before it is written."""
+    import pytest
+
+    from lfsim.errors import LfsimError
+    from lfsim.io import read_lightfield, write_lightfield
+    from lfsim.lightfield import LightField
+
+    ok = LightField(np.full((2, 2, 4, 4, 1), 0.5, np.float32))
+    write_lightfield(str(tmp_path / "ok.exr"), ok)
+    assert read_lightfield(str(tmp_path / "ok.exr")).shape == ok.shape
+    huge = LightField(np.full((2, 2, 4, 4, 1), 5.7e29, np.float32), check=False)
+    with pytest.raises(LfsimError, match="implausibly large radiance"):
+        write_lightfield(str(tmp_path / "huge.exr"), huge)
+    assert not (tmp_path / "huge.exr").exists()
