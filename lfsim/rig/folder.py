@@ -601,6 +601,8 @@ class Recording:
             lf = read_lightfield(path)
             if lf.V != self.views:
                 lf = lf.crop_views(self.views)
+            if t.get("scale") is not None and t["scale"] != 1:  # the same resampling as an imported folder
+                lf = lf.resample(float(t["scale"]))
         return lf
 
     def _base_dir(self) -> str:

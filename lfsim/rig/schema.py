@@ -57,7 +57,11 @@ def _check(x, node: dict, root: dict, path: str) -> str | None:
         errs = [_check(x, sub, root, path) for sub in node["anyOf"]]
         if all(errs):
             descr = node.get("description") or " or ".join(_resolve(s, root).get("title", "?") for s in node["anyOf"])
-            return f"{_fmt(path)}: expected {descr} ({errs[0].split(': ', 1)[-1]})"
+            # name the violation of the alternative the entry evidently meant: the one whose required
+            # keys it has (a training entry with "lightfield" is an import, not a scan with "frames")
+            meant = [e for sub, e in zip(node["anyOf"], errs) if isinstance(x, dict)
+                     and _resolve(sub, root).get("required") and all(k in x for k in _resolve(sub, root)["required"])]
+            return f"{_fmt(path)}: expected {descr} ({(meant or errs)[0].split(': ', 1)[-1]})"
     t = node.get("type")
     if t is not None:
         ts = t if isinstance(t, list) else [t]

@@ -42,3 +42,26 @@ def test_real_lightfield_recorded_as_pinhole_scans(shared_lf_dir):
     got = rig.training_lightfields()[0]
     err = np.abs(got.data - truth.data)
     assert err.mean() < 0.01 and np.median(err) < 0.01
+
+
+def test_an_exr_training_lightfield_takes_its_scale_and_a_bad_scale_is_named(tmp_path):
+    """``scale`` applies to an EXR training light field as to an imported folder (it was ignored),
+    and a scale out of range is reported as such, not as a missing ``frames`` key."""
+    from lfsim.errors import LfsimError
+    from lfsim.io import write_lightfield
+    from lfsim.lightfield import LightField
+
+    folder = str(tmp_path / "rig")
+    SimulatedRig("random", Prototype.ideal(), size=(8, 8)).write_folder(folder)
+    write_lightfield(os.path.join(folder, "t.exr"),
+                     LightField(np.random.default_rng(0).uniform(0.1, 0.9, (5, 5, 16, 16, 1)).astype(np.float32)))
+    spec = json.load(open(os.path.join(folder, "rig.json")))
+    spec["training"] = {"t": {"lightfield": "t.exr", "scale": 0.5}}
+    json.dump(spec, open(os.path.join(folder, "rig.json"), "w"))
+    (lf,) = FolderRig(folder).training_lightfields()
+    assert lf.shape == (5, 5, 8, 8, 1)
+    spec["training"] = {"t": {"lightfield": "t.exr", "scale": 20}}
+    json.dump(spec, open(os.path.join(folder, "rig.json"), "w"))
+    with pytest.raises(LfsimError, match="20 is above the maximum 16") as e:
+        FolderRig(folder).training_lightfields()
+    assert "missing" not in str(e.value) and "required" not in str(e.value)
