@@ -174,9 +174,13 @@ def test_without_real_data_the_findings_say_so_and_cells_are_cached_apart(tmp_pa
     stand_in_cells = {p.name for p in (tmp_path / "out" / "cells").glob("*.json")}
     assert len(stand_in_cells) == 2 and not stand_in_cells & {f"{cell_key(c)}.json" for c in _Tiny().grid(False)}
 
-    data = tmp_path / "data"   # every real light field present (empty folders suffice here)
+    from PIL import Image
+
+    data = tmp_path / "data"   # every real light field present (four tiny views each suffice here)
     for n in DATASETS:
         (data / n).mkdir(parents=True)
+        for k in range(4):
+            Image.fromarray(np.zeros((2, 2, 3), np.uint8)).save(data / n / f"v{k}.png")
     monkeypatch.setenv("LFSIM_SHARED_LIGHTFIELDS", str(data))
     run_study("tiny-real", tmp_path / "out", log=logged.append)
     assert "no real light fields" not in (tmp_path / "out" / "findings.md").read_text()
