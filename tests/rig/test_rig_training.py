@@ -65,3 +65,19 @@ def test_an_exr_training_lightfield_takes_its_scale_and_a_bad_scale_is_named(tmp
     with pytest.raises(LfsimError, match="20 is above the maximum 16") as e:
         FolderRig(folder).training_lightfields()
     assert "missing" not in str(e.value) and "required" not in str(e.value)
+
+
+def test_an_exposure_the_arithmetic_cannot_carry_is_refused_by_name(tmp_path):
+    """An exposure of 1e300 once decoded to zeros (and ``rig check`` said ok); 1e-300 was blamed
+    on missing pinhole scans or the mask origin. The schema bounds it, naming the frame."""
+    from lfsim.errors import LfsimError
+
+    folder = str(tmp_path / "rig")
+    SimulatedRig("random", Prototype.ideal(), size=(8, 8)).write_folder(folder)
+    spec = json.load(open(os.path.join(folder, "rig.json")))
+    name = next(iter(spec["calibration"]["scans"]))
+    for exposure in (1e300, 1e-300):
+        spec["calibration"]["scans"][name][0]["exposure"] = exposure
+        json.dump(spec, open(os.path.join(folder, "rig.json"), "w"))
+        with pytest.raises(LfsimError, match=r"scans\.%s\[0\]\.exposure: .*(above the maximum|below the minimum)" % name):
+            FolderRig(folder)
