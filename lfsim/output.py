@@ -119,13 +119,46 @@ def _ours(folder: str) -> bool:
     return _stamped(folder) and not _foreign(folder)
 
 
+def _remove_recorded(folder: str) -> bool:
+    """Remove an output folder lfsim replaced by deleting exactly the files its stamp records,
+    then the emptied folders bottom-up with ``rmdir`` -- which fails on anything else, so a file
+    the user added (even after the last check) is never deleted.  True when the folder is gone."""
+    if not _ours(folder):
+        return False
+    with open(os.path.join(folder, STAMP)) as f:
+        recorded = [ln[5:].rstrip("\n") for ln in f if ln.startswith("file ")]
+    dirs = {folder}
+    for rel in recorded:
+        p = os.path.join(folder, rel)
+        try:
+            if stat.S_ISDIR(os.lstat(p).st_mode):
+                dirs.add(p)
+            else:
+                os.unlink(p)
+        except OSError:
+            pass
+    try:
+        os.unlink(os.path.join(folder, STAMP))
+    except OSError:
+        pass
+    for d in sorted(dirs, key=len, reverse=True):   # deepest first; a non-empty one stays
+        try:
+            os.rmdir(d)
+        except OSError:
+            pass
+    return not os.path.lexists(folder)
+
+
 def _remove(path: str, set_aside: bool = False) -> None:
     """Remove a temporary of a dead run: a file or link, or a folder lfsim stamped (never another
-    folder).  A folder set aside by a replacement (``set_aside``) was an output the user could
-    see; it goes only when it holds nothing but what lfsim recorded writing."""
+    folder; ``rmtree`` never follows links inside it).  A folder set aside by a replacement
+    (``set_aside``) was an output the user could see: only what lfsim recorded writing in it is
+    removed (:func:`_remove_recorded`)."""
     st = os.lstat(path)
     if stat.S_ISDIR(st.st_mode):
-        if _ours(path) if set_aside else _stamped(path):
+        if set_aside:
+            _remove_recorded(path)
+        elif _stamped(path):   # a sealed temporary the user never saw, half-filled by a killed run
             shutil.rmtree(path, ignore_errors=True)
     else:
         os.unlink(path)
@@ -540,9 +573,7 @@ def _commit_folder(tmp: str, dest: str, marker: str, replace: bool) -> None:
             if not isinstance(e, OSError):
                 raise
             continue               # another writer moved or took it; try again
-        if _ours(old):  # checked as lfsim's before it was set aside; checked again now, after the move
-            shutil.rmtree(old, ignore_errors=True)
-        else:              # something was added in between: kept, beside the new folder
+        if not _remove_recorded(old):  # only what lfsim recorded goes; anything added stays, kept beside
             warnings.warn(f"{dest}: the folder replaced had gained files meanwhile; it is kept as {old}",
                           RuntimeWarning, stacklevel=3)
         return

@@ -325,3 +325,27 @@ def test_without_a_key_nothing_is_swept(ws, monkeypatch):
     t.write_text("x")
     assert O.sweep(str(ws)) == [] and t.exists()
     assert O.write_text(str(ws / "y.txt"), "y") and (ws / "y.txt").read_text() == "y"
+
+
+def test_a_replaced_folder_loses_only_what_lfsim_recorded(tmp_path, monkeypatch):
+    """The old folder of a ``--force`` replacement is removed file by file from its stamp's record
+    and ``rmdir``-ed bottom-up: a file the user added after the last check still survives."""
+    from lfsim import output
+
+    d = tmp_path / "out"
+    (d / "sub").mkdir(parents=True)
+    (d / "a.json").write_text("{}")
+    (d / "sub" / "b.json").write_text("{}")
+    output._stamp(str(d), "a.json", sorted(output._files_in(str(d))))
+    (d / "sub" / "mine.txt").write_text("user data")          # added after the check below would pass
+    monkeypatch.setattr(output, "_ours", lambda folder: True)   # the race: the check saw it clean
+    assert output._remove_recorded(str(d)) is False
+    assert (d / "sub" / "mine.txt").read_text() == "user data"
+    assert not (d / "a.json").exists() and not (d / "sub" / "b.json").exists()
+    monkeypatch.undo()
+    (d / "sub" / "mine.txt").unlink()
+    e = tmp_path / "clean"
+    e.mkdir()
+    (e / "a.json").write_text("{}")
+    output._stamp(str(e), "a.json", sorted(output._files_in(str(e))))
+    assert output._remove_recorded(str(e)) is True and not e.exists()
