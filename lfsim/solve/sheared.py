@@ -274,8 +274,9 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     C = im.shape[-1]
     sigma = noise_sigma(capture) if noise is None else float(noise)
     nvar = photo_noise_var(op, sigma)
+    photo = view_mean(op, im)  # the no-angle image: the capture prior's texture, and the decoys'
     if prior is None:
-        prior = capture_prior(view_mean(op, im)[..., 0], views=V, noise_var=nvar)
+        prior = capture_prior(photo[..., 0], views=V, noise_var=nvar)
     elif adapt > 0:
         prior = adapt_prior(prior, op, im, adapt, nvar)
     p = prior.patch
@@ -364,10 +365,9 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     nd_dec = int(decoys) if still > 0 else 0
     untestable = False
     if nd_dec:
-        photo = view_mean(op, im).astype(np.float64)
-        cwin = _square_symmetries(sliding_window_view(photo, (p, p), axis=(0, 1))[YY, XX])  # (8, N, C, p, p)
+        cwin = _square_symmetries(sliding_window_view(photo.astype(np.float64), (p, p), axis=(0, 1))[YY, XX])  # (8, N, C, p, p)
         cwin = np.ascontiguousarray(cwin.reshape(8 * Npt, C, P))
-        dmaps = _decoy_keys(None, grid, key_of, ukeys, per)
+        dmaps = _decoy_keys(nd_dec, grid, key_of, ukeys, per)  # never more codes than decoys
         untestable = len(dmaps) < MIN_CODES  # too small a grid or period: keep the photo's hypothesis
         plan = [] if untestable else _decoy_plan(nd_dec, dmaps, key_of)
         nd_dec = len(plan)
