@@ -27,6 +27,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 from scipy.ndimage import gaussian_filter, uniform_filter
 from scipy.ndimage import shift as nd_shift
 
@@ -251,10 +252,14 @@ def sheared_covariance(R: np.ndarray, p: int, V: int, U: int, delta: float, debl
     Ey = np.exp(1j * np.outer(ly, k))  # (Ny, N)
     Ex = np.exp(1j * np.outer(lx, k))
     G = np.real(Ey @ S @ Ex.T).reshape(2 * V - 1, 2 * p - 1, 2 * U - 1, 2 * p - 1).transpose(0, 2, 1, 3)
-    py, px, v, u = (a.ravel() for a in np.meshgrid(np.arange(p), np.arange(p), np.arange(V), np.arange(U), indexing="ij"))
-    Sig = G[(v[:, None] - v[None]) + V - 1, (u[:, None] - u[None]) + U - 1,
-            (py[:, None] - py[None]) + p - 1, (px[:, None] - px[None]) + p - 1]
-    return 0.5 * (Sig + Sig.T)
+    # Sig[(py, px, v, u), (py', px', v', u')] = G[v - v', u - u', py - py', px - px'] (offset to
+    # the table's centre): one strided view of the lag table, copied once
+    G = 0.5 * (G + G[::-1, ::-1, ::-1, ::-1])  # even in the lag, to rounding: Sig is exactly symmetric
+    s0, s1, s2, s3 = G.strides
+    n = p * p * V * U
+    Sig = as_strided(G[V - 1:, U - 1:, p - 1:, p - 1:], shape=(p, p, V, U, p, p, V, U),
+                     strides=(s2, s3, s0, s1, -s2, -s3, -s0, -s1), writeable=False).reshape(n, n)
+    return Sig
 
 
 def lambertian_fit(lf, disparities, patch: int = 7) -> dict:

@@ -35,16 +35,19 @@ one patch matrix per patch and costs proportionally more.
 
 from __future__ import annotations
 
+import os
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.ndimage import uniform_filter
 from threadpoolctl import threadpool_limits
 
-from ..atoms.patches import PatchGrid
+from ..atoms.patches import LightFieldPatches, PatchGrid, SensorPatches
 from ..atoms.sheared import ShearedPrior, autocovariance, capture_prior, prior_lag, sheared_covariance
-from ..errors import LfsimError, available_memory
+from ..errors import LfsimError, check_memory
 from .baselines import hold_view_mean, view_mean, view_mean_weights
 from .lmmse import noise_sigma
 
@@ -198,11 +201,176 @@ def _parallax_odds(ev, evd, logp0, still: float, alpha: float, shape, region: in
     return out, {"z": z, "z_critical": zc, "p_parallax": np.exp(lp_par)}
 
 
+#: the batched products of both passes run in this precision; eigen-decompositions, the
+#: projection of the patch mean and the evidence sums stay in float64 (the float32 result is
+#: checked against float64 throughout in ``tests/solve/test_sheared.py``)
+GEMM_DTYPE = np.float32
+#: the eigenvectors of every (patch matrix, class) are kept between the passes up to this size
+CACHE_BYTES = 256 * 2 ** 20
+#: items (patches or decoys) per batched product: bounds the temporaries of one key chunk
+ITEM_CHUNK = 4096
+
+
+def _padded(keys: np.ndarray, K: int) -> np.ndarray:
+    """Items grouped by patch matrix: index (K, G) into ``keys``' items, -1 where a group is short."""
+    counts = np.bincount(keys, minlength=K)
+    order = np.argsort(keys, kind="stable")
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    idx = np.full((K, max(int(counts.max(initial=0)), 1)), -1)
+    kk = keys[order]
+    idx[kk, np.arange(order.size) - start[kk]] = order
+    return idx
+
+
+class _Windows:
+    """The capture's sensor windows on the patch grid, grouped by patch matrix (the operator's
+    :meth:`patch_key`), with the per-key matrices every class needs.
+
+    ``Y`` (N, C, m) the windows (all shots), ``Wk`` (K, S, P, J) the per-key ray weights
+    (:meth:`patch_weights`), ``q`` (K, m) the normalised ``Phi_k 1`` that the patch mean is
+    projected on, and -- optionally -- decoy items that re-code the no-angle image."""
+
+    def __init__(self, op, im: np.ndarray, grid: PatchGrid, dtype):
+        self.grid, self.dtype = grid, dtype
+        p = grid.p
+        S, H, W, C = im.shape
+        V, U = op.ishape[:2]
+        self.S, self.C, self.P, self.J = S, C, p * p, V * U
+        self.m, self.n = S * p * p, p * p * V * U
+        YY, XX = np.meshgrid(grid.ys, grid.xs, indexing="ij")
+        self.YY, self.XX = YY.ravel(), XX.ravel()
+        self.N = self.YY.size
+        index: dict = {}
+        self.key_of = np.array([index.setdefault(op.patch_key(int(y), int(x)), len(index))
+                                for y, x in zip(self.YY, self.XX)])
+        self.ukeys = list(index)
+        self.K = len(index)
+        rep = np.zeros(self.K, int)
+        rep[self.key_of[::-1]] = np.arange(self.N)[::-1]  # the first window of each key
+        self.Wk = np.stack([op.patch_weights(int(self.YY[r]), int(self.XX[r]), p).reshape(S, self.P, self.J)
+                            for r in rep]).astype(np.float64)
+        self.W32 = self.Wk.astype(np.float32)
+        self.Mk = self.Wk.sum(-1).reshape(self.K, self.m)  # Phi_k 1
+        nrm = np.linalg.norm(self.Mk, axis=1, keepdims=True)
+        if not (nrm > 0).all():
+            raise LfsimError("sheared reconstruction: a patch receives no light through the mask")
+        self.q = self.Mk / nrm
+        self.Y = SensorPatches((S, H, W), p, grid.stride).forward(im).transpose(0, 2, 1).astype(np.float64)  # (N, C, m)
+        self.dec_key = np.zeros(0, int)
+
+    def add_decoys(self, photo: np.ndarray, plan: list):
+        """Decoy items ``N + d N + i``: window ``i`` of the no-angle image, turned/mirrored by the
+        plan's transform ``t``, under the plan's key map (:func:`_decoy_plan`)."""
+        p = self.grid.p
+        wins = sliding_window_view(photo.astype(np.float64), (p, p), axis=(0, 1))[self.YY, self.XX]  # (N, C, p, p)
+        ts = sorted({t for _, t in plan})
+        sym = _square_symmetries(wins)
+        self.cwin = np.ascontiguousarray(sym[ts].reshape(len(ts), self.N, self.C, self.P))
+        slot = {t: i for i, t in enumerate(ts)}
+        self.dec_t = np.array([slot[t] for _, t in plan], int)
+        self.dec_key = np.concatenate([k for k, _ in plan]).astype(int)
+
+    def gather(self, idx: np.ndarray, kidx: np.ndarray) -> np.ndarray:
+        """The items ``idx`` (k, G) of keys ``kidx`` -- windows ``< N``, decoys above -- as (k, G, C, m) in the
+        products' precision, the patch mean projected out (``Pi y``, in float64; zeros where
+        ``idx`` is -1)."""
+        f = idx.ravel()
+        out = np.zeros((f.size, self.C, self.m))
+        real = (f >= 0) & (f < self.N)
+        out[real] = self.Y[f[real]]
+        dec = f >= self.N
+        if dec.any():
+            j = f[dec] - self.N
+            win = self.cwin[self.dec_t[j // self.N], j % self.N]  # (n, C, P)
+            Mk = self.Mk[self.dec_key[j]].reshape(-1, 1, self.S, self.P)
+            out[dec] = (win[:, :, None, :] * Mk).reshape(-1, self.C, self.m)
+        out = out.reshape(idx.shape + (self.C, self.m))
+        qk = self.q[kidx]
+        out -= np.einsum("kgcm,km->kgc", out, qk)[..., None] * qk[:, None, None, :]
+        return out.astype(self.dtype)
+
+    def cov_mats(self, Sd: np.ndarray, kidx: np.ndarray):
+        """For keys ``kidx``: ``T = Phi_k Sigma`` (k, m, n) and ``A = Phi_k Sigma Phi_k^T``
+        (k, m, m, float64), ``Sigma`` given in :data:`GEMM_DTYPE`.  Only the rays of a pixel
+        reach it, so ``T`` is one (S x J) by (J x n) product per pixel."""
+        P, J, S, m, n = self.P, self.J, self.S, self.m, self.n
+        Wc = self.W32[kidx]  # (k, S, P, J)
+        k = Wc.shape[0]
+        T = np.matmul(Wc.transpose(2, 0, 1, 3).reshape(P, k * S, J), Sd.reshape(P, J, n))  # (P, k S, n)
+        T = np.ascontiguousarray(T.reshape(P, k, S, n).transpose(1, 2, 0, 3)).reshape(k, m, n)  # rows (s, p)
+        A = np.einsum("kmpj,ktpj->kmtp", T.reshape(k, m, P, J), Wc).reshape(k, m, m).astype(np.float64)
+        return T, 0.5 * (A + A.transpose(0, 2, 1))
+
+    def eig(self, A: np.ndarray, kidx: np.ndarray):
+        """``lam`` (k, m) and ``PU = Pi U`` (k, m, m) of ``Pi A Pi = U diag(lam) U^T``."""
+        qk = self.q[kidx]  # Pi = I - q q^T is a rank-one update: Pi A Pi in O(m^2) per key
+        Aq = np.einsum("kij,kj->ki", A, qk)
+        qAq = np.einsum("ki,ki->k", qk, Aq)
+        Ap = A - qk[:, :, None] * Aq[:, None, :] - Aq[:, :, None] * qk[:, None, :] \
+            + qAq[:, None, None] * qk[:, :, None] * qk[:, None, :]
+        lam, Uv = np.linalg.eigh(Ap)
+        PU = Uv - qk[:, :, None] * np.einsum("ki,kij->kj", qk, Uv)[:, None, :]
+        return np.maximum(lam, 0.0), PU
+
+
+def _key_chunks(idx: np.ndarray, key_chunk: int):
+    """Slices of the rows of a padded index (keys) with at most ``key_chunk`` keys and
+    about :data:`ITEM_CHUNK` items each."""
+    K, G = idx.shape
+    step = max(1, min(int(key_chunk), ITEM_CHUNK // max(G, 1)))
+    for k0 in range(0, K, step):
+        yield slice(k0, min(k0 + step, K))
+
+
+def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
+    mx = a.max(axis=axis, keepdims=True)
+    return (np.log(np.exp(a - mx).sum(axis=axis, keepdims=True)) + mx).squeeze(axis)
+
+
+def _mats_flop(win: "_Windows", k: int) -> float:
+    """Arithmetic of :meth:`_Windows.cov_mats` and :meth:`_Windows.eig` for ``k`` keys."""
+    return 2.0 * k * (win.S * win.P * win.J * win.n + win.m * win.m * win.J) + 10.0 * k * win.m ** 3
+
+
+def _threads() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - platforms without affinity
+        return max(1, os.cpu_count() or 1)
+
+
+def _parallel(fn, args, threads: int) -> None:
+    """``fn(a)`` for every ``a`` on ``threads`` threads (the products release the GIL); the
+    first error is raised."""
+    args = list(args)
+    if threads <= 1 or len(args) <= 1:
+        for a in args:
+            fn(a)
+        return
+    with ThreadPoolExecutor(min(threads, len(args))) as ex:
+        for f in [ex.submit(fn, a) for a in args]:
+            f.result()
+
+
+def _hypotheses(prior: ShearedPrior, still: float):
+    """The classes' disparities, residual variances and log prior: the prior's disparity
+    classes, then (``still > 0``) the photo's own hypothesis, ``delta = 0, rho -> 0``."""
+    nd0 = len(prior.disparities)
+    if prior.log_prior is None:
+        logp0 = np.full(nd0, -np.log(nd0))
+    else:
+        logp0 = prior.log_prior - np.logaddexp.reduce(prior.log_prior)
+    if still > 0:
+        return (np.append(prior.disparities, 0.0), np.append(np.full(nd0, prior.rho), STILL_RHO),
+                np.append(logp0 + np.log1p(-still), np.log(still)), nd0)
+    return prior.disparities, np.full(nd0, prior.rho), logp0, nd0
+
+
 def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int = 2, mode: str = "soft",
                         adapt: float = 1.0, hold_mean: bool = True, noise: float | None = None,
                         key_chunk: int = 128, min_weight: float = 1e-4, oracle_disparity=None, clip: bool = True,
                         pool: int = 2, still: float = 0.5, temper: float | None = None,
-                        decoys: int = 16, alpha: float = 0.01, region: int = 4):
+                        decoys: int = 16, alpha: float = 0.01, region: int = 4, precision: str = "single"):
     """Reconstruct a capture's light field with the sheared Gaussian scale mixture.
 
     Parameters
@@ -230,7 +398,8 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     key_chunk : int
         Distinct patch matrices processed together (memory ~ key_chunk * n * m floats).
     min_weight : float
-        Disparity classes whose posterior never exceeds this skip the second pass.
+        A window's Wiener estimate of a class is left out where the class's posterior weight
+        is below this in every channel (a scene pays only for the disparities it has).
     oracle_disparity : ndarray (H, W), optional
         Bounds only: force each patch to the class nearest this map at its centre.
     still : float
@@ -246,6 +415,8 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
         False-alarm rate of the parallax test per image.
     region : int
         The test pools the parallax log Bayes factor over ``(2 region + 1)^2`` patches.
+    precision : 'single' or 'double'
+        Precision of the batched products (:data:`GEMM_DTYPE`); 'double' is the reference.
 
     Returns
     -------
@@ -253,24 +424,28 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     info : dict
         ``disparity`` (grid rows, grid cols) posterior-mean disparity per patch,
         ``p_parallax`` (grid rows, grid cols) the posterior probability of parallax,
-        ``positions``, timings, the noise level and prior used, ``log_evidence`` (the
-        capture's log evidence under the prior's classes).
+        ``positions``, timings per stage, the noise level and prior used, ``log_evidence``
+        (the capture's log evidence under the prior's classes), ``gflop`` (the products'
+        arithmetic, for the cost model of ``benchmarks/sheared_bench.py``).
     """
     t0 = time.perf_counter()
     if mode not in MODES:
         raise LfsimError(f"sheared reconstruction: mode must be one of {', '.join(MODES)}, got {mode!r}")
+    if precision not in ("single", "double"):
+        raise LfsimError(f"sheared reconstruction: precision must be 'single' or 'double', got {precision!r}")
     if not (0 <= still < 1 and 0 < alpha < 1 and int(decoys) == decoys >= 0 and int(region) == region >= 0
-            and int(pool) == pool >= 0 and (temper is None or 0 < temper <= 1)):
+            and int(pool) == pool >= 0 and (temper is None or 0 < temper <= 1)
+            and int(key_chunk) == key_chunk >= 1 and 0 <= min_weight < 1):
         raise LfsimError(f"sheared reconstruction: needs 0 <= still < 1, 0 < alpha < 1, integers decoys, region, "
-                         f"pool >= 0 and 0 < temper <= 1; got still={still}, alpha={alpha}, decoys={decoys}, "
-                         f"region={region}, pool={pool}, temper={temper}")
+                         f"pool >= 0, key_chunk >= 1, 0 <= min_weight < 1 and 0 < temper <= 1; got still={still}, "
+                         f"alpha={alpha}, decoys={decoys}, region={region}, pool={pool}, key_chunk={key_chunk}, "
+                         f"min_weight={min_weight}, temper={temper}")
     op = capture.operator
-    w = getattr(op, "weights", None)
-    if w is None:
+    if getattr(op, "weights", None) is None:
         raise LfsimError(f"sheared reconstruction needs a per-pixel operator; {op.name!r} has no weights")
-    w = np.asarray(w, np.float32)
+    dtype = GEMM_DTYPE if precision == "single" else np.float64
     im = np.asarray(capture.images, np.float32)
-    S, V, U, H, W = w.shape
+    S, V, U, H, W = op.weights.shape
     C = im.shape[-1]
     sigma = noise_sigma(capture) if noise is None else float(noise)
     nvar = photo_noise_var(op, sigma)
@@ -287,211 +462,193 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
         raise LfsimError(f"sheared prior: R covers lags +-{prior.lag}; {p} px windows over {V}x{U} views with "
                          f"disparities up to +-{np.abs(prior.disparities).max():g} px/view need +-{need}")
     grid = PatchGrid(H, W, p, int(stride))
-    P, J = p * p, V * U
-    n, m = P * J, S * P
-    YY, XX = np.meshgrid(grid.ys, grid.xs, indexing="ij")
-    YY, XX = YY.ravel(), XX.ravel()
-    Npt = YY.size
-    per = getattr(op, "period", None)
-    kyx = np.stack([YY % per[0], XX % per[1]], 1) if per else np.stack([YY, XX], 1)
-    ukeys, key_of = np.unique(kyx, axis=0, return_inverse=True)
-    key_of = key_of.ravel()
-    K_all = len(ukeys)
-    rep = np.zeros(K_all, int)
-    rep[key_of[::-1]] = np.arange(Npt)[::-1]  # first patch of each key
-    win = sliding_window_view(im, (p, p), axis=(1, 2))  # (S, H-p+1, W-p+1, C, p, p)
-    Y = win[:, YY, XX].transpose(1, 0, 3, 4, 2).reshape(Npt, m, C).astype(np.float64)
-    wt = w.transpose(0, 3, 4, 1, 2)  # (S, H, W, V, U)
-    Wk = np.stack([wt[:, YY[r]:YY[r] + p, XX[r]:XX[r] + p].reshape(S, P, J) for r in rep]).astype(np.float64)
-    Mk = Wk.sum(-1).reshape(K_all, m)  # Phi_p 1
-    nrm = np.linalg.norm(Mk, axis=1, keepdims=True)
-    if not (nrm > 0).all():
-        raise LfsimError("sheared reconstruction: a patch receives no light through the mask")
-    q = Mk / nrm
-    disp, sc = prior.disparities, prior.scales
+    win = _Windows(op, im, grid, dtype)
+    N, K, m, n = win.N, win.K, win.m, win.n
+    ny, nx = grid.shape
+    sc = prior.scales
+    nS = len(sc)
     # the noise variance, with a floor: a model is never exact, and a noiseless capture would
     # otherwise make its evidence infinitely confident (NOISE_FLOOR of the images' RMS)
     tau = sigma ** 2 + (NOISE_FLOOR * float(np.sqrt(np.mean(np.square(im, dtype=np.float64))))) ** 2 + 1e-30
-    rho = prior.rho
-    # the hypotheses: the prior's disparity classes (with its rho), and the photo's own
-    # hypothesis -- no parallax at all (delta = 0, rho -> 0) -- with prior probability ``still``
-    nd0 = len(prior.disparities)
-    logp0 = np.zeros(nd0) if prior.log_prior is None else prior.log_prior - np.logaddexp.reduce(prior.log_prior)
-    logp0 = logp0 - (np.log(nd0) if prior.log_prior is None else 0.0)
-    if still > 0:
-        disp = np.append(prior.disparities, 0.0)
-        rhos = np.append(np.full(nd0, rho), STILL_RHO)
-        logp0 = np.append(logp0 + np.log1p(-still), np.log(still))
-    else:
-        disp, rhos = prior.disparities, np.full(nd0, rho)
-    nD, nS = len(disp), len(sc)
-    order = np.argsort(key_of, kind="stable")  # patches grouped by patch matrix
-    bounds = np.searchsorted(key_of[order], np.arange(K_all + 1))
-    groups = [order[bounds[k]:bounds[k + 1]] for k in range(K_all)]
-    Wk32 = Wk.astype(np.float32)
-    Wr = np.ascontiguousarray(Wk32.transpose(0, 2, 3, 1).reshape(K_all * P, J, S))  # per (key, pixel): J x S
-    cache_bytes = nD * K_all * m * m * 4
-    cache = cache_bytes <= 0.25 * available_memory()  # keep the eigenvectors between the passes when they fit
-    PUc = np.zeros((nD, K_all, m, m), np.float32) if cache else None
+    disp, rhos, logp0, nd0 = _hypotheses(prior, still)
+    nD = len(disp)
 
-    def covariance(di):
+    def covariance(di):  # Sigma_delta + rho I
         return sheared_covariance(prior.R, p, V, U, disp[di], deblur=bool(prior.meta.get("blurred"))) \
-            + rhos[di] * np.eye(n)  # Sigma_delta + rho I
+            + rhos[di] * np.eye(n)
 
-    def key_mats(Sd, ks):
-        """Eigen-decompositions of Pi Phi_k (Sigma_delta + rho I) Phi_k^T Pi for keys ``ks``."""
-        Wc = Wk32[ks]  # (K, S, P, J); the products in single precision (half the memory traffic)
-        K = Wc.shape[0]
-        T1 = np.matmul(Wc.transpose(2, 0, 1, 3).reshape(P, K * S, J), Sd.astype(np.float32).reshape(P, J, n))
-        T1 = T1.reshape(P, K, S, P, J).transpose(1, 3, 2, 0, 4).reshape(K * P, S * P, J)  # (K P_y, S P_x, J)
-        A = np.matmul(T1, Wr[ks.start * P:ks.stop * P])  # (K P_y, S P_x, S_t)
-        A = A.reshape(K, P, S, P, S).transpose(0, 2, 3, 4, 1).reshape(K, m, m).astype(np.float64)
-        A = 0.5 * (A + A.transpose(0, 2, 1))
-        qk = q[ks]  # Pi = I - q q^T is a rank-one update: Pi A Pi in O(m^2) per key, not two m^3 products
-        Aq = np.einsum("kij,kj->ki", A, qk)
-        qAq = np.einsum("ki,ki->k", qk, Aq)
-        Ap = A - qk[:, :, None] * Aq[:, None, :] - Aq[:, :, None] * qk[:, None, :] \
-            + qAq[:, None, None] * qk[:, :, None] * qk[:, None, :]
-        lam, Uv = np.linalg.eigh(Ap)
-        return np.maximum(lam, 0.0), Uv - qk[:, :, None] * np.einsum("ki,kij->kj", qk, Uv)[:, None, :]
-
-    def chunks():
-        for k0 in range(0, K_all, key_chunk):
-            yield slice(k0, min(k0 + key_chunk, K_all))
-
-    # decoys: the no-angle image re-coded by the operator's own patch matrices taken elsewhere
-    # (the patch grid rolled by a few patches); their evidence calibrates the parallax test
-    ny, nx = grid.shape
+    # decoys: the no-angle image re-coded by the operator's own patch matrices taken elsewhere;
+    # their evidence calibrates the parallax test
     nd_dec = int(decoys) if still > 0 else 0
     untestable = False
     if nd_dec:
-        cwin = _square_symmetries(sliding_window_view(photo.astype(np.float64), (p, p), axis=(0, 1))[YY, XX])  # (8, N, C, p, p)
-        cwin = np.ascontiguousarray(cwin.reshape(8 * Npt, C, P))
-        dmaps = _decoy_keys(nd_dec, grid, key_of, ukeys, per)  # never more codes than decoys
+        dmaps = _decoy_keys(nd_dec, grid, win.key_of, win.ukeys, getattr(op, "period", None))
         untestable = len(dmaps) < MIN_CODES  # too small a grid or period: keep the photo's hypothesis
-        plan = [] if untestable else _decoy_plan(nd_dec, dmaps, key_of)
+        plan = [] if untestable else _decoy_plan(nd_dec, dmaps, win.key_of)
         nd_dec = len(plan)
-    if nd_dec:
-        dec_key = np.concatenate([k for k, _ in plan])
-        dec_win = np.concatenate([t * Npt + np.arange(Npt) for _, t in plan])  # rows of cwin
-        dorder = np.argsort(dec_key, kind="stable")
-        dbounds = np.searchsorted(dec_key[dorder], np.arange(K_all + 1))
-        evdec = np.zeros((nd_dec * Npt, nD))
-    # pass 1: the evidence of every class for every patch (and every decoy)
-    Zs = np.zeros((nD, Npt, m, C))
-    lams = np.zeros((nD, K_all, m))
-    logpost = np.zeros((Npt, C, nD, nS))
-    with threadpool_limits(1):  # many small products: one BLAS thread each is fastest
-        for di, dl in enumerate(disp):
-            Sd = covariance(di)
-            for ks in chunks():
-                lam, PU = key_mats(Sd, ks)
-                lams[di, ks] = lam
-                if cache:
-                    PUc[di, ks] = PU
-                for kk in range(ks.stop - ks.start):
-                    pts = groups[ks.start + kk]
-                    if pts.size:
-                        Zs[di, pts] = np.einsum("nmc,mk->nkc", Y[pts], PU[kk])
-                    if nd_dec:
-                        dp = dorder[dbounds[ks.start + kk]:dbounds[ks.start + kk + 1]]
-                        if dp.size:  # z = U^T Pi (Phi_k 1 * photo window), one product per key
-                            G = np.einsum("sp,spk->pk", Mk[ks.start + kk].reshape(S, P), PU[kk].reshape(S, P, m))
-                            zd = np.matmul(cwin[dec_win[dp]], G)  # (n, C, m)
-                            vd = sc[:, None] * lam[kk][None, :] + tau  # (nS, m)
-                            ld = -0.5 * (np.matmul(zd ** 2, (1.0 / vd).T) + np.log(vd).sum(-1))  # (n, C, nS)
-                            evdec[dp, di] = np.logaddexp.reduce(ld, axis=2).sum(1)
-            v = sc[None, None, :, None] * lams[di][key_of][:, None, None, :] + tau  # (N, 1, nS, m)
-            logpost[:, :, di, :] = -0.5 * (np.einsum("nkc,nsk->ncs", Zs[di] ** 2, 1.0 / v[:, 0])
-                                           + np.log(v[:, 0]).sum(-1)[:, None, :])
+        if nd_dec:
+            win.add_decoys(photo, plan)
+    items = np.concatenate([win.key_of, win.dec_key])
+    idx1 = _padded(items, K)
+    isz = np.dtype(dtype).itemsize
+    threads = _threads()
+    cache = nD * K * m * (m + 1) * 8 <= CACHE_BYTES
+    check_memory(idx1.size * C * m * isz + N * C * (nD * (nS * 4 + 8) + n * 4 + m * 8) + nd_dec * N * nD * 8
+                 + (nD * K * m * (m + 1) * 8 if cache else 0)
+                 + threads * (key_chunk * m * n * (4 + isz) + 3 * ITEM_CHUNK * C * m * (nS + n) * 8)
+                 + 16.0 * V * U * H * W * C, f"the sheared reconstruction of {W}x{H} px x {C} channels, "
+                 f"{S} shot(s), {nD} classes")
+    Yp = win.gather(idx1, np.arange(K))  # (K, G, C, m): every window and decoy, grouped by key
+    lamc = np.zeros((nD, K, m)) if cache else None
+    PUc = np.zeros((nD, K, m, m)) if cache else None
+    ev = np.zeros((N, C, nD))  # log p(y_i | delta), the scales marginalised, per channel
+    cond = np.zeros((N, C, nD, nS), np.float32)  # log p(s | delta, y_i)
+    evdec = np.zeros((nd_dec * N, nD))
+    stats = {"flop": 0.0, "t_cov": 0.0}
+    lock = threading.Lock()
+
+    def account(flop, t_cov=0.0):
+        with lock:
+            stats["flop"] += flop
+            stats["t_cov"] += t_cov
+
+    def evidence(di):  # pass 1 for one class: the evidence of every window and decoy
+        tc = time.perf_counter()
+        Sd = covariance(di).astype(dtype)
+        account(0.0, time.perf_counter() - tc)
+        for ks in _key_chunks(idx1, key_chunk):
+            kidx = np.arange(ks.start, ks.stop)
+            T, A = win.cov_mats(Sd, kidx)
+            lam, PU = win.eig(A, kidx)
+            if cache:
+                lamc[di, ks], PUc[di, ks] = lam, PU
+            ix = idx1[ks]
+            kk, G = ix.shape
+            Z = np.matmul(Yp[ks].reshape(kk, G * C, m), PU.astype(dtype)).astype(np.float64)  # z = U^T Pi y
+            v = sc[None, :, None] * lam[:, None, :] + tau  # (k, nS, m)
+            ld = -0.5 * (np.matmul(Z * Z, (1.0 / v).transpose(0, 2, 1))
+                         + np.log(v).sum(-1)[:, None, :]).reshape(kk, G, C, nS)
+            e = _logsumexp(ld, 3)  # (k, G, C)
+            real = (ix >= 0) & (ix < N)
+            ev[ix[real], :, di] = e[real]
+            cond[ix[real], :, di, :] = ld[real] - e[real][..., None]
+            dec = ix >= N
+            evdec[ix[dec] - N, di] = e[dec].sum(-1)
+            account(2.0 * ix.size * C * m * (m + nS) + _mats_flop(win, kk))
+
+    with threadpool_limits(1):  # many small products: one BLAS thread each, classes in parallel
+        _parallel(evidence, range(nD), threads)
+    del Yp
+    flop, t_cov = stats["flop"], stats["t_cov"]
+    t1 = time.perf_counter()
+
     # one disparity per window for all colour channels, and disparity is piecewise smooth: the
     # disparity evidence (scale marginalised) is summed over the channels and pooled over
     # (2 pool + 1)^2 neighbouring patches; each patch and channel keeps its own contrast posterior
-    ev = np.logaddexp.reduce(logpost, axis=3)  # (N, C, nD)
     log_evidence = float(np.logaddexp.reduce(ev[..., :nd0] + (logp0[:nd0] - np.logaddexp.reduce(logp0[:nd0])),
                                              axis=2).sum())
-    cond = logpost - ev[..., None]  # log p(s | delta, y_i, channel)
     k = 2 * int(pool) + 1
     if temper is None:   # overlapping windows see the same pixels: count each measurement once
-        temper = min(1.0, (2 * int(pool) * grid.stride + p) ** 2 / (k * k * P))
+        temper = min(1.0, (2 * int(pool) * grid.stride + p) ** 2 / (k * k * p * p))
 
     def pooled(e):  # (N, C, nD) or channel-summed (N, nD) -> (N, nD): neighbours pooled, tempered
         e = e.sum(axis=1) if e.ndim == 3 else e
         if pool > 0:
-            e = uniform_filter(e.reshape(ny, nx, nD), size=(k, k, 1), mode="nearest").reshape(Npt, nD) * k * k
+            e = uniform_filter(e.reshape(ny, nx, nD), size=(k, k, 1), mode="nearest").reshape(N, nD) * k * k
         return float(temper) * e
 
-    ev = pooled(ev)
+    evp = pooled(ev)
     odds = None
     if nd_dec:
-        evd = np.stack([pooled(e) for e in evdec.reshape(nd_dec, Npt, nD)])
-        logpost_d, odds = _parallax_odds(ev, evd, logp0, still, alpha, (ny, nx), region)
-        logpost = cond + logpost_d[:, None, :, None]
+        evd = np.stack([pooled(e) for e in evdec.reshape(nd_dec, N, nD)])
+        lpd, odds = _parallax_odds(evp, evd, logp0, still, alpha, (ny, nx), region)
     elif untestable:
-        logpost = cond + np.where(np.arange(nD) == nD - 1, 0.0, -np.inf)[None, None, :, None]
+        lpd = np.where(np.arange(nD) == nD - 1, 0.0, -np.inf)[None, :].repeat(N, 0)
     else:
-        logpost = cond + (ev + logp0[None, :])[:, None, :, None]
+        lpd = evp + logp0[None, :]
+    logpost = cond + lpd[:, None, :, None]  # (N, C, nD, nS)
     if oracle_disparity is not None:
-        od = np.asarray(oracle_disparity)[YY + p // 2, XX + p // 2]
+        od = np.asarray(oracle_disparity)[win.YY + p // 2, win.XX + p // 2]
         force = np.abs(disp[None, :] - od[:, None]).argmin(1)
-        mask = np.full((Npt, nD), -np.inf)
-        mask[np.arange(Npt), force] = 0.0
+        mask = np.full((N, nD), -np.inf)
+        mask[np.arange(N), force] = 0.0
         logpost = logpost + mask[:, None, :, None]
     if mode == "map":
-        ev = np.logaddexp.reduce(logpost, axis=3)
-        best = ev.argmax(2)
-        mask = np.full(ev.shape, -np.inf)
-        np.put_along_axis(mask, best[..., None], 0.0, axis=2)
+        e = np.logaddexp.reduce(logpost, axis=3)
+        mask = np.full(e.shape, -np.inf)
+        np.put_along_axis(mask, e.argmax(2)[..., None], 0.0, axis=2)
         logpost = logpost + mask[..., None]
     logpost -= logpost.max(axis=(2, 3), keepdims=True)
     post = np.exp(logpost)
     post /= post.sum(axis=(2, 3), keepdims=True)  # (N, C, nD, nS)
+    post = post.astype(np.float32)
     pdisp = post.sum(3)
-    t1 = time.perf_counter()
+    t2 = time.perf_counter()
 
-    # pass 2: the posterior mean, sum over classes of (Sigma_delta + rho I) Phi^T Pi U diag(g) z
-    F = np.zeros((Npt, n, C))
-    Wn = Wk[key_of]  # (N, S, P, J)
-    for di, dl in enumerate(disp):
-        if pdisp[:, :, di].max() < min_weight:
-            continue
-        gain = sc[None, None, :] / (sc[None, None, :] * lams[di][key_of][:, :, None] + tau)  # (N, m, nS)
-        coef = np.einsum("nkc,ncs,nks->nkc", Zs[di], post[:, :, di, :], gain)  # (N, m, C)
-        b = np.empty_like(coef)
-        Sd = covariance(di)   # once per class: for the eigenvectors (when not cached) and the estimate
-        with threadpool_limits(1):
-            for ks in chunks():
-                PU = PUc[di, ks] if cache else key_mats(Sd, ks)[1]
-                for kk in range(ks.stop - ks.start):
-                    pts = groups[ks.start + kk]
-                    if pts.size:
-                        b[pts] = np.einsum("mk,nkc->nmc", PU[kk], coef[pts])
-        u = np.einsum("nspj,nspc->npjc", Wn, b.reshape(Npt, S, P, C)).reshape(Npt, n, C)  # Phi^T b
-        F += np.einsum("ij,njc->nic", Sd, u, optimize=True)
+    # pass 2: the posterior mean, per window the sum over the classes it needs of
+    # (Sigma_delta + rho I) Phi^T Pi U diag(g) z = (PU^T T)^T coef, and its image Phi f
+    F = np.zeros((N, C, n), np.float32)
+    PhiF = np.zeros((N, C, m))
+    stats["flop"] = 0.0
+
+    def estimate(di):  # pass 2 for one class, over the windows that need it
+        use = pdisp[:, :, di].max(1) >= min_weight
+        if not use.any():
+            return
+        sel = np.flatnonzero(use)
+        idx2 = _padded(win.key_of[sel], K)
+        idx2 = np.where(idx2 >= 0, sel[np.maximum(idx2, 0)], -1)
+        keys2 = np.flatnonzero((idx2 >= 0).any(1))
+        idx2 = idx2[keys2]
+        tc = time.perf_counter()
+        Sd = covariance(di).astype(dtype)
+        account(0.0, time.perf_counter() - tc)
+        for ks in _key_chunks(idx2, key_chunk):
+            kidx = keys2[ks]
+            T, A = win.cov_mats(Sd, kidx)
+            lam, PU = (lamc[di, kidx], PUc[di, kidx]) if cache else win.eig(A, kidx)
+            ix = idx2[ks]
+            kk, G = ix.shape
+            Z = np.matmul(win.gather(ix, kidx).reshape(kk, G * C, m), PU.astype(dtype)).astype(np.float64)
+            g = sc[None, :, None] / (sc[None, :, None] * lam[:, None, :] + tau)  # (k, nS, m)
+            wts = post[np.maximum(ix, 0), :, di, :].reshape(kk, G * C, nS).astype(np.float64)
+            coef = Z * np.matmul(wts, g)  # (k, G C, m)
+            HT = np.matmul(PU.astype(dtype).transpose(0, 2, 1), T)  # (k, m, n)
+            f = np.matmul(coef.astype(dtype), HT).reshape(kk, G, C, n)
+            pf = np.matmul(coef, np.matmul(PU.transpose(0, 2, 1), A)).reshape(kk, G, C, m)  # Phi f
+            ok = ix >= 0
+            with lock:
+                F[ix[ok]] += f[ok]
+                PhiF[ix[ok]] += pf[ok]
+                stats["flop"] += 2.0 * ix.size * C * (m * n + m * m) + 2.0 * kk * (m * m * n + m ** 3) \
+                    + _mats_flop(win, kk)
+
+    with threadpool_limits(1):
+        _parallel(estimate, range(nD), threads)
+    flop += stats["flop"]
+    t_cov = stats["t_cov"]
+    t3 = time.perf_counter()
     # the patch mean by least squares on the residual, then the overlap average
-    Fr = F.reshape(Npt, P, J, C)
-    PhiF = np.einsum("nspj,npjc->nspc", Wk[key_of], Fr).reshape(Npt, m, C)
-    Mn = Mk[key_of]
-    mu = np.einsum("nm,nmc->nc", Mn, Y - PhiF) / (Mn ** 2).sum(1)[:, None]
-    est = (Fr + mu[:, None, None, :]).reshape(Npt, p, p, V, U, C)
-    acc = np.zeros((V, U, H, W, C))
-    cnt = np.zeros((H, W))
-    for i in range(p):
-        for j in range(p):
-            acc[:, :, YY + i, XX + j] += est[:, i, j].transpose(1, 2, 0, 3)  # positions are distinct
-            cnt[YY + i, XX + j] += 1.0
-    rec = (acc / cnt[None, None, :, :, None]).astype(np.float32)
+    Mn = win.Mk[win.key_of]  # (N, m)
+    mu = np.einsum("nm,ncm->nc", Mn, win.Y - PhiF) / (Mn ** 2).sum(1)[:, None]
+    F += mu[:, :, None].astype(np.float32)
+    rec = LightFieldPatches((V, U, H, W), p, grid.stride).adjoint(F.transpose(0, 2, 1))
+    rec /= grid.counts()[None, None, :, :, None].astype(np.float32)
     if hold_mean:
         rec = hold_view_mean(op, im, rec)
     if clip:
         np.maximum(rec, 0.0, out=rec)
     if not np.isfinite(rec).all():
         raise LfsimError("sheared reconstruction: non-finite values produced")
+    t4 = time.perf_counter()
     info = {"disparity": (pdisp[:, 0] * disp[None, :]).sum(1).reshape(grid.shape), "positions": (grid.ys, grid.xs),
-            "noise_sigma": sigma, "distinct_patch_matrices": int(K_all), "classes": [int(nD), int(nS)],
+            "noise_sigma": sigma, "distinct_patch_matrices": int(K), "classes": [int(nD), int(nS)],
             "pool": int(pool), "log_evidence": log_evidence, "parallax_test": None if odds is None else
             {"z_critical": odds["z_critical"], "p_parallax_mean": float(odds["p_parallax"].mean())},
-            "p_parallax": None if odds is None else odds["p_parallax"].reshape(grid.shape), "prior": {"rho": float(rho), "learned_disparity_prior": prior.log_prior is not None,
+            "p_parallax": None if odds is None else odds["p_parallax"].reshape(grid.shape),
+            "prior": {"rho": float(prior.rho), "learned_disparity_prior": prior.log_prior is not None,
                       "source": prior.meta.get("source", "training"), "adapted": float(adapt)},
-            "time_evidence_s": t1 - t0, "time_total_s": time.perf_counter() - t0}
+            "classes_per_window": float((pdisp.max(1) >= min_weight).sum() / N), "gflop": flop / 1e9, "threads": threads,
+            "time_covariance_s": t_cov, "time_evidence_s": t1 - t0, "time_posterior_s": t2 - t1,
+            "time_estimate_s": t3 - t2, "time_merge_s": t4 - t3, "time_total_s": t4 - t0}
     return rec, info
