@@ -491,3 +491,31 @@ def median_band(ring, i_lo, i_hi, ys, j_lo, j_hi, r0, net, n_net, out):
         k1 = c // 2
         for a in range(VU):
             out[t // W, x, a] = np.float32(0.5) * (v[k0, a] + v[k1, a])
+
+
+@njit(cache=True, nogil=True, fastmath=_SUMS, error_model="numpy")
+def scale_evidence(q, half_logdet, e, cond, rows):
+    """The scale mixture of a Gaussian's evidence, fused: for key ``k`` and item row ``r``,
+    ``ld[s] = -q[k, r, s] / 2 - half_logdet[k, s]``, ``e[k, r] = log sum_s exp(ld[s])`` and,
+    where ``rows[k, r] >= 0``, ``cond[rows[k, r], s] = ld[s] - e[k, r]`` (the conditional log
+    posterior of the scales).  ``q`` (K, R, nS) holds ``sum_m z_m^2 / v_ms`` (one product).
+    Releases the GIL: callers run one class per thread."""
+    K, R, nS = q.shape
+    buf = np.empty(nS, q.dtype)
+    half = q.dtype.type(0.5)
+    for k in range(K):
+        for r in range(R):
+            mx = q.dtype.type(-np.inf)
+            for s in range(nS):
+                v = -half * q[k, r, s] - half_logdet[k, s]
+                buf[s] = v
+                mx = max(mx, v)
+            acc = q.dtype.type(0.0)
+            for s in range(nS):
+                acc += np.exp(buf[s] - mx)
+            lse = mx + np.log(acc)
+            e[k, r] = lse
+            j = rows[k, r]
+            if j >= 0:
+                for s in range(nS):
+                    cond[j, s] = buf[s] - lse

@@ -6,6 +6,8 @@ Every public entry point validates its input with these helpers, so a user sees
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 
 
@@ -89,3 +91,34 @@ def check_memory(nbytes: float, what: str, fraction: float = 0.8) -> None:
     if not np.isfinite(nbytes) or nbytes > fraction * avail:
         raise LfsimError(f"{what} needs about {_gib(float(nbytes))} of memory, more than the "
                          f"{_gib(fraction * avail)} this machine can spare; make it smaller")
+
+
+class small_pages(contextlib.ContextDecorator):
+    """Within this block numpy's large arrays are not advised onto transparent huge pages.
+
+    Where the kernel compacts memory on demand for advised regions (``defrag = madvise``, as on
+    virtual machines with ballooned memory), the first write to a fresh huge-page array stalls:
+    measured 200-380 ms for 60 MB against 30 ms on 4 KiB pages.  The reconstructions allocate
+    such arrays per call, so they run inside this block (or under it as a decorator); the
+    previous setting is restored."""
+
+    def _recreate_cm(self):  # a fresh state per decorated call (calls may run in parallel threads)
+        return type(self)()
+
+    def __enter__(self):
+        try:
+            from numpy._core.multiarray import _set_madvise_hugepage
+        except ImportError:  # pragma: no cover - numpy < 2
+            try:
+                from numpy.core.multiarray import _set_madvise_hugepage
+            except ImportError:
+                self._set = None
+                return self
+        self._set = _set_madvise_hugepage
+        self._prev = _set_madvise_hugepage(False)
+        return self
+
+    def __exit__(self, *exc):
+        if self._set is not None:
+            self._set(self._prev)
+        return False

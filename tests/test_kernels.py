@@ -44,3 +44,23 @@ def test_csr_rows_dot_equals_sparse_product(rng):
     out = np.empty((15, 57), np.float32)
     _kernels.csr_rows_dot(M.indptr, M.indices, M.data, DT, 20, out)
     assert np.allclose(out, (M[20:35] @ DT), atol=1e-5)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_scale_evidence_is_the_log_sum_exp_of_the_scales(dtype):
+    rng = np.random.default_rng(3)
+    q = (rng.random((3, 7, 5)) * 400).astype(dtype)
+    hl = (rng.standard_normal((3, 5)) * 30).astype(dtype)
+    e = np.empty((3, 7), dtype)
+    cond = np.full((30, 5), 9.0, np.float32)
+    rows = np.full((3, 7), -1)
+    rows[1, 2], rows[2, 6] = 4, 11
+    _kernels.scale_evidence(q, hl, e, cond, rows)
+    ld = -0.5 * q.astype(np.float64) - hl[:, None, :]
+    ref = np.logaddexp.reduce(ld, axis=2)
+    tol = 1e-4 if dtype == np.float32 else 1e-10
+    assert np.allclose(e, ref, atol=tol * np.abs(ref).max())
+    assert np.allclose(cond[4], ld[1, 2] - ref[1, 2], atol=1e-3) and np.allclose(cond[11], ld[2, 6] - ref[2, 6], atol=1e-3)
+    untouched = np.ones(30, bool)
+    untouched[[4, 11]] = False
+    assert (cond[untouched] == 9.0).all()  # rows without a destination are not written

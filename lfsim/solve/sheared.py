@@ -45,9 +45,10 @@ from numpy.lib.stride_tricks import sliding_window_view
 from scipy.ndimage import uniform_filter
 from threadpoolctl import threadpool_limits
 
+from .. import _kernels
 from ..atoms.patches import LightFieldPatches, PatchGrid, SensorPatches
 from ..atoms.sheared import ShearedPrior, autocovariance, capture_prior, prior_lag, sheared_covariance
-from ..errors import LfsimError, check_memory
+from ..errors import LfsimError, check_memory, small_pages
 from .baselines import hold_view_mean, view_mean, view_mean_weights
 from .lmmse import noise_sigma
 
@@ -207,6 +208,9 @@ def _parallax_odds(ev, evd, logp0, still: float, alpha: float, shape, region: in
 GEMM_DTYPE = np.float32
 #: the eigenvectors of every (patch matrix, class) are kept between the passes up to this size
 CACHE_BYTES = 256 * 2 ** 20
+#: contributions below this fraction of a product's largest are dropped: they cannot change a
+#: float32 result, and subnormal floats make every product they enter tens of times slower
+_TINY = 1e-12
 #: items (patches or decoys) per batched product: bounds the temporaries of one key chunk
 ITEM_CHUNK = 4096
 
@@ -263,9 +267,10 @@ class _Windows:
         plan's transform ``t``, under the plan's key map (:func:`_decoy_plan`)."""
         p = self.grid.p
         wins = sliding_window_view(photo.astype(np.float64), (p, p), axis=(0, 1))[self.YY, self.XX]  # (N, C, p, p)
+        wins = wins.reshape(self.N, self.C, self.P)
         ts = sorted({t for _, t in plan})
-        sym = _square_symmetries(wins)
-        self.cwin = np.ascontiguousarray(sym[ts].reshape(len(ts), self.N, self.C, self.P))
+        perm = _square_symmetries(np.arange(self.P).reshape(p, p)).reshape(8, self.P)  # each symmetry as a pixel permutation
+        self.cwin = np.concatenate([np.take(wins, perm[t], axis=2) for t in ts]).reshape(len(ts) * self.N, self.C * self.P)
         slot = {t: i for i, t in enumerate(ts)}
         self.dec_t = np.array([slot[t] for _, t in plan], int)
         self.dec_key = np.concatenate([k for k, _ in plan]).astype(int)
@@ -274,32 +279,39 @@ class _Windows:
         """The items ``idx`` (k, G) of keys ``kidx`` -- windows ``< N``, decoys above -- as (k, G, C, m) in the
         products' precision, the patch mean projected out (``Pi y``, in float64; zeros where
         ``idx`` is -1)."""
-        f = idx.ravel()
-        out = np.zeros((f.size, self.C, self.m))
-        real = (f >= 0) & (f < self.N)
-        out[real] = self.Y[f[real]]
-        dec = f >= self.N
-        if dec.any():
-            j = f[dec] - self.N
-            win = self.cwin[self.dec_t[j // self.N], j % self.N]  # (n, C, P)
-            Mk = self.Mk[self.dec_key[j]].reshape(-1, 1, self.S, self.P)
-            out[dec] = (win[:, :, None, :] * Mk).reshape(-1, self.C, self.m)
-        out = out.reshape(idx.shape + (self.C, self.m))
+        k, G = idx.shape
+        C, S, P, m = self.C, self.S, self.P, self.m
+        out = np.zeros((k, G, C, S, P))
+        dec = idx >= self.N
+        if dec.any():  # a decoy is a no-angle window re-coded by its key's Phi_k 1
+            j = np.where(dec, idx - self.N, 0)
+            rows = self.dec_t[j // self.N] * self.N + j % self.N
+            np.multiply(self.cwin[rows].reshape(k, G, C, 1, P), self.Mk[kidx].reshape(k, 1, 1, S, P), out=out)
+        real = (idx >= 0) & ~dec
+        out = out.reshape(k, G, C, m)
+        out[real] = self.Y[idx[real]]
+        out[idx < 0] = 0.0
         qk = self.q[kidx]
-        out -= np.einsum("kgcm,km->kgc", out, qk)[..., None] * qk[:, None, None, :]
-        return out.astype(self.dtype)
+        out = out.reshape(k, G * C, m)
+        out -= np.matmul(out, qk[:, :, None]) * qk[:, None, :]
+        return out.reshape(k, G, C, m).astype(self.dtype)
 
     def cov_mats(self, Sd: np.ndarray, kidx: np.ndarray):
-        """For keys ``kidx``: ``T = Phi_k Sigma`` (k, m, n) and ``A = Phi_k Sigma Phi_k^T``
+        """For keys ``kidx``: ``T = Phi_k Sigma`` (P, k S, n: per pixel, :meth:`rows` orders it) and ``A = Phi_k Sigma Phi_k^T``
         (k, m, m, float64), ``Sigma`` given in :data:`GEMM_DTYPE`.  Only the rays of a pixel
         reach it, so ``T`` is one (S x J) by (J x n) product per pixel."""
         P, J, S, m, n = self.P, self.J, self.S, self.m, self.n
         Wc = self.W32[kidx]  # (k, S, P, J)
         k = Wc.shape[0]
         T = np.matmul(Wc.transpose(2, 0, 1, 3).reshape(P, k * S, J), Sd.reshape(P, J, n))  # (P, k S, n)
-        T = np.ascontiguousarray(T.reshape(P, k, S, n).transpose(1, 2, 0, 3)).reshape(k, m, n)  # rows (s, p)
-        A = np.einsum("kmpj,ktpj->kmtp", T.reshape(k, m, P, J), Wc).reshape(k, m, m).astype(np.float64)
+        A = np.einsum("aksqj,ktqj->ksatq", T.reshape(P, k, S, P, J), Wc).reshape(k, m, m).astype(np.float64)
         return T, 0.5 * (A + A.transpose(0, 2, 1))
+
+    def rows(self, T: np.ndarray) -> np.ndarray:
+        """``T`` of :meth:`cov_mats` as (k, m, n), rows (s, p)."""
+        P, S = self.P, self.S
+        k = T.shape[1] // S
+        return np.ascontiguousarray(T.reshape(P, k, S, self.n).transpose(1, 2, 0, 3)).reshape(k, self.m, self.n)
 
     def eig(self, A: np.ndarray, kidx: np.ndarray):
         """``lam`` (k, m) and ``PU = Pi U`` (k, m, m) of ``Pi A Pi = U diag(lam) U^T``."""
@@ -366,6 +378,7 @@ def _hypotheses(prior: ShearedPrior, still: float):
     return prior.disparities, np.full(nd0, prior.rho), logp0, nd0
 
 
+@small_pages()
 def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int = 2, mode: str = "soft",
                         adapt: float = 1.0, hold_mean: bool = True, noise: float | None = None,
                         key_chunk: int = 128, min_weight: float = 1e-4, oracle_disparity=None, clip: bool = True,
@@ -473,9 +486,10 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     disp, rhos, logp0, nd0 = _hypotheses(prior, still)
     nD = len(disp)
 
-    def covariance(di):  # Sigma_delta + rho I
-        return sheared_covariance(prior.R, p, V, U, disp[di], deblur=bool(prior.meta.get("blurred"))) \
-            + rhos[di] * np.eye(n)
+    def covariance(di):  # Sigma_delta + rho I, in the products' precision
+        Sd = sheared_covariance(prior.R, p, V, U, disp[di], deblur=bool(prior.meta.get("blurred")))
+        Sd.flat[::n + 1] += rhos[di]
+        return Sd.astype(dtype)
 
     # decoys: the no-angle image re-coded by the operator's own patch matrices taken elsewhere;
     # their evidence calibrates the parallax test
@@ -495,14 +509,15 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     cache = nD * K * m * (m + 1) * 8 <= CACHE_BYTES
     check_memory(idx1.size * C * m * isz + N * C * (nD * (nS * 4 + 8) + n * 4 + m * 8) + nd_dec * N * nD * 8
                  + (nD * K * m * (m + 1) * 8 if cache else 0)
-                 + threads * (key_chunk * m * n * (4 + isz) + 3 * ITEM_CHUNK * C * m * (nS + n) * 8)
+                 + threads * (min(key_chunk, max(1, ITEM_CHUNK // idx1.shape[1])) * m * n * 8
+                              + ITEM_CHUNK * C * (3 * m + nS + n) * 8)
                  + 16.0 * V * U * H * W * C, f"the sheared reconstruction of {W}x{H} px x {C} channels, "
                  f"{S} shot(s), {nD} classes")
     Yp = win.gather(idx1, np.arange(K))  # (K, G, C, m): every window and decoy, grouped by key
     lamc = np.zeros((nD, K, m)) if cache else None
     PUc = np.zeros((nD, K, m, m)) if cache else None
-    ev = np.zeros((N, C, nD))  # log p(y_i | delta), the scales marginalised, per channel
-    cond = np.zeros((N, C, nD, nS), np.float32)  # log p(s | delta, y_i)
+    ev = np.zeros((nD, N, C))  # log p(y_i | delta), the scales marginalised, per channel
+    cond = np.zeros((nD, N * C, nS), np.float32)  # log p(s | delta, y_i), rows (window, channel)
     evdec = np.zeros((nd_dec * N, nD))
     stats = {"flop": 0.0, "t_cov": 0.0}
     lock = threading.Lock()
@@ -514,7 +529,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
 
     def evidence(di):  # pass 1 for one class: the evidence of every window and decoy
         tc = time.perf_counter()
-        Sd = covariance(di).astype(dtype)
+        Sd = covariance(di)
         account(0.0, time.perf_counter() - tc)
         for ks in _key_chunks(idx1, key_chunk):
             kidx = np.arange(ks.start, ks.stop)
@@ -524,14 +539,16 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
                 lamc[di, ks], PUc[di, ks] = lam, PU
             ix = idx1[ks]
             kk, G = ix.shape
-            Z = np.matmul(Yp[ks].reshape(kk, G * C, m), PU.astype(dtype)).astype(np.float64)  # z = U^T Pi y
+            Z = np.matmul(Yp[ks].reshape(kk, G * C, m), PU.astype(dtype))  # z = U^T Pi y
             v = sc[None, :, None] * lam[:, None, :] + tau  # (k, nS, m)
-            ld = -0.5 * (np.matmul(Z * Z, (1.0 / v).transpose(0, 2, 1))
-                         + np.log(v).sum(-1)[:, None, :]).reshape(kk, G, C, nS)
-            e = _logsumexp(ld, 3)  # (k, G, C)
+            qf = np.matmul(np.square(Z, out=Z), (1.0 / v).transpose(0, 2, 1).astype(dtype))  # (k, G C, nS)
+            e = np.empty((kk, G * C), dtype)
+            rows = np.where((ix >= 0) & (ix < N), ix, -1)
+            rows = np.where(rows[..., None] >= 0, rows[..., None] * C + np.arange(C), -1).reshape(kk, G * C)
+            _kernels.scale_evidence(qf, (0.5 * np.log(v).sum(-1)).astype(dtype), e, cond[di], rows)
+            e = e.reshape(kk, G, C)
             real = (ix >= 0) & (ix < N)
-            ev[ix[real], :, di] = e[real]
-            cond[ix[real], :, di, :] = ld[real] - e[real][..., None]
+            ev[di, ix[real]] = e[real]
             dec = ix >= N
             evdec[ix[dec] - N, di] = e[dec].sum(-1)
             account(2.0 * ix.size * C * m * (m + nS) + _mats_flop(win, kk))
@@ -545,6 +562,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     # one disparity per window for all colour channels, and disparity is piecewise smooth: the
     # disparity evidence (scale marginalised) is summed over the channels and pooled over
     # (2 pool + 1)^2 neighbouring patches; each patch and channel keeps its own contrast posterior
+    ev = ev.transpose(1, 2, 0)  # (N, C, nD)
     log_evidence = float(np.logaddexp.reduce(ev[..., :nd0] + (logp0[:nd0] - np.logaddexp.reduce(logp0[:nd0])),
                                              axis=2).sum())
     k = 2 * int(pool) + 1
@@ -559,6 +577,8 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
 
     evp = pooled(ev)
     odds = None
+    # the disparity posterior per window, (N, nD); the full posterior of (delta, s) for window i
+    # and channel c is lpd[i, delta] + cond[delta, (i, c), s] (cond is normalised over s)
     if nd_dec:
         evd = np.stack([pooled(e) for e in evdec.reshape(nd_dec, N, nD)])
         lpd, odds = _parallax_odds(evp, evd, logp0, still, alpha, (ny, nx), region)
@@ -566,33 +586,24 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
         lpd = np.where(np.arange(nD) == nD - 1, 0.0, -np.inf)[None, :].repeat(N, 0)
     else:
         lpd = evp + logp0[None, :]
-    logpost = cond + lpd[:, None, :, None]  # (N, C, nD, nS)
     if oracle_disparity is not None:
         od = np.asarray(oracle_disparity)[win.YY + p // 2, win.XX + p // 2]
         force = np.abs(disp[None, :] - od[:, None]).argmin(1)
-        mask = np.full((N, nD), -np.inf)
-        mask[np.arange(N), force] = 0.0
-        logpost = logpost + mask[:, None, :, None]
+        lpd = np.where(np.arange(nD)[None, :] == force[:, None], 0.0, -np.inf)
     if mode == "map":
-        e = np.logaddexp.reduce(logpost, axis=3)
-        mask = np.full(e.shape, -np.inf)
-        np.put_along_axis(mask, e.argmax(2)[..., None], 0.0, axis=2)
-        logpost = logpost + mask[..., None]
-    logpost -= logpost.max(axis=(2, 3), keepdims=True)
-    post = np.exp(logpost)
-    post /= post.sum(axis=(2, 3), keepdims=True)  # (N, C, nD, nS)
-    post = post.astype(np.float32)
-    pdisp = post.sum(3)
+        lpd = np.where(np.arange(nD)[None, :] == lpd.argmax(1)[:, None], 0.0, -np.inf)
+    pd = np.exp(lpd - lpd.max(1, keepdims=True))
+    pd /= pd.sum(1, keepdims=True)  # (N, nD)
     t2 = time.perf_counter()
 
     # pass 2: the posterior mean, per window the sum over the classes it needs of
     # (Sigma_delta + rho I) Phi^T Pi U diag(g) z = (PU^T T)^T coef, and its image Phi f
-    F = np.zeros((N, C, n), np.float32)
-    PhiF = np.zeros((N, C, m))
+    F = np.zeros((N + 1, C, n), np.float32)  # the last row takes the padding
+    PhiF = np.zeros((N + 1, C, m))
     stats["flop"] = 0.0
 
     def estimate(di):  # pass 2 for one class, over the windows that need it
-        use = pdisp[:, :, di].max(1) >= min_weight
+        use = pd[:, di] >= min_weight
         if not use.any():
             return
         sel = np.flatnonzero(use)
@@ -601,7 +612,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
         keys2 = np.flatnonzero((idx2 >= 0).any(1))
         idx2 = idx2[keys2]
         tc = time.perf_counter()
-        Sd = covariance(di).astype(dtype)
+        Sd = covariance(di)
         account(0.0, time.perf_counter() - tc)
         for ks in _key_chunks(idx2, key_chunk):
             kidx = keys2[ks]
@@ -611,15 +622,18 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
             kk, G = ix.shape
             Z = np.matmul(win.gather(ix, kidx).reshape(kk, G * C, m), PU.astype(dtype)).astype(np.float64)
             g = sc[None, :, None] / (sc[None, :, None] * lam[:, None, :] + tau)  # (k, nS, m)
-            wts = post[np.maximum(ix, 0), :, di, :].reshape(kk, G * C, nS).astype(np.float64)
+            i0 = np.maximum(ix, 0)
+            wts = np.exp(cond[di].reshape(N, C, nS)[i0], dtype=np.float64) * pd[i0, di][:, :, None, None]
+            wts = wts.reshape(kk, G * C, nS)
             coef = Z * np.matmul(wts, g)  # (k, G C, m)
-            HT = np.matmul(PU.astype(dtype).transpose(0, 2, 1), T)  # (k, m, n)
+            coef[np.abs(coef) < _TINY * np.abs(coef).max(initial=0.0)] = 0.0  # no subnormal floats in the products
+            HT = np.matmul(np.ascontiguousarray(PU.astype(dtype).transpose(0, 2, 1)), win.rows(T))  # (k, m, n)
             f = np.matmul(coef.astype(dtype), HT).reshape(kk, G, C, n)
             pf = np.matmul(coef, np.matmul(PU.transpose(0, 2, 1), A)).reshape(kk, G, C, m)  # Phi f
-            ok = ix >= 0
+            dst = np.where(ix >= 0, ix, N)
             with lock:
-                F[ix[ok]] += f[ok]
-                PhiF[ix[ok]] += pf[ok]
+                F[dst] += f
+                PhiF[dst] += pf
                 stats["flop"] += 2.0 * ix.size * C * (m * n + m * m) + 2.0 * kk * (m * m * n + m ** 3) \
                     + _mats_flop(win, kk)
 
@@ -630,6 +644,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     t3 = time.perf_counter()
     # the patch mean by least squares on the residual, then the overlap average
     Mn = win.Mk[win.key_of]  # (N, m)
+    F, PhiF = F[:N], PhiF[:N]
     mu = np.einsum("nm,ncm->nc", Mn, win.Y - PhiF) / (Mn ** 2).sum(1)[:, None]
     F += mu[:, :, None].astype(np.float32)
     rec = LightFieldPatches((V, U, H, W), p, grid.stride).adjoint(F.transpose(0, 2, 1))
@@ -641,14 +656,14 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     if not np.isfinite(rec).all():
         raise LfsimError("sheared reconstruction: non-finite values produced")
     t4 = time.perf_counter()
-    info = {"disparity": (pdisp[:, 0] * disp[None, :]).sum(1).reshape(grid.shape), "positions": (grid.ys, grid.xs),
+    info = {"disparity": (pd * disp[None, :]).sum(1).reshape(grid.shape), "positions": (grid.ys, grid.xs),
             "noise_sigma": sigma, "distinct_patch_matrices": int(K), "classes": [int(nD), int(nS)],
             "pool": int(pool), "log_evidence": log_evidence, "parallax_test": None if odds is None else
             {"z_critical": odds["z_critical"], "p_parallax_mean": float(odds["p_parallax"].mean())},
             "p_parallax": None if odds is None else odds["p_parallax"].reshape(grid.shape),
             "prior": {"rho": float(prior.rho), "learned_disparity_prior": prior.log_prior is not None,
                       "source": prior.meta.get("source", "training"), "adapted": float(adapt)},
-            "classes_per_window": float((pdisp.max(1) >= min_weight).sum() / N), "gflop": flop / 1e9, "threads": threads,
+            "classes_per_window": float((pd >= min_weight).sum() / N), "gflop": flop / 1e9, "threads": threads,
             "time_covariance_s": t_cov, "time_evidence_s": t1 - t0, "time_posterior_s": t2 - t1,
             "time_estimate_s": t3 - t2, "time_merge_s": t4 - t3, "time_total_s": t4 - t0}
     return rec, info

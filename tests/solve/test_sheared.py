@@ -219,3 +219,82 @@ def test_unclipped_atoms_reconstruction_may_undershoot(rng):
     c, _ = reconstruct(Capture(op.forward(lf), op, {}), analytic_dictionary("dct", (4, 4, 3, 3)), sparsity=4)
     assert r.data.min() < 0 <= c.data.min()
     assert np.array_equal(np.maximum(r.data, 0), c.data)
+
+
+def _reference_sheared(cap, prior, stride, noise):
+    """The model written out per window, densely, in float64: evidence of every (disparity,
+    scale) class from the projected Gaussian, the posterior over them, and the posterior-mean
+    estimate with the window mean fitted by least squares, merged by the mean (no test, no
+    pooling, no hold-to-data)."""
+    op = cap.operator
+    im = np.asarray(cap.images, np.float64)
+    S, H, W, C = im.shape
+    V, U = op.ishape[:2]
+    p = prior.patch
+    n = p * p * V * U
+    tau = noise ** 2 + (1e-3 * np.sqrt(np.mean(im ** 2))) ** 2 + 1e-30
+    Sig = [sheared_covariance(prior.R, p, V, U, d) + prior.rho * np.eye(n) for d in prior.disparities]
+    ys, xs = np.arange(0, H - p + 1, stride), np.arange(0, W - p + 1, stride)
+    acc = np.zeros((V, U, H, W, C))
+    cnt = np.zeros((H, W))
+    for y in ys:
+        for x in xs:
+            Phi = op.patch_matrix(int(y), int(x), p).astype(np.float64)
+            q = Phi.sum(1) / np.linalg.norm(Phi.sum(1))
+            B = np.linalg.svd(np.eye(len(q)) - np.outer(q, q))[0][:, :len(q) - 1]  # basis of q's complement
+            yw = im[:, y:y + p, x:x + p].reshape(-1, C)  # (m, C), rows (s, py, px)
+            logw, est = [], []
+            for Sd in Sig:
+                A = B.T @ Phi @ Sd @ Phi.T @ B
+                for s2 in prior.scales:
+                    Cm = s2 * A + tau * np.eye(len(A))
+                    yb = B.T @ yw
+                    sol = np.linalg.solve(Cm, yb)
+                    logw.append(-0.5 * ((yb * sol).sum(0) + np.linalg.slogdet(Cm)[1]))  # (C,)
+                    est.append(s2 * Sd @ Phi.T @ B @ sol)  # (n, C)
+            logw = np.array(logw).reshape(len(Sig), len(prior.scales), C)
+            ev = np.logaddexp.reduce(logw, axis=1)  # (nD, C)
+            lpd = ev.sum(1) - np.logaddexp.reduce(ev.sum(1))  # one disparity for all channels
+            w = np.exp(lpd[:, None, None] + logw - ev[:, None, :])  # p(delta) p(s | delta, channel)
+            f = np.einsum("dsc,dsnc->nc", w, np.array(est).reshape(len(Sig), len(prior.scales), n, C))
+            M = Phi.sum(1)
+            mu = M @ (yw - Phi @ f) / (M @ M)
+            acc[:, :, y:y + p, x:x + p] += (f + mu).reshape(p, p, V, U, C).transpose(2, 3, 0, 1, 4)
+            cnt[y:y + p, x:x + p] += 1
+    return acc / cnt[None, None, :, :, None]
+
+
+@pytest.mark.parametrize("shots", [1, 2])
+def test_fast_path_equals_the_model_written_out(shots, rng):
+    """The batched, float32, class-skipping evidence and estimate equal the dense per-window
+    float64 reference of the same model."""
+    gt = lambertian(rng, 0.75, n=20, V=3)
+    cap = simulate_capture(LightField(gt), get_design("random", shear=0.5, shots=shots), SensorModel(read_noise=0.01), 0)
+    pr = capture_prior(view_mean(cap.operator, cap.images)[..., 0], patch=5, views=3, disparities=np.arange(-1, 1.01, 0.5),
+                       scales=np.geomspace(1e-4, 0.1, 5))
+    pr = pr.replace(meta={**pr.meta, "blurred": False})
+    ref = _reference_sheared(cap, pr, 3, 0.01)
+    for precision in ("double", "single"):
+        rec, info = reconstruct_sheared(cap, pr, stride=3, adapt=0, still=0, pool=0, noise=0.01, hold_mean=False,
+                                        clip=False, min_weight=0.0, precision=precision)
+        tol = 1e-7 if precision == "double" else 2e-4
+        assert np.abs(rec - ref).max() < tol * np.abs(ref).max(), precision
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.002])
+def test_single_precision_matches_double_on_stiff_cases(noise, rng):
+    """Noiseless capture (the evidence is as sharp as the noise floor allows), a high-contrast
+    texture with a near-black region and a scale grid down to 1e-8: single precision changes
+    the result by less than 0.01 dB."""
+    gt = lambertian(rng, 1.0, n=40, smooth=0.6)
+    gt[:, :, :12, :12] *= 1e-3
+    cap = simulate_capture(LightField(gt), get_design("random", shear=0.5), SensorModel(read_noise=noise), 0)
+    pr = capture_prior(view_mean(cap.operator, cap.images)[..., 0], patch=5, disparities=DISP,
+                       scales=np.geomspace(1e-8, 0.1, 16))
+    a, _ = reconstruct_sheared(cap, pr, precision="double")
+    b, _ = reconstruct_sheared(cap, pr, precision="single")
+    pa = lf_scores(gt, a, 5)["psnr_y_mean_views"]
+    pb = lf_scores(gt, b, 5)["psnr_y_mean_views"]
+    assert abs(pa - pb) < 0.01
+    with pytest.raises(LfsimError, match="precision"):
+        reconstruct_sheared(cap, pr, precision="half")
