@@ -59,6 +59,7 @@ from ..lightfield import Geometry, LightField
 from .baselines import hold_view_mean, no_angle
 from .lmmse import lmmse_reconstruct
 from .sheared import reconstruct_sheared
+from .tasks import compute
 
 MERGES = ("median", "mean")
 
@@ -263,7 +264,7 @@ def _other_method(capture, dictionary, method, stride, progress, clip=True, **kw
                 raise LfsimError("reconstruct: method 'sheared' needs a dictionary file with a sheared prior "
                                  "(lfsim learn writes one); 'sheared-capture' needs none")
         allowed = {"mode", "adapt", "hold_mean", "noise", "key_chunk", "min_weight", "oracle_disparity", "pool",
-                   "still", "temper", "decoys", "alpha", "region"}
+                   "still", "temper", "decoys", "alpha", "region", "precision", "scheduler"}
         bad = set(kw) - allowed
         if bad:
             raise LfsimError(f"reconstruct: method {method!r} takes no option(s) {', '.join(sorted(bad))}")
@@ -343,6 +344,8 @@ def reconstruct(capture, dictionary: Dictionary | None, solver: str = "omp", spa
             raise LfsimError("reconstruct: expected a Dictionary")
         if method == "lmmse" and dictionary is None:
             raise LfsimError("reconstruct: method 'lmmse' needs a dictionary (its training moments)")
+        if scheduler is not None and method.startswith("sheared"):
+            method_kw = {**method_kw, "scheduler": scheduler}
         return _other_method(capture, dictionary, method, int(stride), progress, clip=clip, **method_kw)
     if method_kw:
         raise LfsimError(f"reconstruct: method {method!r} takes no option(s) {', '.join(sorted(method_kw))}")
@@ -456,19 +459,5 @@ def reconstruct(capture, dictionary: Dictionary | None, solver: str = "omp", spa
 def _run_dask(pb: _Problem, images: np.ndarray, tiles, scheduler: str):
     import dask
 
-    tasks = [dask.delayed(_kernels.one_thread, pure=False)(_solve_tile, pb, images, a, b) for a, b in tiles]
-    if scheduler in ("threads", "sync", "synchronous", "processes"):
-        return list(dask.compute(*tasks, scheduler=scheduler))
-    try:
-        from dask.distributed import Client
-    except Exception as e:  # pragma: no cover - depends on the install
-        raise LfsimError(f"scheduler {scheduler!r}: dask.distributed is not installed ({e})") from None
-    try:
-        client = Client(scheduler, timeout=dask.config.get("lfsim.scheduler-timeout", 10))
-    except Exception as e:
-        raise LfsimError(f"cannot reach the Dask scheduler at {scheduler!r} ({type(e).__name__}: {e})") from None
-    try:
-        fut = client.compute(tasks)
-        return list(client.gather(fut))
-    finally:
-        client.close()
+    return compute([dask.delayed(_kernels.one_thread, pure=False)(_solve_tile, pb, images, a, b) for a, b in tiles],
+                   scheduler)

@@ -35,10 +35,7 @@ one patch matrix per patch and costs proportionally more.
 
 from __future__ import annotations
 
-import os
-import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -49,6 +46,7 @@ from .. import _kernels
 from ..atoms.patches import LightFieldPatches, PatchGrid, SensorPatches
 from ..atoms.sheared import ShearedPrior, autocovariance, capture_prior, prior_lag, sheared_covariance
 from ..errors import LfsimError, check_memory, small_pages
+from . import tasks
 from .baselines import hold_view_mean, view_mean, view_mean_weights
 from .lmmse import noise_sigma
 
@@ -239,7 +237,7 @@ class _Windows:
         p = grid.p
         S, H, W, C = im.shape
         V, U = op.ishape[:2]
-        self.S, self.C, self.P, self.J = S, C, p * p, V * U
+        self.S, self.C, self.P, self.J, self.views = S, C, p * p, V * U, (V, U)
         self.m, self.n = S * p * p, p * p * V * U
         YY, XX = np.meshgrid(grid.ys, grid.xs, indexing="ij")
         self.YY, self.XX = YY.ravel(), XX.ravel()
@@ -334,6 +332,90 @@ def _key_chunks(idx: np.ndarray, key_chunk: int):
         yield slice(k0, min(k0 + step, K))
 
 
+class _ClassPasses:
+    """The two passes for one class at a time -- the unit of parallel work (threads here, or Dask
+    tasks: everything a pass needs travels with this object, results come back as values)."""
+
+    def __init__(self, win, Yp, idx1, R, disp, rhos, blurred, sc, tau, key_chunk, cache):
+        self.win, self.Yp, self.idx1 = win, Yp, idx1
+        self.R, self.disp, self.rhos, self.blurred = R, disp, rhos, blurred
+        self.sc, self.tau, self.key_chunk, self.cache = sc, tau, key_chunk, cache
+
+    def covariance(self, di):  # Sigma_delta + rho I, in the products' precision
+        w = self.win
+        Sd = sheared_covariance(self.R, w.grid.p, *w.views, self.disp[di], deblur=self.blurred)
+        Sd.flat[::w.n + 1] += self.rhos[di]
+        return Sd.astype(w.dtype)
+
+    def evidence(self, di):
+        """Pass 1: the evidence of every window and decoy under class ``di``."""
+        w, sc, tau = self.win, self.sc, self.tau
+        N, C, m, nS, dtype = w.N, w.C, w.m, len(sc), w.dtype
+        tc = time.perf_counter()
+        Sd = self.covariance(di)
+        out = {"t_cov": time.perf_counter() - tc, "flop": 0.0, "ev": np.zeros((N, C)),
+               "cond": np.zeros((N * C, nS), np.float32), "evdec": np.zeros(max(0, w.dec_key.size))}
+        if self.cache:
+            out["lam"], out["PU"] = np.zeros((w.K, m)), np.zeros((w.K, m, m))
+        with threadpool_limits(1):  # many small products: one BLAS thread each, classes in parallel
+            for ks in _key_chunks(self.idx1, self.key_chunk):
+                kidx = np.arange(ks.start, ks.stop)
+                _, A = w.cov_mats(Sd, kidx)
+                lam, PU = w.eig(A, kidx)
+                if self.cache:
+                    out["lam"][ks], out["PU"][ks] = lam, PU
+                ix = self.idx1[ks]
+                kk, G = ix.shape
+                Z = np.matmul(self.Yp[ks].reshape(kk, G * C, m), PU.astype(dtype))  # z = U^T Pi y
+                v = sc[None, :, None] * lam[:, None, :] + tau  # (k, nS, m)
+                qf = np.matmul(np.square(Z, out=Z), (1.0 / v).transpose(0, 2, 1).astype(dtype))  # (k, G C, nS)
+                e = np.empty((kk, G * C), dtype)
+                real = (ix >= 0) & (ix < N)
+                rows = np.where(real[..., None], ix[..., None] * C + np.arange(C), -1).reshape(kk, G * C)
+                _kernels.scale_evidence(qf, (0.5 * np.log(v).sum(-1)).astype(dtype), e, out["cond"], rows)
+                e = e.reshape(kk, G, C)
+                out["ev"][ix[real]] = e[real]
+                dec = ix >= N
+                out["evdec"][ix[dec] - N] = e[dec].sum(-1)
+                out["flop"] += 2.0 * ix.size * C * m * (m + nS) + _mats_flop(w, kk)
+        return out
+
+    def estimate(self, di, sel, pd, cond, lam=None, PU=None):
+        """Pass 2: class ``di``'s share of the posterior mean of the windows ``sel`` (posterior
+        ``pd`` of the class, ``cond`` (len(sel), C, nS) of its scales; the eigenvectors of pass 1
+        when kept): ``sum_s p (Sigma_delta + rho I) Phi^T Pi U diag(g_s) z`` and its image under Phi."""
+        w, sc, tau = self.win, self.sc, self.tau
+        C, m, n, nS, dtype = w.C, w.m, w.n, len(sc), w.dtype
+        tc = time.perf_counter()
+        Sd = self.covariance(di)
+        t_cov, flop = time.perf_counter() - tc, 0.0
+        pos = _padded(w.key_of[sel], w.K)  # positions in sel, grouped by key
+        keys2 = np.flatnonzero((pos >= 0).any(1))
+        pos = pos[keys2]
+        f_out = np.zeros((sel.size + 1, C, n), np.float32)  # the last row takes the padding
+        pf_out = np.zeros((sel.size + 1, C, m))
+        with threadpool_limits(1):
+            for ks in _key_chunks(pos, self.key_chunk):
+                kidx = keys2[ks]
+                T, A = w.cov_mats(Sd, kidx)
+                lk, Pk = (lam[kidx], PU[kidx]) if lam is not None else w.eig(A, kidx)
+                ps = pos[ks]
+                kk, G = ps.shape
+                ix = np.where(ps >= 0, sel[np.maximum(ps, 0)], -1)
+                Z = np.matmul(w.gather(ix, kidx).reshape(kk, G * C, m), Pk.astype(dtype)).astype(np.float64)
+                g = sc[None, :, None] / (sc[None, :, None] * lk[:, None, :] + tau)  # (k, nS, m)
+                p0 = np.maximum(ps, 0)
+                wts = (np.exp(cond[p0], dtype=np.float64) * pd[p0][:, :, None, None]).reshape(kk, G * C, nS)
+                coef = Z * np.matmul(wts, g)  # (k, G C, m)
+                coef[np.abs(coef) < _TINY * np.abs(coef).max(initial=0.0)] = 0.0  # no subnormal floats in the products
+                HT = np.matmul(np.ascontiguousarray(Pk.astype(dtype).transpose(0, 2, 1)), w.rows(T))  # (k, m, n)
+                dst = np.where(ps >= 0, ps, sel.size)
+                f_out[dst] += np.matmul(coef.astype(dtype), HT).reshape(kk, G, C, n)
+                pf_out[dst] += np.matmul(coef, np.matmul(Pk.transpose(0, 2, 1), A)).reshape(kk, G, C, m)  # Phi f
+                flop += 2.0 * ix.size * C * (m * n + m * m) + 2.0 * kk * (m * m * n + m ** 3) + _mats_flop(w, kk)
+        return sel, f_out[:-1], pf_out[:-1], flop, t_cov
+
+
 def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
     mx = a.max(axis=axis, keepdims=True)
     return (np.log(np.exp(a - mx).sum(axis=axis, keepdims=True)) + mx).squeeze(axis)
@@ -342,26 +424,6 @@ def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
 def _mats_flop(win: "_Windows", k: int) -> float:
     """Arithmetic of :meth:`_Windows.cov_mats` and :meth:`_Windows.eig` for ``k`` keys."""
     return 2.0 * k * (win.S * win.P * win.J * win.n + win.m * win.m * win.J) + 10.0 * k * win.m ** 3
-
-
-def _threads() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):  # pragma: no cover - platforms without affinity
-        return max(1, os.cpu_count() or 1)
-
-
-def _parallel(fn, args, threads: int) -> None:
-    """``fn(a)`` for every ``a`` on ``threads`` threads (the products release the GIL); the
-    first error is raised."""
-    args = list(args)
-    if threads <= 1 or len(args) <= 1:
-        for a in args:
-            fn(a)
-        return
-    with ThreadPoolExecutor(min(threads, len(args))) as ex:
-        for f in [ex.submit(fn, a) for a in args]:
-            f.result()
 
 
 def _hypotheses(prior: ShearedPrior, still: float):
@@ -383,7 +445,8 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
                         adapt: float = 1.0, hold_mean: bool = True, noise: float | None = None,
                         key_chunk: int = 128, min_weight: float = 1e-4, oracle_disparity=None, clip: bool = True,
                         pool: int = 2, still: float = 0.5, temper: float | None = None,
-                        decoys: int = 16, alpha: float = 0.01, region: int = 4, precision: str = "single"):
+                        decoys: int = 16, alpha: float = 0.01, region: int = 4, precision: str = "single",
+                        scheduler: str | None = None):
     """Reconstruct a capture's light field with the sheared Gaussian scale mixture.
 
     Parameters
@@ -430,6 +493,9 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
         The test pools the parallax log Bayes factor over ``(2 region + 1)^2`` patches.
     precision : 'single' or 'double'
         Precision of the batched products (:data:`GEMM_DTYPE`); 'double' is the reference.
+    scheduler : None, 'threads', 'sync', 'processes' or a ``dask.distributed`` address
+        Where the classes' passes run (:mod:`lfsim.solve.tasks`): ``None`` on this process's
+        cores; the result does not depend on it.
 
     Returns
     -------
@@ -486,10 +552,6 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     disp, rhos, logp0, nd0 = _hypotheses(prior, still)
     nD = len(disp)
 
-    def covariance(di):  # Sigma_delta + rho I, in the products' precision
-        Sd = sheared_covariance(prior.R, p, V, U, disp[di], deblur=bool(prior.meta.get("blurred")))
-        Sd.flat[::n + 1] += rhos[di]
-        return Sd.astype(dtype)
 
     # decoys: the no-angle image re-coded by the operator's own patch matrices taken elsewhere;
     # their evidence calibrates the parallax test
@@ -505,7 +567,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     items = np.concatenate([win.key_of, win.dec_key])
     idx1 = _padded(items, K)
     isz = np.dtype(dtype).itemsize
-    threads = _threads()
+    threads = tasks.cpu_threads()
     cache = nD * K * m * (m + 1) * 8 <= CACHE_BYTES
     check_memory(idx1.size * C * m * isz + N * C * (nD * (nS * 4 + 8) + n * 4 + m * 8) + nd_dec * N * nD * 8
                  + (nD * K * m * (m + 1) * 8 if cache else 0)
@@ -513,50 +575,21 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
                               + ITEM_CHUNK * C * (3 * m + nS + n) * 8)
                  + 16.0 * V * U * H * W * C, f"the sheared reconstruction of {W}x{H} px x {C} channels, "
                  f"{S} shot(s), {nD} classes")
-    Yp = win.gather(idx1, np.arange(K))  # (K, G, C, m): every window and decoy, grouped by key
+    job = _ClassPasses(win, win.gather(idx1, np.arange(K)), idx1, prior.R, disp, rhos, bool(prior.meta.get("blurred")),
+                       sc, tau, key_chunk, cache)
     lamc = np.zeros((nD, K, m)) if cache else None
     PUc = np.zeros((nD, K, m, m)) if cache else None
     ev = np.zeros((nD, N, C))  # log p(y_i | delta), the scales marginalised, per channel
     cond = np.zeros((nD, N * C, nS), np.float32)  # log p(s | delta, y_i), rows (window, channel)
     evdec = np.zeros((nd_dec * N, nD))
-    stats = {"flop": 0.0, "t_cov": 0.0}
-    lock = threading.Lock()
-
-    def account(flop, t_cov=0.0):
-        with lock:
-            stats["flop"] += flop
-            stats["t_cov"] += t_cov
-
-    def evidence(di):  # pass 1 for one class: the evidence of every window and decoy
-        tc = time.perf_counter()
-        Sd = covariance(di)
-        account(0.0, time.perf_counter() - tc)
-        for ks in _key_chunks(idx1, key_chunk):
-            kidx = np.arange(ks.start, ks.stop)
-            T, A = win.cov_mats(Sd, kidx)
-            lam, PU = win.eig(A, kidx)
-            if cache:
-                lamc[di, ks], PUc[di, ks] = lam, PU
-            ix = idx1[ks]
-            kk, G = ix.shape
-            Z = np.matmul(Yp[ks].reshape(kk, G * C, m), PU.astype(dtype))  # z = U^T Pi y
-            v = sc[None, :, None] * lam[:, None, :] + tau  # (k, nS, m)
-            qf = np.matmul(np.square(Z, out=Z), (1.0 / v).transpose(0, 2, 1).astype(dtype))  # (k, G C, nS)
-            e = np.empty((kk, G * C), dtype)
-            rows = np.where((ix >= 0) & (ix < N), ix, -1)
-            rows = np.where(rows[..., None] >= 0, rows[..., None] * C + np.arange(C), -1).reshape(kk, G * C)
-            _kernels.scale_evidence(qf, (0.5 * np.log(v).sum(-1)).astype(dtype), e, cond[di], rows)
-            e = e.reshape(kk, G, C)
-            real = (ix >= 0) & (ix < N)
-            ev[di, ix[real]] = e[real]
-            dec = ix >= N
-            evdec[ix[dec] - N, di] = e[dec].sum(-1)
-            account(2.0 * ix.size * C * m * (m + nS) + _mats_flop(win, kk))
-
-    with threadpool_limits(1):  # many small products: one BLAS thread each, classes in parallel
-        _parallel(evidence, range(nD), threads)
-    del Yp
-    flop, t_cov = stats["flop"], stats["t_cov"]
+    flop = t_cov = 0.0
+    for di, r in tasks.run(job.evidence, [(di,) for di in range(nD)], scheduler, threads):
+        ev[di], cond[di], evdec[:, di] = r["ev"], r["cond"], r["evdec"]
+        if cache:
+            lamc[di], PUc[di] = r["lam"], r["PU"]
+        flop += r["flop"]
+        t_cov += r["t_cov"]
+    del job.Yp
     t1 = time.perf_counter()
 
     # one disparity per window for all colour channels, and disparity is piecewise smooth: the
@@ -598,53 +631,19 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
 
     # pass 2: the posterior mean, per window the sum over the classes it needs of
     # (Sigma_delta + rho I) Phi^T Pi U diag(g) z = (PU^T T)^T coef, and its image Phi f
-    F = np.zeros((N + 1, C, n), np.float32)  # the last row takes the padding
-    PhiF = np.zeros((N + 1, C, m))
-    stats["flop"] = 0.0
-
-    def estimate(di):  # pass 2 for one class, over the windows that need it
-        use = pd[:, di] >= min_weight
-        if not use.any():
-            return
-        sel = np.flatnonzero(use)
-        idx2 = _padded(win.key_of[sel], K)
-        idx2 = np.where(idx2 >= 0, sel[np.maximum(idx2, 0)], -1)
-        keys2 = np.flatnonzero((idx2 >= 0).any(1))
-        idx2 = idx2[keys2]
-        tc = time.perf_counter()
-        Sd = covariance(di)
-        account(0.0, time.perf_counter() - tc)
-        for ks in _key_chunks(idx2, key_chunk):
-            kidx = keys2[ks]
-            T, A = win.cov_mats(Sd, kidx)
-            lam, PU = (lamc[di, kidx], PUc[di, kidx]) if cache else win.eig(A, kidx)
-            ix = idx2[ks]
-            kk, G = ix.shape
-            Z = np.matmul(win.gather(ix, kidx).reshape(kk, G * C, m), PU.astype(dtype)).astype(np.float64)
-            g = sc[None, :, None] / (sc[None, :, None] * lam[:, None, :] + tau)  # (k, nS, m)
-            i0 = np.maximum(ix, 0)
-            wts = np.exp(cond[di].reshape(N, C, nS)[i0], dtype=np.float64) * pd[i0, di][:, :, None, None]
-            wts = wts.reshape(kk, G * C, nS)
-            coef = Z * np.matmul(wts, g)  # (k, G C, m)
-            coef[np.abs(coef) < _TINY * np.abs(coef).max(initial=0.0)] = 0.0  # no subnormal floats in the products
-            HT = np.matmul(np.ascontiguousarray(PU.astype(dtype).transpose(0, 2, 1)), win.rows(T))  # (k, m, n)
-            f = np.matmul(coef.astype(dtype), HT).reshape(kk, G, C, n)
-            pf = np.matmul(coef, np.matmul(PU.transpose(0, 2, 1), A)).reshape(kk, G, C, m)  # Phi f
-            dst = np.where(ix >= 0, ix, N)
-            with lock:
-                F[dst] += f
-                PhiF[dst] += pf
-                stats["flop"] += 2.0 * ix.size * C * (m * n + m * m) + 2.0 * kk * (m * m * n + m ** 3) \
-                    + _mats_flop(win, kk)
-
-    with threadpool_limits(1):
-        _parallel(estimate, range(nD), threads)
-    flop += stats["flop"]
-    t_cov = stats["t_cov"]
+    F = np.zeros((N, C, n), np.float32)
+    PhiF = np.zeros((N, C, m))
+    todo = [(di, np.flatnonzero(pd[:, di] >= min_weight)) for di in range(nD)]
+    todo = [(di, sel, pd[sel, di], cond[di].reshape(N, C, nS)[sel], None if not cache else lamc[di],
+             None if not cache else PUc[di]) for di, sel in todo if sel.size]
+    for _, (sel, f, pf, fl, tc) in tasks.run(job.estimate, todo, scheduler, threads):
+        F[sel] += f
+        PhiF[sel] += pf
+        flop += fl
+        t_cov += tc
     t3 = time.perf_counter()
     # the patch mean by least squares on the residual, then the overlap average
     Mn = win.Mk[win.key_of]  # (N, m)
-    F, PhiF = F[:N], PhiF[:N]
     mu = np.einsum("nm,ncm->nc", Mn, win.Y - PhiF) / (Mn ** 2).sum(1)[:, None]
     F += mu[:, :, None].astype(np.float32)
     rec = LightFieldPatches((V, U, H, W), p, grid.stride).adjoint(F.transpose(0, 2, 1))

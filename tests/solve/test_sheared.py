@@ -298,3 +298,19 @@ def test_single_precision_matches_double_on_stiff_cases(noise, rng):
     assert abs(pa - pb) < 0.01
     with pytest.raises(LfsimError, match="precision"):
         reconstruct_sheared(cap, pr, precision="half")
+
+
+@pytest.mark.parametrize("scheduler", ["threads", "sync", pytest.param("processes", marks=pytest.mark.slow), "distributed"])
+def test_dask_gives_the_in_process_result(scheduler, rng):
+    """The classes' passes as Dask tasks: the same bits as in this process."""
+    gt = lambertian(rng, 1.0, n=24, V=3)
+    cap = simulate_capture(LightField(gt), get_design("random", shear=0.5), SensorModel(read_noise=0.002), 0)
+    a, ra = reconstruct(cap, None, method="sheared-capture", stride=2)
+    if scheduler == "distributed":
+        distributed = pytest.importorskip("distributed")
+        with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                      dashboard_address=None) as cluster:
+            b, _ = reconstruct(cap, None, method="sheared-capture", stride=2, scheduler=cluster.scheduler_address)
+    else:
+        b, _ = reconstruct(cap, None, method="sheared-capture", stride=2, scheduler=scheduler)
+    assert np.array_equal(a.data, b.data)
