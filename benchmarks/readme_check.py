@@ -6,7 +6,8 @@ or ``lfsim ...``) and
 * runs the concrete ones that are cheap (``designs``, ``data``, ``info``, ``study --list``,
   ``import`` of a shared light field, ``capture`` of the imported file), in order, in a
   scratch folder, with ``../shared/data/lightfields`` replaced by this machine's data folder
-  (:func:`lfsim.data.shared_lightfields_dir`; lines that need it are skipped without it);
+  (:func:`lfsim.data.shared_lightfields_dir`; a line is skipped when the light field it names is
+  not there, e.g. an empty folder);
 * checks that every option a template line names (``lfsim import DIR -o lf.exr [--views 5 ...]``)
   is in that command's ``--help``;
 * runs ``lfsim --help``, ``lfsim study --list``, ``lfsim data`` and ``lfsim info`` of the import.
@@ -79,7 +80,7 @@ def main(argv=None) -> int:
     ap.add_argument("--readme", default=str(ROOT / "README.md"), help="README to check (default: the project's)")
     ap.add_argument("-v", "--verbose", action="store_true", help="print each command's output")
     a = ap.parse_args(argv)
-    from lfsim.data import shared_lightfields_dir
+    from lfsim.data import available, shared_lightfields_dir
 
     data = shared_lightfields_dir()
     cmds = readme_commands(Path(a.readme).read_text())
@@ -102,8 +103,9 @@ def main(argv=None) -> int:
                 skipped.append(cmd)
                 continue
             if "../shared/data/lightfields" in cmd:
-                if data is None:
-                    skipped.append(cmd + "   (no shared light fields here)")
+                names = re.findall(r"\.\./shared/data/lightfields/([^/\s'\"]+)", cmd)
+                if data is None or not all(available(names).values()):
+                    skipped.append(cmd + "   (its shared light field is not here)")
                     continue
                 words = [w.replace("../shared/data/lightfields", str(data)) for w in words]
             inp = next((w for w in words[1 + len(path):] if not w.startswith("-")), None)
