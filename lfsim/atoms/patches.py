@@ -145,6 +145,19 @@ class LightFieldPatches:
         return out[..., 0] if squeeze else out
 
 
+def overlap_add(out: np.ndarray, patches: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> None:
+    """``out`` (V, U, H, W, C) += the 4D patches (N, C, p*p*V*U) of *distinct* windows with
+    top-left corners ``(ys[i], xs[i])`` (any subset of a grid, in any order): the adjoint of
+    extraction for scattered windows, accumulated in place."""
+    V, U = out.shape[:2]
+    N, C, n = patches.shape
+    p = int(round(np.sqrt(n // (V * U))))
+    P = patches.reshape(N, C, p, p, V, U)
+    for dy in range(p):
+        for dx in range(p):
+            out[:, :, ys + dy, xs + dx] += P[:, :, dy, dx].transpose(2, 3, 0, 1)  # targets unique per offset
+
+
 class SensorPatches:
     """Extraction of sensor patches from images (S, H, W[, C]) -> (N, S*p*p[, C]) and adjoint."""
 

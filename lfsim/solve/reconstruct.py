@@ -264,13 +264,18 @@ def _other_method(capture, dictionary, method, stride, progress, clip=True, **kw
                 raise LfsimError("reconstruct: method 'sheared' needs a dictionary file with a sheared prior "
                                  "(lfsim learn writes one); 'sheared-capture' needs none")
         allowed = {"mode", "adapt", "hold_mean", "noise", "key_chunk", "min_weight", "oracle_disparity", "pool",
-                   "still", "temper", "decoys", "alpha", "region", "precision", "scheduler"}
+                   "still", "temper", "decoys", "alpha", "region", "precision", "scheduler", "moments", "moments_patch"}
         bad = set(kw) - allowed
         if bad:
             raise LfsimError(f"reconstruct: method {method!r} takes no option(s) {', '.join(sorted(bad))}")
+        if dictionary is not None and dictionary.moments is not None and "moments" not in kw \
+                and dictionary.views == tuple(op.ishape[:2]):
+            # what the linear MMSE knows, as one more class of the mixture (see reconstruct_sheared)
+            kw = {**kw, "moments": dictionary.second_moments()[0], "moments_patch": dictionary.p}
         if progress:
             print(f"  sheared Gaussian scale mixture, stride {stride}, prior "
-                  f"{'from the capture' if prior is None else 'trained'}", flush=True)
+                  f"{'from the capture' if prior is None else 'trained'}"
+                  f"{' + the training moments as a class' if 'moments' in kw else ''}", flush=True)
         data, info = reconstruct_sheared(capture, prior, stride=stride, clip=clip, **kw)
     if clip:  # radiance is non-negative (a linear estimate can undershoot)
         data = np.maximum(data, 0.0)

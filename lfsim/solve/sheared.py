@@ -43,7 +43,7 @@ from scipy.ndimage import uniform_filter
 from threadpoolctl import threadpool_limits
 
 from .. import _kernels
-from ..atoms.patches import LightFieldPatches, PatchGrid, SensorPatches
+from ..atoms.patches import LightFieldPatches, PatchGrid, SensorPatches, overlap_add
 from ..atoms.sheared import ShearedPrior, autocovariance, capture_prior, prior_lag, sheared_covariance
 from ..errors import LfsimError, check_memory, small_pages
 from . import tasks
@@ -237,7 +237,7 @@ class _Windows:
         p = grid.p
         S, H, W, C = im.shape
         V, U = op.ishape[:2]
-        self.S, self.C, self.P, self.J, self.views = S, C, p * p, V * U, (V, U)
+        self.S, self.C, self.P, self.J, self.views, self.grid_hw = S, C, p * p, V * U, (V, U), (H, W)
         self.m, self.n = S * p * p, p * p * V * U
         YY, XX = np.meshgrid(grid.ys, grid.xs, indexing="ij")
         self.YY, self.XX = YY.ravel(), XX.ravel()
@@ -336,14 +336,17 @@ class _ClassPasses:
     """The two passes for one class at a time -- the unit of parallel work (threads here, or Dask
     tasks: everything a pass needs travels with this object, results come back as values)."""
 
-    def __init__(self, win, Yp, idx1, R, disp, rhos, blurred, sc, tau, key_chunk, cache):
-        self.win, self.Yp, self.idx1 = win, Yp, idx1
+    def __init__(self, win, Yp, idx1, R, disp, rhos, blurred, sc, tau, key_chunk, cache, trained=None):
+        self.win, self.Yp, self.idx1, self.trained = win, Yp, idx1, trained
         self.R, self.disp, self.rhos, self.blurred = R, disp, rhos, blurred
         self.sc, self.tau, self.key_chunk, self.cache = sc, tau, key_chunk, cache
 
     def covariance(self, di):  # Sigma_delta + rho I, in the products' precision
         w = self.win
-        Sd = sheared_covariance(self.R, w.grid.p, *w.views, self.disp[di], deblur=self.blurred)
+        if np.isinf(self.disp[di]):  # the training moments' class
+            Sd = self.trained.copy()
+        else:
+            Sd = sheared_covariance(self.R, w.grid.p, *w.views, self.disp[di], deblur=self.blurred)
         Sd.flat[::w.n + 1] += self.rhos[di]
         return Sd.astype(w.dtype)
 
@@ -392,8 +395,8 @@ class _ClassPasses:
         pos = _padded(w.key_of[sel], w.K)  # positions in sel, grouped by key
         keys2 = np.flatnonzero((pos >= 0).any(1))
         pos = pos[keys2]
-        f_out = np.zeros((sel.size + 1, C, n), np.float32)  # the last row takes the padding
-        pf_out = np.zeros((sel.size + 1, C, m))
+        acc = np.zeros(w.views + w.grid_hw + (C,), np.float32)  # the class's share, overlap-added
+        pf_out = np.zeros((sel.size + 1, C, m))  # the last row takes the padding
         with threadpool_limits(1):
             for ks in _key_chunks(pos, self.key_chunk):
                 kidx = keys2[ks]
@@ -408,12 +411,14 @@ class _ClassPasses:
                 wts = (np.exp(cond[p0], dtype=np.float64) * pd[p0][:, :, None, None]).reshape(kk, G * C, nS)
                 coef = Z * np.matmul(wts, g)  # (k, G C, m)
                 coef[np.abs(coef) < _TINY * np.abs(coef).max(initial=0.0)] = 0.0  # no subnormal floats in the products
-                HT = np.matmul(np.ascontiguousarray(Pk.astype(dtype).transpose(0, 2, 1)), w.rows(T))  # (k, m, n)
+                b = np.matmul(coef, Pk.transpose(0, 2, 1))  # (k, G C, m): Pi U c, a sensor-patch vector
                 dst = np.where(ps >= 0, ps, sel.size)
-                f_out[dst] += np.matmul(coef.astype(dtype), HT).reshape(kk, G, C, n)
-                pf_out[dst] += np.matmul(coef, np.matmul(Pk.transpose(0, 2, 1), A)).reshape(kk, G, C, m)  # Phi f
-                flop += 2.0 * ix.size * C * (m * n + m * m) + 2.0 * kk * (m * m * n + m ** 3) + _mats_flop(w, kk)
-        return sel, f_out[:-1], pf_out[:-1], flop, t_cov
+                f = np.matmul(b.astype(dtype), w.rows(T)).reshape(kk, G, C, n)  # T^T b
+                ok = ps >= 0
+                overlap_add(acc, f[ok], w.YY[ix[ok]], w.XX[ix[ok]])
+                pf_out[dst] += np.matmul(b, A).reshape(kk, G, C, m)  # Phi f = A b
+                flop += 2.0 * ix.size * C * (m * n + 3 * m * m) + _mats_flop(w, kk)
+        return sel, acc, pf_out[:-1], flop, t_cov
 
 
 def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
@@ -426,18 +431,47 @@ def _mats_flop(win: "_Windows", k: int) -> float:
     return 2.0 * k * (win.S * win.P * win.J * win.n + win.m * win.m * win.J) + 10.0 * k * win.m ** 3
 
 
-def _hypotheses(prior: ShearedPrior, still: float):
+def _hypotheses(prior: ShearedPrior, still: float, trained: bool = False):
     """The classes' disparities, residual variances and log prior: the prior's disparity
-    classes, then (``still > 0``) the photo's own hypothesis, ``delta = 0, rho -> 0``."""
+    classes, then (``trained``) the class of the training moments (disparity ``inf``: it has
+    none of its own; the prior mass of one disparity class), then (``still > 0``) the photo's
+    own hypothesis, ``delta = 0, rho -> 0`` -- always last."""
     nd0 = len(prior.disparities)
     if prior.log_prior is None:
         logp0 = np.full(nd0, -np.log(nd0))
     else:
         logp0 = prior.log_prior - np.logaddexp.reduce(prior.log_prior)
+    disp, rhos = prior.disparities, np.full(nd0, prior.rho)
+    if trained:
+        logp0 = np.append(logp0 + np.log(nd0 / (nd0 + 1.0)), -np.log(nd0 + 1.0))
+        disp, rhos = np.append(disp, np.inf), np.append(rhos, prior.rho)
     if still > 0:
-        return (np.append(prior.disparities, 0.0), np.append(np.full(nd0, prior.rho), STILL_RHO),
-                np.append(logp0 + np.log1p(-still), np.log(still)), nd0)
-    return prior.disparities, np.full(nd0, prior.rho), logp0, nd0
+        return np.append(disp, 0.0), np.append(rhos, STILL_RHO), np.append(logp0 + np.log1p(-still), np.log(still)), nd0
+    return disp, rhos, logp0, nd0
+
+
+def trained_class(moments: np.ndarray, patch: int, views: tuple[int, int], dict_patch: int) -> np.ndarray:
+    """The covariance of the training moments' class: the second moments (n, n) of training
+    patches of ``dict_patch`` px (rows (py, px, v, u)), cut to the centre ``patch`` px, the
+    patch mean removed (the evidence projects it out anyway) and scaled to unit mean variance
+    per ray, like the sheared classes (whose ``R(0) = 1``)."""
+    V, U = views
+    M = np.asarray(moments, np.float64)
+    nd = dict_patch * dict_patch * V * U
+    if M.shape != (nd, nd) or not np.isfinite(M).all():
+        raise LfsimError(f"sheared reconstruction: training moments must be finite ({nd}, {nd}), got {M.shape}")
+    if dict_patch < patch:
+        raise LfsimError(f"sheared reconstruction: training moments of {dict_patch} px patches cannot serve {patch} px windows")
+    o = (dict_patch - patch) // 2
+    py, px, v, u = np.meshgrid(np.arange(patch) + o, np.arange(patch) + o, np.arange(V), np.arange(U), indexing="ij")
+    idx = np.ravel_multi_index((py.ravel(), px.ravel(), v.ravel(), u.ravel()), (dict_patch, dict_patch, V, U))
+    M = M[np.ix_(idx, idx)]
+    n = M.shape[0]
+    Mc = M - M.mean(0, keepdims=True) - M.mean(1, keepdims=True) + M.mean()
+    level = float(np.trace(Mc)) / n
+    if not level > 0:
+        raise LfsimError("sheared reconstruction: the training moments have no variance beyond the patch mean")
+    return 0.5 * (Mc + Mc.T) / level
 
 
 @small_pages()
@@ -446,7 +480,8 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
                         key_chunk: int = 128, min_weight: float = 1e-4, oracle_disparity=None, clip: bool = True,
                         pool: int = 2, still: float = 0.5, temper: float | None = None,
                         decoys: int = 16, alpha: float = 0.01, region: int = 4, precision: str = "single",
-                        scheduler: str | None = None):
+                        scheduler: str | None = None, moments: np.ndarray | None = None,
+                        moments_patch: int | None = None):
     """Reconstruct a capture's light field with the sheared Gaussian scale mixture.
 
     Parameters
@@ -493,6 +528,11 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
         The test pools the parallax log Bayes factor over ``(2 region + 1)^2`` patches.
     precision : 'single' or 'double'
         Precision of the batched products (:data:`GEMM_DTYPE`); 'double' is the reference.
+    moments, moments_patch : ndarray (n, n) and int, optional
+        Second moments of training patches of ``moments_patch`` px (default: the prior's
+        patch; e.g. a dictionary's, :meth:`~lfsim.atoms.dictionary.Dictionary.second_moments`):
+        one more class, whose covariance is theirs (:func:`trained_class`) -- what the linear
+        MMSE knows, inside the same mixture and the same parallax test.
     scheduler : None, 'threads', 'sync', 'processes' or a ``dask.distributed`` address
         Where the classes' passes run (:mod:`lfsim.solve.tasks`): ``None`` on this process's
         cores; the result does not depend on it.
@@ -549,7 +589,8 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     # the noise variance, with a floor: a model is never exact, and a noiseless capture would
     # otherwise make its evidence infinitely confident (NOISE_FLOOR of the images' RMS)
     tau = sigma ** 2 + (NOISE_FLOOR * float(np.sqrt(np.mean(np.square(im, dtype=np.float64))))) ** 2 + 1e-30
-    disp, rhos, logp0, nd0 = _hypotheses(prior, still)
+    Strained = None if moments is None else trained_class(moments, p, (V, U), int(moments_patch or p))
+    disp, rhos, logp0, nd0 = _hypotheses(prior, still, Strained is not None)
     nD = len(disp)
 
 
@@ -569,14 +610,14 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     isz = np.dtype(dtype).itemsize
     threads = tasks.cpu_threads()
     cache = nD * K * m * (m + 1) * 8 <= CACHE_BYTES
-    check_memory(idx1.size * C * m * isz + N * C * (nD * (nS * 4 + 8) + n * 4 + m * 8) + nd_dec * N * nD * 8
+    check_memory(idx1.size * C * m * isz + N * C * (nD * (nS * 4 + 8) + m * 8) + nd_dec * N * nD * 8
                  + (nD * K * m * (m + 1) * 8 if cache else 0)
                  + threads * (min(key_chunk, max(1, ITEM_CHUNK // idx1.shape[1])) * m * n * 8
                               + ITEM_CHUNK * C * (3 * m + nS + n) * 8)
-                 + 16.0 * V * U * H * W * C, f"the sheared reconstruction of {W}x{H} px x {C} channels, "
+                 + (16.0 + 4 * threads) * V * U * H * W * C, f"the sheared reconstruction of {W}x{H} px x {C} channels, "
                  f"{S} shot(s), {nD} classes")
     job = _ClassPasses(win, win.gather(idx1, np.arange(K)), idx1, prior.R, disp, rhos, bool(prior.meta.get("blurred")),
-                       sc, tau, key_chunk, cache)
+                       sc, tau, key_chunk, cache, Strained)
     lamc = np.zeros((nD, K, m)) if cache else None
     PUc = np.zeros((nD, K, m, m)) if cache else None
     ev = np.zeros((nD, N, C))  # log p(y_i | delta), the scales marginalised, per channel
@@ -631,13 +672,13 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
 
     # pass 2: the posterior mean, per window the sum over the classes it needs of
     # (Sigma_delta + rho I) Phi^T Pi U diag(g) z = (PU^T T)^T coef, and its image Phi f
-    F = np.zeros((N, C, n), np.float32)
+    acc = np.zeros((V, U, H, W, C), np.float32)  # the overlap-added posterior means (less the window means)
     PhiF = np.zeros((N, C, m))
     todo = [(di, np.flatnonzero(pd[:, di] >= min_weight)) for di in range(nD)]
     todo = [(di, sel, pd[sel, di], cond[di].reshape(N, C, nS)[sel], None if not cache else lamc[di],
              None if not cache else PUc[di]) for di, sel in todo if sel.size]
-    for _, (sel, f, pf, fl, tc) in tasks.run(job.estimate, todo, scheduler, threads):
-        F[sel] += f
+    for _, (sel, a, pf, fl, tc) in tasks.run(job.estimate, todo, scheduler, threads):
+        acc += a
         PhiF[sel] += pf
         flop += fl
         t_cov += tc
@@ -645,9 +686,10 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     # the patch mean by least squares on the residual, then the overlap average
     Mn = win.Mk[win.key_of]  # (N, m)
     mu = np.einsum("nm,ncm->nc", Mn, win.Y - PhiF) / (Mn ** 2).sum(1)[:, None]
-    F += mu[:, :, None].astype(np.float32)
-    rec = LightFieldPatches((V, U, H, W), p, grid.stride).adjoint(F.transpose(0, 2, 1))
-    rec /= grid.counts()[None, None, :, :, None].astype(np.float32)
+    # each window's mean is a constant over its rays: overlap-added as one view, the same in all
+    mimg = LightFieldPatches((1, 1, H, W), p, grid.stride).adjoint(
+        np.broadcast_to(mu[:, None, :], (N, p * p, C)).astype(np.float32))
+    rec = (acc + mimg) / grid.counts()[None, None, :, :, None].astype(np.float32)
     if hold_mean:
         rec = hold_view_mean(op, im, rec)
     if clip:
@@ -655,14 +697,16 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     if not np.isfinite(rec).all():
         raise LfsimError("sheared reconstruction: non-finite values produced")
     t4 = time.perf_counter()
-    info = {"disparity": (pd * disp[None, :]).sum(1).reshape(grid.shape), "positions": (grid.ys, grid.xs),
+    finite = np.isfinite(disp)
+    info = {"disparity": (pd[:, finite] * disp[None, finite]).sum(1).reshape(grid.shape), "positions": (grid.ys, grid.xs),
             "noise_sigma": sigma, "distinct_patch_matrices": int(K), "classes": [int(nD), int(nS)],
             "pool": int(pool), "log_evidence": log_evidence, "parallax_test": None if odds is None else
             {"z_critical": odds["z_critical"], "p_parallax_mean": float(odds["p_parallax"].mean())},
             "p_parallax": None if odds is None else odds["p_parallax"].reshape(grid.shape),
             "prior": {"rho": float(prior.rho), "learned_disparity_prior": prior.log_prior is not None,
                       "source": prior.meta.get("source", "training"), "adapted": float(adapt)},
-            "classes_per_window": float((pd >= min_weight).sum() / N), "gflop": flop / 1e9, "threads": threads,
+            "classes_per_window": float((pd >= min_weight).sum() / N),
+            "p_trained": None if Strained is None else float(pd[:, ~finite].sum() / N), "gflop": flop / 1e9, "threads": threads,
             "time_covariance_s": t_cov, "time_evidence_s": t1 - t0, "time_posterior_s": t2 - t1,
             "time_estimate_s": t3 - t2, "time_merge_s": t4 - t3, "time_total_s": t4 - t0}
     return rec, info

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from lfsim.atoms import LightFieldPatches, PatchGrid, SensorPatches, coreset, merge_mean, merge_median
+from lfsim.atoms.patches import overlap_add
 from lfsim.atoms.coreset import StreamingCoreset
 from lfsim.errors import LfsimError
 from lfsim.optics import get_design
@@ -108,3 +109,19 @@ def test_coreset_keeps_highest_variance(rng):
     assert np.array_equal(s.result(), C)
     with pytest.raises(LfsimError):
         coreset(X, 0)
+
+
+@pytest.mark.parametrize("stride", [1, 3])
+def test_overlap_add_of_scattered_windows_is_the_adjoint(rng, stride):
+    """overlap_add over any subset of windows, in any order, is the adjoint of their extraction."""
+    lfp = LightFieldPatches((3, 2, 17, 15), 4, stride)
+    x = rng.standard_normal((3, 2, 17, 15, 2)).astype(np.float32)
+    allp = lfp.forward(x)  # (N, n, C)
+    pos = lfp.grid.positions()
+    sel = rng.permutation(len(pos))[: len(pos) // 2]
+    y = rng.standard_normal((sel.size, 2, lfp.n)).astype(np.float32)
+    out = np.zeros_like(x)
+    overlap_add(out, y, pos[sel, 0], pos[sel, 1])
+    lhs = float(np.vdot(out.astype(np.float64), x))
+    rhs = float(np.vdot(y.astype(np.float64), allp[sel].transpose(0, 2, 1)))
+    assert lhs == pytest.approx(rhs, rel=1e-5)
