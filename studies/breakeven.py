@@ -8,8 +8,7 @@ real light fields (held out: every prior here is learned from rendered scenes on
 capture is reconstructed by every method that applies:
 
 * ``sheared-capture``: the disparity-aware sheared Gaussian scale mixture with a prior from
-  the capture alone (1 and 2 shots; 5 shots make 245 x 245 problems per patch matrix and
-  disparity, too slow for a study on 2 cores);
+  the capture alone (plus the training moments as one class), for every shot count;
 * ``lmmse``: linear MMSE with second moments of the rendered training scenes;
 * ``atoms`` (``--full`` only; it loses to the no-angle photo everywhere in the leave-one-out
   benchmark): the paper's sparse coding (OMP, K = a quarter of the measurements) over atoms
@@ -45,7 +44,6 @@ LABELS = {"lenslet": "lenslet", "coded-aperture": "coded aperture", "ura": "URA 
 NOISE = 0.002
 #: a design "beats the conventional photo" when a reconstruction (not its own no-angle image) gains this much
 WIN_DB = 0.5
-SHEARED_MAX_SHOTS = 2
 
 
 def config(full: bool) -> dict:
@@ -212,7 +210,7 @@ class BreakEven(Study):
         conv = score(gt, np.broadcast_to(photo, gt.shape), b)["psnr_y_mean_views"]
         out = {"label": LABELS[cell["design"]], "tau": cap.operator.tau(), "psnr_no_angle": na,
                "psnr_conventional": conv}
-        methods = [m for m in c["methods"] if m != "sheared-capture" or cell["shots"] <= SHEARED_MAX_SHOTS]
+        methods = list(c["methods"])
         best = ("no-angle", na, 0.0)
         for m in methods:
             kw = {"stride": c["stride"]}

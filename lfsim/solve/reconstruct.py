@@ -276,7 +276,7 @@ def _other_method(capture, dictionary, method, stride, progress, clip=True, **kw
             print(f"  sheared Gaussian scale mixture, stride {stride}, prior "
                   f"{'from the capture' if prior is None else 'trained'}"
                   f"{' + the training moments as a class' if 'moments' in kw else ''}", flush=True)
-        data, info = reconstruct_sheared(capture, prior, stride=stride, clip=clip, **kw)
+        data, info = reconstruct_sheared(capture, prior, stride=stride, clip=clip, progress=progress, **kw)
     if clip:  # radiance is non-negative (a linear estimate can undershoot)
         data = np.maximum(data, 0.0)
     dt = time.perf_counter() - t0

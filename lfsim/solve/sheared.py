@@ -209,6 +209,11 @@ CACHE_BYTES = 256 * 2 ** 20
 #: contributions below this fraction of a product's largest are dropped: they cannot change a
 #: float32 result, and subnormal floats make every product they enter tens of times slower
 _TINY = 1e-12
+#: the largest job (GFLOP of the evidence pass, estimated before anything is allocated) taken
+#: on: about 20 min at 100 GFLOP/s; the demo needs 0.1 TFLOP, 5 shots at 256 px about 6
+MAX_GFLOP = 1.0e5
+#: per-key matrices processed together at most this size (many shots make them large)
+CHUNK_BYTES = 256 * 2 ** 20
 #: items (patches or decoys) per batched product: bounds the temporaries of one key chunk
 ITEM_CHUNK = 4096
 
@@ -323,13 +328,19 @@ class _Windows:
         return np.maximum(lam, 0.0), PU
 
 
-def _key_chunks(idx: np.ndarray, key_chunk: int):
-    """Slices of the rows of a padded index (keys) with at most ``key_chunk`` keys and
-    about :data:`ITEM_CHUNK` items each."""
+def _key_chunks(idx: np.ndarray, key_chunk: int, m: int, n: int):
+    """Slices of the rows of a padded index (keys) with at most ``key_chunk`` keys, about
+    :data:`ITEM_CHUNK` items and :data:`CHUNK_BYTES` of per-key matrices (``T``, ``A`` and its
+    eigen-decomposition) each."""
     K, G = idx.shape
-    step = max(1, min(int(key_chunk), ITEM_CHUNK // max(G, 1)))
+    step = max(1, min(int(key_chunk), ITEM_CHUNK // max(G, 1), CHUNK_BYTES // _key_bytes(m, n)))
     for k0 in range(0, K, step):
         yield slice(k0, min(k0 + step, K))
+
+
+def _key_bytes(m: int, n: int) -> int:
+    """Working memory of one key's matrices in a chunk: ``T`` (twice, float32) and four m x m."""
+    return 8 * m * n + 32 * m * m
 
 
 class _ClassPasses:
@@ -361,7 +372,7 @@ class _ClassPasses:
         if self.cache:
             out["lam"], out["PU"] = np.zeros((w.K, m)), np.zeros((w.K, m, m))
         with threadpool_limits(1):  # many small products: one BLAS thread each, classes in parallel
-            for ks in _key_chunks(self.idx1, self.key_chunk):
+            for ks in _key_chunks(self.idx1, self.key_chunk, w.m, w.n):
                 kidx = np.arange(ks.start, ks.stop)
                 _, A = w.cov_mats(Sd, kidx)
                 lam, PU = w.eig(A, kidx)
@@ -398,7 +409,7 @@ class _ClassPasses:
         acc = np.zeros(w.views + w.grid_hw + (C,), np.float32)  # the class's share, overlap-added
         pf_out = np.zeros((sel.size + 1, C, m))  # the last row takes the padding
         with threadpool_limits(1):
-            for ks in _key_chunks(pos, self.key_chunk):
+            for ks in _key_chunks(pos, self.key_chunk, w.m, w.n):
                 kidx = keys2[ks]
                 T, A = w.cov_mats(Sd, kidx)
                 lk, Pk = (lam[kidx], PU[kidx]) if lam is not None else w.eig(A, kidx)
@@ -481,7 +492,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
                         pool: int = 2, still: float = 0.5, temper: float | None = None,
                         decoys: int = 16, alpha: float = 0.01, region: int = 4, precision: str = "single",
                         scheduler: str | None = None, moments: np.ndarray | None = None,
-                        moments_patch: int | None = None):
+                        moments_patch: int | None = None, progress: bool = False):
     """Reconstruct a capture's light field with the sheared Gaussian scale mixture.
 
     Parameters
@@ -533,6 +544,8 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
         patch; e.g. a dictionary's, :meth:`~lfsim.atoms.dictionary.Dictionary.second_moments`):
         one more class, whose covariance is theirs (:func:`trained_class`) -- what the linear
         MMSE knows, inside the same mixture and the same parallax test.
+    progress : bool
+        Print the size of the job and each pass's progress (long jobs: many shots, large sensors).
     scheduler : None, 'threads', 'sync', 'processes' or a ``dask.distributed`` address
         Where the classes' passes run (:mod:`lfsim.solve.tasks`): ``None`` on this process's
         cores; the result does not depend on it.
@@ -610,10 +623,15 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     isz = np.dtype(dtype).itemsize
     threads = tasks.cpu_threads()
     cache = nD * K * m * (m + 1) * 8 <= CACHE_BYTES
+    est = nD * (2.0 * idx1.size * C * m * (m + nS) + _mats_flop(win, K)) / 1e9
+    if est > MAX_GFLOP:
+        raise LfsimError(f"sheared reconstruction: about {est / 1e3:.0f} TFLOP for the evidence alone ({S} shot(s) make "
+                         f"{m} x {m} matrices for each of {K} patch matrices and {nD} classes), more than the "
+                         f"{MAX_GFLOP / 1e3:.0f} TFLOP this method takes on; use fewer shots or a smaller sensor, "
+                         f"or method lmmse / no-angle")
     check_memory(idx1.size * C * m * isz + N * C * (nD * (nS * 4 + 8) + m * 8) + nd_dec * N * nD * 8
                  + (nD * K * m * (m + 1) * 8 if cache else 0)
-                 + threads * (min(key_chunk, max(1, ITEM_CHUNK // idx1.shape[1])) * m * n * 8
-                              + ITEM_CHUNK * C * (3 * m + nS + n) * 8)
+                 + threads * (max(CHUNK_BYTES, _key_bytes(m, n)) + ITEM_CHUNK * C * (3 * m + nS + n) * 8)
                  + (16.0 + 4 * threads) * V * U * H * W * C, f"the sheared reconstruction of {W}x{H} px x {C} channels, "
                  f"{S} shot(s), {nD} classes")
     job = _ClassPasses(win, win.gather(idx1, np.arange(K)), idx1, prior.R, disp, rhos, bool(prior.meta.get("blurred")),
@@ -624,7 +642,12 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     cond = np.zeros((nD, N * C, nS), np.float32)  # log p(s | delta, y_i), rows (window, channel)
     evdec = np.zeros((nd_dec * N, nD))
     flop = t_cov = 0.0
+    if progress:
+        print(f"  {N} windows x {C} channel(s), {S} shot(s), {K} patch matrices of {m} x {n}, {nD} classes, "
+              f"{nd_dec} decoys: about {est:.0f} GFLOP for the evidence", flush=True)
     for di, r in tasks.run(job.evidence, [(di,) for di in range(nD)], scheduler, threads):
+        if progress and (di + 1) % max(1, nD // 4) == 0:
+            print(f"  evidence: {di + 1}/{nD} classes, {time.perf_counter() - t0:.1f} s", flush=True)
         ev[di], cond[di], evdec[:, di] = r["ev"], r["cond"], r["evdec"]
         if cache:
             lamc[di], PUc[di] = r["lam"], r["PU"]

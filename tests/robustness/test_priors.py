@@ -141,3 +141,22 @@ def test_a_file_that_is_not_an_npz_archive_is_named_for_what_it_is(tmp_path, con
     for load, what in ((open_npz, "npz"), (load_mask, "mask"), (Dictionary.load, "dictionary")):
         with pytest.raises(LfsimError, match=f"not an? {what} file .*{found}"):
             load(str(p))
+
+
+def test_sheared_many_shots_is_refused_up_front_with_its_cost():
+    """64 shots of a 24x24 sensor: 3136 x 3136 matrices per patch matrix and class -- refused
+    before anything large is allocated, the estimate in the message."""
+    import time
+
+    from lfsim.capture import simulate_capture
+    from lfsim.lightfield import LightField
+    from lfsim.optics import get_design
+    from lfsim.sensor import SensorModel
+    from lfsim.solve import reconstruct
+
+    lf = LightField(np.random.default_rng(0).random((5, 5, 24, 24, 1)).astype(np.float32))
+    cap = simulate_capture(lf, get_design("random", shear=0.5, shots=64), SensorModel(read_noise=0.002), 0)
+    t = time.perf_counter()
+    with pytest.raises(LfsimError, match=r"TFLOP .*64 shot\(s\) make 3136 x 3136"):
+        reconstruct(cap, None, method="sheared-capture", stride=2)
+    assert time.perf_counter() - t < 30
