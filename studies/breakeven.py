@@ -8,7 +8,7 @@ real light fields (held out: every prior here is learned from rendered scenes on
 capture is reconstructed by every method that applies:
 
 * ``sheared-capture``: the disparity-aware sheared Gaussian scale mixture with a prior from
-  the capture alone (plus the training moments as one class), for every shot count;
+  the capture alone, for every shot count;
 * ``lmmse``: linear MMSE with second moments of the rendered training scenes;
 * ``atoms`` (``--full`` only; it loses to the no-angle photo everywhere in the leave-one-out
   benchmark): the paper's sparse coding (OMP, K = a quarter of the measurements) over atoms

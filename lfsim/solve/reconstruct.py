@@ -268,9 +268,9 @@ def _other_method(capture, dictionary, method, stride, progress, clip=True, **kw
         bad = set(kw) - allowed
         if bad:
             raise LfsimError(f"reconstruct: method {method!r} takes no option(s) {', '.join(sorted(bad))}")
-        if dictionary is not None and dictionary.moments is not None and "moments" not in kw \
-                and dictionary.views == tuple(op.ishape[:2]):
-            # what the linear MMSE knows, as one more class of the mixture (see reconstruct_sheared)
+        if kw.get("moments") is True:  # the dictionary's training moments as one more class (opt-in)
+            if dictionary is None or dictionary.moments is None:
+                raise LfsimError("reconstruct: moments=True needs a dictionary file with training moments")
             kw = {**kw, "moments": dictionary.second_moments()[0], "moments_patch": dictionary.p}
         if progress:
             print(f"  sheared Gaussian scale mixture, stride {stride}, prior "

@@ -314,3 +314,21 @@ def test_dask_gives_the_in_process_result(scheduler, rng):
     else:
         b, _ = reconstruct(cap, None, method="sheared-capture", stride=2, scheduler=scheduler)
     assert np.array_equal(a.data, b.data)
+
+
+def test_training_moments_class_is_opt_in_and_checked(rng):
+    """moments=True adds the dictionary's training moments as a class (its weight reported);
+    without stored moments it is refused, and a wrong-size matrix is named."""
+    gt = lambertian(rng, 1.0, n=24, V=3)
+    cap = simulate_capture(LightField(gt), get_design("random", shear=0.5), SensorModel(read_noise=0.002), 0)
+    from lfsim.atoms.training import patch_moments
+
+    D = Dictionary(dct4((7, 7, 3, 3)), (7, 7, 3, 3), {"kind": "dct"}, patch_moments([LightField(gt)], 7, 2000, 0))
+    a, ra = reconstruct(cap, D, method="sheared-capture", stride=2)
+    b, rb = reconstruct(cap, D, method="sheared-capture", stride=2, moments=True)
+    assert ra["p_trained"] is None and 0.0 <= rb["p_trained"] <= 1.0 and rb["classes"][0] == ra["classes"][0] + 1
+    with pytest.raises(LfsimError, match="training moments"):
+        reconstruct(cap, Dictionary(dct4((7, 7, 3, 3)), (7, 7, 3, 3), {"kind": "dct"}), method="sheared-capture",
+                    moments=True)
+    with pytest.raises(LfsimError, match="training moments must be"):
+        reconstruct_sheared(cap, None, moments=np.eye(10))
