@@ -217,6 +217,16 @@ def cmd_info(a) -> int:
         if d:
             print(f"  design {json.dumps(d)[:200]}")
         return 0
+    if os.path.isdir(p) and os.path.exists(os.path.join(p, "rig.json")):
+        from ..rig.folder import FolderRig
+
+        rig = FolderRig(p)  # the spec is checked on load
+        V, U, H, W = rig.shape
+        print(f"rig folder {p}: {rig.sensor['width']}x{rig.sensor['height']} raw, binning {rig.binning} -> "
+              f"{W}x{H} px, {V}x{U} views; patterns {', '.join(rig.pattern_names()) or 'none'}; captures "
+              f"{', '.join(rig.capture_names()) or 'none'}; training {', '.join(rig.training_names()) or 'none'} "
+              f"(`lfsim rig check {p}` decodes and calibrates it)")
+        return 0
     if os.path.isdir(p):
         from ..io.importers import folder_layout, read_png
 

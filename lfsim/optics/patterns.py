@@ -124,7 +124,16 @@ def user_tile(tile) -> np.ndarray:
         raise LfsimError(f"mask tile is {a.shape[0]}x{a.shape[1]}; at most {MAX_TILE} mask pixels a side")
     if not a.max() > 0:
         raise LfsimError("mask tile lets no light through (transmission tau = 0)")
+    faint = (a > 0) & (a < MIN_OPEN)
+    if faint.any():
+        raise LfsimError(f"mask tile: {int(faint.sum())} value(s) between 0 and {MIN_OPEN:g} (smallest "
+                         f"{float(a[faint].min()):.3g}); a mask pixel is opaque (0) or lets through at least "
+                         f"{MIN_OPEN:g} of the light (less cannot be measured, and decoding divides by it)")
     return a
+
+
+#: the least transmission of a mask pixel that is not opaque
+MIN_OPEN = 1e-6
 
 
 def make_pattern(kind: str, T, *, tau: float = 0.5, rng: np.random.Generator | None = None,

@@ -319,3 +319,12 @@ def test_dark_set_at_another_exposure_is_refused(copy):
     _write_spec(copy, spec)
     with pytest.raises(LfsimError, match=r"shot_00.png: taken at exposure [\d.]+, its dark set 'dark_\d+' at [\d.]+"):
         FolderRig(copy).capture(scene="s")
+
+
+def test_lfsim_info_describes_a_rig_folder(good, capsys):
+    """``lfsim info`` on a rig folder summarises it (it used to say "no image files")."""
+    from lfsim.cli import main
+
+    assert main(["info", str(good)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"rig folder {good}:") and "views" in out and "lfsim rig check" in out

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from lfsim.cli import main
+from lfsim.errors import LfsimError
 
 from .conftest import assert_refused, one_line_error
 
@@ -236,3 +237,16 @@ def test_a_bad_pass_size_in_the_environment_is_refused(monkeypatch):
     monkeypatch.setenv("LFSIM_PASS_SAMPLES", "abc")
     with pytest.raises(LfsimError, match="LFSIM_PASS_SAMPLES must be an integer"):
         core._passes(64, 100, None)
+
+
+@pytest.mark.parametrize("faint", [1e-40, 1e-7])
+def test_mask_pixels_fainter_than_measurable_are_refused(faint):
+    """A tile value between 0 and 1e-6 is named as such (it used to surface as Inf downstream)."""
+    from lfsim.optics.patterns import user_tile
+
+    t = np.full((5, 5), 0.5)
+    t[0, 0] = faint
+    with pytest.raises(LfsimError, match="between 0 and 1e-06"):
+        user_tile(t)
+    t[0, 0] = 0.0
+    assert user_tile(t)[0, 0] == 0.0
