@@ -90,6 +90,12 @@ class Geometry:
 MAX_SCALE = 16
 
 
+def centre_views(V: int, U: int) -> tuple[list[int], list[int]]:
+    """The view rows and columns that make the centre view ``((V - 1) / 2, (U - 1) / 2)``: one
+    each for odd grids, the two central ones for even grids (the one definition lfsim uses)."""
+    return sorted({(V - 1) // 2, V // 2}), sorted({(U - 1) // 2, U // 2})
+
+
 class LightField:
     """A 4D light field with ``C`` colour channels.
 
@@ -146,9 +152,7 @@ class LightField:
 
     def centre_view(self) -> np.ndarray:
         """The centre view (H, W, C); for even grids the mean of the four central views."""
-        cv, cu = self.centre_index
-        vs = sorted({int(np.floor(cv)), int(np.ceil(cv))})
-        us = sorted({int(np.floor(cu)), int(np.ceil(cu))})
+        vs, us = centre_views(self.V, self.U)
         return self.data[vs][:, us].mean(axis=(0, 1))
 
     def view_grid(self, gap: int = 0) -> np.ndarray:

@@ -22,6 +22,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter
 
 from .errors import LfsimError
+from .lightfield import centre_views
 
 
 def _pair(ref, test):
@@ -89,7 +90,7 @@ def lf_scores(ref, rec, border: int = 0) -> dict:
     ya, yb = luma(a), luma(b)
     per = np.array([[psnr(ya[v, u], yb[v, u]) for u in range(U)] for v in range(V)])
     ss = np.array([[ssim(ya[v, u], yb[v, u]) for u in range(U)] for v in range(V)])
-    cv, cu = V // 2, U // 2
+    cvs, cus = centre_views(V, U)
     finite = per[np.isfinite(per)]
     out_ref, out_rec = _outside(a), _outside(b)
     warnings = []
@@ -103,7 +104,7 @@ def lf_scores(ref, rec, border: int = 0) -> dict:
         "psnr_rgb": psnr(a, b),
         "psnr_y_mean_views": float(finite.mean()) if finite.size else float("inf"),
         "psnr_worst_view": float(per.min()),
-        "psnr_centre_view": float(per[cv, cu]),
+        "psnr_centre_view": float(np.mean(per[cvs][:, cus])),
         "ssim_y_mean_views": float(ss.mean()),
         **angular_scores(ya, yb),
         "border_px": int(border),

@@ -11,7 +11,7 @@ ROOT = Path(lfsim.__file__).parent
 #: layers from the ground up; a module imports only from its own package or lower layers
 LAYERS = {
     "errors": 0, "_paths": 0, "_kernels": 1, "_llvm": 1, "colour": 1, "progress": 1, "data": 1, "output": 1,
-    "lightfield": 2, "sensor": 2, "metrics": 2, "optics": 2,
+    "lightfield": 1, "sensor": 2, "metrics": 2, "optics": 2,
     "io": 3,
     "capture": 4, "sparse": 4, "render": 4,
     "atoms": 5,

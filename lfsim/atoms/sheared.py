@@ -32,6 +32,7 @@ from scipy.ndimage import gaussian_filter, uniform_filter
 from scipy.ndimage import shift as nd_shift
 
 from ..errors import LfsimError, check_array
+from ..lightfield import centre_views
 
 
 def default_disparities(max_disparity: float = 3.0, step: float = 0.25, fine: float = 0.125,
@@ -277,8 +278,8 @@ def lambertian_fit(lf, disparities, patch: int = 7) -> dict:
     if a.ndim != 4:
         raise LfsimError(f"lambertian fit: expected a (V, U, H, W[, C]) light field, got shape {a.shape}")
     V, U, H, W = a.shape
-    rv = np.arange(V) - V // 2
-    ru = np.arange(U) - U // 2
+    rv = np.arange(V) - (V - 1) / 2  # view offsets from the centre view of lightfield.py (half-integer for even grids)
+    ru = np.arange(U) - (U - 1) / 2
     best = np.full((H, W), np.inf)
     bd = np.zeros((H, W))
     blf = a.copy()
@@ -293,7 +294,8 @@ def lambertian_fit(lf, disparities, patch: int = 7) -> dict:
         best[upd] = res[upd]
         bd[upd] = dl
         blf[:, :, upd] = rec[:, :, upd]
-    cv = a[V // 2, U // 2]
+    cvs, cus = centre_views(V, U)
+    cv = a[cvs][:, cus].mean(axis=(0, 1))  # the centre view (four for even grids)
     m = uniform_filter(cv, patch, mode="nearest")
     lv = np.maximum(uniform_filter(cv * cv, patch, mode="nearest") - m * m, 0)
     return {"disparity": bd, "residual": best, "local_var": lv, "lf": blf}

@@ -347,10 +347,10 @@ class _ClassPasses:
     """The two passes for one class at a time -- the unit of parallel work (threads here, or Dask
     tasks: everything a pass needs travels with this object, results come back as values)."""
 
-    def __init__(self, win, Yp, idx1, R, disp, rhos, blurred, sc, tau, key_chunk, cache, trained=None):
+    def __init__(self, win, Yp, idx1, R, disp, rhos, blurred, sc, noise_var, key_chunk, cache, trained=None):
         self.win, self.Yp, self.idx1, self.trained = win, Yp, idx1, trained
         self.R, self.disp, self.rhos, self.blurred = R, disp, rhos, blurred
-        self.sc, self.tau, self.key_chunk, self.cache = sc, tau, key_chunk, cache
+        self.sc, self.noise_var, self.key_chunk, self.cache = sc, noise_var, key_chunk, cache
 
     def covariance(self, di):  # Sigma_delta + rho I, in the products' precision
         w = self.win
@@ -363,7 +363,7 @@ class _ClassPasses:
 
     def evidence(self, di):
         """Pass 1: the evidence of every window and decoy under class ``di``."""
-        w, sc, tau = self.win, self.sc, self.tau
+        w, sc, noise_var = self.win, self.sc, self.noise_var
         N, C, m, nS, dtype = w.N, w.C, w.m, len(sc), w.dtype
         tc = time.perf_counter()
         Sd = self.covariance(di)
@@ -381,7 +381,7 @@ class _ClassPasses:
                 ix = self.idx1[ks]
                 kk, G = ix.shape
                 Z = np.matmul(self.Yp[ks].reshape(kk, G * C, m), PU.astype(dtype))  # z = U^T Pi y
-                v = sc[None, :, None] * lam[:, None, :] + tau  # (k, nS, m)
+                v = sc[None, :, None] * lam[:, None, :] + noise_var  # (k, nS, m)
                 qf = np.matmul(np.square(Z, out=Z), (1.0 / v).transpose(0, 2, 1).astype(dtype))  # (k, G C, nS)
                 e = np.empty((kk, G * C), dtype)
                 real = (ix >= 0) & (ix < N)
@@ -398,7 +398,7 @@ class _ClassPasses:
         """Pass 2: class ``di``'s share of the posterior mean of the windows ``sel`` (posterior
         ``pd`` of the class, ``cond`` (len(sel), C, nS) of its scales; the eigenvectors of pass 1
         when kept): ``sum_s p (Sigma_delta + rho I) Phi^T Pi U diag(g_s) z`` and its image under Phi."""
-        w, sc, tau = self.win, self.sc, self.tau
+        w, sc, noise_var = self.win, self.sc, self.noise_var
         C, m, n, nS, dtype = w.C, w.m, w.n, len(sc), w.dtype
         tc = time.perf_counter()
         Sd = self.covariance(di)
@@ -417,7 +417,7 @@ class _ClassPasses:
                 kk, G = ps.shape
                 ix = np.where(ps >= 0, sel[np.maximum(ps, 0)], -1)
                 Z = np.matmul(w.gather(ix, kidx).reshape(kk, G * C, m), Pk.astype(dtype)).astype(np.float64)
-                g = sc[None, :, None] / (sc[None, :, None] * lk[:, None, :] + tau)  # (k, nS, m)
+                g = sc[None, :, None] / (sc[None, :, None] * lk[:, None, :] + noise_var)  # (k, nS, m)
                 p0 = np.maximum(ps, 0)
                 wts = (np.exp(cond[p0], dtype=np.float64) * pd[p0][:, :, None, None]).reshape(kk, G * C, nS)
                 coef = Z * np.matmul(wts, g)  # (k, G C, m)
@@ -601,7 +601,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     nS = len(sc)
     # the noise variance, with a floor: a model is never exact, and a noiseless capture would
     # otherwise make its evidence infinitely confident (NOISE_FLOOR of the images' RMS)
-    tau = sigma ** 2 + (NOISE_FLOOR * float(np.sqrt(np.mean(np.square(im, dtype=np.float64))))) ** 2 + 1e-30
+    noise_var = sigma ** 2 + (NOISE_FLOOR * float(np.sqrt(np.mean(np.square(im, dtype=np.float64))))) ** 2 + 1e-30
     Strained = None if moments is None else trained_class(moments, p, (V, U), int(moments_patch or p))
     disp, rhos, logp0, nd0 = _hypotheses(prior, still, Strained is not None)
     nD = len(disp)
@@ -635,7 +635,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
                  + (16.0 + 4 * threads) * V * U * H * W * C, f"the sheared reconstruction of {W}x{H} px x {C} channels, "
                  f"{S} shot(s), {nD} classes")
     job = _ClassPasses(win, win.gather(idx1, np.arange(K)), idx1, prior.R, disp, rhos, bool(prior.meta.get("blurred")),
-                       sc, tau, key_chunk, cache, Strained)
+                       sc, noise_var, key_chunk, cache, Strained)
     lamc = np.zeros((nD, K, m)) if cache else None
     PUc = np.zeros((nD, K, m, m)) if cache else None
     ev = np.zeros((nD, N, C))  # log p(y_i | delta), the scales marginalised, per channel

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..colour import linear_to_srgb
+from ..lightfield import centre_views
 from ..output import write_file
 
 
@@ -17,7 +18,7 @@ def demo_figure(path: str, gt, coded, recs: dict, scores: dict, default: str, fo
     import matplotlib.pyplot as plt
 
     V, U, H, W = gt.shape[:4]
-    c, cu = V // 2, U // 2
+    c, cu = (v[0] for v in centre_views(V, U))  # the (first) centre view
     white = max(float(np.percentile(gt, 99.5)), 1e-6)
     disp = lambda a: linear_to_srgb(np.clip(a / white, 0, 1))  # noqa: E731
     row = H // 2
