@@ -37,7 +37,7 @@ from lfsim.sensor import SensorModel
 from lfsim.solve import reconstruct
 from lfsim.solve.baselines import no_angle
 from lfsim.solve.sheared import reconstruct_sheared
-from lfsim.study.data import real_lightfield
+from lfsim.study.data import prepared, real_lightfield
 
 BORDER = 7
 METHODS = ("atoms", "atoms+mean", "lmmse", "sheared", "sheared-capture")
@@ -56,10 +56,7 @@ def rendered(seed: int, size: int, disparity: float, scene: str = "training") ->
     aperture = 0.02 * disparity / (1.5 * size / 480)  # the scene states +-1.5 px/view at 480 px, aperture 0.02
     params = {"seed": seed, "real": False} if scene == "training" else {}
     lf = render_lightfield(scene, views=5, size=(size, size), spp=16, aperture=aperture, params=params)
-    a = lf.data
-    a = (a[..., :1] * 0.299 + a[..., 1:2] * 0.587 + a[..., 2:3] * 0.114) if a.shape[-1] == 3 else a
-    a = a * (0.9 / max(float(np.percentile(a, 99.5)), 1e-6))
-    return np.clip(a, 0, 1).astype(np.float32)
+    return prepared(lf.data)
 
 
 def learn_prior(train: list, atoms: bool, seed: int = 0):

@@ -60,7 +60,7 @@ class Animation(Study):
 
     def run_cell(self, cell, ctx):
         from lfsim.pipeline import capture_and_reconstruct
-        from lfsim.study.data import to_luma
+        from lfsim.study.data import prepared
         from lfsim.lightfield import LightField
         from lfsim.metrics import lf_scores
         from lfsim.optics import get_design
@@ -70,8 +70,7 @@ class Animation(Study):
         k = cell["frame"]
         lf = render_lightfield("carousel", views=5, size=c["render"], spp=c["spp"], aperture=APERTURE, frame=k,
                                params={"frames": c["frames"]})
-        gt = to_luma(lf.data)
-        gt = np.clip(gt / max(float(np.percentile(gt, 99.5)), 1e-6) * 0.9, 0, 1).astype(np.float32)
+        gt = prepared(lf.data)
         rec, rep, cap = capture_and_reconstruct(LightField(gt), get_design("random"), ctx.shared["D"], solver="omp",
                                                 sparsity=c["K"], stride=1, merge="median")
         d = ctx.outdir / "frames"

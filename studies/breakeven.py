@@ -57,9 +57,9 @@ def config(full: bool) -> dict:
 
 
 def _luma(a: np.ndarray) -> np.ndarray:
-    a = (a[..., :1] * 0.299 + a[..., 1:2] * 0.587 + a[..., 2:3] * 0.114) if a.shape[-1] == 3 else a
-    a = a * (0.9 / max(float(np.percentile(a, 99.5)), 1e-6))
-    return np.clip(a, 0, 1).astype(np.float32)
+    from lfsim.study.data import prepared
+
+    return prepared(a)
 
 
 def rendered(seed: int, size: int, disparity: float) -> np.ndarray:
@@ -133,26 +133,13 @@ def optimised_codes(D, folder, log=print) -> dict:
     return out
 
 
-def _shots_module():
-    """The shots study module (its jointly optimised multi-shot mask design)."""
-    import importlib.util
-    import sys
-    from pathlib import Path
-
-    name = "lfsim_studies.shots"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name("shots.py"))
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)
-    return sys.modules[name]
-
-
 def build_design(name: str, shots: int, codes: dict):
     from lfsim.optics import get_design
 
     if name == "optimised":
-        return _shots_module().JointMasks(tiles=tuple(np.asarray(t).tolist() for t in codes[shots]))
+        from lfsim.optics.designs import MaskPerShot
+
+        return MaskPerShot(tiles=tuple(np.asarray(t).tolist() for t in codes[shots]))
     return get_design(name, shots=shots)
 
 

@@ -80,8 +80,9 @@ def load_dictionary(c: dict, log=print):
 
 
 def _normalise(a: np.ndarray) -> np.ndarray:
-    a = a * (0.9 / max(float(np.percentile(a, 99.5)), 1e-6))
-    return np.clip(a, 0, 1).astype(np.float32)
+    from lfsim.study.data import prepared
+
+    return prepared(a, mono=False)
 
 
 def test_lightfields(c: dict, log=print) -> dict:

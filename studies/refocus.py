@@ -30,12 +30,11 @@ def _config(full: bool) -> dict:
 
 
 def _cards_lf(c):
-    from lfsim.study.data import to_luma
+    from lfsim.study.data import prepared
     from lfsim.render import render_lightfield
 
     lf = render_lightfield("cards", views=5, size=c["render"], spp=c["spp"], aperture=APERTURE)
-    a = to_luma(lf.data)
-    return np.clip(a * (0.9 / max(float(np.percentile(a, 99.5)), 1e-6)), 0, 1).astype(np.float32), lf.geometry
+    return prepared(lf.data), lf.geometry
 
 
 def _targets(scene: str, c: dict):

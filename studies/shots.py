@@ -29,12 +29,10 @@ import importlib.util
 import sys
 from pathlib import Path
 
-from dataclasses import dataclass
-from typing import ClassVar
-
 import numpy as np
 
-from lfsim.optics import CameraDesign, MaskAtOffset
+from lfsim.optics import CameraDesign
+from lfsim.optics.designs import MaskPerShot
 from lfsim.study import REAL_LIGHTFIELDS, Study, register
 
 PATTERNS = ("random", "mura", "sos", "optimised")
@@ -61,30 +59,11 @@ def config(full: bool) -> dict:
     return c
 
 
-@dataclass(frozen=True)
-class JointMasks(CameraDesign):
-    """Masks at an offset with one given tile per shot (jointly optimised tiles)."""
-
-    kind: ClassVar[str] = "joint-masks"
-    tiles: tuple = ()
-
-    def __post_init__(self):
-        object.__setattr__(self, "tiles", tuple(tuple(tuple(float(v) for v in r) for r in t) for t in self.tiles))
-        object.__setattr__(self, "shots", len(self.tiles))
-        super().__post_init__()
-
-    def _build_shot(self, shape, k):
-        return MaskAtOffset(pattern="custom", custom=self.tiles[k]).build(shape)
-
-    def label(self) -> str:
-        return f"optimised x{self.shots}"
-
-
 def build_design(pattern: str, shots: int, codes: dict) -> CameraDesign:
     from lfsim.optics import get_design
 
     if pattern == "optimised":
-        return JointMasks(tiles=tuple(np.asarray(t).tolist() for t in codes[shots]))
+        return MaskPerShot(tiles=tuple(np.asarray(t).tolist() for t in codes[shots]))
     return get_design(pattern, shots=shots)
 
 

@@ -32,16 +32,14 @@ def _config(full: bool) -> dict:
 
 
 def _test_lf(scene: str, c: dict):
-    from lfsim.study.data import real_lightfield
+    from lfsim.study.data import prepared, real_lightfield
 
     if scene == "cards":
-        from lfsim.metrics import luma
         from lfsim.render import render_lightfield
 
         # a larger aperture than the scene's default, so the cards off the focal plane dapple
         lf = render_lightfield("cards", views=5, size=c["render"], spp=c["spp"], aperture=APERTURE)
-        a = luma(lf.data)[..., None]
-        return np.clip(a * (0.9 / max(float(np.percentile(a, 99.5)), 1e-6)), 0, 1).astype(np.float32)
+        return prepared(lf.data)
     return real_lightfield(scene, 5, c["scale"], size=c["size"]).data
 
 

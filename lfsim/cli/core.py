@@ -116,9 +116,15 @@ def design_from_args(a):
         from ..optics.designs import CodedAperture, DualLayer
 
         z = load_mask(a.mask)
-        if "tiles" in z and len(z["tiles"]) > 1:
-            raise LfsimError(f"{a.mask}: holds {len(z['tiles'])} jointly optimised tiles, one per shot; a capture "
-                             "uses one tile for every shot (optimise one with --shots 1)")
+        if "tiles" in z and len(z["tiles"]) > 1:  # one tile per shot (jointly optimised)
+            from ..optics.designs import MaskPerShot
+
+            if a.shots not in (1, len(z["tiles"])):
+                raise LfsimError(f"{a.mask}: holds {len(z['tiles'])} tiles, one per shot; --shots is {a.shots}")
+            if a.tile is not None or a.tau is not None:
+                raise LfsimError(f"{a.mask}: the tiles and their transmission come from the file; drop --tile/--tau")
+            tiles = check_array(z["tiles"], f"{a.mask}: tiles", ndim=3, lo=0.0, hi=1.0)
+            return MaskPerShot(tiles=tiles.tolist(), **({} if a.shear is None else {"shear": a.shear}))
         aps = check_array(z["aperture_codes"], f"{a.mask}: aperture codes", ndim=3, lo=0.0, hi=1.0) \
             if "aperture_codes" in z else None
         tile = check_array(z["tile"], f"{a.mask}: tile", ndim=2, lo=0.0, hi=1.0) if "tile" in z else None

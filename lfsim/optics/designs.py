@@ -466,7 +466,36 @@ class IdealPerView(CameraDesign):
                                  self.label())
 
 
-KINDS = {c.kind: c for c in (MaskAtOffset, CodedAperture, Lenslet, CodedLenslet, DualLayer, IdealPerView)}
+@dataclass(frozen=True)
+class MaskPerShot(CameraDesign):
+    """Masks at an offset with one given tile per shot (e.g. tiles optimised jointly for
+    several shots, ``lfsim optimise-mask --shots N``): shot ``k`` is :class:`MaskAtOffset` with
+    ``tiles[k]``; the number of shots is the number of tiles."""
+
+    kind: ClassVar[str] = "mask-per-shot"
+    tiles: tuple = ()
+    shear: float = 0.5
+
+    def __post_init__(self):
+        tiles = tuple(tuple(tuple(float(v) for v in r) for r in P.user_tile(t)) for t in self.tiles)
+        if not tiles:
+            raise LfsimError(f"{self.kind}: needs at least one tile")
+        object.__setattr__(self, "tiles", tiles)
+        if self.shots not in (1, len(tiles)):
+            raise LfsimError(f"{self.kind}: {len(tiles)} tile(s), one per shot, but shots = {self.shots}")
+        object.__setattr__(self, "shots", len(tiles))
+        super().__post_init__()
+        if not (0.0 <= self.shear <= 1.0):
+            raise LfsimError(f"{self.kind}: shear s must lie in [0, 1], got {self.shear}")
+
+    def _build_shot(self, shape, k):
+        return MaskAtOffset(pattern="custom", custom=self.tiles[k], shear=self.shear).build(shape)
+
+    def label(self) -> str:
+        return f"optimised x{self.shots}"
+
+
+KINDS = {c.kind: c for c in (MaskAtOffset, CodedAperture, Lenslet, CodedLenslet, DualLayer, IdealPerView, MaskPerShot)}
 
 #: one default instance per design name (the paper's Fig. 8 and the broadband codes of Fig. 6)
 CATALOGUE: dict[str, CameraDesign] = {
@@ -544,7 +573,7 @@ def design_from_dict(d: dict) -> CameraDesign:
     bad = set(d) - fields
     if bad:
         raise LfsimError(f"design {kind!r}: unknown field(s) {sorted(bad)}")
-    for key in ("custom", "codes", "aperture_codes"):
+    for key in ("custom", "codes", "aperture_codes", "tiles"):
         if d.get(key) is not None:
             d[key] = np.asarray(d[key]).tolist()
     return cls(**d)

@@ -65,8 +65,16 @@ def _as_studied(name: str, lf: LightField, mono: bool, size, normalise: bool) ->
         y0, x0 = (H - h) // 2, (W - w) // 2
         a = a[:, :, y0:y0 + h, x0:x0 + w]
     if normalise:
-        a = np.clip(a * (0.9 / max(float(np.percentile(a, 99.5)), 1e-6)), 0, 1)
+        a = prepared(a, mono=False)
     return LightField(np.ascontiguousarray(a, np.float32), lf.geometry, check=False)
+
+
+def prepared(a: np.ndarray, mono: bool = True) -> np.ndarray:
+    """A light field (V, U, H, W, C) as every study and benchmark scores it: luma (``mono``, for
+    RGB), scaled so its 99.5th percentile is 0.9 and clipped to [0, 1] (dark captures would
+    otherwise score high PSNR for nothing); float32."""
+    a = to_luma(a) if mono else np.asarray(a, np.float32)
+    return np.clip(a * (0.9 / max(float(np.percentile(a, 99.5)), 1e-6)), 0, 1).astype(np.float32)
 
 
 def missing_real(names=None) -> list[str]:

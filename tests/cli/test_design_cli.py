@@ -59,3 +59,30 @@ def test_bad_input_exits_with_a_reason(tmp_path, dict_file, capsys, args, msg):
 def test_missing_dictionary(tmp_path, capsys):
     assert main(["optimise-mask", str(tmp_path / "none.npz"), "-o", str(tmp_path / "m.npz")]) == 2
     assert "no such dictionary" in capsys.readouterr().err
+
+
+def test_a_mask_file_with_one_tile_per_shot_is_a_catalogue_design(tmp_path, capsys):
+    """A jointly optimised multi-shot mask file captures as the mask-per-shot design (shot k
+    under tile k), which round-trips through the capture folder."""
+    from lfsim.io import Capture, write_lightfield
+    from lfsim.lightfield import LightField
+    from lfsim.optics.designs import MaskPerShot, design_from_dict
+
+    rng = np.random.default_rng(0)
+    tiles = rng.random((2, 5, 5)).astype(np.float32) * 0.9 + 0.05
+    np.savez(tmp_path / "m.npz", tiles=tiles, tile=tiles[0])
+    write_lightfield(str(tmp_path / "lf.exr"), LightField(rng.random((3, 3, 20, 20, 1)).astype(np.float32)))
+    assert main(["capture", str(tmp_path / "lf.exr"), "-o", str(tmp_path / "cap"), "--design", "optimised",
+                 "--mask", str(tmp_path / "m.npz")]) == 0
+    cap = Capture.load(str(tmp_path / "cap"))
+    d = design_from_dict(cap.meta["design"])
+    assert isinstance(d, MaskPerShot) and d.shots == 2 and cap.images.shape[0] == 2
+    ref = MaskPerShot(tiles=tiles.tolist()).build((3, 3, 20, 20))
+    assert np.allclose(cap.operator.weights, ref.weights)
+    from lfsim.optics import MaskAtOffset
+
+    one = MaskAtOffset(pattern="custom", custom=tiles[1].tolist()).build((3, 3, 20, 20))
+    assert np.allclose(ref.weights[1], one.weights[0])  # shot 1 is the mask of tile 1
+    assert main(["capture", str(tmp_path / "lf.exr"), "-o", str(tmp_path / "cap3"), "--design", "optimised",
+                 "--mask", str(tmp_path / "m.npz"), "--shots", "3"]) == 2
+    assert "one per shot" in capsys.readouterr().err

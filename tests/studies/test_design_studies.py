@@ -56,10 +56,3 @@ def test_shots_claims(mods):
     assert f[0].startswith("DIFFERS")
 
 
-def test_joint_masks_design_stacks_its_tiles(mods):
-    _, sm = mods
-    t = [np.full((4, 4), 0.25), np.eye(4)]
-    d = sm.JointMasks(tiles=tuple(x.tolist() for x in t))
-    op = d.build((3, 3, 8, 8))
-    assert op.oshape == (2, 8, 8) and d.shots == 2
-    assert np.allclose(op.weights[0], 0.25 / 9) and op.tau() == pytest.approx((0.25 + 0.25) / 2, rel=1e-6)
