@@ -264,6 +264,54 @@ class _Windows:
         self.q = self.Mk / nrm
         self.Y = SensorPatches((S, H, W), p, grid.stride).forward(im).transpose(0, 2, 1).astype(np.float64)  # (N, C, m)
         self.dec_key = np.zeros(0, int)
+        self.grid_period = getattr(op, "period", None)
+        self.codes = self._periodic_codes(self.grid_period)
+
+    def _periodic_codes(self, period):
+        """For a tiled operator, the code of every mask position of one period, (S, Py Px, J),
+        gathered from the per-key weights (key ``(ky, kx)``, pixel ``(i, j)`` sees position
+        ``(ky + i, kx + j)`` modulo the period), with the index maps :meth:`stationary_A` needs;
+        None for an untiled operator."""
+        if period is None:
+            return None
+        Py, Px = period
+        p = self.grid.p
+        ky, kx = np.asarray(self.ukeys, int).T
+        iy, ix = np.divmod(np.arange(self.P), p)
+        self.aidx = ((ky[:, None] + iy[None]) % Py) * Px + (kx[:, None] + ix[None]) % Px  # (K, P)
+        self.lidx = (iy[:, None] - iy[None] + p - 1) * (2 * p - 1) + (ix[:, None] - ix[None] + p - 1)  # (P, P)
+        codes = np.full((self.S, Py * Px, self.J), np.nan)
+        codes[:, self.aidx.ravel()] = self.Wk.transpose(1, 0, 2, 3).reshape(self.S, -1, self.J)
+        if np.isnan(codes).any():  # a position no window of the grid sees: keep the general path
+            return None
+        return codes
+
+    def stationary_A(self, Sd: np.ndarray, kidx: np.ndarray, Q: np.ndarray | None = None) -> np.ndarray:
+        """``A = Phi_k Sigma Phi_k^T`` (k, m, m) of a *stationary* ``Sigma`` (a sheared class: its
+        pixel blocks depend on the pixel lag only) and a tiled operator, in O(period x lags)
+        instead of O(keys x pixels^2): ``A[(s, p), (t, q)] = c_s(a)^T B(p - q) c_t(a - (p - q))``
+        with ``a`` the mask position of pixel ``p`` of key ``k``."""
+        Q = self.lag_products(Sd) if Q is None else Q
+        A = Q[:, :, self.lidx[None, :, :], self.aidx[kidx][:, :, None]]  # (S, S, k, P, P)
+        return A.transpose(2, 0, 3, 1, 4).reshape(len(kidx), self.m, self.m)
+
+    def lag_products(self, Sd: np.ndarray) -> np.ndarray:
+        """``Q[s, t, lag, a] = c_s(a)^T B(lag) c_t(a - lag)`` (S, S, lags, positions) of
+        :meth:`stationary_A`: once per class."""
+        p, P, J = self.grid.p, self.P, self.J
+        L = 2 * p - 1
+        Sd4 = np.asarray(Sd, np.float64).reshape(P, J, P, J)
+        ly, lx = np.divmod(np.arange(L * L), L)
+        ly, lx = ly - (p - 1), lx - (p - 1)
+        p0 = np.maximum(ly, 0) * p + np.maximum(lx, 0)  # a pixel pair at each lag, both in the window
+        q0 = (np.maximum(ly, 0) - ly) * p + (np.maximum(lx, 0) - lx)
+        B = Sd4[p0, :, q0, :]  # (L^2, J, J)
+        Py_Px = self.codes.shape[1]
+        Py, Px = self.grid_period
+        ay, ax = np.divmod(np.arange(Py_Px), Px)
+        shifted = ((ay[None] - ly[:, None]) % Py) * Px + (ax[None] - lx[:, None]) % Px  # (L^2, positions)
+        X = np.matmul(self.codes[:, shifted], B.transpose(0, 2, 1)[None])  # (S, L^2, positions, J): B c(a - L)
+        return np.einsum("saj,tlaj->stla", self.codes, X)  # (S, S, L^2, positions)
 
     def add_decoys(self, photo: np.ndarray, plan: list):
         """Decoy items ``N + d N + i``: window ``i`` of the no-angle image, turned/mirrored by the
@@ -352,14 +400,14 @@ class _ClassPasses:
         self.R, self.disp, self.rhos, self.blurred = R, disp, rhos, blurred
         self.sc, self.noise_var, self.key_chunk, self.cache = sc, noise_var, key_chunk, cache
 
-    def covariance(self, di):  # Sigma_delta + rho I, in the products' precision
+    def covariance(self, di):  # Sigma_delta + rho I (float64)
         w = self.win
         if np.isinf(self.disp[di]):  # the training moments' class
             Sd = self.trained.copy()
         else:
             Sd = sheared_covariance(self.R, w.grid.p, *w.views, self.disp[di], deblur=self.blurred)
         Sd.flat[::w.n + 1] += self.rhos[di]
-        return Sd.astype(w.dtype)
+        return Sd
 
     def evidence(self, di):
         """Pass 1: the evidence of every window and decoy under class ``di``."""
@@ -367,14 +415,20 @@ class _ClassPasses:
         N, C, m, nS, dtype = w.N, w.C, w.m, len(sc), w.dtype
         tc = time.perf_counter()
         Sd = self.covariance(di)
+        stationary = w.codes is not None and np.isfinite(self.disp[di])  # the trained class is not
+        Q = w.lag_products(Sd) if stationary else None
+        Sd = None if stationary else Sd.astype(dtype)
         out = {"t_cov": time.perf_counter() - tc, "flop": 0.0, "ev": np.zeros((N, C)),
                "cond": np.zeros((N * C, nS), np.float32), "evdec": np.zeros(max(0, w.dec_key.size))}
+        if stationary:  # the lag products: S positions x lags matrix-vector products of J x J, per shot pair
+            L2, Na = (2 * w.grid.p - 1) ** 2, w.codes.shape[1]
+            out["flop"] += 2.0 * w.S * L2 * Na * w.J * (w.J + w.S)
         if self.cache:
             out["lam"], out["PU"] = np.zeros((w.K, m)), np.zeros((w.K, m, m))
         with threadpool_limits(1):  # many small products: one BLAS thread each, classes in parallel
             for ks in _key_chunks(self.idx1, self.key_chunk, w.m, w.n):
                 kidx = np.arange(ks.start, ks.stop)
-                _, A = w.cov_mats(Sd, kidx)
+                A = w.stationary_A(None, kidx, Q) if stationary else w.cov_mats(Sd, kidx)[1]
                 lam, PU = w.eig(A, kidx)
                 if self.cache:
                     out["lam"][ks], out["PU"][ks] = lam, PU
@@ -391,7 +445,7 @@ class _ClassPasses:
                 out["ev"][ix[real]] = e[real]
                 dec = ix >= N
                 out["evdec"][ix[dec] - N] = e[dec].sum(-1)
-                out["flop"] += 2.0 * ix.size * C * m * (m + nS) + _mats_flop(w, kk)
+                out["flop"] += 2.0 * ix.size * C * m * (m + nS) + (10.0 * kk * m ** 3 if stationary else _mats_flop(w, kk))
         return out
 
     def estimate(self, di, sel, pd, cond, lam=None, PU=None):
@@ -401,7 +455,7 @@ class _ClassPasses:
         w, sc, noise_var = self.win, self.sc, self.noise_var
         C, m, n, nS, dtype = w.C, w.m, w.n, len(sc), w.dtype
         tc = time.perf_counter()
-        Sd = self.covariance(di)
+        Sd = self.covariance(di).astype(dtype)
         t_cov, flop = time.perf_counter() - tc, 0.0
         pos = _padded(w.key_of[sel], w.K)  # positions in sel, grouped by key
         keys2 = np.flatnonzero((pos >= 0).any(1))

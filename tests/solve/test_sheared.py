@@ -332,3 +332,21 @@ def test_training_moments_class_is_opt_in_and_checked(rng):
                     moments=True)
     with pytest.raises(LfsimError, match="training moments must be"):
         reconstruct_sheared(cap, None, moments=np.eye(10))
+
+
+@pytest.mark.parametrize("shots", [1, 2])
+def test_stationary_patch_products_equal_the_general_ones(shots, rng):
+    """For a tiled mask, A = Phi_k Sigma Phi_k^T of a sheared class from the lag products of one
+    period equals the per-key product of the general path."""
+    from lfsim.atoms.patches import PatchGrid
+    from lfsim.solve.sheared import _Windows
+
+    lf = LightField(rng.random((5, 5, 30, 30, 1)).astype(np.float32))
+    cap = simulate_capture(lf, get_design("random", shear=0.5, shots=shots), SensorModel(read_noise=0.002), 0)
+    pr = capture_prior(view_mean(cap.operator, cap.images)[..., 0], views=5)
+    w = _Windows(cap.operator, np.asarray(cap.images, np.float32), PatchGrid(30, 30, 7, 2), np.float64)
+    assert w.codes is not None
+    Sd = sheared_covariance(pr.R, 7, 5, 5, -0.75, True)
+    k = np.arange(w.K)
+    _, A = w.cov_mats(Sd, k)
+    assert np.abs(w.stationary_A(Sd, k) - A).max() < 1e-12 * np.abs(A).max()
