@@ -250,9 +250,9 @@ def sheared_covariance(R: np.ndarray, p: int, V: int, U: int, delta: float, debl
     lag = np.arange(-(p - 1), p, dtype=np.float64)
     ly = (lag[None, :] + delta * dv[:, None]).ravel()  # (2V-1)(2p-1) vertical lags
     lx = (lag[None, :] + delta * du[:, None]).ravel()
-    Ey = np.exp(1j * np.outer(ly, k))  # (Ny, N)
-    Ex = np.exp(1j * np.outer(lx, k))
-    G = np.real(Ey @ S @ Ex.T).reshape(2 * V - 1, 2 * p - 1, 2 * U - 1, 2 * p - 1).transpose(0, 2, 1, 3)
+    ay, ax = np.outer(ly, k), np.outer(lx, k)  # Re(e^{i ay} S e^{i ax}^T), in real products
+    G = (np.cos(ay) @ S @ np.cos(ax).T - np.sin(ay) @ S @ np.sin(ax).T)
+    G = G.reshape(2 * V - 1, 2 * p - 1, 2 * U - 1, 2 * p - 1).transpose(0, 2, 1, 3)
     # Sig[(py, px, v, u), (py', px', v', u')] = G[v - v', u - u', py - py', px - px'] (offset to
     # the table's centre): one strided view of the lag table, copied once
     G = 0.5 * (G + G[::-1, ::-1, ::-1, ::-1])  # even in the lag, to rounding: Sig is exactly symmetric

@@ -414,9 +414,10 @@ class _ClassPasses:
         w, sc, noise_var = self.win, self.sc, self.noise_var
         N, C, m, nS, dtype = w.N, w.C, w.m, len(sc), w.dtype
         tc = time.perf_counter()
-        Sd = self.covariance(di)
-        stationary = w.codes is not None and np.isfinite(self.disp[di])  # the trained class is not
-        Q = w.lag_products(Sd) if stationary else None
+        with threadpool_limits(1):  # small products: more BLAS threads only contend with the other classes'
+            Sd = self.covariance(di)
+            stationary = w.codes is not None and np.isfinite(self.disp[di])  # the trained class is not
+            Q = w.lag_products(Sd) if stationary else None
         Sd = None if stationary else Sd.astype(dtype)
         out = {"t_cov": time.perf_counter() - tc, "flop": 0.0, "ev": np.zeros((N, C)),
                "cond": np.zeros((N * C, nS), np.float32), "evdec": np.zeros(max(0, w.dec_key.size))}
@@ -455,7 +456,8 @@ class _ClassPasses:
         w, sc, noise_var = self.win, self.sc, self.noise_var
         C, m, n, nS, dtype = w.C, w.m, w.n, len(sc), w.dtype
         tc = time.perf_counter()
-        Sd = self.covariance(di).astype(dtype)
+        with threadpool_limits(1):
+            Sd = self.covariance(di).astype(dtype)
         t_cov, flop = time.perf_counter() - tc, 0.0
         pos = _padded(w.key_of[sel], w.K)  # positions in sel, grouped by key
         keys2 = np.flatnonzero((pos >= 0).any(1))
@@ -699,14 +701,17 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     if progress:
         print(f"  {N} windows x {C} channel(s), {S} shot(s), {K} patch matrices of {m} x {n}, {nD} classes, "
               f"{nd_dec} decoys: about {est:.0f} GFLOP for the evidence", flush=True)
-    for di, r in tasks.run(job.evidence, [(di,) for di in range(nD)], scheduler, threads):
-        if progress and (di + 1) % max(1, nD // 4) == 0:
-            print(f"  evidence: {di + 1}/{nD} classes, {time.perf_counter() - t0:.1f} s", flush=True)
-        ev[di], cond[di], evdec[:, di] = r["ev"], r["cond"], r["evdec"]
-        if cache:
-            lamc[di], PUc[di] = r["lam"], r["PU"]
-        flop += r["flop"]
-        t_cov += r["t_cov"]
+    # one BLAS thread per task, set once here: per-task limits of concurrent threads would undo
+    # each other (the setting is process-wide)
+    with threadpool_limits(1):
+        for di, r in tasks.run(job.evidence, [(di,) for di in range(nD)], scheduler, threads):
+            if progress and (di + 1) % max(1, nD // 4) == 0:
+                print(f"  evidence: {di + 1}/{nD} classes, {time.perf_counter() - t0:.1f} s", flush=True)
+            ev[di], cond[di], evdec[:, di] = r["ev"], r["cond"], r["evdec"]
+            if cache:
+                lamc[di], PUc[di] = r["lam"], r["PU"]
+            flop += r["flop"]
+            t_cov += r["t_cov"]
     del job.Yp
     t1 = time.perf_counter()
 
@@ -754,11 +759,12 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     todo = [(di, np.flatnonzero(pd[:, di] >= min_weight)) for di in range(nD)]
     todo = [(di, sel, pd[sel, di], cond[di].reshape(N, C, nS)[sel], None if not cache else lamc[di],
              None if not cache else PUc[di]) for di, sel in todo if sel.size]
-    for _, (sel, a, pf, fl, tc) in tasks.run(job.estimate, todo, scheduler, threads):
-        acc += a
-        PhiF[sel] += pf
-        flop += fl
-        t_cov += tc
+    with threadpool_limits(1):
+        for _, (sel, a, pf, fl, tc) in tasks.run(job.estimate, todo, scheduler, threads):
+            acc += a
+            PhiF[sel] += pf
+            flop += fl
+            t_cov += tc
     t3 = time.perf_counter()
     # the patch mean by least squares on the residual, then the overlap average
     Mn = win.Mk[win.key_of]  # (N, m)
