@@ -690,7 +690,10 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
                  + threads * (max(CHUNK_BYTES, _key_bytes(m, n)) + ITEM_CHUNK * C * (3 * m + nS + n) * 8)
                  + (16.0 + 4 * threads) * V * U * H * W * C, f"the sheared reconstruction of {W}x{H} px x {C} channels, "
                  f"{S} shot(s), {nD} classes")
-    job = _ClassPasses(win, win.gather(idx1, np.arange(K)), idx1, prior.R, disp, rhos, bool(prior.meta.get("blurred")),
+    Yp = np.empty(idx1.shape + (C, m), dtype)  # every window and decoy, grouped by key: built in chunks
+    for ks in _key_chunks(idx1, key_chunk, m, n):
+        Yp[ks] = win.gather(idx1[ks], np.arange(ks.start, ks.stop))
+    job = _ClassPasses(win, Yp, idx1, prior.R, disp, rhos, bool(prior.meta.get("blurred")),
                        sc, noise_var, key_chunk, cache, Strained)
     lamc = np.zeros((nD, K, m)) if cache else None
     PUc = np.zeros((nD, K, m, m)) if cache else None
@@ -712,7 +715,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
                 lamc[di], PUc[di] = r["lam"], r["PU"]
             flop += r["flop"]
             t_cov += r["t_cov"]
-    del job.Yp
+    job.Yp = Yp = None  # pass 2 gathers its few windows itself
     t1 = time.perf_counter()
 
     # one disparity per window for all colour channels, and disparity is piecewise smooth: the
