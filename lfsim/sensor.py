@@ -28,6 +28,8 @@ from .errors import LfsimError, check_array
 
 #: the largest read noise a sensor model takes, in units of its white level
 MAX_READ_NOISE = 1e3
+#: the exposure range the arithmetic carries (radiance x exposure, then / exposure, in float32)
+MIN_EXPOSURE, MAX_EXPOSURE = 1e-12, 1e6
 
 @dataclass(frozen=True)
 class SensorModel:
@@ -60,10 +62,9 @@ class SensorModel:
                 raise LfsimError(f"sensor: {name} must be a number, got {v!r}")
         if not isinstance(self.saturate, (bool, np.bool_)):
             raise LfsimError(f"sensor: saturate must be true or false, got {self.saturate!r}")
-        if not (np.isfinite(self.exposure) and 0 < self.exposure <= 1e6):
-            raise LfsimError(f"sensor: exposure must lie in (0, 1e6], got {self.exposure}")
-        if not (np.isfinite(self.exposure) and self.exposure > 0):
-            raise LfsimError(f"sensor: exposure must be > 0, got {self.exposure}")
+        if not (np.isfinite(self.exposure) and MIN_EXPOSURE <= self.exposure <= MAX_EXPOSURE):
+            raise LfsimError(f"sensor: exposure must lie in [{MIN_EXPOSURE:g}, {MAX_EXPOSURE:g}], got {self.exposure:g} "
+                             f"(beyond it the images underflow to zero or overflow)")
         if self.photons is not None and not (np.isfinite(self.photons) and 0 < self.photons <= 1e15):
             raise LfsimError(f"sensor: photons must lie in (0, 1e15], got {self.photons}")
         if not (np.isfinite(self.read_noise) and 0 <= self.read_noise <= MAX_READ_NOISE):

@@ -175,9 +175,13 @@ class Dictionary:
             raise LfsimError(f"{path}: not a dictionary file ({type(e).__name__}: {e})") from None
         if header.get("format") != FORMAT:
             raise LfsimError(f"{path}: unknown dictionary format {header.get('format')!r}")
+        ps = header.get("patch_shape")
+        if not (isinstance(ps, list) and len(ps) == 4 and all(isinstance(v, int) and not isinstance(v, bool)
+                                                              and 0 < v <= 1024 for v in ps)):
+            raise LfsimError(f"{path}: the header's patch_shape must be four positive integers (p, p, V, U), got {ps!r}")
         meta = {k: v for k, v in header.items()
                 if k not in ("format", "patch_shape", "atoms", "overcompleteness", "sheared_prior")}
-        return cls(atoms, tuple(header["patch_shape"]), meta, moments, sheared)
+        return cls(atoms, tuple(ps), meta, moments, sheared)
 
     def __repr__(self) -> str:
         return (f"Dictionary({self.meta.get('kind', '?')}, patch {self.patch_shape}, {self.d} atoms, "

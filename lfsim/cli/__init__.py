@@ -62,6 +62,8 @@ class Number:
 
     def describe(self) -> str:
         what = "an integer" if self.kind is int else "a number"
+        if self.lo is not None and self.hi is not None and self.hi == 2 ** 31 - 1:  # a bound only C needs
+            return f"{what} {'>' if self.lo_open else '>='} {self.lo} (at most {self.hi})"
         if self.lo is not None and self.hi is not None:
             return f"{what} in {'(' if self.lo_open else '['}{self.lo}, {self.hi}{')' if self.hi_open else ']'}"
         if self.lo is not None:
@@ -93,8 +95,8 @@ VIEWS = Number(int, 1, 64)          # views per side of a light field
 PIXELS = Number(int, 1, 16384)      # an image side in pixels
 PATCH = Number(int, 1, 64)          # a patch side in pixels
 SEED = Number(int, 0, 2**32 - 1)
-COUNT = Number(int, 1)              # a positive count (iterations, atoms, epochs, ...)
-NONNEG = Number(int, 0)
+COUNT = Number(int, 1, 2**31 - 1)   # a positive count (iterations, atoms, epochs, ...): what a C int carries
+NONNEG = Number(int, 0, 2**31 - 1)
 SHOTS = Number(int, 1, 64)
 TILE = Number(int, 1, MAX_TILE)     # a mask tile side in mask pixels
 POSITIVE = Number(float, 0, lo_open=True)
@@ -167,11 +169,15 @@ def main(argv: list[str] | None = None) -> int:
     if argv is None:   # the console script (tests call main with a list and keep Python's warnings)
         _one_line_warnings()
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser(argv)
     try:
+        parser = build_parser(argv)  # imports the command's modules: Ctrl-C here is the same one line
         args = parser.parse_args(argv)
     except SystemExit as e:  # --help, --version, or a one-line argument error (Parser.error)
         return int(e.code or 0)
+    except KeyboardInterrupt:
+        print(f"lfsim {' '.join(a for a in argv[:2] if not a.startswith('-'))}: interrupted".replace("lfsim :", "lfsim:"),
+              file=sys.stderr)
+        return 130
     if not getattr(args, "func", None):
         parser.print_help()
         return 1

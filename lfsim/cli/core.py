@@ -10,6 +10,7 @@ import numpy as np
 
 from ..capture import simulate_capture
 from ..errors import LfsimError
+from ..sensor import MAX_EXPOSURE, MIN_EXPOSURE
 from . import BITS, FRACTION, NOISE, Number, PIXELS, POSITIVE, SCALE, SEED, SHOTS, TILE, TRANSMISSION, VIEWS, add_force
 
 
@@ -319,7 +320,8 @@ def register(sub) -> None:
                    help="Gaussian read noise, normalised units (default: %(default)s)")
     p.add_argument("--photons", type=Number(float, 0, 1e15, lo_open=True), help="photo-electrons at full well, adds Poisson noise (default: none)")
     p.add_argument("--bits", type=BITS, help="ADC bits (default: no quantisation)")
-    p.add_argument("--exposure", type=Number(float, 0, 1e6, lo_open=True), default=1.0, help="exposure multiplier (default: %(default)s)")
+    p.add_argument("--exposure", type=Number(float, MIN_EXPOSURE, MAX_EXPOSURE), default=1.0,
+                   help="exposure multiplier (default: %(default)s)")
     p.add_argument("--no-saturate", action="store_true", help="do not clip at full well (default: clip)")
     p.add_argument("--physical", metavar="SCENE", help="render the capture physically with Mitsuba (default: apply "
                                                        "the design's operator to the light field)")

@@ -674,8 +674,8 @@ def load_mask(path: str) -> dict:
     if "meta" in out:
         try:
             meta = json.loads(str(out["meta"]))
-        except ValueError:
-            raise LfsimError(f"{path}: its 'meta' entry is not JSON") from None
+        except (ValueError, RecursionError):
+            raise LfsimError(f"{path}: its 'meta' entry is not JSON (or nested too deeply)") from None
         if not isinstance(meta, dict):
             raise LfsimError(f"{path}: its 'meta' entry is a JSON {type(meta).__name__}, not an object")
         out["meta"] = meta

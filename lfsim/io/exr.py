@@ -55,7 +55,7 @@ def _read_channels(path: str) -> tuple[dict, dict]:
     if ATTR in header:
         try:
             meta = json.loads(header[ATTR])
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, RecursionError):
             raise LfsimError(f"{path}: corrupt '{ATTR}' metadata attribute") from None
     return chans, meta
 

@@ -171,6 +171,16 @@ def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None = Non
     ``grid`` and ``index_base`` default to what the file names say: the index base is the
     smallest index when it is 0 or 1, the grid spans the indices found (``max - base + 1``).
     """
+    import string
+
+    try:
+        parsed = [f for _, f, _, _ in string.Formatter().parse(pattern) if f is not None]
+    except ValueError as e:
+        raise LfsimError(f"pattern {pattern!r}: not a valid format pattern ({e})") from None
+    odd = [f for f in parsed if f not in ("k", "v", "u")]
+    if odd:  # an index or attribute ({v[0]}, {v.real}) would be read as plain {v}, or fail
+        raise LfsimError(f"pattern {pattern!r} must use plain {{k}} or {{v}} and {{u}} fields (a format such as "
+                         f"{{v:02d}} is fine), found {{{odd[0]}}}")
     try:
         rx, names = _pattern_regex(pattern)
         fields = set(names)

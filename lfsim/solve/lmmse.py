@@ -13,7 +13,7 @@ import numpy as np
 
 from ..atoms.patches import PatchGrid, SensorPatches, merge_mean
 from ..errors import LfsimError
-from ..sensor import MAX_READ_NOISE
+from ..sensor import MAX_EXPOSURE, MAX_READ_NOISE, MIN_EXPOSURE
 from .baselines import view_mean
 
 
@@ -96,9 +96,9 @@ def noise_sigma(capture, floor: float = 1e-3) -> float:
     except (TypeError, ValueError):
         raise LfsimError(f"capture: sensor exposure / read_noise are not numbers ({sens.get('exposure')!r}, "
                          f"{sens.get('read_noise')!r})") from None
-    if not (np.isfinite(exp) and 0 < exp <= 1e6 and np.isfinite(rn) and 0 <= rn <= MAX_READ_NOISE):
+    if not (np.isfinite(exp) and MIN_EXPOSURE <= exp <= MAX_EXPOSURE and np.isfinite(rn) and 0 <= rn <= MAX_READ_NOISE):
         raise LfsimError(f"capture: sensor exposure {exp:g} or read_noise {rn:g} out of range "
-                         f"((0, 1e6] and [0, {MAX_READ_NOISE:g}])")
+                         f"([{MIN_EXPOSURE:g}, {MAX_EXPOSURE:g}] and [0, {MAX_READ_NOISE:g}])")
     var = rn ** 2
     if sens.get("bits"):
         var += (1.0 / (2 ** int(sens["bits"]) - 1)) ** 2 / 12

@@ -369,6 +369,9 @@ def reconstruct(capture, dictionary: Dictionary | None, solver: str = "omp", spa
                          f"the capture {V}x{U}")
     if p > min(H, W):
         raise LfsimError(f"reconstruct: patch {p} larger than the {W}x{H} sensor")
+    if solver in GREEDY and sparsity > min(dictionary.d, S * p * p):
+        raise LfsimError(f"reconstruct: sparsity K = {sparsity} is more than a patch carries ({S * p * p} measurements, "
+                         f"{dictionary.d} atoms): at most {min(dictionary.d, S * p * p)}")
     grid = PatchGrid(H, W, p, int(stride))
     D = dictionary.atoms
     pb = _Problem(op.weights, op.period, D, p, grid, solver, int(sparsity), None if lam is None else float(lam),

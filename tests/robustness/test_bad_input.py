@@ -120,6 +120,13 @@ CASES = [
     (["evaluate", "lf.exr", "--method", "no-angle", "--solver", "lasso"], "--solver sets the sparse coder"),
     (["reconstruct", "cap0", "dct", "--method", "atoms", "--lam", "0.5", "-o", "r.exr"], "--lam and --max-iter go with"),
     (["capture", *LF, "-o", "o", "--bogus"], "lfsim capture: error: unrecognized arguments: --bogus"),
+    # found by the second hostile sweep
+    (["reconstruct", "cap0", "dct", "--method", "atoms", "--solver", "fista", "--max-iter", "99999999999999999999",
+      "-o", "r.exr"], "--max-iter: must be an integer >= 1"),
+    (["capture", *LF, "--exposure", "5e-324", "-o", "o"], "--exposure: must be a number in [1e-12"),
+    (["reconstruct", "cap0", "dct", "--method", "atoms", "--sparsity", "100000", "-o", "r.exr"],
+     "is more than a patch carries"),
+    (["import", "views", "--pattern", "lf_{v[0]}_{u}.png", "-o", "x.exr"], "must use plain"),
     # outputs that name an existing folder
     (["evaluate", "lf.exr", "--json", "adir"], "is a folder; the output must be a file"),
     (["learn", "big.exr", "-o", "adir"], "is a folder"),
@@ -250,3 +257,41 @@ def test_mask_pixels_fainter_than_measurable_are_refused(faint):
         user_tile(t)
     t[0, 0] = 0.0
     assert user_tile(t)[0, 0] == 0.0
+
+
+def test_ctrl_c_while_the_command_line_is_built_is_one_line(monkeypatch, capsys):
+    """An interrupt while a command's modules load (inside the parser's construction) ends like
+    one during the work: one line, status 130."""
+    import lfsim.cli as cli
+
+    def interrupted(argv):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "build_parser", interrupted)
+    assert cli.main(["reconstruct", "cap0", "dct", "-o", "r.exr"]) == 130
+    assert capsys.readouterr().err == "lfsim reconstruct cap0: interrupted\n"
+
+
+def test_tampered_headers_are_named(ws, capsys):
+    """A dictionary header without patch_shape, a mask meta nested beyond the parser's depth and
+    a rig folder claiming 10^15 views: each one line."""
+    import json
+
+    z = dict(np.load("dict.npz"))
+    h = json.loads(str(z["header"]))
+    del h["patch_shape"]
+    z["header"] = np.array(json.dumps(h))
+    np.savez("d_nops.npz", **z)
+    assert main(["reconstruct", "cap0", "d_nops.npz", "--method", "atoms", "-o", "r.exr"]) == 2
+    err = capsys.readouterr().err
+    assert one_line_error(err) and "patch_shape must be four positive integers" in err
+    np.savez("m_deep.npz", tile=np.full((3, 3), 0.5, "f4"), meta=np.array("[" * 100000 + "]" * 100000))
+    assert main(["capture", "lf.exr", "--design", "custom", "--mask", "m_deep.npz", "-o", "c1"]) == 2
+    err = capsys.readouterr().err
+    assert one_line_error(err) and "nested too deeply" in err
+    d = json.load(open("rig0/rig.json"))
+    d["views"] = 10 ** 15
+    json.dump(d, open("rig0/rig.json", "w"))
+    assert main(["rig", "check", "rig0"]) == 2
+    err = capsys.readouterr().err
+    assert one_line_error(err) and "above the maximum 64" in err
