@@ -88,6 +88,8 @@ class Geometry:
 
 #: the largest resampling factor of a light field's views (the importers and the command line use it too)
 MAX_SCALE = 16
+#: the fewest pixels a side a resampled view keeps (less is no image to reconstruct or score)
+MIN_SIDE = 2
 
 
 def centre_views(V: int, U: int) -> tuple[list[int], list[int]]:
@@ -214,7 +216,8 @@ class LightField:
         disparities in pixels shrink by ``scale``."""
         if not (np.isfinite(scale) and 0 < scale <= MAX_SCALE):
             raise LfsimError(f"resample: scale must lie in (0, {MAX_SCALE:g}], got {scale}")
-        V, U = self.shape[:2]
+        V, U, H, W = self.shape[:4]
+        check_resample(H, W, scale, "resample")
         check_memory(2.0 * self.data.nbytes * scale * scale, f"resampling a {V}x{U}-view light field by {scale:g}")
         data = np.stack([np.stack([resize_image(self.data[v, u], scale) for u in range(U)]) for v in range(V)])
         g = self.geometry
@@ -230,6 +233,13 @@ class LightField:
 
     def to_json(self) -> str:
         return json.dumps(self.metadata())
+
+
+def check_resample(H: int, W: int, scale: float, what: str) -> None:
+    """Refuse a resampling that leaves fewer than :data:`MIN_SIDE` pixels a side."""
+    if min(H, W) * scale < MIN_SIDE:
+        raise LfsimError(f"{what}: scale {scale:g} leaves {W * scale:.3g}x{H * scale:.3g} px of the {W}x{H} px "
+                         f"views; at least {MIN_SIDE} px a side (scale >= {MIN_SIDE / min(H, W):.3g})")
 
 
 def resize_image(img: np.ndarray, scale: float) -> np.ndarray:

@@ -110,6 +110,10 @@ def read_lightfield(path: str) -> LightField:
     geometry = meta.get("geometry")
     if geometry is not None and not isinstance(geometry, dict):
         raise LfsimError(f"{path}: metadata geometry must be an object, got {type(geometry).__name__}")
+    sizes = {np.shape(a) for a in chans.values()}
+    if sizes != {(H, W)}:  # before allocating what the metadata claims
+        raise LfsimError(f"{path}: metadata says {W}x{H} px views, the file's channels are "
+                         f"{', '.join(f'{b}x{a}' for a, b in sorted(sizes)[:3])} px")
     data = np.empty((V, U, H, W, C), np.float32)
     for v in range(V):
         for u in range(U):

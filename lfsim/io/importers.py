@@ -32,7 +32,7 @@ from ..progress import progress_bar
 from ..colour import linear_to_srgb, srgb_to_linear  # noqa: F401  (re-exported)
 from ..data import regular_file
 from ..errors import LfsimError
-from ..lightfield import MAX_SCALE, Geometry, LightField, resize_image
+from ..lightfield import MAX_SCALE, Geometry, LightField, check_resample, resize_image
 
 IMAGE_EXT = (".png", ".tif", ".tiff", ".jpg", ".jpeg")
 
@@ -304,6 +304,7 @@ def import_lightfield(folder: str, views: int | None = None, scale: float | None
     for k in it:
         img = read_png(os.path.join(folder, mapping[k]), srgb=srgb)
         if scale is not None and scale != 1:
+            check_resample(img.shape[0], img.shape[1], scale, "import")
             img = _resize(img, scale)
         if shape is None:
             shape = img.shape

@@ -127,6 +127,7 @@ CASES = [
     (["reconstruct", "cap0", "dct", "--method", "atoms", "--sparsity", "100000", "-o", "r.exr"],
      "is more than a patch carries"),
     (["import", "views", "--pattern", "lf_{v[0]}_{u}.png", "-o", "x.exr"], "must use plain"),
+    (["capture", *LF, "--scale", "0.001", "-o", "o"], "at least 2 px a side"),
     # outputs that name an existing folder
     (["evaluate", "lf.exr", "--json", "adir"], "is a folder; the output must be a file"),
     (["learn", "big.exr", "-o", "adir"], "is a folder"),
@@ -295,3 +296,20 @@ def test_tampered_headers_are_named(ws, capsys):
     assert main(["rig", "check", "rig0"]) == 2
     err = capsys.readouterr().err
     assert one_line_error(err) and "above the maximum 64" in err
+
+
+def test_an_exr_whose_metadata_claims_a_huge_size_is_refused_before_allocating(ws, capsys):
+    import json
+
+    import OpenEXR
+
+    f = OpenEXR.File("lf.exr", separate_channels=True)
+    h = f.header()
+    ch = {k: np.array(v.pixels) for k, v in f.channels().items()}
+    m = json.loads(h["lfsim"])
+    m["shape"] = m["shape"][:2] + [99999, 99999] + m["shape"][4:]
+    h["lfsim"] = json.dumps(m)
+    OpenEXR.File(h, ch).write("liar.exr")
+    assert main(["info", "liar.exr"]) == 2
+    err = capsys.readouterr().err
+    assert one_line_error(err) and "metadata says 99999x99999 px views" in err
