@@ -91,6 +91,13 @@ def cmd_reconstruct(a) -> int:
     from ..pipeline import baselines, score, with_baselines
     from ..solve.reconstruct import describe_settings, reconstruct
 
+    if not a.truth:  # the scoring and light-field reading options only act on --truth
+        given = [o for o, v in (("--border", a.border), ("--scale", a.scale), ("--format", a.format),
+                                ("--pattern", a.pattern), ("--grid", a.grid), ("--index-base", a.index_base),
+                                ("--linear", a.linear or None)) if v is not None]
+        if given:
+            raise LfsimError(f"{', '.join(given)} go(es) with --truth (scoring the result against a ground truth); "
+                             f"drop it or give --truth")
     _check_outputs(a, [a.capture, a.dictionary] + ([a.truth] if a.truth else []))
     kw = _solve_kw(a)
     cap = Capture.load(a.capture)

@@ -128,6 +128,8 @@ CASES = [
      "is more than a patch carries"),
     (["import", "views", "--pattern", "lf_{v[0]}_{u}.png", "-o", "x.exr"], "must use plain"),
     (["capture", *LF, "--scale", "0.001", "-o", "o"], "at least 2 px a side"),
+    (["reconstruct", "cap0", "dct", "--border", "99999", "-o", "r.exr"], "--border go(es) with --truth"),
+    (["reconstruct", "cap0", "dct", "--scale", "0.5", "--linear", "-o", "r.exr"], "--scale, --linear go(es) with --truth"),
     # outputs that name an existing folder
     (["evaluate", "lf.exr", "--json", "adir"], "is a folder; the output must be a file"),
     (["learn", "big.exr", "-o", "adir"], "is a folder"),
