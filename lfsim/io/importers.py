@@ -25,6 +25,7 @@ import glob
 import os
 import re
 import string
+import string
 
 import numpy as np
 
@@ -171,7 +172,6 @@ def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None = Non
     ``grid`` and ``index_base`` default to what the file names say: the index base is the
     smallest index when it is 0 or 1, the grid spans the indices found (``max - base + 1``).
     """
-    import string
 
     try:
         parsed = [f for _, f, _, _ in string.Formatter().parse(pattern) if f is not None]
