@@ -84,10 +84,24 @@ def _scene_name(src: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in name) or "scene"
 
 
+def _refuse_idle_options(a, scenes=()) -> None:
+    """Options the run would ignore are refused, as ``capture`` and ``reconstruct`` do: ``--lam``
+    with a greedy solver, ``--spp`` when no scene is rendered (stored light fields are not)."""
+    solver = getattr(a, "solver", None)
+    if solver is not None and getattr(a, "lam", None) is not None:
+        from ..sparse.coders import GREEDY
+
+        if solver in GREEDY:
+            raise LfsimError(f"--lam goes with the L1 solvers; {solver} takes --sparsity")
+    if getattr(a, "spp", None) and scenes and all(os.path.exists(sc) for sc in scenes):
+        raise LfsimError("--spp goes with rendered scenes; stored light fields are not rendered")
+
+
 def cmd_simulate(a) -> int:
     from ..optics import get_design
     from ..rig.simulated import SimulatedRig
 
+    _refuse_idle_options(a, a.scene)
     proto = _prototype(a)
     overrides = {"tile": a.tile, "shots": a.shots, "seed": a.design_seed}
     design = get_design(a.design, **overrides)
@@ -195,6 +209,7 @@ def cmd_reconstruct(a) -> int:
     from ..solve import reconstruct
     from ..rig.folder import FolderRig
 
+    _refuse_idle_options(a)
     inputs = [a.folder, a.calibration, a.dictionary]
     _refuse_existing(a.output, a.force, inputs, "exr")
     rig = FolderRig(a.folder, calibration=a.calibration)
@@ -270,6 +285,7 @@ def cmd_compare(a) -> int:
     from ..atoms import Dictionary
     from ..rig.compare import compare, solver_reconstructor
 
+    _refuse_idle_options(a, [a.scene])
     if a.json:
         _refuse_existing(a.json, a.force, [a.dictionary, a.scene], "json")
     d = Dictionary.load(a.dictionary)

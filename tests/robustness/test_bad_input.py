@@ -129,6 +129,8 @@ CASES = [
     (["import", "views", "--pattern", "lf_{v[0]}_{u}.png", "-o", "x.exr"], "must use plain"),
     (["capture", *LF, "--scale", "0.001", "-o", "o"], "at least 2 px a side"),
     (["reconstruct", "cap0", "dct", "--border", "99999", "-o", "r.exr"], "--border go(es) with --truth"),
+    (["rig", "reconstruct", "rig0", "dict.npz", "--lam", "0.5", "-o", "r.exr"], "--lam goes with the L1 solvers"),
+    (["rig", "simulate", "lf.exr", "--spp", "4", "-o", "rr"], "--spp goes with rendered scenes"),
     (["reconstruct", "cap0", "dct", "--scale", "0.5", "--linear", "-o", "r.exr"], "--scale, --linear go(es) with --truth"),
     # outputs that name an existing folder
     (["evaluate", "lf.exr", "--json", "adir"], "is a folder; the output must be a file"),
