@@ -19,7 +19,7 @@ import zlib
 import numpy as np
 
 from ..progress import progress_bar
-from ..errors import LfsimError
+from ..errors import LfsimError, check_memory
 from ..lightfield import LightField
 from ..optics.designs import MaskAtOffset
 from ..optics.pixelwise import PixelwiseOperator
@@ -130,6 +130,9 @@ class SimulatedRig:
             raise LfsimError("simulated rig: calibration_exposure must be > 0")
         self.spacing = (p.view_shift * (p.views - 1) + 1,) * 2
         C.check_spacing(p.views, p.view_shift, self.spacing)
+        Hr, Wr = self.raw_shape  # the light field at raw size, its frames and the operator, float32
+        check_memory(4.0 * p.views ** 2 * Hr * Wr * 3 * 3, f"a simulated rig of {Wr}x{Hr} raw px and "
+                     f"{p.views}x{p.views} views")
 
     @property
     def views(self) -> int:

@@ -131,6 +131,7 @@ CASES = [
     (["reconstruct", "cap0", "dct", "--border", "99999", "-o", "r.exr"], "--border go(es) with --truth"),
     (["rig", "reconstruct", "rig0", "dict.npz", "--lam", "0.5", "-o", "r.exr"], "--lam goes with the L1 solvers"),
     (["rig", "simulate", "lf.exr", "--spp", "4", "-o", "rr"], "--spp goes with rendered scenes"),
+    (["rig", "simulate", "lf.exr", "--size", "16384", "--preset", "ideal", "-o", "rr"], "raw px and 5x5 views needs about"),
     (["reconstruct", "cap0", "dct", "--scale", "0.5", "--linear", "-o", "r.exr"], "--scale, --linear go(es) with --truth"),
     # outputs that name an existing folder
     (["evaluate", "lf.exr", "--json", "adir"], "is a folder; the output must be a file"),
