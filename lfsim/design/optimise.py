@@ -517,8 +517,10 @@ class CoherenceObjective(Objective):
         ntiny = int(tiny.sum())
         if ntiny:
             if self.zero_columns == "error" or ntiny == len(c):
-                raise LfsimError(f"{ntiny} of {len(c)} projected atoms have zero norm (the code blocks their "
-                                 "support entirely); raise tau, or use zero_columns='drop' (lfsim optimise-mask --drop-zero) to leave them out of mu")
+                raise LfsimError(f"{ntiny} of {len(c)} projected atoms have zero norm (the code sees none of them: it "
+                                 "blocks their support, or it is the same for every view -- an open mask, tau 1 -- and "
+                                 "their views sum to zero); change tau or the tile, or use zero_columns='drop' "
+                                 "(lfsim optimise-mask --drop-zero) to leave them out of mu")
         inv = np.where(tiny, 0.0, 1.0 / np.where(tiny, 1.0, c))
         G = R * inv
         M = G @ G.T
