@@ -109,6 +109,10 @@ class Capture:
     def load(cls, folder: str) -> "Capture":
         if not os.path.isdir(folder):
             raise LfsimError(f"{folder}: no such capture folder")
+        try:
+            os.listdir(folder)
+        except PermissionError:
+            raise LfsimError(f"{folder}: permission denied (the capture folder cannot be read)") from None
         jpath = os.path.join(folder, "capture.json")
         opath = os.path.join(folder, "operator.npz")
         for p in (jpath, opath):
