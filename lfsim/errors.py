@@ -84,6 +84,26 @@ def _gib(n: float) -> str:
     return f"{n / 2**30:.3g} GiB" if n >= 2**30 else f"{n / 2**20:.3g} MiB"
 
 
+def cpu_threads() -> int:
+    """Threads lfsim's parallel work uses: ``$LFSIM_THREADS`` when set, else the cores this
+    process may run on."""
+    import os
+
+    env = os.environ.get("LFSIM_THREADS")
+    if env:
+        try:
+            n = int(env)
+        except ValueError:
+            n = 0
+        if n < 1:
+            raise LfsimError(f"LFSIM_THREADS must be a positive integer, got {env!r}")
+        return n
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - platforms without affinity
+        return max(1, os.cpu_count() or 1)
+
+
 def check_memory(nbytes: float, what: str, fraction: float = 0.8) -> None:
     """Refuse a request whose working memory (an estimate, ``nbytes``) exceeds ``fraction`` of the
     memory available, before anything is allocated; the message gives the estimate."""

@@ -25,7 +25,6 @@ import glob
 import os
 import re
 import string
-import string
 
 import numpy as np
 

@@ -13,7 +13,7 @@ uncatchably) and their result is cached on disk under :func:`cache_dir`, keyed b
 libLLVM path, its size and modification time and the drjit version, so the ~0.3 s probe
 runs once per machine.
 
-Threads: ``$LFSIM_THREADS`` or every core (``os.cpu_count()``), set with
+Threads: ``$LFSIM_THREADS`` or every core (:func:`lfsim.errors.cpu_threads`), set with
 ``drjit.set_thread_count``.  Compiled kernels are cached by drjit itself (``~/.drjit``),
 so a second run of the same render skips LLVM compilation.
 """
@@ -29,7 +29,7 @@ import warnings
 from dataclasses import dataclass
 
 from ..data import cache_dir
-from ..errors import LfsimError
+from ..errors import LfsimError, cpu_threads
 from .. import _llvm
 from . import sensors
 
@@ -124,19 +124,6 @@ class RenderSetup:
 _STATE: dict = {"setup": {}, "registered": set()}
 
 
-def _threads() -> int:
-    env = os.environ.get("LFSIM_THREADS")
-    if env:
-        try:
-            n = int(env)
-        except ValueError:
-            raise LfsimError(f"LFSIM_THREADS must be a positive integer, got {env!r}") from None
-        if n < 1:
-            raise LfsimError(f"LFSIM_THREADS must be a positive integer, got {env!r}")
-        return n
-    return os.cpu_count() or 1
-
-
 def choose_variant(mono: bool = False) -> tuple[str, str, str]:
     """``(variant, backend, note)`` for a scene of one (``mono``) or three channels."""
     import mitsuba as mi
@@ -172,7 +159,7 @@ def init(mono: bool = False) -> RenderSetup:
             if not _STATE.get("warned"):
                 warnings.warn(f"lfsim render: {note}", RuntimeWarning, stacklevel=2)
                 _STATE["warned"] = True
-        st = RenderSetup(variant, backend, 1 if variant.endswith("_mono") else 3, _threads(), note)
+        st = RenderSetup(variant, backend, 1 if variant.endswith("_mono") else 3, cpu_threads(), note)
         _STATE["setup"][key] = st
     if mi.variant() != st.variant:
         mi.set_variant(st.variant)
@@ -191,7 +178,7 @@ def report() -> str:
         v, b, note = choose_variant(False)
     except LfsimError as e:
         return f"render: {e}"
-    lines = [f"render variant: {v} ({b}); threads: {_threads()}",
+    lines = [f"render variant: {v} ({b}); threads: {cpu_threads()}",
              f"LLVM: {'ok' if pr.get('llvm') else 'unusable'} ({pr.get('libllvm') or 'system default'}); "
              f"CUDA: {'ok' if pr.get('cuda') else 'none'}"]
     if note:

@@ -45,7 +45,7 @@ from threadpoolctl import threadpool_limits
 from .. import _kernels
 from ..atoms.patches import LightFieldPatches, PatchGrid, SensorPatches, overlap_add
 from ..atoms.sheared import ShearedPrior, autocovariance, capture_prior, prior_lag, sheared_covariance
-from ..errors import LfsimError, check_memory, small_pages
+from ..errors import LfsimError, check_memory, cpu_threads, small_pages
 from . import tasks
 from .baselines import hold_view_mean, view_mean, view_mean_weights
 from .lmmse import noise_sigma
@@ -677,7 +677,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     items = np.concatenate([win.key_of, win.dec_key])
     idx1 = _padded(items, K)
     isz = np.dtype(dtype).itemsize
-    threads = tasks.cpu_threads()
+    threads = cpu_threads()
     cache = nD * K * m * (m + 1) * 8 <= CACHE_BYTES
     est = nD * (2.0 * idx1.size * C * m * (m + nS) + _mats_flop(win, K)) / 1e9
     if est > MAX_GFLOP:

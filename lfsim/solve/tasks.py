@@ -8,20 +8,11 @@ scheduler.  Results do not depend on where the work ran (tested per method).
 from __future__ import annotations
 
 import contextlib
-import os
 
-from ..errors import LfsimError
+from ..errors import LfsimError, cpu_threads
 
 #: the local Dask schedulers
 LOCAL = ("threads", "sync", "synchronous", "processes")
-
-
-def cpu_threads() -> int:
-    """Cores this process may run on."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):  # pragma: no cover - platforms without affinity
-        return max(1, os.cpu_count() or 1)
 
 
 @contextlib.contextmanager

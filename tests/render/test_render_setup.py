@@ -3,7 +3,7 @@ import os
 import pytest
 
 import lfsim
-from lfsim.errors import LfsimError
+from lfsim.errors import cpu_threads, LfsimError
 from lfsim.render import setup
 
 
@@ -38,9 +38,9 @@ def test_default_variant_uses_a_jit_backend_when_llvm_works():
 def test_thread_count_from_environment(monkeypatch):
     monkeypatch.setenv("LFSIM_THREADS", "0")
     with pytest.raises(LfsimError, match="LFSIM_THREADS"):
-        setup._threads()
+        cpu_threads()
     monkeypatch.setenv("LFSIM_THREADS", "3")
-    assert setup._threads() == 3
+    assert cpu_threads() == 3
 
 
 @pytest.mark.render
