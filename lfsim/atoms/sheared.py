@@ -44,6 +44,19 @@ def default_disparities(max_disparity: float = 3.0, step: float = 0.25, fine: fl
     return np.unique(np.round(np.concatenate([a, b]), 6))
 
 
+#: what a prior's contrast scales are relative to (recorded in its header)
+SCALE_UNIT = "no-angle image power"
+
+
+def default_scales(count: int = 21) -> np.ndarray:
+    """Contrast variances ``s^2`` from 1e-5 to 1 times the no-angle image's power (mean
+    square): a window's texture variance cannot exceed the image's power, and five decades
+    below it reach the flattest textured window above a sensor's noise.  Four per decade: with
+    three, the parallax found moved by 0.2 dB (HCI at 128 px) as the grid shifted by a tenth
+    of a decade; with four and six it stays within 0.04 dB."""
+    return np.geomspace(1e-5, 1.0, int(count))
+
+
 @dataclass
 class ShearedPrior:
     """Statistics of the sheared Gaussian scale mixture (see the module docstring).
@@ -56,7 +69,9 @@ class ShearedPrior:
     disparities : ndarray
         Disparity classes, pixels per view step.
     scales : ndarray
-        Contrast variances ``s^2`` (uniform prior in log).
+        Contrast variances ``s^2`` (uniform prior in log), relative to the power (mean square)
+        of the capture's no-angle image (:data:`SCALE_UNIT`), so the model is the same for a
+        capture in normalised radiance and one in raw counts.
     rho : float
         Per-ray non-Lambertian residual variance relative to ``s^2``.
     log_prior : ndarray or None
@@ -120,6 +135,7 @@ class ShearedPrior:
     def from_arrays(cls, z, header: dict, prefix: str = "sheared_") -> "ShearedPrior":
         lp = z[prefix + "log_prior"] if prefix + "log_prior" in z else None
         meta = {k: v for k, v in header.items() if k not in ("patch", "rho")}
+        meta.setdefault("scale_unit", "absolute")  # a file written before the scales were relative
         return cls(z[prefix + "R"], int(header["patch"]), z[prefix + "disparities"], z[prefix + "scales"],
                    float(header["rho"]), lp, meta)
 
@@ -316,7 +332,7 @@ def train_sheared_prior(lightfields, patch: int = 7, disparities=None, scales=No
     disparities : array-like, optional
         Disparity classes (default :func:`default_disparities`).
     scales : array-like, optional
-        ``s^2`` grid (default ``geomspace(1e-6, 0.1, 16)``).
+        ``s^2`` grid relative to the capture's power (default :func:`default_scales`).
     highpass : float, optional
         Sigma of the local-mean removal before the autocovariance (default ``patch``).
     rho : float, optional
@@ -336,7 +352,7 @@ def train_sheared_prior(lightfields, patch: int = 7, disparities=None, scales=No
     if not lfs:
         raise LfsimError("sheared prior: no training light fields")
     disp = default_disparities() if disparities is None else np.asarray(disparities, np.float64)
-    sc = np.geomspace(1e-6, 0.1, 16) if scales is None else np.asarray(scales, np.float64)
+    sc = default_scales() if scales is None else np.asarray(scales, np.float64)
     V = lfs[0].shape[0]
     side = min(min(a.shape[2:4]) for a in lfs)
     disp = fit_disparities(disp, patch, V, side)
@@ -376,7 +392,7 @@ def train_sheared_prior(lightfields, patch: int = 7, disparities=None, scales=No
         pr = hist / hist.sum()
         pr = (1 - uniform_mix) * pr + uniform_mix / len(disp)
         logp = np.log(pr)
-    meta = {"training_lightfields": len(lfs), "sources": list(sources or []), "highpass": hp,
+    meta = {"scale_unit": SCALE_UNIT, "training_lightfields": len(lfs), "sources": list(sources or []), "highpass": hp,
             "disparity_range": [min(dmin), max(dmax)] if dmin else None,
             "learned_disparity_prior": bool(logp is not None)}
     return ShearedPrior(R, int(patch), disp, sc, rho_v, logp, meta)
@@ -392,8 +408,8 @@ def capture_prior(image: np.ndarray, patch: int = 7, views: int = 5, disparities
     disp = default_disparities() if disparities is None else np.asarray(disparities, np.float64)
     side = min(np.shape(image))
     disp = fit_disparities(disp, patch, views, side)
-    sc = np.geomspace(1e-6, 0.1, 16) if scales is None else np.asarray(scales, np.float64)
+    sc = default_scales() if scales is None else np.asarray(scales, np.float64)
     hp = float(patch if highpass is None else highpass)
     R = autocovariance(image, texture_lag(patch, views, disp, side), hp, noise_var)
     return ShearedPrior(R, int(patch), disp, sc, float(rho), None,
-                        {"source": "capture", "highpass": hp, "blurred": True})
+                        {"source": "capture", "highpass": hp, "blurred": True, "scale_unit": SCALE_UNIT})

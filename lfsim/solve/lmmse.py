@@ -56,7 +56,6 @@ def ridge_reconstruct_lightfield(op, images: np.ndarray, X_train: np.ndarray | N
         if X.ndim != 2 or X.shape[1] != n:
             raise LfsimError(f"ridge reconstruction: training patches must be (N, {n}), got {X.shape}")
         Sig = X.T @ X / X.shape[0]
-    eps = sigma ** 2 + 1e-12 * np.trace(Sig) / n
     grid = PatchGrid(H, W, int(p), int(stride))
     sp = SensorPatches((S, H, W), p, stride)
     Y = sp.forward(im)  # (N, S*p*p, C)
@@ -71,7 +70,10 @@ def ridge_reconstruct_lightfield(op, images: np.ndarray, X_train: np.ndarray | N
     for k, idx in groups.items():
         i0 = idx[0]
         A = op.patch_matrix(int(YY.flat[i0]), int(XX.flat[i0]), p).astype(np.float64)
-        Kmat = A @ Sig @ A.T + eps * np.eye(A.shape[0])
+        Kmat = A @ Sig @ A.T
+        # the noise, and a floor relative to the signal in measurement units (so the estimate
+        # does not depend on the units of the operator or of the moments)
+        Kmat[np.diag_indices_from(Kmat)] += sigma ** 2 + 1e-12 * np.trace(Kmat) / Kmat.shape[0]
         Hk = np.linalg.solve(Kmat, A @ Sig)  # (m, n): x_hat = Hk^T y
         idx = np.asarray(idx)
         for c in range(C):

@@ -44,7 +44,7 @@ from threadpoolctl import threadpool_limits
 
 from .. import _kernels
 from ..atoms.patches import LightFieldPatches, PatchGrid, SensorPatches, overlap_add
-from ..atoms.sheared import ShearedPrior, autocovariance, capture_prior, prior_lag, sheared_covariance
+from ..atoms.sheared import SCALE_UNIT, ShearedPrior, autocovariance, capture_prior, prior_lag, sheared_covariance
 from ..errors import LfsimError, check_memory, cpu_threads, small_pages
 from . import tasks
 from .baselines import hold_view_mean, view_mean, view_mean_weights
@@ -145,7 +145,10 @@ def _square_symmetries(win: np.ndarray) -> np.ndarray:
     return np.stack(out)
 
 
-def _parallax_odds(ev, evd, logp0, still: float, alpha: float, shape, region: int):
+NULL_BINS = 1
+
+
+def _parallax_odds(ev, evd, logp0, still: float, alpha: float, shape, region: int, bins: int | None = None):
     """The class log posterior (N, nD) with the no-parallax hypothesis (the last class) decided
     by a test calibrated on decoys.
 
@@ -181,10 +184,22 @@ def _parallax_odds(ev, evd, logp0, still: float, alpha: float, shape, region: in
         a_dec = np.stack([uniform_filter(a.reshape(shape), kk, mode="nearest").ravel() for a in a_dec])
     nd = a_dec.shape[0]
 
+    bins = NULL_BINS if bins is None else int(bins)
+    if bins > 1:
+        cov = a_dec.mean(0)
+        edges = np.quantile(cov, np.linspace(0, 1, bins + 1)[1:-1])
+        group = np.searchsorted(edges, cov)
+    else:
+        group = np.zeros(a_obs.size, int)
+
     def zscore(x, others):  # x (N,) against others (n, N)
         n = others.shape[0]
-        mad = np.median(np.abs(np.diff(others, axis=0))) if n >= 2 else 0.0
-        s = 1.4826 * mad / np.sqrt(2) * np.sqrt(1 + 1 / n)
+        d = np.abs(np.diff(others, axis=0))
+        s = np.zeros(x.size)
+        for g in range(group.max() + 1):
+            sel = group == g
+            mad = np.median(d[:, sel]) if n >= 2 and sel.any() else 0.0
+            s[sel] = 1.4826 * mad / np.sqrt(2) * np.sqrt(1 + 1 / n)
         return (x - others.mean(0)) / np.maximum(s, 1e-9)
 
     z = zscore(a_obs, a_dec)
@@ -636,6 +651,12 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     S, V, U, H, W = op.weights.shape
     C = im.shape[-1]
     sigma = noise_sigma(capture) if noise is None else float(noise)
+    # work in units of the images' RMS (one number, undone at the end): the model is then the
+    # same for normalised radiance and raw counts, and float32 products never see 1e-30 or 1e30
+    gain = float(np.sqrt(np.mean(np.square(im, dtype=np.float64))))
+    gain = gain if np.isfinite(gain) and gain > 0 else 1.0
+    im = im / np.float32(gain) if gain != 1.0 else im
+    sigma_in, sigma = sigma, sigma / gain
     nvar = photo_noise_var(op, sigma)
     photo = view_mean(op, im)  # the no-angle image: the capture prior's texture, and the decoys'
     if prior is None:
@@ -653,7 +674,12 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     win = _Windows(op, im, grid, dtype)
     N, K, m, n = win.N, win.K, win.m, win.n
     ny, nx = grid.shape
-    sc = prior.scales
+    if prior.meta.get("scale_unit", SCALE_UNIT) != SCALE_UNIT:
+        raise LfsimError("sheared prior: its contrast scales are absolute (learned by an earlier lfsim), so the "
+                         "result would depend on the capture's units; learn the prior again (lfsim learn ...)")
+    # the scales are relative to the no-angle image's power: rec(a y) = a rec(y)
+    power = float(np.mean(np.square(photo, dtype=np.float64)))
+    sc = prior.scales * (power if np.isfinite(power) and power > 0 else 1.0)
     nS = len(sc)
     # the noise variance, with a floor: a model is never exact, and a noiseless capture would
     # otherwise make its evidence infinitely confident (NOISE_FLOOR of the images' RMS)
@@ -780,12 +806,14 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
         rec = hold_view_mean(op, im, rec)
     if clip:
         np.maximum(rec, 0.0, out=rec)
+    if gain != 1.0:
+        rec *= np.float32(gain)
     if not np.isfinite(rec).all():
         raise LfsimError("sheared reconstruction: non-finite values produced")
     t4 = time.perf_counter()
     finite = np.isfinite(disp)
     info = {"disparity": (pd[:, finite] * disp[None, finite]).sum(1).reshape(grid.shape), "positions": (grid.ys, grid.xs),
-            "noise_sigma": sigma, "distinct_patch_matrices": int(K), "classes": [int(nD), int(nS)],
+            "noise_sigma": sigma_in, "distinct_patch_matrices": int(K), "classes": [int(nD), int(nS)],
             "pool": int(pool), "log_evidence": log_evidence, "parallax_test": None if odds is None else
             {"z_critical": odds["z_critical"], "p_parallax_mean": float(odds["p_parallax"].mean())},
             "p_parallax": None if odds is None else odds["p_parallax"].reshape(grid.shape),

@@ -3,6 +3,7 @@ reconstruction outside it is reported (in the scores, their JSON and the printed
 and a gain between infinite scores is "not defined", never NaN."""
 
 import numpy as np
+import pytest
 
 from lfsim.metrics import lf_scores
 from lfsim.pipeline import verdict, with_baselines
@@ -37,36 +38,44 @@ def test_an_overshooting_reconstruction_is_reported(rng):
     assert s["reconstruction_outside_range"] > 0.1 and any("reconstruction lies outside" in w for w in s["warnings"])
 
 
-def test_every_estimator_is_scale_equivariant(rng):
-    """Real rigs deliver raw counts: the same capture with its images times 1e4 (and the operator
-    unchanged) reconstructs to 1e4 times the light field, for every reconstruction method."""
+@pytest.mark.parametrize("k", [1e4, 1e12, 1e-30, 1e30])
+def test_every_estimator_is_scale_equivariant(rng, k):
+    """Real rigs deliver raw counts: the same capture with its images times k reconstructs to
+    k times the whole light field, and the same images under an operator times 1/k also to k
+    times it, for every reconstruction method (a noiseless capture, so no absolute noise level
+    breaks the symmetry)."""
     from lfsim.atoms import Dictionary, analytic_dictionary
+    from lfsim.atoms.sheared import train_sheared_prior
     from lfsim.capture import simulate_capture
     from lfsim.io import Capture
     from lfsim.lightfield import LightField
-    from lfsim.optics import get_design
+    from lfsim.optics import PixelwiseOperator, get_design
     from lfsim.sensor import SensorModel
     from lfsim.solve import reconstruct
     from lfsim.solve.reconstruct import RECONSTRUCTIONS
 
     from scipy.ndimage import gaussian_filter
-    t = gaussian_filter(rng.standard_normal((40, 40)), 1.5)
+    t = gaussian_filter(rng.standard_normal((40, 44)), 1.5)
     t = 0.5 + 0.1 * t / t.std()
-    lf = np.broadcast_to(t[None, None, :, :, None], (5, 5, 40, 40, 1)).astype(np.float32)
-    cap = simulate_capture(LightField(lf), get_design("random", shear=0.5), SensorModel(read_noise=0.002), 0)
+    lf = np.stack([np.roll(t, u - 2, 1) for u in range(5)])  # parallax of 1 px/view in x
+    lf = np.broadcast_to(lf[None, :, :, :, None], (5, 5, 40, 44, 1))[..., 2:42, :].astype(np.float32)
+    cap = simulate_capture(LightField(lf), get_design("random", shear=0.5), SensorModel(read_noise=0.0), 0)
     D = analytic_dictionary("dct", (5, 5, 5, 5))
     X = rng.uniform(0, 1, (2000, 625)).astype(np.float32)
     D = Dictionary(D.atoms, D.patch_shape, D.meta, X[:200].T / np.sqrt(200))
-    k = 1e4
+    D.sheared = train_sheared_prior([lf[..., 0]], patch=5, fit_size=32)
     big = Capture(cap.images * k, cap.operator, cap.meta)
+    op = cap.operator
+    # an operator in other units (weights 1/k, float32 weights carry 1e-12 .. 1e12)
+    dim = Capture(cap.images, PixelwiseOperator(op.weights / np.float32(k), op.period, op.name), cap.meta)
     for method in RECONSTRUCTIONS:
-        if method == "sheared":
-            continue  # needs a trained sheared prior; sheared-capture covers the estimator
         kw = {"sparsity": 4} if method.startswith("atoms") else {}
         a, _ = reconstruct(cap, D, method=method, stride=3, **kw)
-        b, _ = reconstruct(big, D, method=method, stride=3, **kw)
-        ratio = float(b.data.mean() / a.data.mean())
-        assert abs(ratio / k - 1) < 0.02, (method, ratio)
+        peak = float(np.abs(a.data).max())
+        for other in (big, dim) if 1 <= k <= 1e12 else (big,):
+            b, _ = reconstruct(other, D, method=method, stride=3, **kw)
+            err = float(np.abs(b.data.astype(np.float64) / k - a.data).max()) / peak
+            assert err < 1e-3, (method, k, err)
 
 
 def test_capture_without_clipping_does_not_report_saturation(tmp_path, capsys, rng):

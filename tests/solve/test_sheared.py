@@ -233,6 +233,7 @@ def _reference_sheared(cap, prior, stride, noise):
     p = prior.patch
     n = p * p * V * U
     tau = noise ** 2 + (1e-3 * np.sqrt(np.mean(im ** 2))) ** 2 + 1e-30
+    scales = prior.scales * np.mean(view_mean(op, cap.images).astype(np.float64) ** 2)  # relative to the photo's power
     Sig = [sheared_covariance(prior.R, p, V, U, d) + prior.rho * np.eye(n) for d in prior.disparities]
     ys, xs = np.arange(0, H - p + 1, stride), np.arange(0, W - p + 1, stride)
     acc = np.zeros((V, U, H, W, C))
@@ -246,17 +247,17 @@ def _reference_sheared(cap, prior, stride, noise):
             logw, est = [], []
             for Sd in Sig:
                 A = B.T @ Phi @ Sd @ Phi.T @ B
-                for s2 in prior.scales:
+                for s2 in scales:
                     Cm = s2 * A + tau * np.eye(len(A))
                     yb = B.T @ yw
                     sol = np.linalg.solve(Cm, yb)
                     logw.append(-0.5 * ((yb * sol).sum(0) + np.linalg.slogdet(Cm)[1]))  # (C,)
                     est.append(s2 * Sd @ Phi.T @ B @ sol)  # (n, C)
-            logw = np.array(logw).reshape(len(Sig), len(prior.scales), C)
+            logw = np.array(logw).reshape(len(Sig), len(scales), C)
             ev = np.logaddexp.reduce(logw, axis=1)  # (nD, C)
             lpd = ev.sum(1) - np.logaddexp.reduce(ev.sum(1))  # one disparity for all channels
             w = np.exp(lpd[:, None, None] + logw - ev[:, None, :])  # p(delta) p(s | delta, channel)
-            f = np.einsum("dsc,dsnc->nc", w, np.array(est).reshape(len(Sig), len(prior.scales), n, C))
+            f = np.einsum("dsc,dsnc->nc", w, np.array(est).reshape(len(Sig), len(scales), n, C))
             M = Phi.sum(1)
             mu = M @ (yw - Phi @ f) / (M @ M)
             acc[:, :, y:y + p, x:x + p] += (f + mu).reshape(p, p, V, U, C).transpose(2, 3, 0, 1, 4)
@@ -277,7 +278,7 @@ def test_fast_path_equals_the_model_written_out(shots, rng):
     for precision in ("double", "single"):
         rec, info = reconstruct_sheared(cap, pr, stride=3, adapt=0, still=0, pool=0, noise=0.01, hold_mean=False,
                                         clip=False, min_weight=0.0, precision=precision)
-        tol = 1e-7 if precision == "double" else 2e-4
+        tol = 3e-7 if precision == "double" else 2e-4  # 'double' still returns float32 (a few ulp)
         assert np.abs(rec - ref).max() < tol * np.abs(ref).max(), precision
 
 
