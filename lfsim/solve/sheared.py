@@ -145,10 +145,7 @@ def _square_symmetries(win: np.ndarray) -> np.ndarray:
     return np.stack(out)
 
 
-NULL_BINS = 1
-
-
-def _parallax_odds(ev, evd, logp0, still: float, alpha: float, shape, region: int, bins: int | None = None):
+def _parallax_odds(ev, evd, logp0, still: float, alpha: float, shape, region: int):
     """The class log posterior (N, nD) with the no-parallax hypothesis (the last class) decided
     by a test calibrated on decoys.
 
@@ -170,9 +167,11 @@ def _parallax_odds(ev, evd, logp0, still: float, alpha: float, shape, region: in
     one unit of ``z`` and prior odds ``(1 - still) / still``.  (Normalising by each window's own
     decoy spread finds more parallax -- +2.8 against +1.8 dB on HCI at 128 px -- but its null is
     too noisy with the few codes a tile offers: one false alarm cost 2.5 dB on a Lytro Illum
-    light field at 64 px.  The price of the image-wide scale is power: on rendered scenes whose
-    every plane has parallax the null's tail is heavy and little parallax is found.)  Within the parallax hypothesis the classes keep their evidence and
-    prior."""
+    light field at 64 px; a spread per quarter of the windows, grouped by their decoys' mean,
+    false-alarms there too (-0.7 dB) and finds no more on rendered planes.  The price of the
+    image-wide scale is power: on rendered scenes whose every plane has parallax the null's
+    tail is heavy and little parallax is found.)  Within the parallax hypothesis the classes
+    keep their evidence and prior."""
     lpp = logp0[:-1] - np.logaddexp.reduce(logp0[:-1])
     par = ev[:, :-1] + lpp[None, :]
     lse = np.logaddexp.reduce(par, axis=1)
@@ -184,22 +183,10 @@ def _parallax_odds(ev, evd, logp0, still: float, alpha: float, shape, region: in
         a_dec = np.stack([uniform_filter(a.reshape(shape), kk, mode="nearest").ravel() for a in a_dec])
     nd = a_dec.shape[0]
 
-    bins = NULL_BINS if bins is None else int(bins)
-    if bins > 1:
-        cov = a_dec.mean(0)
-        edges = np.quantile(cov, np.linspace(0, 1, bins + 1)[1:-1])
-        group = np.searchsorted(edges, cov)
-    else:
-        group = np.zeros(a_obs.size, int)
-
     def zscore(x, others):  # x (N,) against others (n, N)
         n = others.shape[0]
-        d = np.abs(np.diff(others, axis=0))
-        s = np.zeros(x.size)
-        for g in range(group.max() + 1):
-            sel = group == g
-            mad = np.median(d[:, sel]) if n >= 2 and sel.any() else 0.0
-            s[sel] = 1.4826 * mad / np.sqrt(2) * np.sqrt(1 + 1 / n)
+        mad = np.median(np.abs(np.diff(others, axis=0))) if n >= 2 else 0.0
+        s = 1.4826 * mad / np.sqrt(2) * np.sqrt(1 + 1 / n)
         return (x - others.mean(0)) / np.maximum(s, 1e-9)
 
     z = zscore(a_obs, a_dec)
