@@ -79,7 +79,7 @@ def main(argv=None) -> int:
 
     # -- lfsim OMP end to end ----------------------------------------------------------------
     t0 = time.perf_counter()
-    rec, rep = reconstruct(cap, D, solver="omp", sparsity=a.sparsity, stride=1, merge="median", flat_tol=0)
+    rec, rep = reconstruct(cap, D, method="atoms", solver="omp", sparsity=a.sparsity, stride=1, merge="median", flat_tol=0)
     t_omp = time.perf_counter() - t0
     N = rep["patches"]
     mem = rss_peak_gib()
@@ -88,7 +88,7 @@ def main(argv=None) -> int:
           f"peak RSS {mem:.2f} GiB", flush=True)
 
     t0 = time.perf_counter()
-    _, rep_o = reconstruct(cap, D, solver="ormp", sparsity=a.sparsity, stride=1, merge="median", flat_tol=0)
+    _, rep_o = reconstruct(cap, D, method="atoms", solver="ormp", sparsity=a.sparsity, stride=1, merge="median", flat_tol=0)
     t_ormp = time.perf_counter() - t0
     print(f"lfsim ormp: solve {rep_o['time_solve_s']:.1f} s + median merge {rep_o['time_merge_s']:.1f} s = "
           f"{t_ormp:.1f} s", flush=True)
@@ -153,7 +153,7 @@ def main(argv=None) -> int:
     save()  # the OMP figures are kept even if the long L1 run is interrupted
     if a.lasso:
         t = time.perf_counter()
-        rec2, rep2 = reconstruct(cap, D, solver="lasso", lam=a.lam, stride=1, merge="median", flat_tol=0)
+        rec2, rep2 = reconstruct(cap, D, method="atoms", solver="lasso", lam=a.lam, stride=1, merge="median", flat_tol=0)
         tl = time.perf_counter() - t
         res["lfsim_lasso_s"] = tl
         steps = rep2["solve"]["iterations_mean"]

@@ -35,7 +35,7 @@ from .optics import CameraDesign, get_design
 from .sensor import IDEAL, SensorModel
 from .solve.baselines import no_angle
 from .solve.lmmse import lmmse_reconstruct
-from .solve.reconstruct import reconstruct
+from .solve.reconstruct import DEFAULT_METHOD, STRIDE, reconstruct
 
 
 @dataclass
@@ -162,11 +162,10 @@ def capture_and_reconstruct(lf, design, dictionary, sensor=None, seed: int = 0, 
     return rec.data, {**report, "time_capture_s": tc}, cap
 
 
-def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, sensor=None, solver: str = "omp",
-             sparsity: int = 16, lam: float | None = None, stride: int = 1, merge: str = "median", seed: int = 0,
-             border: int | None = None, scheduler: str | None = None, patch: int = 7, mask_tile=None,
-             design_overrides=None, return_capture: bool = False, with_lmmse: bool = True, method: str = "atoms",
-             **solve_kw):
+def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, sensor=None, *,
+             method: str = DEFAULT_METHOD, stride: int = STRIDE, seed: int = 0, border: int | None = None,
+             patch: int = 7, mask_tile=None, design_overrides=None, return_capture: bool = False,
+             with_lmmse: bool = True, **solve_kw):
     """Capture ``lightfield`` with ``design``, reconstruct with ``dictionary``, score.
 
     Parameters
@@ -175,8 +174,10 @@ def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, 
     design : str or CameraDesign
     dictionary : Dictionary, a path to a dictionary file, or 'dct' | 'haar' | 'pca' | 'demo'
     method : one of :data:`lfsim.solve.reconstruct.RECONSTRUCTIONS`
-        ``atoms`` (the paper's method; the default here) uses ``solver``, ``sparsity``,
-        ``lam``, ``merge``, ``scheduler``; the others use ``stride`` only.
+        Default :data:`~lfsim.solve.reconstruct.DEFAULT_METHOD`, as on the command line;
+        ``solve_kw`` are the method's own options (``atoms``: ``solver``, ``sparsity``,
+        ``lam``, ``merge``, ``scheduler``, ...; see :func:`lfsim.solve.reconstruct`), any
+        other is refused.
     patch : int
         Patch size of an analytic basis given by name.
     noise : float
@@ -209,9 +210,6 @@ def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, 
     if D.views != (V, U):
         raise LfsimError(f"evaluate: dictionary has {D.views[0]}x{D.views[1]} views, the light field {V}x{U}")
     sens = sensor if sensor is not None else SensorModel(read_noise=float(noise))
-    if method.startswith("atoms"):
-        solve_kw = {"solver": solver, "sparsity": sparsity, "lam": lam, "merge": merge, "scheduler": scheduler,
-                    **solve_kw}
     r = run(lf, des, D, sens, seed=seed, border=border, stride=stride, method=method, **solve_kw)
     cap, rep = r.capture, r.report
     try:
@@ -223,12 +221,13 @@ def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, 
     atoms = method.startswith("atoms")
     out = {**with_baselines(r.scores, base), "method": method, "time_lmmse_s": base["time_lmmse_s"],
            "time_capture_s": r.time_capture_s, "time_reconstruct_s": r.time_reconstruct_s,
-           "patches": rep.get("patches"), "solver": solver if atoms else None, "design": des.label(),
+           "patches": rep.get("patches"), "solver": rep.get("solver") if atoms else None, "design": des.label(),
            "design_config": des.to_dict(), "tau": cap.operator.tau(), "mu": mu,
            "dictionary": {"kind": D.meta.get("kind"), "patch": list(D.patch_shape), "atoms": D.d,
                           "moments": D.moments is not None, "sheared_prior": D.sheared is not None},
            "noise": float(noise) if sensor is None else sens.to_dict(), "stride": int(stride),
-           "merge": merge if atoms else None, "sparsity": rep.get("sparsity"), "lam": lam if atoms else None,
+           "merge": rep.get("merge") if atoms else None, "sparsity": rep.get("sparsity"),
+           "lam": rep.get("lam") if atoms else None,
            "flat": rep.get("flat"), "dark": rep.get("dark"), "solved": rep.get("solved"), "shots": rep["shots"],
            "solve": rep.get("solve"), "lightfield_shape": list(lf.shape),
            **({"disparity_px_per_view": rep["disparity_px_per_view"]} if "disparity_px_per_view" in rep else {})}

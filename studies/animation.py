@@ -71,7 +71,7 @@ class Animation(Study):
         lf = render_lightfield("carousel", views=5, size=c["render"], spp=c["spp"], aperture=APERTURE, frame=k,
                                params={"frames": c["frames"]})
         gt = prepared(lf.data)
-        rec, rep, cap = capture_and_reconstruct(LightField(gt), get_design("random"), ctx.shared["D"], solver="omp",
+        rec, rep, cap = capture_and_reconstruct(LightField(gt), get_design("random"), ctx.shared["D"], method="atoms", solver="omp",
                                                 sparsity=c["K"], stride=1, merge="median")
         d = ctx.outdir / "frames"
         d.mkdir(exist_ok=True)

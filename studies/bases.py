@@ -81,7 +81,7 @@ class Bases(Study):
             from lfsim.pipeline import capture_and_reconstruct
             from lfsim.optics import get_design
 
-            rec, rep, _ = capture_and_reconstruct(lf, get_design("random"), D, solver="omp", sparsity=c["K"],
+            rec, rep, _ = capture_and_reconstruct(lf, get_design("random"), D, method="atoms", solver="omp", sparsity=c["K"],
                                                   stride=1, merge="median")
             np.save(ctx.outdir / f"rec-{cell['basis']}.npy", rec[2, 2, :, :, 0])
             extra = {"sparsity": c["K"], "solve_seconds": rep["time_total_s"]}

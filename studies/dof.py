@@ -112,7 +112,7 @@ class DepthOfField(Study):
         gt = _mono(lf.data)
         gt = gt / max(float(gt.max()), 1e-6) * 0.9
         t0 = time.perf_counter()
-        rec, rep, cap = capture_and_reconstruct(gt, get_design("random"), ctx.shared["D"], solver="omp",
+        rec, rep, cap = capture_and_reconstruct(gt, get_design("random"), ctx.shared["D"], method="atoms", solver="omp",
                                                 sparsity=c["K"], stride=1, merge="median")
         t_rec = time.perf_counter() - t0
         # the testbed's default reconstruction of the same capture

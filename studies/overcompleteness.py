@@ -166,7 +166,7 @@ class Overcompleteness(Study):
             D = Dobj.atoms
             t1 = time.perf_counter()
             lf = study_lightfield(TEST, c["views"], c["scale"], size=c["size"])
-            rec, rep, _ = capture_and_reconstruct(lf, get_design("random"), Dobj, solver="omp", sparsity=c["K"],
+            rec, rep, _ = capture_and_reconstruct(lf, get_design("random"), Dobj, method="atoms", solver="omp", sparsity=c["K"],
                                                   stride=1, merge="median")
             q = psnr(lf.data, rec)
             from lfsim.study.data import TRAIN

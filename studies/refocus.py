@@ -97,7 +97,7 @@ class Refocus(Study):
         else:
             from lfsim.apps.undappling import divide_mask
 
-            rec, rep, cap = capture_and_reconstruct(LightField(gt), get_design("random"), D, solver="omp",
+            rec, rep, cap = capture_and_reconstruct(LightField(gt), get_design("random"), D, method="atoms", solver="omp",
                                                     sparsity=c["K"], stride=1, merge="median")
             secs = rep["time_total_s"]
             flat = divide_mask(cap.images, cap.operator)

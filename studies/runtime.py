@@ -93,7 +93,7 @@ class Runtime(Study):
 
         D = self._dict(cell["patch"], cell["overcompleteness"], ctx)
         lf = ctx.shared["test"]
-        kw = {"solver": cell["solver"], "stride": cell["stride"], "merge": "median"}
+        kw = {"method": "atoms", "solver": cell["solver"], "stride": cell["stride"], "merge": "median"}
         if cell["sparsity"] is not None:
             kw["sparsity"] = cell["sparsity"]
         if cell["lam"] is not None:

@@ -109,7 +109,7 @@ class Stability(Study):
                 cap = simulate_capture(LightField(gt, check=False), design, sensor, seed=0)
                 if cell.get("nan"):
                     cap.images[0, 3, 3, 0] = np.nan
-                kw = {"solver": cell.get("solver", "omp"), "stride": 1, "merge": "median"}
+                kw = {"method": "atoms", "solver": cell.get("solver", "omp"), "stride": 1, "merge": "median"}
                 if kw["solver"] == "omp":
                     kw["sparsity"] = cell.get("sparsity", 8)
                 else:

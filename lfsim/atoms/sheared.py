@@ -44,6 +44,11 @@ def default_disparities(max_disparity: float = 3.0, step: float = 0.25, fine: fl
     return np.unique(np.round(np.concatenate([a, b]), 6))
 
 
+class NoTexture(LfsimError):
+    """An image without texture above its noise floor: there are no texture statistics to
+    estimate (and nothing for a texture prior to add to the image)."""
+
+
 #: what a prior's contrast scales are relative to (recorded in its header)
 SCALE_UNIT = "no-angle image power"
 
@@ -186,7 +191,7 @@ def autocovariance(img: np.ndarray, lag: int, highpass: float, noise_var: float 
     R = ac[H - 1 - lag:H + lag, W - 1 - lag:W + lag]
     R = 0.5 * (R + R[::-1, ::-1])
     if not R[lag, lag] > 1e-30 * max(float(np.abs(x).max()) ** 2, 1e-300):
-        raise LfsimError("autocovariance: the image has no texture (zero variance after the local mean"
+        raise NoTexture("autocovariance: the image has no texture (zero variance after the local mean"
                          + (" and the noise floor)" if noise_var > 0 else ")"))
     return R / R[lag, lag]
 

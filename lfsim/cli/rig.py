@@ -217,7 +217,7 @@ def cmd_reconstruct(a) -> int:
     d = Dictionary.load(a.dictionary)
     truth = rig.truth_of(cap)   # before any work: nothing is written on a mismatch
     t0 = time.perf_counter()
-    lf, report = reconstruct(cap, d, solver=a.solver, sparsity=a.sparsity, lam=a.lam, stride=a.stride,
+    lf, report = reconstruct(cap, d, method="atoms", solver=a.solver, sparsity=a.sparsity, lam=a.lam, stride=a.stride,
                              merge=a.merge, progress=True)
     write_lightfield(a.output, lf, {"rig": os.path.abspath(a.folder), "capture": cap.meta["capture"],
                                     "forward_model": cap.meta["forward_model"]}, force=a.force,
@@ -289,7 +289,7 @@ def cmd_compare(a) -> int:
     if a.json:
         _refuse_existing(a.json, a.force, [a.dictionary, a.scene], "json")
     d = Dictionary.load(a.dictionary)
-    rec = solver_reconstructor(d, solver=a.solver, sparsity=a.sparsity, lam=a.lam, stride=a.stride, merge=a.merge)
+    rec = solver_reconstructor(d, method="atoms", solver=a.solver, sparsity=a.sparsity, lam=a.lam, stride=a.stride, merge=a.merge)
     proto = _prototype(a)
     report = compare(a.scene, rec, design=a.design, prototype=proto, size=_size(a.size), seed=a.seed,
                      border=a.border, render_options={"spp": a.spp} if a.spp else None)

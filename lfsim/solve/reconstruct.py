@@ -39,10 +39,11 @@ overlapping estimates are merged by the median (the paper's choice) or the mean.
 
 from __future__ import annotations
 
+import inspect
 import math
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -228,57 +229,20 @@ def _check_settings(solver, sparsity, lam, tol, stride, merge):
         raise LfsimError(f"tol must be finite and >= 0, got {tol}")
 
 
-#: reconstruction methods (see the module docstring)
-RECONSTRUCTIONS = ("atoms", "atoms+mean", "sheared", "sheared-capture", "lmmse", "no-angle")
-#: the best measured default of ``lfsim reconstruct`` / ``evaluate`` and the demo (README, "Parallax")
-DEFAULT_METHOD = "sheared-capture"
-#: the one set of defaults shared by ``lfsim demo``, ``reconstruct`` and ``evaluate``
-DEFAULTS = {"method": DEFAULT_METHOD, "stride": 2, "solver": "omp", "sparsity": 8, "merge": "median"}
+#: patch stride of every method unless set (the one default all methods share)
+STRIDE = 2
+#: sheared-capture's own options are those of :func:`lfsim.solve.sheared.reconstruct_sheared`
+#: beyond the capture, the prior and the settings every method has
+_SHEARED_OPTIONS = frozenset(inspect.signature(reconstruct_sheared).parameters) - {"capture", "prior", "stride", "clip",
+                                                                                     "progress"}
 
 
-def describe_settings(method: str, stride: int, solver: str | None = None, sparsity: int | None = None,
-                      merge: str | None = None, lam: float | None = None) -> str:
-    """The settings a reconstruction used, in words (printed by every command)."""
-    if method.startswith("atoms"):
-        how = f"{solver}" + (f" K = {sparsity}" if solver in GREEDY else f" lam = {lam}") + f", {merge} merge"
-        return f"method {method} ({how}, stride {stride})"
-    return f"method {method} (stride {stride})"
-
-
-def _other_method(capture, dictionary, method, stride, progress, clip=True, **kw):
-    t0 = time.perf_counter()
-    op, images = capture.operator, np.asarray(capture.images, np.float32)
-    info = {}
-    if dictionary is not None and method in ("lmmse", "sheared") and dictionary.views != tuple(op.ishape[:2]):
-        raise LfsimError(f"reconstruct: dictionary has {dictionary.views[0]}x{dictionary.views[1]} views, "
-                         f"the capture {op.ishape[0]}x{op.ishape[1]}")
-    if method == "no-angle":
-        data = no_angle(op, images)
-    elif method == "lmmse":
-        data = lmmse_reconstruct(capture, dictionary, stride=stride)
-    else:
-        prior = None
-        if method == "sheared":
-            prior = dictionary.sheared if dictionary is not None else None
-            if prior is None:
-                raise LfsimError("reconstruct: method 'sheared' needs a dictionary file with a sheared prior "
-                                 "(lfsim learn writes one); 'sheared-capture' needs none")
-        allowed = {"mode", "adapt", "hold_mean", "noise", "key_chunk", "min_weight", "oracle_disparity", "pool",
-                   "still", "temper", "decoys", "alpha", "region", "precision", "scheduler", "moments", "moments_patch"}
-        bad = set(kw) - allowed
-        if bad:
-            raise LfsimError(f"reconstruct: method {method!r} takes no option(s) {', '.join(sorted(bad))}")
-        if kw.get("moments") is True:  # the dictionary's training moments as one more class (opt-in)
-            if dictionary is None or dictionary.moments is None:
-                raise LfsimError("reconstruct: moments=True needs a dictionary file with training moments")
-            kw = {**kw, "moments": dictionary.second_moments()[0], "moments_patch": dictionary.p}
-        if progress:
-            print(f"  sheared Gaussian scale mixture, stride {stride}, prior "
-                  f"{'from the capture' if prior is None else 'trained'}"
-                  f"{' + the training moments as a class' if 'moments' in kw else ''}", flush=True)
-        data, info = reconstruct_sheared(capture, prior, stride=stride, clip=clip, progress=progress, **kw)
+def _finish(capture, method: str, stride: int, data: np.ndarray, clip: bool, t0: float, info: dict | None = None):
+    """The report and light field of a one-pass method (everything but the atoms)."""
+    info = info or {}
     if clip:  # radiance is non-negative (a linear estimate can undershoot)
         data = np.maximum(data, 0.0)
+    images = capture.images
     dt = time.perf_counter() - t0
     report = {"method": method, "stride": int(stride), "time_total_s": dt, "time_solve_s": dt, "time_merge_s": 0.0,
               "shots": int(images.shape[0]), "channels": int(images.shape[-1]),
@@ -294,69 +258,230 @@ def _other_method(capture, dictionary, method, stride, progress, clip=True, **kw
     return LightField(np.ascontiguousarray(data, np.float32), geo, check=clip), report
 
 
-def reconstruct(capture, dictionary: Dictionary | None, solver: str = "omp", sparsity: int = 16,
-                lam: float | None = None, tol: float = 0.0, stride: int = 1, merge: str = "median",
-                flat_tol: float = 1e-4, dark_level: float = 0.0, tile_patches: int | None = None,
-                scheduler: str | None = None, batch: int = 1024, max_iter: int = 300, clip: bool = True,
-                progress: bool = False, *, method: str = "atoms", **method_kw):
-    """Reconstruct the light field of a capture; returns ``(LightField, report)``.
+def _check_views(dictionary, op):
+    if dictionary is not None and dictionary.views != tuple(op.ishape[:2]):
+        raise LfsimError(f"reconstruct: dictionary has {dictionary.views[0]}x{dictionary.views[1]} views, "
+                         f"the capture {op.ishape[0]}x{op.ishape[1]}")
 
-    Parameters
-    ----------
-    method : one of :data:`RECONSTRUCTIONS`
-        ``atoms`` (the paper's sparse coding, the default of this function) uses every
-        parameter below; the others use ``stride`` (and ``method_kw``, see
-        :func:`lfsim.solve.sheared.reconstruct_sheared`) and ignore the solver settings.
-    capture : Capture
-        Sensor images (S, H, W, C) and their operator (any number of shots).
-    dictionary : Dictionary
-        Atoms of patch shape (p, p, V, U) matching the capture's views.
-    solver : one of :data:`lfsim.sparse.METHODS`
-    sparsity : int
-        Atoms per patch for the greedy solvers.
-    lam : float
-        L1 weight of the lasso solvers, relative to each patch's norm.
-    tol : float
-        Relative residual at which greedy solvers stop early.
-    stride : int
-        Patch stride (1 = every position; ``p`` = no overlap).
-    merge : 'median' or 'mean'
-    flat_tol, dark_level : float
-        Closed-form shortcuts (see the module docstring); ``flat_tol=0`` disables flat
-        detection except for exactly flat patches.
-    tile_patches : int
-        Patches per tile (the unit of Dask parallelism); results do not depend on the path.
-    scheduler : None, 'threads', 'sync', 'processes' or a ``dask.distributed`` address
-        ``None`` solves the tiles in-process.
-    batch : int
-        Patches per solver call for untiled operators and keyed batches; the greedy
-        solvers and FISTA also run their GEMMs on batches of this size, the homotopy
-        LASSO on its own smaller chunks (see :func:`lfsim.sparse.lasso`).
-    max_iter : int
-        FISTA iterations.
-    clip : bool
-        Clip negative radiance to 0.
-    """
 
+@dataclass(frozen=True)
+class Reconstructor:
+    """One reconstruction method, configured at construction (its own options only, checked
+    there); :meth:`reconstruct` maps a capture to ``(LightField, report)``.  Subclasses are
+    registered by name in :data:`REGISTRY` (:func:`register`); their field defaults are *the*
+    defaults, for the Python API and the command line alike."""
+
+    dictionary: Dictionary | None = None
+    stride: int = STRIDE
+    clip: bool = True
+    progress: bool = False
+
+    #: does the method need a dictionary (atoms, training moments or a trained prior)?
+    needs_dictionary = False
+    name = ""
+
+    def __post_init__(self):
+        s = self.stride
+        if not isinstance(s, (int, float, np.integer, np.floating)) or int(s) != s or s < 1:
+            raise LfsimError(f"stride must be a positive integer, got {s}")
+        object.__setattr__(self, "stride", int(s))
+        if self.dictionary is not None and not isinstance(self.dictionary, Dictionary):
+            raise LfsimError("reconstruct: expected a Dictionary")
+        if self.needs_dictionary and self.dictionary is None:
+            raise LfsimError(f"reconstruct: method {self.name!r} needs a dictionary ({self.needs_dictionary})")
+
+    def reconstruct(self, capture) -> tuple[LightField, dict]:
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class NoAngle(Reconstructor):
+    """The baseline itself: the mask divided out, copied to every view."""
+
+    name = "no-angle"
+
+    def reconstruct(self, capture):
+        t0 = time.perf_counter()
+        return _finish(capture, self.name, self.stride, no_angle(capture.operator, np.asarray(capture.images, np.float32)),
+                       self.clip, t0)
+
+
+@dataclass(frozen=True)
+class Lmmse(Reconstructor):
+    """The linear MMSE estimate with the dictionary's training moments (:mod:`lfsim.solve.lmmse`)."""
+
+    name = "lmmse"
+    needs_dictionary = "its training moments"
+
+    def reconstruct(self, capture):
+        t0 = time.perf_counter()
+        _check_views(self.dictionary, capture.operator)
+        return _finish(capture, self.name, self.stride, lmmse_reconstruct(capture, self.dictionary, stride=self.stride),
+                       self.clip, t0)
+
+
+@dataclass(frozen=True)
+class ShearedCapture(Reconstructor):
+    """The posterior mean under the sheared Gaussian scale mixture (:mod:`lfsim.solve.sheared`)
+    with a prior made from the capture alone; ``options`` are
+    :func:`~lfsim.solve.sheared.reconstruct_sheared`'s (``moments=True`` takes the
+    dictionary's training moments as one more class)."""
+
+    options: dict = field(default_factory=dict)
+    name = "sheared-capture"
+
+    def __post_init__(self):
+        super().__post_init__()
+        bad = set(self.options) - _SHEARED_OPTIONS
+        if bad:
+            raise LfsimError(f"reconstruct: method {self.name!r} takes no option(s) {', '.join(sorted(bad))}")
+        if self.options.get("moments") is True and (self.dictionary is None or self.dictionary.moments is None):
+            raise LfsimError("reconstruct: moments=True needs a dictionary file with training moments")
+
+    def prior(self):
+        return None
+
+    def reconstruct(self, capture):
+        t0 = time.perf_counter()
+        _check_views(self.dictionary if self.name == "sheared" else None, capture.operator)
+        kw = dict(self.options)
+        if kw.get("moments") is True:
+            kw.update(moments=self.dictionary.second_moments()[0], moments_patch=self.dictionary.p)
+        prior = self.prior()
+        if self.progress:
+            print(f"  sheared Gaussian scale mixture, stride {self.stride}, prior "
+                  f"{'from the capture' if prior is None else 'trained'}"
+                  f"{' + the training moments as a class' if 'moments' in kw else ''}", flush=True)
+        data, info = reconstruct_sheared(capture, prior, stride=self.stride, clip=self.clip, progress=self.progress, **kw)
+        return _finish(capture, self.name, self.stride, data, self.clip, t0, info)
+
+
+@dataclass(frozen=True)
+class Sheared(ShearedCapture):
+    """:class:`ShearedCapture` with the dictionary file's trained sheared prior."""
+
+    name = "sheared"
+    needs_dictionary = "a file with a sheared prior: lfsim learn writes one; 'sheared-capture' needs none"
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.dictionary.sheared is None:
+            raise LfsimError("reconstruct: method 'sheared' needs a dictionary file with a sheared prior "
+                             "(lfsim learn writes one); 'sheared-capture' needs none")
+
+    def prior(self):
+        return self.dictionary.sheared
+
+
+@dataclass(frozen=True)
+class Atoms(Reconstructor):
+    """The paper's method: patchwise sparse coding over light field atoms (module docstring).
+
+    ``solver`` one of :data:`lfsim.sparse.METHODS`; ``sparsity`` atoms per patch (greedy
+    solvers); ``lam`` the L1 weight of the lasso solvers relative to each patch's norm; ``tol``
+    the relative residual at which greedy solvers stop; ``merge`` 'median' or 'mean';
+    ``flat_tol``, ``dark_level`` the closed-form shortcuts (0 disables flat detection except for
+    exactly flat patches); ``tile_patches`` patches per tile (the unit of Dask parallelism);
+    ``scheduler`` None (in-process), 'threads', 'sync', 'processes' or a ``dask.distributed``
+    address -- results do not depend on it; ``batch`` patches per solver call; ``max_iter``
+    FISTA iterations; ``hold_mean`` holds the estimate to the data in the view-mean direction
+    (method ``atoms+mean``)."""
+
+    solver: str = "omp"
+    sparsity: int = 8
+    lam: float | None = None
+    tol: float = 0.0
+    merge: str = "median"
+    flat_tol: float = 1e-4
+    dark_level: float = 0.0
+    tile_patches: int | None = None
+    scheduler: str | None = None
+    batch: int = 1024
+    max_iter: int = 300
+    hold_mean: bool = False
+    name = "atoms"
+    needs_dictionary = "its atoms"
+
+    def __post_init__(self):
+        super().__post_init__()
+        _check_settings(self.solver, self.sparsity, self.lam, self.tol, self.stride, self.merge)
+
+    def reconstruct(self, capture):
+        return _reconstruct_atoms(self, capture)
+
+
+@dataclass(frozen=True)
+class AtomsMean(Atoms):
+    hold_mean: bool = True
+    name = "atoms+mean"
+
+
+#: reconstruction methods by name (see the module docstring); a new method is a
+#: :class:`Reconstructor` subclass and one :func:`register` line
+REGISTRY: dict[str, type] = {}
+
+
+def register(cls: type) -> type:
+    REGISTRY[cls.name] = cls
+    return cls
+
+
+for _cls in (Atoms, AtomsMean, Sheared, ShearedCapture, Lmmse, NoAngle):
+    register(_cls)
+RECONSTRUCTIONS = tuple(REGISTRY)
+#: the best measured default of the Python API, ``lfsim reconstruct`` / ``evaluate`` and the demo
+#: (README, "Parallax")
+DEFAULT_METHOD = "sheared-capture"
+_ATOMS = {f.name: f.default for f in fields(Atoms)}
+#: the defaults, read from the reconstructors (shown by the command line's help)
+DEFAULTS = {"method": DEFAULT_METHOD, "stride": STRIDE, **{k: _ATOMS[k] for k in ("solver", "sparsity", "merge")}}
+
+
+def make_reconstructor(method: str = DEFAULT_METHOD, dictionary: Dictionary | None = None, **options) -> Reconstructor:
+    """The configured reconstructor of ``method`` (:data:`REGISTRY`); options it does not take
+    are refused by name."""
+    if method not in REGISTRY:
+        raise LfsimError(f"reconstruct: unknown method {method!r}; known: {', '.join(RECONSTRUCTIONS)}")
+    cls = REGISTRY[method]
+    names = {f.name for f in fields(cls)}
+    if "options" in names:  # the sheared methods: everything beyond the common fields is theirs
+        common = {f.name for f in fields(Reconstructor)} - {"dictionary"}
+        return cls(dictionary=dictionary, options={k: v for k, v in options.items() if k not in common},
+                   **{k: v for k, v in options.items() if k in common})
+    bad = (set(options) - names) | ({"dictionary"} & set(options))
+    if bad:
+        raise LfsimError(f"reconstruct: method {method!r} takes no option(s) {', '.join(sorted(bad))}")
+    return cls(dictionary=dictionary, **options)
+
+
+def describe_settings(method: str, stride: int, solver: str | None = None, sparsity: int | None = None,
+                      merge: str | None = None, lam: float | None = None) -> str:
+    """The settings a reconstruction used, in words (printed by every command)."""
+    if method.startswith("atoms"):
+        how = f"{solver}" + (f" K = {sparsity}" if solver in GREEDY else f" lam = {lam}") + f", {merge} merge"
+        return f"method {method} ({how}, stride {stride})"
+    return f"method {method} (stride {stride})"
+
+
+def reconstruct(capture, dictionary: Dictionary | None = None, *, method: str = DEFAULT_METHOD, **options):
+    """Reconstruct the light field of a capture with ``method`` (one of :data:`RECONSTRUCTIONS`,
+    default :data:`DEFAULT_METHOD`); returns ``(LightField, report)``.
+
+    ``options`` are the method's own (its :class:`Reconstructor` fields: ``stride``, ``clip``,
+    ``progress`` for all; :class:`Atoms` the sparse-coding settings; :class:`ShearedCapture`
+    those of :func:`lfsim.solve.sheared.reconstruct_sheared`); any other is refused by name.
+    ``dictionary`` holds atoms, training moments and a trained sheared prior, as the method
+    needs (``sheared-capture`` and ``no-angle`` need none)."""
     if not isinstance(capture, Capture):
         raise LfsimError("reconstruct: expected a Capture")
-    if method not in RECONSTRUCTIONS:
-        raise LfsimError(f"reconstruct: unknown method {method!r}; known: {', '.join(RECONSTRUCTIONS)}")
-    if not isinstance(stride, (int, float, np.integer, np.floating)) or int(stride) != stride or stride < 1:
-        raise LfsimError(f"stride must be a positive integer, got {stride}")
-    if method in ("sheared", "sheared-capture", "lmmse", "no-angle"):
-        if dictionary is not None and not isinstance(dictionary, Dictionary):
-            raise LfsimError("reconstruct: expected a Dictionary")
-        if method == "lmmse" and dictionary is None:
-            raise LfsimError("reconstruct: method 'lmmse' needs a dictionary (its training moments)")
-        if scheduler is not None and method.startswith("sheared"):
-            method_kw = {**method_kw, "scheduler": scheduler}
-        return _other_method(capture, dictionary, method, int(stride), progress, clip=clip, **method_kw)
-    if method_kw:
-        raise LfsimError(f"reconstruct: method {method!r} takes no option(s) {', '.join(sorted(method_kw))}")
-    if not isinstance(dictionary, Dictionary):
-        raise LfsimError("reconstruct: expected a Dictionary")
-    _check_settings(solver, sparsity, lam, tol, stride, merge)
+    return make_reconstructor(method, dictionary, **options).reconstruct(capture)
+
+
+def _reconstruct_atoms(cfg: Atoms, capture):
+    """:class:`Atoms`' reconstruction (the module docstring)."""
+    dictionary, solver, sparsity, lam, tol = cfg.dictionary, cfg.solver, cfg.sparsity, cfg.lam, cfg.tol
+    stride, merge, scheduler, batch, tile_patches = cfg.stride, cfg.merge, cfg.scheduler, cfg.batch, cfg.tile_patches
+    progress, clip, method = cfg.progress, cfg.clip, cfg.name
     op = capture.operator
     images = np.asarray(capture.images, np.float32)
     if not np.isfinite(images).all():
@@ -375,7 +500,7 @@ def reconstruct(capture, dictionary: Dictionary | None, solver: str = "omp", spa
     grid = PatchGrid(H, W, p, int(stride))
     D = dictionary.atoms
     pb = _Problem(op.weights, op.period, D, p, grid, solver, int(sparsity), None if lam is None else float(lam),
-                  float(tol), float(flat_tol), float(dark_level), int(batch), int(max_iter), {}, [], [])
+                  float(tol), float(cfg.flat_tol), float(cfg.dark_level), int(batch), int(cfg.max_iter), {}, [], [])
     ny, nx = grid.shape
     if tile_patches is None:  # at most 128k patches per tile, and at least 2 tiles per core for small jobs
         tile_patches = min(131072, max(256, grid.n_patches // (2 * (os.cpu_count() or 1))))
@@ -444,7 +569,7 @@ def reconstruct(capture, dictionary: Dictionary | None, solver: str = "omp", spa
     bad = ~np.isfinite(data)
     if bad.any():  # cannot happen with finite inputs; never let NaN reach an output
         raise LfsimError(f"reconstruct: {int(bad.sum())} non-finite values produced (solver {solver})")
-    if method == "atoms+mean":
+    if cfg.hold_mean:
         data = hold_view_mean(op, images, data)
     if clip:
         np.maximum(data, 0.0, out=data)

@@ -44,10 +44,10 @@ from threadpoolctl import threadpool_limits
 
 from .. import _kernels
 from ..atoms.patches import LightFieldPatches, PatchGrid, SensorPatches, overlap_add
-from ..atoms.sheared import SCALE_UNIT, ShearedPrior, autocovariance, capture_prior, prior_lag, sheared_covariance
+from ..atoms.sheared import SCALE_UNIT, NoTexture, ShearedPrior, autocovariance, capture_prior, prior_lag, sheared_covariance
 from ..errors import LfsimError, check_memory, cpu_threads, small_pages
 from . import tasks
-from .baselines import hold_view_mean, view_mean, view_mean_weights
+from .baselines import hold_view_mean, no_angle, view_mean, view_mean_weights
 from .lmmse import noise_sigma
 
 MODES = ("soft", "map")
@@ -646,10 +646,16 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
     sigma_in, sigma = sigma, sigma / gain
     nvar = photo_noise_var(op, sigma)
     photo = view_mean(op, im)  # the no-angle image: the capture prior's texture, and the decoys'
-    if prior is None:
-        prior = capture_prior(photo[..., 0], views=V, noise_var=nvar)
-    elif adapt > 0:
-        prior = adapt_prior(prior, op, im, adapt, nvar)
+    try:
+        if prior is None:
+            prior = capture_prior(photo[..., 0], views=V, noise_var=nvar)
+        elif adapt > 0:
+            prior = adapt_prior(prior, op, im, adapt, nvar)
+    except NoTexture:  # a flat capture (a white wall, a flat field): the photo is all there is
+        rec = no_angle(op, im) * np.float32(gain)
+        return (np.maximum(rec, 0.0) if clip else rec), {
+            "noise_sigma": sigma_in, "textureless": True, "positions": None, "gflop": 0.0,
+            "time_total_s": time.perf_counter() - t0}
     p = prior.patch
     if p > min(H, W):
         raise LfsimError(f"sheared reconstruction: patch {p} larger than the {W}x{H} sensor")

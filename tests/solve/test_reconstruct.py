@@ -42,7 +42,7 @@ def test_full_rank_multishot_recovers_lightfield_exactly(rng):
     cap = capture(lf, shots=9, tile=5)
     D = analytic_dictionary("dct", (4, 4, 3, 3))
     for solver in ("omp", "ormp"):
-        rec, rep = reconstruct(cap, D, solver=solver, sparsity=144, stride=2, flat_tol=0)
+        rec, rep = reconstruct(cap, D, method="atoms", solver=solver, sparsity=144, stride=2, flat_tol=0)
         assert np.abs(rec.data - lf).max() < 2e-3, solver
         assert rep["shots"] == 9 and rep["channels"] == 3 and rep["solved"] == rep["patches"]
 
@@ -52,7 +52,7 @@ def test_flat_and_dark_patches_are_closed_form(rng):
     lf[:, :, :, 8:] = 0.7  # left half dark, right half flat, a step between
     cap = capture(lf)
     D = analytic_dictionary("dct", (4, 4, 3, 3))
-    rec, rep = reconstruct(cap, D, stride=2)
+    rec, rep = reconstruct(cap, D, method="atoms", stride=2)
     assert rep["dark"] > 0 and rep["flat"] > 0 and rep["solved"] > 0
     assert rep["dark"] + rep["flat"] + rep["solved"] == rep["patches"]
     assert np.abs(rec.data[:, :, :, :4] - 0).max() < 1e-6
@@ -65,9 +65,9 @@ def test_dask_tiles_give_the_in_process_result(rng, solver):
     cap = capture(lf)
     D = analytic_dictionary("dct", (4, 4, 3, 3))
     kw = dict(solver=solver, sparsity=6, lam=0.01, stride=1, tile_patches=100)
-    a, ra = reconstruct(cap, D, **kw)
-    b, rb = reconstruct(cap, D, scheduler="threads", **kw)
-    c, _ = reconstruct(cap, D, scheduler="sync", **kw)
+    a, ra = reconstruct(cap, D, method="atoms", **kw)
+    b, rb = reconstruct(cap, D, method="atoms", scheduler="threads", **kw)
+    c, _ = reconstruct(cap, D, method="atoms", scheduler="sync", **kw)
     assert ra["tiles"] > 1 and rb["scheduler"] == "threads"
     assert np.array_equal(a.data, b.data) and np.array_equal(a.data, c.data)
 
@@ -79,10 +79,10 @@ def test_distributed_scheduler_gives_the_in_process_result(rng, processes):
     cap = capture(lf)
     D = analytic_dictionary("dct", (4, 4, 3, 3))
     kw = dict(solver="omp", sparsity=6, stride=1, tile_patches=100)
-    a, _ = reconstruct(cap, D, **kw)
+    a, _ = reconstruct(cap, D, method="atoms", **kw)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=processes,
                                   dashboard_address=None) as cluster:
-        b, rb = reconstruct(cap, D, scheduler=cluster.scheduler_address, **kw)
+        b, rb = reconstruct(cap, D, method="atoms", scheduler=cluster.scheduler_address, **kw)
     assert rb["scheduler"] == cluster.scheduler_address and rb["tiles"] > 1
     assert np.array_equal(a.data, b.data)
 
@@ -93,8 +93,8 @@ def test_untiled_operator_equals_tiled_result(rng):
     op = cap.operator
     cap2 = Capture(cap.images, PixelwiseOperator(op.weights, None, "untiled copy"), {})
     D = analytic_dictionary("dct", (4, 4, 3, 3))
-    a, ra = reconstruct(cap, D, sparsity=6, stride=1)
-    b, rb = reconstruct(cap2, D, sparsity=6, stride=1)
+    a, ra = reconstruct(cap, D, method="atoms", sparsity=6, stride=1)
+    b, rb = reconstruct(cap2, D, method="atoms", sparsity=6, stride=1)
     assert ra["distinct_patch_matrices"] < rb["distinct_patch_matrices"] == rb["patches"]
     assert np.allclose(a.data, b.data, atol=1e-4)
 
@@ -103,7 +103,7 @@ def test_untiled_design_reconstructs(rng):
     lf = smooth_lf(rng, V=3, H=16, W=16)
     cap = capture(lf, tile=None)
     assert cap.operator.period is None
-    rec, rep = reconstruct(cap, analytic_dictionary("dct", (6, 6, 3, 3)), sparsity=6, stride=2)
+    rec, rep = reconstruct(cap, analytic_dictionary("dct", (6, 6, 3, 3)), method="atoms", sparsity=6, stride=2)
     # measured RMS error 0.023 (values in [0.1, 0.9])
     assert np.isfinite(rec.data).all() and np.sqrt(np.mean((rec.data - lf) ** 2)) < 0.05
 
@@ -114,7 +114,7 @@ def test_mean_and_median_merges_and_strides(rng):
     D = analytic_dictionary("dct", (6, 6, 3, 3))
     for merge in ("mean", "median"):
         for stride in (1, 3, 6):
-            rec, rep = reconstruct(cap, D, sparsity=6, stride=stride, merge=merge)
+            rec, rep = reconstruct(cap, D, method="atoms", sparsity=6, stride=stride, merge=merge)
             assert rec.data.shape == lf.shape and np.isfinite(rec.data).all()
             assert np.sqrt(np.mean((rec.data - lf) ** 2)) < 0.05  # measured about 0.02
 
@@ -125,7 +125,7 @@ def test_saturated_and_zero_captures_stay_finite(rng):
     D = analytic_dictionary("dct", (4, 4, 3, 3))
     for img in (np.ones(op.oshape + (1,), np.float32), np.zeros(op.oshape + (1,), np.float32)):
         for solver in ("omp", "ormp", "lasso", "fista"):
-            rec, _ = reconstruct(Capture(img, op, {}), D, solver=solver, lam=0.01, sparsity=5, stride=3)
+            rec, _ = reconstruct(Capture(img, op, {}), D, method="atoms", solver=solver, lam=0.01, sparsity=5, stride=3)
             assert np.isfinite(rec.data).all()
 
 
@@ -137,7 +137,7 @@ def test_opaque_mask_region(rng):
     w[..., :6, :6] = 0
     op = PixelwiseOperator(w, None, "blocked")
     cap = Capture(op.forward(lf), op, {})
-    rec, rep = reconstruct(cap, analytic_dictionary("dct", (4, 4, 3, 3)), sparsity=6, stride=2)
+    rec, rep = reconstruct(cap, analytic_dictionary("dct", (4, 4, 3, 3)), method="atoms", sparsity=6, stride=2)
     assert np.isfinite(rec.data).all() and rep["dark"] > 0
 
 
@@ -146,24 +146,24 @@ def test_bad_input_errors(rng):
     cap = capture(lf)
     D = analytic_dictionary("dct", (4, 4, 3, 3))
     with pytest.raises(LfsimError, match="views"):
-        reconstruct(cap, analytic_dictionary("dct", (4, 4, 5, 5)))
+        reconstruct(cap, analytic_dictionary("dct", (4, 4, 5, 5)), method="atoms")
     with pytest.raises(LfsimError, match="unknown solver"):
-        reconstruct(cap, D, solver="nope")
+        reconstruct(cap, D, method="atoms", solver="nope")
     with pytest.raises(LfsimError, match="lam"):
-        reconstruct(cap, D, solver="lasso")
+        reconstruct(cap, D, method="atoms", solver="lasso")
     with pytest.raises(LfsimError, match="stride"):
-        reconstruct(cap, D, stride=0)
+        reconstruct(cap, D, method="atoms", stride=0)
     with pytest.raises(LfsimError, match="merge"):
-        reconstruct(cap, D, merge="max")
+        reconstruct(cap, D, method="atoms", merge="max")
     with pytest.raises(LfsimError, match="larger"):
-        reconstruct(cap, Dictionary(np.eye(13 * 13 * 9, 20, dtype=np.float32), (13, 13, 3, 3)))
+        reconstruct(cap, Dictionary(np.eye(13 * 13 * 9, 20, dtype=np.float32), (13, 13, 3, 3)), method="atoms")
     cap.images[0, 3, 3, 0] = np.nan  # corrupted after loading
     with pytest.raises(LfsimError, match="NaN"):
-        reconstruct(cap, D)
+        reconstruct(cap, D, method="atoms")
     import dask
 
     with dask.config.set({"lfsim.scheduler-timeout": 1}), pytest.raises(LfsimError, match="scheduler"):
-        reconstruct(capture(lf), D, scheduler="tcp://127.0.0.1:1")
+        reconstruct(capture(lf), D, method="atoms", scheduler="tcp://127.0.0.1:1")
 
 
 def test_large_tiled_capture_per_key_batches_equal_untiled_path(rng):
@@ -172,8 +172,8 @@ def test_large_tiled_capture_per_key_batches_equal_untiled_path(rng):
     cap = capture(lf)
     cap2 = Capture(cap.images, PixelwiseOperator(cap.operator.weights, None, "untiled copy"), {})
     D = analytic_dictionary("dct", (4, 4, 3, 3))
-    a, ra = reconstruct(cap, D, sparsity=4, stride=1, merge="mean", tile_patches=10 ** 6)
-    b, _ = reconstruct(cap2, D, sparsity=4, stride=1, merge="mean", tile_patches=10 ** 6)
+    a, ra = reconstruct(cap, D, method="atoms", sparsity=4, stride=1, merge="mean", tile_patches=10 ** 6)
+    b, _ = reconstruct(cap2, D, method="atoms", sparsity=4, stride=1, merge="mean", tile_patches=10 ** 6)
     assert ra["patches"] / ra["distinct_patch_matrices"] >= 256
     assert np.allclose(a.data, b.data, atol=1e-4)
 
@@ -206,7 +206,7 @@ def test_planted_sparse_patches_are_recovered_on_non_square_tiles(rng, design, o
     lf = planted_lf(rng, D)
     cap = capture(lf, design, **over)
     assert cap.operator.period[0] != cap.operator.period[1]
-    rec, rep = reconstruct(cap, D, solver=solver, sparsity=3, stride=4, flat_tol=0)
+    rec, rep = reconstruct(cap, D, method="atoms", solver=solver, sparsity=3, stride=4, flat_tol=0)
     assert rep["distinct_patch_matrices"] == keys  # positions (4i, 4j) modulo the period
     assert np.abs(rec.data - lf).max() < 1e-5
     assert rep["solve"]["residual_mean"] < 1e-5 * np.linalg.norm(cap.images[0, :4, :4])
@@ -218,7 +218,7 @@ def test_full_rank_multishot_exact_on_a_non_square_tile(rng, tile):
     cap = capture(lf, shots=9, tile=tile)
     assert cap.operator.period == tile
     D = analytic_dictionary("dct", (4, 4, 3, 3))
-    rec, rep = reconstruct(cap, D, solver="omp", sparsity=144, stride=2, flat_tol=0)
+    rec, rep = reconstruct(cap, D, method="atoms", solver="omp", sparsity=144, stride=2, flat_tol=0)
     assert np.abs(rec.data - lf).max() < 2e-3
     assert rep["solved"] == rep["patches"]
 
@@ -231,8 +231,8 @@ def test_non_square_tiled_operator_equals_untiled_result(rng, design, over):
     cap = capture(lf, design, **over)
     cap2 = Capture(cap.images, PixelwiseOperator(cap.operator.weights, None, "untiled copy"), {})
     D = analytic_dictionary("dct", (4, 4, 3, 3))
-    a, ra = reconstruct(cap, D, sparsity=5, stride=1)
-    b, _ = reconstruct(cap2, D, sparsity=5, stride=1)
+    a, ra = reconstruct(cap, D, method="atoms", sparsity=5, stride=1)
+    b, _ = reconstruct(cap2, D, method="atoms", sparsity=5, stride=1)
     Py, Px = cap.operator.period
     assert ra["distinct_patch_matrices"] == Py * Px
     assert np.allclose(a.data, b.data, atol=1e-4)
@@ -254,11 +254,11 @@ def test_reconstruction_is_scale_equivariant(rng, solver):
     cap = _near_flat_capture(rng)
     D = analytic_dictionary("dct", (4, 4, 3, 3))
     kw = dict(solver=solver, sparsity=5, lam=0.01, stride=2, tol=1e-3)
-    rec, rep = reconstruct(cap, D, **kw)
+    rec, rep = reconstruct(cap, D, method="atoms", **kw)
     assert rep["flat"] > 0 and rep["solved"] > 0
     for a in (100.0, 0.01):
         scaled = Capture(cap.images * a, cap.operator, {})
-        rec_a, rep_a = reconstruct(scaled, D, **kw)
+        rec_a, rep_a = reconstruct(scaled, D, method="atoms", **kw)
         for k in ("solved", "flat", "dark"):
             assert rep_a[k] == rep[k], (a, k)
         assert np.allclose(rec_a.data, a * rec.data, rtol=1e-3, atol=1e-5 * a)
@@ -277,7 +277,7 @@ def test_residual_statistics_are_the_patch_residuals(rng):
     cap = _near_flat_capture(rng)
     D = analytic_dictionary("dct", (4, 4, 3, 3))
     tol = 0.05
-    rec, rep = reconstruct(cap, D, solver="omp", sparsity=16, tol=tol, stride=2, flat_tol=0)
+    rec, rep = reconstruct(cap, D, method="atoms", solver="omp", sparsity=16, tol=tol, stride=2, flat_tol=0)
     from lfsim.atoms.patches import SensorPatches
     Y = SensorPatches(cap.images.shape[:3], 4, 2).forward(cap.images)  # (N, m, C)
     norms = np.linalg.norm(Y[..., 0], axis=1)
@@ -295,7 +295,7 @@ def test_blocked_pixels_with_noise_give_no_numerical_warnings(rng):
     w[..., :8, :8] = 0
     op = PixelwiseOperator(w, None, "blocked")
     img = op.forward(lf) + np.abs(rng.normal(0, 1e-3, op.oshape + (1,))).astype(np.float32)
-    rec, rep = reconstruct(Capture(img, op, {}), analytic_dictionary("dct", (4, 4, 3, 3)), sparsity=4, stride=4)
+    rec, rep = reconstruct(Capture(img, op, {}), analytic_dictionary("dct", (4, 4, 3, 3)), method="atoms", sparsity=4, stride=4)
     assert np.isfinite(rec.data).all() and rep["dark"] == 0
 
 
@@ -307,7 +307,7 @@ def test_progress_reports_plausible_tile_times(rng, capsys):
     cap = capture(lf, tile=(4, 6))
     D = analytic_dictionary("dct", (4, 4, 3, 3))
     t0 = time.perf_counter()
-    rec, rep = reconstruct(cap, D, sparsity=4, stride=1, tile_patches=10 ** 6, progress=True)
+    rec, rep = reconstruct(cap, D, method="atoms", sparsity=4, stride=1, tile_patches=10 ** 6, progress=True)
     wall = time.perf_counter() - t0
     times = [float(t) for t in re.findall(r"in ([0-9.]+) s", capsys.readouterr().out)]
     assert times and all(0 <= t <= wall for t in times)
@@ -318,7 +318,7 @@ def test_one_atom_per_patch_is_a_valid_sparsity(rng):
     """sparsity=1 (the smallest) is accepted and picks the constant atom for a flat grey."""
     lf = np.full((3, 3, 12, 12, 1), 0.4, np.float32)
     cap = capture(lf, tile=(4, 6))
-    rec, rep = reconstruct(cap, analytic_dictionary("dct", (4, 4, 3, 3)), sparsity=1, stride=2, flat_tol=0)
+    rec, rep = reconstruct(cap, analytic_dictionary("dct", (4, 4, 3, 3)), method="atoms", sparsity=1, stride=2, flat_tol=0)
     assert rep["solved"] == rep["patches"] and np.abs(rec.data - 0.4).max() < 1e-5
 
 
@@ -327,7 +327,7 @@ def test_zero_flat_tol_still_takes_exactly_flat_patches():
     capture (weight one per ray) of a constant light field is ``y = c * Phi 1`` exactly."""
     lf = np.full((3, 3, 12, 12, 1), 0.5, np.float32)
     cap = capture(lf, "lenslet")
-    rec, rep = reconstruct(cap, analytic_dictionary("dct", (4, 4, 3, 3)), sparsity=3, stride=2, flat_tol=0)
+    rec, rep = reconstruct(cap, analytic_dictionary("dct", (4, 4, 3, 3)), method="atoms", sparsity=3, stride=2, flat_tol=0)
     assert rep["flat"] == rep["patches"] and np.array_equal(rec.data, lf)
 
 
@@ -338,7 +338,7 @@ def test_flat_value_does_not_depend_on_the_transmission(rng, design, over):
     lf = np.full((3, 3, 12, 12, 1), 0.5, np.float32)
     cap = capture(lf, design, **over)
     assert np.linalg.norm(cap.operator.weights.sum(axis=(1, 2))[0, :4, :4]) < 1  # |Phi 1| of a patch
-    rec, rep = reconstruct(cap, analytic_dictionary("dct", (4, 4, 3, 3)), sparsity=3, stride=2)
+    rec, rep = reconstruct(cap, analytic_dictionary("dct", (4, 4, 3, 3)), method="atoms", sparsity=3, stride=2)
     assert rep["flat"] == rep["patches"]
     assert np.abs(rec.data - 0.5).max() < 1e-4
 

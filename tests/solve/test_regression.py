@@ -25,7 +25,7 @@ def test_rendered_cards_random_mask_dct_floor():
     lf = render.render_lightfield("cards", views=5, size=(64, 64), spp=16)
     cap = simulate_capture(lf, get_design("random"), SensorModel(), seed=0)
     D = analytic_dictionary("dct", (7, 7, 5, 5))
-    rec, rep = reconstruct(cap, D, solver="omp", sparsity=8, stride=2)
+    rec, rep = reconstruct(cap, D, method="atoms", solver="omp", sparsity=8, stride=2)
     psnr = _score(lf, rec, 7)
     assert psnr > 15.0, psnr  # measured 16.74 dB
     assert rep["patches"] == 3 * 30 * 30
@@ -40,7 +40,7 @@ def test_real_lightfield_crop_floor(shared_lf_dir):
     lf = LightField(lf.data[:, :, 32:96, 32:96], lf.geometry)
     cap = simulate_capture(lf, get_design("random"), SensorModel(), seed=0)
     D = analytic_dictionary("dct", (7, 7, 5, 5))
-    rec, _ = reconstruct(cap, D, solver="omp", sparsity=8, stride=2)
+    rec, _ = reconstruct(cap, D, method="atoms", solver="omp", sparsity=8, stride=2)
     psnr = _score(lf, rec, 7)
     assert psnr > 24.5, psnr  # measured 26.36 dB
 
@@ -71,7 +71,7 @@ def test_rendered_cards_learned_dictionary_floor():
 
     lf = render.render_lightfield("cards", views=5, size=(64, 64), spp=16)
     cap = simulate_capture(lf, get_design("random"), SensorModel(), seed=0)
-    rec, _ = reconstruct(cap, demo_dictionary(verbose=False), solver="omp", sparsity=8, stride=2)
+    rec, _ = reconstruct(cap, demo_dictionary(verbose=False), method="atoms", solver="omp", sparsity=8, stride=2)
     psnr = _score(lf, rec, 7)
     assert psnr > 23.0, psnr  # measured 24.93 dB (the 4D DCT gives 16.7 dB on the same capture)
 

@@ -214,9 +214,9 @@ def test_unclipped_atoms_reconstruction_may_undershoot(rng):
 
     lf = rng.uniform(0, 0.05, (3, 3, 12, 12, 1)).astype(np.float32)
     op = get_design("random").build(lf.shape[:4])
-    r, _ = reconstruct(Capture(op.forward(lf), op, {}), analytic_dictionary("dct", (4, 4, 3, 3)), sparsity=4,
+    r, _ = reconstruct(Capture(op.forward(lf), op, {}), analytic_dictionary("dct", (4, 4, 3, 3)), method="atoms", sparsity=4,
                        clip=False)
-    c, _ = reconstruct(Capture(op.forward(lf), op, {}), analytic_dictionary("dct", (4, 4, 3, 3)), sparsity=4)
+    c, _ = reconstruct(Capture(op.forward(lf), op, {}), analytic_dictionary("dct", (4, 4, 3, 3)), method="atoms", sparsity=4)
     assert r.data.min() < 0 <= c.data.min()
     assert np.array_equal(np.maximum(r.data, 0), c.data)
 
