@@ -46,6 +46,7 @@ from .. import _kernels
 from ..atoms.patches import LightFieldPatches, PatchGrid, SensorPatches, overlap_add
 from ..atoms.sheared import SCALE_UNIT, NoTexture, ShearedPrior, autocovariance, capture_prior, prior_lag, sheared_covariance
 from ..errors import LfsimError, check_memory, cpu_threads, small_pages
+from ..optics.pixelwise import PixelwiseOperator
 from . import tasks
 from .baselines import hold_view_mean, no_angle, view_mean, view_mean_weights
 from .lmmse import noise_sigma
@@ -635,6 +636,14 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
         raise LfsimError(f"sheared reconstruction needs a per-pixel operator; {op.name!r} has no weights")
     dtype = GEMM_DTYPE if precision == "single" else np.float64
     im = np.asarray(capture.images, np.float32)
+    # an operator in far-off units (transmission 1e-20 or 1e20) is brought to unit transmission
+    # and the radiance scaled back at the end: the products then carry it in float32
+    tau = op.tau()
+    if not (np.isfinite(tau) and tau > 0):
+        raise LfsimError(f"sheared reconstruction: the operator transmits no light (mean transmission {tau:g})")
+    units = tau if not 1e-3 <= tau <= 1e3 else 1.0
+    if units != 1.0:
+        op = PixelwiseOperator(op.weights / np.float32(units), op.period, op.name)
     S, V, U, H, W = op.weights.shape
     C = im.shape[-1]
     sigma = noise_sigma(capture) if noise is None else float(noise)
@@ -652,7 +661,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
         elif adapt > 0:
             prior = adapt_prior(prior, op, im, adapt, nvar)
     except NoTexture:  # a flat capture (a white wall, a flat field): the photo is all there is
-        rec = no_angle(op, im) * np.float32(gain)
+        rec = no_angle(op, im) * np.float32(gain / units)
         return (np.maximum(rec, 0.0) if clip else rec), {
             "noise_sigma": sigma_in, "textureless": True, "positions": None, "gflop": 0.0,
             "time_total_s": time.perf_counter() - t0}
@@ -799,8 +808,8 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
         rec = hold_view_mean(op, im, rec)
     if clip:
         np.maximum(rec, 0.0, out=rec)
-    if gain != 1.0:
-        rec *= np.float32(gain)
+    if gain != 1.0 or units != 1.0:
+        rec *= np.float32(gain / units)
     if not np.isfinite(rec).all():
         raise LfsimError("sheared reconstruction: non-finite values produced")
     t4 = time.perf_counter()

@@ -66,13 +66,13 @@ def test_every_estimator_is_scale_equivariant(rng, k):
     D.sheared = train_sheared_prior([lf[..., 0]], patch=5, fit_size=32)
     big = Capture(cap.images * k, cap.operator, cap.meta)
     op = cap.operator
-    # an operator in other units (weights 1/k, float32 weights carry 1e-12 .. 1e12)
+    # an operator in other units (weights 1/k)
     dim = Capture(cap.images, PixelwiseOperator(op.weights / np.float32(k), op.period, op.name), cap.meta)
     for method in RECONSTRUCTIONS:
         kw = {"sparsity": 4} if method.startswith("atoms") else {}
         a, _ = reconstruct(cap, D, method=method, stride=3, **kw)
         peak = float(np.abs(a.data).max())
-        for other in (big, dim) if 1 <= k <= 1e12 else (big,):
+        for other in (big, dim):
             b, _ = reconstruct(other, D, method=method, stride=3, **kw)
             err = float(np.abs(b.data.astype(np.float64) / k - a.data).max()) / peak
             assert err < 1e-3, (method, k, err)
