@@ -31,7 +31,7 @@ from lfsim.capture import simulate_capture
 from lfsim.data import DATASETS, available
 from lfsim.lightfield import LightField
 from lfsim.optics import get_design
-from lfsim.output import write_json
+from lfsim.output import check, write_json
 from lfsim.pipeline import score
 from lfsim.sensor import SensorModel
 from lfsim.solve import reconstruct
@@ -118,6 +118,8 @@ def main(argv=None) -> int:
     ap.add_argument("--json", help="write every number here")
     ap.add_argument("--force", action="store_true", help="replace an existing --json file")
     a = ap.parse_args(argv)
+    if a.json:  # the output rule before any work (the file is rewritten after every light field)
+        check(a.json, force=a.force, kind="json")
     names = [n for n, ok in available().items() if ok and n in DATASETS]
     methods = [m for m in METHODS if not (a.no_atoms and m.startswith("atoms"))]
     results = {"protocol": {"design": "random, s = 0.5", "noise": 0.002, "border": BORDER, "stride": 2,

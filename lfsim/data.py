@@ -8,9 +8,11 @@ neither exists, and everything that needs real data then says so (or renders ins
 from __future__ import annotations
 
 import os
+import zipfile
 from pathlib import Path
+
 from ._paths import cache_root
-from .errors import LfsimError
+from .errors import LfsimError, _gib, check_memory
 
 _REPO = Path(__file__).resolve().parent.parent
 
@@ -157,11 +159,15 @@ def regular_file(path, what: str | None = None) -> str:
     return p
 
 
-def open_npz(path, what: str = "npz"):
+def open_npz(path, what: str = "npz", limit: int | None = None):
     """``numpy.load`` of an ``.npz`` archive that must be one: a regular file (:func:`regular_file`)
     that starts with a zip header -- anything else (a text file, a bare ``.npy``) is a one-line
     :class:`LfsimError` naming what was found, never numpy's guess that it is pickled data.
-    Pickles are never loaded; an entry that would need one fails when it is read."""
+    Pickles are never loaded; an entry that would need one fails when it is read.
+
+    Before anything is inflated, every member's declared size is checked (:func:`check_npz_sizes`):
+    a small compressed file whose members would inflate beyond the memory available (or beyond
+    ``limit`` bytes, when the caller knows what the file may hold) is refused by name."""
     import numpy as np
 
     p = regular_file(path)
@@ -175,10 +181,58 @@ def open_npz(path, what: str = "npz"):
         found = ("a single .npy array" if head == b"\x93NUMPY" else "an empty file" if not head
                  else "text" if all(32 <= c < 127 or c in (9, 10, 13) for c in head) else "not a zip archive")
         raise LfsimError(f"{p}: not {art} {what} file (an .npz zip archive); found {found}")
+    check_npz_sizes(p, what, limit)
     try:
         return np.load(p, allow_pickle=False)
     except Exception as e:
         raise LfsimError(f"{p}: not {art} {what} file (a damaged archive: {type(e).__name__}: {e})") from None
+
+
+def check_npz_sizes(p: str, what: str = "npz", limit: int | None = None) -> None:
+    """Refuse an ``.npz`` archive before any member is inflated when a member's declared
+    uncompressed size (the zip directory's ``file_size``, which bounds what the reader will
+    inflate), or the array its ``.npy`` header announces, exceeds ``limit`` bytes (when given), or
+    when all members together would not fit in memory (:func:`lfsim.errors.check_memory`); a
+    header that claims more data than its member holds is refused too.  Only the few bytes of
+    each ``.npy`` header are inflated."""
+
+    import numpy as np
+    from numpy.lib import format as npf
+
+    art = "an" if what[:1].lower() in "aeiou" else "a"
+    try:
+        zf = zipfile.ZipFile(p)
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
+        raise LfsimError(f"{p}: not {art} {what} file (a damaged archive: {type(e).__name__}: {e})") from None
+    total, biggest = 0, None
+    with zf:
+        for info in zf.infolist():
+            name, size = info.filename, int(info.file_size)
+            claimed = size
+            if name.endswith(".npy") and size:
+                try:
+                    with zf.open(info) as f:
+                        version = npf.read_magic(f)
+                        read = npf.read_array_header_1_0 if version == (1, 0) else npf.read_array_header_2_0
+                        shape, _, dtype = read(f)
+                        head = f.tell()
+                except Exception as e:
+                    raise LfsimError(f"{p}: member {name!r} is not a readable .npy array "
+                                     f"({type(e).__name__}: {e})") from None
+                if not dtype.hasobject:
+                    claimed = int(np.prod(shape, dtype=object)) * dtype.itemsize
+                    if claimed > size - head:
+                        raise LfsimError(f"{p}: member {name!r} says it holds a {dtype} array of shape "
+                                         f"{tuple(shape)} ({_gib(claimed)}), but holds only {size - head} bytes")
+            if limit is not None and max(size, claimed) > limit:
+                raise LfsimError(f"{p}: member {name!r} inflates to {_gib(size)} ({_gib(info.compress_size)} in "
+                                 f"the file), more than the {_gib(limit)} {art} {what} file of this kind may hold")
+            total += size
+            if biggest is None or size > biggest.file_size:
+                biggest = info
+    if biggest is not None:
+        check_memory(total, f"{p}: reading member {biggest.filename!r}, which inflates to "
+                            f"{_gib(biggest.file_size)} ({_gib(biggest.compress_size)} in the file),")
 
 
 def json_default(o):

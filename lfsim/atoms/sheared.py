@@ -62,6 +62,29 @@ def default_scales(count: int = 21) -> np.ndarray:
     return np.geomspace(1e-5, 1.0, int(count))
 
 
+#: the most negative eigenvalue (relative to ``R[L, L] = 1``) rounding may leave in a window's covariance
+PSD_TOL = 1e-6
+
+
+def window_min_eigenvalue(R: np.ndarray, patch: int) -> tuple[float, int]:
+    """Smallest eigenvalue of the (w w) x (w w) covariance ``C[(y, x), (y', x')] = R[y - y', x - x']``
+    of a ``w x w`` window of one view (``w = min(patch, L + 1)``), and ``w``.
+
+    A true autocovariance gives a positive semi-definite matrix for every window whose lags it
+    covers (every finite section of a positive-definite sequence is one).  A non-negative
+    Fourier transform of the (2L+1)^2 lag window is *not* the test: the estimates of
+    :func:`autocovariance` are exact autocovariances truncated to ``|lag| <= L``, and the
+    truncation alone leaves negative lobes of 5-25 % of the peak in that transform (which is
+    why :func:`_spectrum` clips it)."""
+    L = (R.shape[0] - 1) // 2
+    w = int(min(patch, L + 1))
+    i = np.arange(w)
+    dy = i[:, None, None, None] - i[None, None, :, None]
+    dx = i[None, :, None, None] - i[None, None, None, :]
+    C = R[L + dy, L + dx].reshape(w * w, w * w)
+    return float(np.linalg.eigvalsh(0.5 * (C + C.T))[0]), w
+
+
 @dataclass
 class ShearedPrior:
     """Statistics of the sheared Gaussian scale mixture (see the module docstring).
@@ -108,6 +131,10 @@ class ShearedPrior:
         if int(self.patch) != self.patch or self.patch < 2:
             raise LfsimError(f"sheared prior: patch must be an integer >= 2, got {self.patch}")
         self.patch = int(self.patch)
+        lam, w = window_min_eigenvalue(self.R, self.patch)
+        if lam < -PSD_TOL:
+            raise LfsimError(f"sheared prior: R is not an autocovariance (not positive semi-definite: the covariance "
+                             f"of a {w}x{w} window built from it has eigenvalue {lam:.4g} < 0)")
         if not (np.isfinite(self.rho) and self.rho >= 0):
             raise LfsimError(f"sheared prior: rho must be finite and >= 0, got {self.rho}")
         if self.log_prior is not None:
@@ -141,7 +168,11 @@ class ShearedPrior:
         lp = z[prefix + "log_prior"] if prefix + "log_prior" in z else None
         meta = {k: v for k, v in header.items() if k not in ("patch", "rho")}
         meta.setdefault("scale_unit", "absolute")  # a file written before the scales were relative
-        return cls(z[prefix + "R"], int(header["patch"]), z[prefix + "disparities"], z[prefix + "scales"],
+        patch = header.get("patch")
+        if isinstance(patch, bool) or not (isinstance(patch, int) or (isinstance(patch, float) and patch.is_integer())) \
+                or patch < 2:
+            raise LfsimError(f"sheared prior: the header's patch must be an integer >= 2, got {patch!r}")
+        return cls(z[prefix + "R"], int(patch), z[prefix + "disparities"], z[prefix + "scales"],
                    float(header["rho"]), lp, meta)
 
 

@@ -18,7 +18,7 @@ from ..io import load_lightfield  # noqa: F401  (re-exported for the studies)
 from ..metrics import luma
 from ..data import shared_lightfield
 from .bases import ANALYTIC, dct4, haar4, pca_basis
-from .coreset import StreamingCoreset
+from .coreset import StreamingCoreset, coreset
 from .dictionary import Dictionary
 from .learn import DictionaryLearner
 from .sheared import train_sheared_prior
@@ -42,6 +42,29 @@ def random_patches(data: np.ndarray, p: int, count: int, rng: np.random.Generato
     t = a[:, :, ys[:, None, None] + ar[None, :, None], xs[:, None, None] + ar[None, None, :], cs[:, None, None]]
     # adjacent advanced indices stay in place: t is (V, U, count, p, p)
     return np.ascontiguousarray(t.transpose(2, 3, 4, 0, 1)).reshape(count, -1)
+
+
+def patch_positions(lightfields, p: int) -> int:
+    """How many distinct ``p x p`` patches (positions times colour channels) the light fields hold."""
+    n = 0
+    for lf in lightfields:
+        shape = np.shape(getattr(lf, "data", lf))
+        H, W, C = shape[2], shape[3], (shape[4] if len(shape) == 5 else 1)
+        n += max(H - p + 1, 0) * max(W - p + 1, 0) * C
+    return n
+
+
+def all_patches(lightfields, p: int) -> np.ndarray:
+    """Every 4D patch (N, p*p*V*U) of the light fields: each position and colour channel once,
+    in the row layout of :func:`random_patches`."""
+    out = []
+    for lf in lightfields:
+        a = np.asarray(getattr(lf, "data", lf), np.float32)
+        if a.ndim == 4:
+            a = a[..., None]
+        w = np.lib.stride_tricks.sliding_window_view(a, (p, p), axis=(2, 3))  # (V, U, H', W', C, p, p)
+        out.append(np.ascontiguousarray(w.transpose(2, 3, 4, 5, 6, 0, 1)).reshape(-1, p * p * a.shape[0] * a.shape[1]))
+    return np.concatenate(out)
 
 
 def moments_factor(X: np.ndarray, energy: float = 0.9999, max_rank: int = 512) -> np.ndarray:
@@ -91,8 +114,9 @@ DEMO_SETTINGS = {"patch": 7, "views": 5, "atoms": 1225, "sparsity": 8, "random":
                  "epochs": 4, "seed": 0}
 
 
-def _check_settings(lfs, patch, atoms, coreset, n_random, sparsity, epochs) -> None:
-    """Every setting against the data and a memory estimate, before the first patch is drawn."""
+def _check_settings(lfs, patch, atoms, coreset, n_random, sparsity, epochs) -> int:
+    """Every setting against the data and a memory estimate, before the first patch is drawn;
+    returns the number of distinct patches the light fields hold (:func:`patch_positions`)."""
     for name, v in (("patch", patch), ("atoms", atoms), ("coreset", coreset), ("random patches", n_random),
                     ("sparsity", sparsity), ("epochs", epochs)):
         require(isinstance(v, (int, np.integer)) and v >= 1, f"training: {name} must be a positive integer, got {v!r}")
@@ -108,8 +132,13 @@ def _check_settings(lfs, patch, atoms, coreset, n_random, sparsity, epochs) -> N
     kept = min(coreset, n_random)
     require(atoms <= kept, f"training: {atoms} atoms from {kept} training patches; an atom needs patches to be "
                            f"learned from (raise --coreset/--random or lower --atoms)")
-    check_memory(4.0 * n * (kept + min(n_random, 20000) + 3 * atoms) + 8.0 * atoms * atoms,
-                 f"learning {atoms} atoms of {patch}x{patch}x{V}x{U} from {kept} patches")
+    positions = patch_positions(lfs, patch)
+    check_memory(4.0 * n * (min(kept, positions) + min(n_random, 20000) + 3 * atoms) + 8.0 * atoms * atoms,
+                 f"learning {atoms} atoms of {patch}x{patch}x{V}x{U} from {min(kept, positions)} patches")
+    require(atoms <= positions, f"training: {atoms} atoms from {positions} training patches (every {patch} px patch "
+                                f"the training light fields hold); an atom needs patches to be learned from "
+                                f"(lower --atoms, or give more or larger light fields)")
+    return positions
 
 
 def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000, coreset_size: int = 50_000,
@@ -137,11 +166,21 @@ def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000
         if lf.shape[:2] != (V, U):
             raise LfsimError(f"training: light fields have different view grids {lf.shape[:2]} and {(V, U)}")
     nr = random_count if random_count is not None else 20 * coreset_size
-    _check_settings(lfs, patch, atoms, coreset_size, nr, sparsity, epochs)
+    positions = _check_settings(lfs, patch, atoms, coreset_size, nr, sparsity, epochs)
     t0 = time.perf_counter()
-    X = training_patches(lfs, patch, nr, coreset_size, rng)
+    if coreset_size >= positions:
+        # random draws (with replacement) could only repeat patches: the coreset is every patch, once each
+        if verbose:
+            print(f"note: the coreset ({coreset_size}) is not smaller than the {positions} patch positions of the "
+                  f"training light field(s) ({patch} px patches); training on all {positions} of them "
+                  f"(lower --coreset, or give more or larger light fields)", flush=True)
+        X = coreset(all_patches(lfs, patch), positions)
+        source = f"all {positions} positions"
+    else:
+        X = training_patches(lfs, patch, nr, coreset_size, rng)
+        source = f"coreset of {nr} random"
     if verbose:
-        print(f"training set: {len(X)} patches of {patch}x{patch}x{V}x{U} (coreset of {nr} random) "
+        print(f"training set: {len(X)} patches of {patch}x{patch}x{V}x{U} ({source}) "
               f"in {time.perf_counter() - t0:.1f} s", flush=True)
 
     # start from the 4D DCT (plus training patches beyond n atoms): the sweeps only improve on it
@@ -149,7 +188,7 @@ def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000
                             init=dct4((patch, patch, V, U)) if init == "dct" else None, verbose=verbose).fit(X)
     meta = {"kind": "learned", "sources": names,
             "learner": {"algorithm": "approximate K-SVD + batched OMP", "init": init, "sparsity": sparsity, "epochs": epochs,
-                        "random_patches": nr, "coreset": len(X), "seed": seed},
+                        "random_patches": nr if coreset_size < positions else 0, "coreset": len(X), "seed": seed},
             "train_error": est.error_[-1] if est.error_ else None, "learn_time_s": time.perf_counter() - t0,
             "scales": [scale if scale is not None else 1.0], "moments": "random patches"}
     sh = None

@@ -98,7 +98,8 @@ def add_design_args(p, required: bool = True) -> None:
                    metavar="NAME", help="camera design: " + ", ".join(names)
                    + ("" if required else " (default: %(default)s)") + "; `lfsim designs` describes them")
     p.add_argument("--mask", help="mask.npz with a 'tile' (from lfsim optimise-mask; designs optimised/custom)")
-    p.add_argument("--shots", type=SHOTS, default=1, help="coded shots (default: %(default)s)")
+    p.add_argument("--shots", type=SHOTS, default=None,  # None: not given (a mask file's own count, else 1)
+                   help="coded shots (default: 1, or as many as the --mask file holds)")
     p.add_argument("--shear", type=FRACTION, help="mask shear s = d_l / d_a (default: the design's own)")
     p.add_argument("--tile", type=TILE, help="mask tile side in mask pixels (default: the design's own)")
     p.add_argument("--tau", type=TRANSMISSION, help="transmission of random patterns (default: the design's own)")
@@ -120,8 +121,9 @@ def design_from_args(a):
         if "tiles" in z and len(z["tiles"]) > 1:  # one tile per shot (jointly optimised)
             from ..optics.designs import MaskPerShot
 
-            if a.shots not in (1, len(z["tiles"])):
-                raise LfsimError(f"{a.mask}: holds {len(z['tiles'])} tiles, one per shot; --shots is {a.shots}")
+            if a.shots is not None and a.shots != len(z["tiles"]):
+                raise LfsimError(f"{a.mask}: holds {len(z['tiles'])} tiles, one per shot; --shots is {a.shots} "
+                                 f"(drop --shots, or give --shots {len(z['tiles'])})")
             if a.tile is not None or a.tau is not None:
                 raise LfsimError(f"{a.mask}: the tiles and their transmission come from the file; drop --tile/--tau")
             tiles = check_array(z["tiles"], f"{a.mask}: tiles", ndim=3, lo=0.0, hi=1.0)
@@ -132,15 +134,16 @@ def design_from_args(a):
         if aps is not None:   # a coded aperture, or a dual layer (tile + aperture codes)
             if a.tile is not None or a.tau is not None:
                 raise LfsimError(f"{a.mask}: the codes and their transmission come from the file; drop --tile/--tau")
-            if a.shots != len(aps):
-                raise LfsimError(f"{a.mask}: holds codes for {len(aps)} shot(s), --shots is {a.shots}")
+            if a.shots is not None and a.shots != len(aps):
+                raise LfsimError(f"{a.mask}: holds codes for {len(aps)} shot(s), --shots is {a.shots} "
+                                 f"(drop --shots, or give --shots {len(aps)})")
             if tile is None:
                 return CodedAperture(codes=aps.tolist(), shots=len(aps))
             kw = {} if a.shear is None else {"shear": a.shear}
             return DualLayer(pattern="custom", custom=tile.tolist(), aperture_codes=aps.tolist(), shots=len(aps), **kw)
     if a.design == "open" and a.shear is not None:
         raise LfsimError("design 'open' has no mask, so no shear to set")
-    over = {"shots": a.shots, "seed": a.seed}
+    over = {"shots": 1 if a.shots is None else a.shots, "seed": a.seed}
     if a.shear is not None:
         over["shear"] = a.shear
     if a.tile is not None:

@@ -59,6 +59,17 @@ def check_operator_weights(path: str, w, per) -> np.ndarray:
     return w
 
 
+def _operator_limit(meta: dict) -> int | None:
+    """The most bytes an operator member may inflate to for the capture the manifest describes
+    (``shots`` x the light field's V*U*H*W weights of 8 bytes each, plus a header); ``None`` when
+    the manifest does not say (its own checks then name what is wrong)."""
+    shots, shape = meta.get("shots"), meta.get("lf_shape")
+    ok = lambda v: isinstance(v, int) and not isinstance(v, bool) and v > 0  # noqa: E731
+    if not (ok(shots) and isinstance(shape, list) and len(shape) in (4, 5) and all(ok(v) for v in shape)):
+        return None
+    return shots * int(np.prod(shape[:4], dtype=object)) * 8 + 4096
+
+
 @dataclass
 class Capture:
     """Sensor images (S, H, W, C) and their forward model."""
@@ -121,7 +132,7 @@ class Capture:
             regular_file(p)
         meta = read_json(jpath)
         try:
-            z = open_npz(opath, "operator")
+            z = open_npz(opath, "operator", limit=_operator_limit(meta))
             w, per, name = z["weights"], z["period"], str(z["name"])
         except LfsimError:
             raise

@@ -16,7 +16,7 @@ import os
 
 import numpy as np
 
-from ..data import cache_dir
+from ..data import cache_dir, open_npz
 from ..output import write_file
 import lfsim as _lfsim  # the version is read when a key is made
 
@@ -67,8 +67,8 @@ def save_array(dest: str, arr: np.ndarray, meta: dict) -> None:
 
 
 def load_array(src: str) -> tuple[np.ndarray, dict] | None:
-    try:
-        with np.load(src) as z:
+    try:  # an unreadable entry, or one that would inflate beyond memory (LfsimError), is computed again
+        with open_npz(src, "cache") as z:
             return z["data"], json.loads(str(z["meta"]))
     except (OSError, ValueError, KeyError):
         return None

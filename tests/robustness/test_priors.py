@@ -160,3 +160,40 @@ def test_sheared_many_shots_is_refused_up_front_with_its_cost():
     with pytest.raises(LfsimError, match=r"TFLOP .*64 shot\(s\) make 3136 x 3136"):
         reconstruct(cap, None, method="sheared-capture", stride=2)
     assert time.perf_counter() - t < 30
+
+
+def test_an_autocovariance_that_is_not_positive_semidefinite_is_refused(rng):
+    """R negated off the centre keeps R[L, L] = 1 and |R| <= 1 but is no autocovariance: the
+    covariance of a patch window built from it has negative eigenvalues.  (The Fourier transform
+    of the lag window is not the test: the estimates the code makes are truncated
+    autocovariances, whose window transform dips 5-25 % below zero, so it would refuse them.)"""
+    from scipy.ndimage import gaussian_filter
+
+    from lfsim.atoms.sheared import window_min_eigenvalue
+
+    texture = gaussian_filter(rng.standard_normal((80, 80)), 2.0)
+    pr = ShearedPrior(autocovariance(texture, 20, 5.0), 5, [0.0], [1e-3], 0.05)
+    S = np.real(np.fft.fft2(np.fft.ifftshift(pr.R)))
+    assert S.min() < -1e-3 * S.max() and window_min_eigenvalue(pr.R, 5)[0] >= -1e-9  # a sound prior
+    L = pr.lag
+    bad = -pr.R
+    bad[L, L] = 1.0
+    with pytest.raises(LfsimError, match=r"R is not an autocovariance \(not positive semi-definite: the "
+                                         r"covariance of a 5x5 window built from it has eigenvalue -"):
+        pr.replace(R=bad)
+
+
+def test_a_fractional_patch_in_a_stored_prior_is_refused(rng, tmp_path):
+    R = autocovariance(rng.standard_normal((40, 40)), 10, 5.0)
+    pr = ShearedPrior(R, 5, [0.0], [1e-3], 0.05)
+    D = Dictionary(dct4(SHAPE), SHAPE, {"kind": "dct"}, sheared=pr)
+    D.save(str(tmp_path / "d.npz"))
+    assert Dictionary.load(str(tmp_path / "d.npz")).sheared.patch == 5
+    z = dict(np.load(tmp_path / "d.npz"))
+    h = json.loads(str(z["header"]))
+    for patch in (5.5, "5", None):
+        h["sheared_prior"]["patch"] = patch
+        np.savez(tmp_path / "bad.npz", **{**z, "header": np.array(json.dumps(h))})
+        with pytest.raises(LfsimError, match=rf"bad.npz: sheared prior: the header's patch must be an integer >= 2, "
+                                             rf"got {patch!r}"):
+            Dictionary.load(str(tmp_path / "bad.npz"))
