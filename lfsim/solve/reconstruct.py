@@ -39,7 +39,6 @@ overlapping estimates are merged by the median (the paper's choice) or the mean.
 
 from __future__ import annotations
 
-import inspect
 import math
 import os
 import time
@@ -59,7 +58,7 @@ from ..io.capture import Capture
 from ..lightfield import Geometry, LightField
 from .baselines import hold_view_mean, no_angle
 from .lmmse import lmmse_reconstruct
-from .sheared import reconstruct_sheared
+from .sheared import SETTINGS, ShearedSettings, reconstruct_sheared
 from .tasks import compute
 
 MERGES = ("median", "mean")
@@ -231,10 +230,9 @@ def _check_settings(solver, sparsity, lam, tol, stride, merge):
 
 #: patch stride of every method unless set (the one default all methods share)
 STRIDE = 2
-#: sheared-capture's own options are those of :func:`lfsim.solve.sheared.reconstruct_sheared`
-#: beyond the capture, the prior and the settings every method has
-_SHEARED_OPTIONS = frozenset(inspect.signature(reconstruct_sheared).parameters) - {"capture", "prior", "stride", "clip",
-                                                                                     "progress"}
+#: the sheared methods' own options: :class:`lfsim.solve.sheared.ShearedSettings` beyond the
+#: settings every method has
+_SHEARED_OPTIONS = SETTINGS - {"stride", "clip", "progress"}
 
 
 def _finish(capture, method: str, stride: int, data: np.ndarray, clip: bool, t0: float, info: dict | None = None):
@@ -328,6 +326,7 @@ class ShearedCapture(Reconstructor):
     dictionary's training moments as one more class)."""
 
     options: dict = field(default_factory=dict)
+    settings: ShearedSettings | None = field(default=None, init=False, repr=False, compare=False)  # from options
     name = "sheared-capture"
 
     def __post_init__(self):
@@ -335,8 +334,13 @@ class ShearedCapture(Reconstructor):
         bad = set(self.options) - _SHEARED_OPTIONS
         if bad:
             raise LfsimError(f"reconstruct: method {self.name!r} takes no option(s) {', '.join(sorted(bad))}")
-        if self.options.get("moments") is True and (self.dictionary is None or self.dictionary.moments is None):
-            raise LfsimError("reconstruct: moments=True needs a dictionary file with training moments")
+        opts = dict(self.options)
+        if opts.get("moments") is True:  # the dictionary's training moments as one more class (opt-in)
+            if self.dictionary is None or self.dictionary.moments is None:
+                raise LfsimError("reconstruct: moments=True needs a dictionary file with training moments")
+            opts.update(moments=self.dictionary.second_moments()[0], moments_patch=self.dictionary.p)
+        object.__setattr__(self, "settings", ShearedSettings(stride=self.stride, clip=self.clip,
+                                                             progress=self.progress, **opts))  # checked here
 
     def prior(self):
         return None
@@ -344,15 +348,12 @@ class ShearedCapture(Reconstructor):
     def reconstruct(self, capture):
         t0 = time.perf_counter()
         _check_views(self.dictionary if self.name == "sheared" else None, capture.operator)
-        kw = dict(self.options)
-        if kw.get("moments") is True:
-            kw.update(moments=self.dictionary.second_moments()[0], moments_patch=self.dictionary.p)
         prior = self.prior()
         if self.progress:
             print(f"  sheared Gaussian scale mixture, stride {self.stride}, prior "
                   f"{'from the capture' if prior is None else 'trained'}"
-                  f"{' + the training moments as a class' if 'moments' in kw else ''}", flush=True)
-        data, info = reconstruct_sheared(capture, prior, stride=self.stride, clip=self.clip, progress=self.progress, **kw)
+                  f"{' + the training moments as a class' if self.settings.moments is not None else ''}", flush=True)
+        data, info = reconstruct_sheared(capture, prior, self.settings)
         return _finish(capture, self.name, self.stride, data, self.clip, t0, info)
 
 

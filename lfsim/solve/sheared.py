@@ -35,7 +35,9 @@ one patch matrix per patch and costs proportionally more.
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -545,22 +547,12 @@ def trained_class(moments: np.ndarray, patch: int, views: tuple[int, int], dict_
 
 
 @small_pages()
-def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int = 2, mode: str = "soft",
-                        adapt: float = 1.0, hold_mean: bool = True, noise: float | None = None,
-                        key_chunk: int = 128, min_weight: float = 1e-4, oracle_disparity=None, clip: bool = True,
-                        pool: int = 2, still: float = 0.5, temper: float | None = None,
-                        decoys: int = 16, alpha: float = 0.01, region: int = 4, precision: str = "single",
-                        scheduler: str | None = None, moments: np.ndarray | None = None,
-                        moments_patch: int | None = None, progress: bool = False):
-    """Reconstruct a capture's light field with the sheared Gaussian scale mixture.
+@dataclass(frozen=True)
+class ShearedSettings:
+    """Everything :func:`reconstruct_sheared` can be told, checked at construction.
 
-    Parameters
+    Attributes
     ----------
-    capture : Capture
-        Sensor images (S, H, W, C) and a per-pixel operator (any number of shots).
-    prior : ShearedPrior, optional
-        Trained statistics (:func:`lfsim.atoms.sheared.train_sheared_prior`); without one, a
-        prior is made from the capture alone (:func:`lfsim.atoms.sheared.capture_prior`).
     stride : int
         Patch stride.
     mode : 'soft' or 'map'
@@ -583,6 +575,8 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
         is below this in every channel (a scene pays only for the disparities it has).
     oracle_disparity : ndarray (H, W), optional
         Bounds only: force each patch to the class nearest this map at its centre.
+    clip : bool
+        Clip negative radiance to 0.
     still : float
         Prior probability of the no-parallax hypothesis (0 leaves it out, and the test).
     temper : float, optional
@@ -598,6 +592,9 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
         The test pools the parallax log Bayes factor over ``(2 region + 1)^2`` patches.
     precision : 'single' or 'double'
         Precision of the batched products (:data:`GEMM_DTYPE`); 'double' is the reference.
+    scheduler : None, 'threads', 'sync', 'processes' or a ``dask.distributed`` address
+        Where the classes' passes run (:mod:`lfsim.solve.tasks`): ``None`` on this process's
+        cores; the result does not depend on it.
     moments, moments_patch : ndarray (n, n) and int, optional
         Second moments of training patches of ``moments_patch`` px (default: the prior's
         patch; e.g. a dictionary's, :meth:`~lfsim.atoms.dictionary.Dictionary.second_moments`):
@@ -605,9 +602,70 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
         MMSE knows, inside the same mixture and the same parallax test.
     progress : bool
         Print the size of the job and each pass's progress (long jobs: many shots, large sensors).
-    scheduler : None, 'threads', 'sync', 'processes' or a ``dask.distributed`` address
-        Where the classes' passes run (:mod:`lfsim.solve.tasks`): ``None`` on this process's
-        cores; the result does not depend on it.
+    """
+
+    stride: int = 2
+    mode: str = "soft"
+    adapt: float = 1.0
+    hold_mean: bool = True
+    noise: float | None = None
+    key_chunk: int = 128
+    min_weight: float = 1e-4
+    oracle_disparity: np.ndarray | None = None
+    clip: bool = True
+    pool: int = 2
+    still: float = 0.5
+    temper: float | None = None
+    decoys: int = 16
+    alpha: float = 0.01
+    region: int = 4
+    precision: str = "single"
+    scheduler: str | None = None
+    moments: np.ndarray | None = None
+    moments_patch: int | None = None
+    progress: bool = False
+
+    def __post_init__(self):
+        mode, precision, still, alpha, decoys = self.mode, self.precision, self.still, self.alpha, self.decoys
+        region, pool, temper, key_chunk, min_weight = self.region, self.pool, self.temper, self.key_chunk, self.min_weight
+        stride, adapt = self.stride, self.adapt
+        if (not isinstance(stride, (int, float, np.integer, np.floating)) or isinstance(stride, bool)
+                or int(stride) != stride or stride < 1):
+            raise LfsimError(f"sheared reconstruction: stride must be a positive integer, got {stride!r}")
+        object.__setattr__(self, "stride", int(stride))
+        if not 0 <= adapt <= 1:
+            raise LfsimError(f"sheared prior: adapt weight must lie in [0, 1], got {adapt}")
+        if mode not in MODES:
+            raise LfsimError(f"sheared reconstruction: mode must be one of {', '.join(MODES)}, got {mode!r}")
+        if precision not in ("single", "double"):
+            raise LfsimError(f"sheared reconstruction: precision must be 'single' or 'double', got {precision!r}")
+        if not (0 <= still < 1 and 0 < alpha < 1 and int(decoys) == decoys >= 0 and int(region) == region >= 0
+                and int(pool) == pool >= 0 and (temper is None or 0 < temper <= 1)
+                and int(key_chunk) == key_chunk >= 1 and 0 <= min_weight < 1):
+            raise LfsimError(f"sheared reconstruction: needs 0 <= still < 1, 0 < alpha < 1, integers decoys, region, "
+                             f"pool >= 0, key_chunk >= 1, 0 <= min_weight < 1 and 0 < temper <= 1; got still={still}, "
+                             f"alpha={alpha}, decoys={decoys}, region={region}, pool={pool}, key_chunk={key_chunk}, "
+                             f"min_weight={min_weight}, temper={temper}")
+
+
+#: the names of :class:`ShearedSettings`' fields
+SETTINGS = frozenset(f.name for f in dataclasses.fields(ShearedSettings))
+
+
+def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: ShearedSettings | None = None,
+                        **options):
+    """Reconstruct a capture's light field with the sheared Gaussian scale mixture.
+
+    Parameters
+    ----------
+    capture : Capture
+        Sensor images (S, H, W, C) and a per-pixel operator (any number of shots).
+    prior : ShearedPrior, optional
+        Trained statistics (:func:`lfsim.atoms.sheared.train_sheared_prior`); without one, a
+        prior is made from the capture alone (:func:`lfsim.atoms.sheared.capture_prior`).
+    settings : ShearedSettings, optional
+        The settings (default: :class:`ShearedSettings`'s); ``options`` override any of its
+        fields by name.
 
     Returns
     -------
@@ -620,17 +678,15 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, stride: int 
         arithmetic, for the cost model of ``benchmarks/sheared_bench.py``).
     """
     t0 = time.perf_counter()
-    if mode not in MODES:
-        raise LfsimError(f"sheared reconstruction: mode must be one of {', '.join(MODES)}, got {mode!r}")
-    if precision not in ("single", "double"):
-        raise LfsimError(f"sheared reconstruction: precision must be 'single' or 'double', got {precision!r}")
-    if not (0 <= still < 1 and 0 < alpha < 1 and int(decoys) == decoys >= 0 and int(region) == region >= 0
-            and int(pool) == pool >= 0 and (temper is None or 0 < temper <= 1)
-            and int(key_chunk) == key_chunk >= 1 and 0 <= min_weight < 1):
-        raise LfsimError(f"sheared reconstruction: needs 0 <= still < 1, 0 < alpha < 1, integers decoys, region, "
-                         f"pool >= 0, key_chunk >= 1, 0 <= min_weight < 1 and 0 < temper <= 1; got still={still}, "
-                         f"alpha={alpha}, decoys={decoys}, region={region}, pool={pool}, key_chunk={key_chunk}, "
-                         f"min_weight={min_weight}, temper={temper}")
+    bad = set(options) - SETTINGS
+    if bad:
+        raise LfsimError(f"sheared reconstruction: no setting(s) {', '.join(sorted(bad))}; known: {', '.join(sorted(SETTINGS))}")
+    st = dataclasses.replace(settings or ShearedSettings(), **options) if options else (settings or ShearedSettings())
+    stride, mode, adapt, hold_mean, noise, key_chunk = st.stride, st.mode, st.adapt, st.hold_mean, st.noise, st.key_chunk
+    min_weight, oracle_disparity, clip, pool, still, temper = (st.min_weight, st.oracle_disparity, st.clip, st.pool,
+                                                                st.still, st.temper)
+    decoys, alpha, region, precision, scheduler = st.decoys, st.alpha, st.region, st.precision, st.scheduler
+    moments, moments_patch, progress = st.moments, st.moments_patch, st.progress
     op = capture.operator
     if getattr(op, "weights", None) is None:
         raise LfsimError(f"sheared reconstruction needs a per-pixel operator; {op.name!r} has no weights")
