@@ -66,7 +66,7 @@ from ..data import json_default as _json_default, open_npz, regular_file
 from ..output import write_npz
 from ..errors import LfsimError, check_memory
 from ..optics.designs import CameraDesign, CodedAperture, DualLayer, MaskAtOffset
-from ..optics.pixelwise import PixelwiseOperator
+from ..optics.pixelwise import PixelwiseOperator, stack_shots
 from .coherence import coherence
 
 # ---------------------------------------------------------------------------------------
@@ -182,6 +182,21 @@ class Block:
     tau_max: float | None = None
 
 
+@dataclass(frozen=True, eq=False)
+class Shot:
+    """How the codes make one shot's weights: a mask (a tile block through its sheared-mask
+    basis) and/or an aperture code (a free block, or fixed), multiplied per view."""
+
+    mask_basis: np.ndarray | None = None  # (n_tile, V*U*H*W): the sheared mask of each one-hot tile pixel
+    mask_block: int | None = None  # index of the tile block (with mask_basis)
+    aperture_block: int | None = None  # index of the free aperture block
+    aperture_fixed: np.ndarray | None = None  # fixed (V, U) aperture code when not free (None: no aperture)
+
+    @property
+    def has_mask(self) -> bool:
+        return self.mask_basis is not None
+
+
 def _onehot(shape, i) -> np.ndarray:
     e = np.zeros(int(np.prod(shape)), np.float32)
     e[i] = 1
@@ -194,25 +209,21 @@ class CodeModel:
     ``weights(codes)`` returns an array of shape ``(K, S, p*p, V, U)``: for each of the ``K``
     patch positions, shot ``s`` and patch pixel ``r = (py, px)``, the weights of the ``V x U``
     views (including the design's ``1 / (V U)`` normalisation).  Build one with
-    :func:`mask_model`, :func:`aperture_model` or :func:`dual_layer_model`.
+    :func:`mask_model`, :func:`aperture_model` or :func:`dual_layer_model`; ``shots`` holds one
+    :class:`Shot` per shot.
     """
 
     def __init__(self, kind: str, template: CameraDesign, blocks: list[Block], views: tuple[int, int], patch: int,
-                 shots: int, positions: np.ndarray, ref_shape: tuple | None,
-                 mask_basis: list | None, mask_block: list | None,
-                 aperture_block: list | None, aperture_fixed: list | None):
+                 positions: np.ndarray, ref_shape: tuple | None, shots: list[Shot]):
         self.kind = kind
         self.template = template
         self.blocks = blocks
         self.V, self.U = views
         self.p = patch
-        self.S = shots
+        self.shots = list(shots)
+        self.S = len(self.shots)
         self.positions = np.asarray(positions, int).reshape(-1, 2)
         self.ref_shape = ref_shape
-        self._mask_basis = mask_basis          # per shot: (n_tile, V*U*H*W) or None (no mask)
-        self._mask_block = mask_block          # per shot: index of the tile block
-        self._aperture_block = aperture_block  # per shot: index of the aperture block or None
-        self._aperture_fixed = aperture_fixed  # per shot: fixed (V, U) code when not free
         if ref_shape is not None:
             V, U, H, W = ref_shape
             p = patch
@@ -245,21 +256,21 @@ class CodeModel:
         return out
 
     def _aperture(self, codes, s):
-        ab = self._aperture_block[s] if self._aperture_block else None
-        if ab is not None:
-            return np.asarray(codes[ab], np.float64)
-        return self._aperture_fixed[s]
+        sh = self.shots[s]
+        if sh.aperture_block is not None:
+            return np.asarray(codes[sh.aperture_block], np.float64)
+        return sh.aperture_fixed
 
     def _mask_img(self, codes, s):
-        B = self._mask_basis[s]
-        return np.asarray(codes[self._mask_block[s]], np.float64).ravel() @ B  # (V*U*H*W,)
+        sh = self.shots[s]
+        return np.asarray(codes[sh.mask_block], np.float64).ravel() @ sh.mask_basis  # (V*U*H*W,)
 
     def weights(self, codes: list[np.ndarray]) -> np.ndarray:
         V, U, p, K, S = self.V, self.U, self.p, self.K, self.S
         W = np.empty((K, S, p * p, V, U), np.float64)
         for s in range(S):
             a = self._aperture(codes, s)
-            if self._mask_basis is not None and self._mask_basis[s] is not None:
+            if self.shots[s].has_mask:
                 m = self._mask_img(codes, s)[self._idx]  # (K, pp, V, U)
                 W[:, s] = m * (a[None, None] if a is not None else 1.0)
             else:
@@ -272,17 +283,18 @@ class CodeModel:
         gW = np.asarray(gW, np.float64) / (V * U)
         grads = [np.zeros(b.shape, np.float64) for b in self.blocks]
         for s in range(self.S):
+            sh = self.shots[s]
             a = self._aperture(codes, s)
-            ab = self._aperture_block[s] if self._aperture_block else None
-            if self._mask_basis is not None and self._mask_basis[s] is not None:
+            ab = sh.aperture_block
+            if sh.has_mask:
                 m = self._mask_img(codes, s)[self._idx]
                 g = gW[:, s]
                 if ab is not None:
                     grads[ab] += (g * m).sum(axis=(0, 1))
                 gm = g * (a[None, None] if a is not None else 1.0)
                 gimg = np.bincount(self._idx.ravel(), weights=gm.ravel(), minlength=self._img_size)
-                bi = self._mask_block[s]
-                grads[bi] += (self._mask_basis[s] @ gimg).reshape(self.blocks[bi].shape)
+                bi = sh.mask_block
+                grads[bi] += (sh.mask_basis @ gimg).reshape(self.blocks[bi].shape)
             elif ab is not None:
                 grads[ab] += gW[:, s].sum(axis=(0, 1))
         return grads
@@ -294,7 +306,7 @@ class CodeModel:
         if self.kind == "mask":
             if self._shared_tile():
                 return [self.template.replace(pattern="custom", custom=c[0].tolist(), shots=self.S)]
-            return [self.template.replace(pattern="custom", custom=c[self._mask_block[s]].tolist(), shots=1)
+            return [self.template.replace(pattern="custom", custom=c[self.shots[s].mask_block].tolist(), shots=1)
                     for s in range(self.S)]
         if self.kind == "coded-aperture":
             codes3 = np.stack([self._aperture(c, s) for s in range(self.S)])
@@ -307,14 +319,11 @@ class CodeModel:
         raise LfsimError(f"unknown code model kind {self.kind!r}")  # pragma: no cover
 
     def _shared_tile(self) -> bool:
-        return self._mask_block is not None and len(set(self._mask_block)) == 1 and self.S > 1
+        blocks = {sh.mask_block for sh in self.shots}
+        return None not in blocks and len(blocks) == 1 and self.S > 1
 
     def operator(self, codes: list[np.ndarray], shape) -> PixelwiseOperator:
-        ds = self.designs(codes)
-        op = ds[0].build(shape)
-        for d in ds[1:]:
-            op = op.stack(d.build(shape))
-        return op
+        return stack_shots([d.build(shape) for d in self.designs(codes)])
 
 
 def _positions_for(period, p, positions, rng):
@@ -395,8 +404,8 @@ def mask_model(dictionary_shape, tile=11, tau=0.5, shots: int = 1, shared: bool 
         blocks = [Block(f"tile_{s}" if shots > 1 else "tile", (Ty, Tx), tau, tau_max) for s in range(shots)]
         mblock = list(range(shots))
     ones = np.ones((V, U))
-    return CodeModel("mask", tpl.replace(shots=shots if shared else 1), blocks, (V, U), p, shots, pos, ref,
-                     basis, mblock, None, [ones] * shots)
+    return CodeModel("mask", tpl.replace(shots=shots if shared else 1), blocks, (V, U), p, pos, ref,
+                     [Shot(mask_basis=basis[s], mask_block=mblock[s], aperture_fixed=ones) for s in range(shots)])
 
 
 def aperture_model(dictionary_shape, tau=0.5, shots: int = 1) -> CodeModel:
@@ -405,8 +414,8 @@ def aperture_model(dictionary_shape, tau=0.5, shots: int = 1) -> CodeModel:
     p, _, V, U = _patch_shape(dictionary_shape)
     tau = check_feasible_tau(tau)
     blocks = [Block(f"aperture_{s}" if shots > 1 else "aperture", (V, U), tau) for s in range(shots)]
-    return CodeModel("coded-aperture", CodedAperture(shots=shots, transmission=tau), blocks, (V, U), p, shots,
-                     np.zeros((1, 2), int), (V, U, p, p), None, None, list(range(shots)), None)
+    return CodeModel("coded-aperture", CodedAperture(shots=shots, transmission=tau), blocks, (V, U), p,
+                     np.zeros((1, 2), int), (V, U, p, p), [Shot(aperture_block=s) for s in range(shots)])
 
 
 def dual_layer_model(dictionary_shape, tile=11, tau=0.5, aperture_tau=0.5, shots: int = 1,
@@ -426,8 +435,8 @@ def dual_layer_model(dictionary_shape, tile=11, tau=0.5, aperture_tau=0.5, shots
     basis = [_mask_basis(tpl, ref, s) for s in range(shots)]
     blocks = [Block("tile", (Ty, Tx), tau)] + [Block(f"aperture_{s}" if shots > 1 else "aperture", (V, U),
                                                      aperture_tau) for s in range(shots)]
-    return CodeModel("dual-layer", tpl, blocks, (V, U), p, shots, pos, ref, basis, [0] * shots,
-                     [1 + s for s in range(shots)], None)
+    return CodeModel("dual-layer", tpl, blocks, (V, U), p, pos, ref,
+                     [Shot(mask_basis=basis[s], mask_block=0, aperture_block=1 + s) for s in range(shots)])
 
 
 def _patch_shape(ps) -> tuple[int, int, int, int]:

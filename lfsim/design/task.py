@@ -37,6 +37,7 @@ from threadpoolctl import threadpool_limits
 from scipy.linalg import cho_factor, cho_solve
 
 from ..errors import LfsimError
+from ..optics.wiener import RIDGE_FLOOR, ridge_estimate
 from .optimise import CodeModel, Objective, optimise_codes
 
 
@@ -92,8 +93,9 @@ class RidgeTaskObjective(Objective):
         r = self.F.shape[1]
         self.F3 = np.ascontiguousarray(self.F.reshape(pp, VU, r))
         self.F3T = np.ascontiguousarray(self.F3.transpose(0, 2, 1))
-        # sigma^2 plus a tiny ridge keeps K invertible when the noise is zero
-        self.sigma2 = float(sigma) ** 2 + 1e-12 * float(self.q.max())
+        # sigma^2 plus a tiny ridge keeps K invertible when the noise is zero (relative to the
+        # largest eigenvalue of Sigma here: one constant for all codes, so the gradient below is exact)
+        self.sigma2 = float(sigma) ** 2 + RIDGE_FLOOR * float(self.q.max())
         self.sigma = float(sigma)
         self.n_evals = 0
 
@@ -147,13 +149,15 @@ class RidgeTaskObjective(Objective):
 
 
 def ridge_reconstruct(A: np.ndarray, Y: np.ndarray, X_train: np.ndarray, sigma: float = 0.01) -> np.ndarray:
-    """The linear MMSE estimate the task objective scores: ``x_hat = Sigma A^T K^-1 y``.
+    """The linear MMSE estimate the task objective scores: ``x_hat = Sigma A^T K^-1 y``
+    (:func:`lfsim.optics.wiener.ridge_estimate` with the training patches' second moments).
 
-    ``A`` (m, n), ``Y`` (N, m) sensor patches, ``X_train`` (N_train, n) -> (N, n)."""
+    ``A`` (m, n), ``Y`` (N, m) sensor patches, ``X_train`` (N_train, n) -> (N, n).  Its floor
+    is relative to the prior's mean diagonal, ``RIDGE_FLOOR tr(Sigma) / n`` (the patchwise
+    reconstruction's default is relative to the measurements', ``tr(A Sigma A^T) / m``)."""
     X = np.asarray(X_train, np.float64)
     Sig = X.T @ X / X.shape[0]
-    K = A @ Sig @ A.T + (sigma ** 2 + 1e-12 * np.trace(Sig) / Sig.shape[0]) * np.eye(A.shape[0])
-    return np.asarray(Y, np.float64) @ np.linalg.solve(K, A @ Sig)
+    return ridge_estimate(A, Y, Sig, sigma, floor=RIDGE_FLOOR * np.trace(Sig) / Sig.shape[0])
 
 
 def optimise_task(model: CodeModel, X: np.ndarray, sigma: float = 0.01, rank: int | None = None, **kw):

@@ -105,20 +105,34 @@ class _Adjoint(LinearOperator):
         return self.op.forward(y)
 
 
+def check_stackable(ops) -> list:
+    """``ops`` as a list, checked to be shots of one light field: at least one operator, all
+    taking the same light field shape and making images of the same size (the shots of
+    :class:`Stacked` and of :func:`lfsim.optics.pixelwise.stack_shots`)."""
+    ops = list(ops)
+    if not ops:
+        raise LfsimError("stack: no operators given")
+    ish = ops[0].ishape
+    for o in ops:
+        if o.ishape != ish:
+            raise LfsimError(f"stack: {o.name} takes {o.ishape}, {ops[0].name} takes {ish}")
+        if o.oshape[1:] != ops[0].oshape[1:]:
+            raise LfsimError(f"stack: {o.name} makes {o.oshape}, {ops[0].name} makes {ops[0].oshape}")
+    return ops
+
+
+def stack_name(ops) -> str:
+    """The default name of stacked shots: the operators' names joined by ``+``."""
+    return "+".join(o.name for o in ops)
+
+
 class Stacked(LinearOperator):
     """Several shots of the same light field: the operators' outputs stacked along S."""
 
     def __init__(self, ops: list[LinearOperator], name: str | None = None):
-        if not ops:
-            raise LfsimError("stack: no operators given")
-        ish = ops[0].ishape
-        for o in ops:
-            if o.ishape != ish:
-                raise LfsimError(f"stack: {o.name} takes {o.ishape}, {ops[0].name} takes {ish}")
-            if o.oshape[1:] != ops[0].oshape[1:]:
-                raise LfsimError(f"stack: {o.name} makes {o.oshape}, {ops[0].name} makes {ops[0].oshape}")
+        ops = check_stackable(ops)
         S = sum(o.oshape[0] for o in ops)
-        super().__init__(ish, (S,) + ops[0].oshape[1:], name or "+".join(o.name for o in ops))
+        super().__init__(ops[0].ishape, (S,) + ops[0].oshape[1:], name or stack_name(ops))
         self.ops = ops
 
     def _forward(self, x):

@@ -41,7 +41,7 @@ import numpy as np
 
 from ..errors import LfsimError, check_memory
 from . import patterns as P
-from .pixelwise import PixelwiseOperator
+from .pixelwise import PixelwiseOperator, stack_shots
 
 #: the patterns whose transmission is a free parameter (the others have a fixed one)
 RANDOM_PATTERNS = ("random", "random-binary")
@@ -95,12 +95,7 @@ class CameraDesign:
 
     def build(self, shape) -> PixelwiseOperator:
         shape = _check_shape(shape)
-        ops = [self._build_shot(shape, k) for k in range(self.shots)]
-        op = ops[0]
-        for o in ops[1:]:
-            op = op.stack(o)
-        op.name = self.label()
-        return op
+        return stack_shots([self._build_shot(shape, k) for k in range(self.shots)], self.label())
 
     def _build_shot(self, shape, k: int) -> PixelwiseOperator:  # pragma: no cover - abstract
         raise NotImplementedError

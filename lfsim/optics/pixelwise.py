@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import LfsimError
-from .base import LinearOperator
+from .base import LinearOperator, check_stackable, stack_name
 
 
 class PixelwiseOperator(LinearOperator):
@@ -91,10 +91,26 @@ class PixelwiseOperator(LinearOperator):
         return len(keys)
 
     def stack(self, other: "PixelwiseOperator", name: str | None = None) -> "PixelwiseOperator":
-        """Shots of ``self`` followed by shots of ``other`` (same light field shape)."""
-        if other.ishape != self.ishape:
-            raise LfsimError(f"stack: {other.name} takes {other.ishape}, {self.name} takes {self.ishape}")
-        per = None
-        if self.period and other.period:
-            per = (int(np.lcm(self.period[0], other.period[0])), int(np.lcm(self.period[1], other.period[1])))
-        return PixelwiseOperator(np.concatenate([self.weights, other.weights]), per, name or f"{self.name}+{other.name}")
+        """Shots of ``self`` followed by shots of ``other`` (same light field shape):
+        :func:`stack_shots` of the two."""
+        return stack_shots([self, other], name)
+
+
+def stack_shots(ops, name: str | None = None) -> PixelwiseOperator:
+    """The shots of several pixelwise operators, in order, as one operator (one multi-shot
+    camera).
+
+    The weights are concatenated along S; the period is the per-axis least common multiple of
+    the operators' periods (``None`` when any has none, or when it exceeds the sensor); the
+    name defaults to the operators' names joined by ``+``.  One operator gives an operator
+    with its weights (shared, not copied) under ``name``.  Every multi-shot design is built
+    this way (:meth:`lfsim.optics.designs.CameraDesign.build`)."""
+    ops = check_stackable(ops)
+    for o in ops:
+        if not isinstance(o, PixelwiseOperator):
+            raise LfsimError(f"stack: {o.name} is not a pixelwise operator (stack general operators with Stacked)")
+    per = ops[0].period
+    for o in ops[1:]:
+        per = (int(np.lcm(per[0], o.period[0])), int(np.lcm(per[1], o.period[1]))) if per and o.period else None
+    w = ops[0].weights if len(ops) == 1 else np.concatenate([o.weights for o in ops])
+    return PixelwiseOperator(w, per, name or stack_name(ops))

@@ -3,8 +3,9 @@
 Each sensor patch ``y = A x + e`` (all shots) is mapped by ``x_hat = Sigma A^T (A Sigma A^T +
 sigma^2 I)^-1 y``, the estimator that minimises the mean squared error over patches with
 second moments ``Sigma`` (here: of training patches) and white noise of standard deviation
-``sigma``.  The estimator is the one the task-driven mask objective scores
-(:mod:`lfsim.design.task`).  One estimator per distinct patch matrix (a tiled mask has few).
+``sigma``: :func:`lfsim.optics.wiener.ridge_gain`, the estimator the task-driven mask
+objective scores (:mod:`lfsim.design.task`).  One estimator per distinct patch matrix (a tiled
+mask has few).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import numpy as np
 
 from ..atoms.patches import PatchGrid, SensorPatches, merge_mean
 from ..errors import LfsimError
+from ..optics.wiener import ridge_gain
 from ..sensor import MAX_EXPOSURE, MAX_READ_NOISE, MIN_EXPOSURE
 from .baselines import view_mean
 
@@ -69,12 +71,10 @@ def ridge_reconstruct_lightfield(op, images: np.ndarray, X_train: np.ndarray | N
     est = np.empty((ny * nx, n, C), np.float32)
     for k, idx in groups.items():
         i0 = idx[0]
-        A = op.patch_matrix(int(YY.flat[i0]), int(XX.flat[i0]), p).astype(np.float64)
-        Kmat = A @ Sig @ A.T
-        # the noise, and a floor relative to the signal in measurement units (so the estimate
-        # does not depend on the units of the operator or of the moments)
-        Kmat[np.diag_indices_from(Kmat)] += sigma ** 2 + 1e-12 * np.trace(Kmat) / Kmat.shape[0]
-        Hk = np.linalg.solve(Kmat, A @ Sig)  # (m, n): x_hat = Hk^T y
+        A = op.patch_matrix(int(YY.flat[i0]), int(XX.flat[i0]), p)
+        # the noise, and the default floor relative to the signal in measurement units (so the
+        # estimate does not depend on the units of the operator or of the moments)
+        Hk = ridge_gain(A, Sig, sigma)  # (m, n): x_hat = Hk^T y
         idx = np.asarray(idx)
         for c in range(C):
             est[idx, :, c] = (Y[idx, :, c].astype(np.float64) @ Hk).astype(np.float32)
