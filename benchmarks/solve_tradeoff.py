@@ -57,8 +57,11 @@ def main(argv=None) -> int:
     configs = [("atoms", s) for s in a.solvers.split(",") if s] + [(m, m) for m in a.methods.split(",") if m]
     for method, solver in configs:
         for s in strides:
-            r = run_config(cap, lf, D, solver, s, sparsity=a.sparsity, method=method,
-                           lam=a.lam if solver in ("lasso", "fista", "sklearn-lars", "spams-lasso") else None)
+            kw = {"stride": s}
+            if method == "atoms":
+                kw.update(solver=solver, sparsity=a.sparsity, merge="median",
+                          lam=a.lam if solver in ("lasso", "fista", "sklearn-lars", "spams-lasso") else None)
+            r = run_config(cap, lf, D, method, **kw)
             r["gain_over_no_angle"] = r["psnr"] - na["psnr_y_mean_views"]
             rows.append(r)
             name = f"atoms, {solver}" if method == "atoms" else method

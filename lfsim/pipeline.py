@@ -2,7 +2,7 @@
 
 Every caller that scores a reconstruction against a ground truth goes through here: ``lfsim
 evaluate`` (:func:`evaluate`), the error-against-run-time runner (:func:`run_config`), the
-studies (:func:`capture_and_reconstruct`, :func:`run`) and the demo (:func:`score`,
+studies (:func:`run`) and the demo (:func:`score`,
 :func:`baselines`).
 
 Baselines (:func:`baselines`): the *no-angle* photo (the mask divided out of the coded
@@ -131,41 +131,28 @@ def verdict(scores: dict) -> str:
     return ", ".join(parts) + tail + warn
 
 
-def run(lf, design, dictionary: Dictionary, sensor: SensorModel | None = None, seed: int = 0,
-        border: int | None = None, **solve) -> Result:
-    """Capture ``lf`` with ``design`` through ``sensor`` (noiseless by default), reconstruct
-    with ``dictionary`` (keyword arguments of :func:`lfsim.solve.reconstruct`), score with a
-    border of ``border`` pixels (default: the patch size)."""
+def run(lf, design, dictionary: Dictionary | None = None, sensor: SensorModel | None = None, seed: int = 0,
+        border: int | None = None, scored: bool = True, **solve) -> Result:
+    """The loop: capture ``lf`` with ``design`` (a name or a CameraDesign) through ``sensor`` (noiseless by default),
+    reconstruct with ``dictionary`` (``solve``: the method and its options, see
+    :func:`lfsim.solve.reconstruct`), and score with a border of ``border`` pixels (default:
+    the dictionary's patch size, else 7) unless ``scored=False``."""
     L = as_lightfield(lf)
     t0 = time.perf_counter()
-    cap = simulate_capture(L, design, sensor or IDEAL, seed=seed)
+    cap = simulate_capture(L, as_design(design), sensor or IDEAL, seed=seed)
     t_cap = time.perf_counter() - t0
     t1 = time.perf_counter()
     rec, rep = reconstruct(cap, dictionary, **solve)
     t_rec = time.perf_counter() - t1
-    b = dictionary.p if border is None else int(border)
-    return Result(cap, rec, rep, score(L, rec, b), t_cap, t_rec)
-
-
-def capture_and_reconstruct(lf, design, dictionary, sensor=None, seed: int = 0, **solve):
-    """Simulate the discrete capture of ``lf`` with ``design`` (and ``sensor``; noiseless by
-    default) and reconstruct it with :func:`lfsim.solve.reconstruct`.
-
-    Returns ``(reconstruction (V, U, H, W, C), report, capture)``; the report holds the
-    solver's own timings and counts plus ``time_capture_s``.
-    """
-    L = as_lightfield(lf)
-    t0 = time.perf_counter()
-    cap = simulate_capture(L, design, sensor or IDEAL, seed)
-    tc = time.perf_counter() - t0
-    rec, report = reconstruct(cap, dictionary, **solve)
-    return rec.data, {**report, "time_capture_s": tc}, cap
+    rep = {**rep, "time_capture_s": t_cap}
+    b = (dictionary.p if dictionary is not None else 7) if border is None else int(border)
+    return Result(cap, rec, rep, score(L, rec, b) if scored else {}, t_cap, t_rec)
 
 
 def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, sensor=None, *,
              method: str = DEFAULT_METHOD, stride: int = STRIDE, seed: int = 0, border: int | None = None,
-             patch: int = 7, mask_tile=None, design_overrides=None, return_capture: bool = False,
-             with_lmmse: bool = True, **solve_kw):
+             patch: int = 7, mask_tile=None, design_overrides=None, with_lmmse: bool = True,
+             **solve_kw) -> Result:
     """Capture ``lightfield`` with ``design``, reconstruct with ``dictionary``, score.
 
     Parameters
@@ -184,21 +171,18 @@ def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, 
         Gaussian read noise (normalised units) when ``sensor`` is not given.
     border : int
         Pixels excluded from the scores (default: the patch size).
-    return_capture : bool
-        Also return the simulated :class:`~lfsim.io.Capture`.
     with_lmmse : bool
         Score the linear-MMSE baseline too (the no-angle baseline is always scored).
 
     Returns
     -------
-    report : dict
-        ``psnr_rgb, psnr_y_mean_views, psnr_worst_view, psnr_centre_view, ssim_y_mean_views,
+    Result
+        ``capture``, ``reconstruction``, ``scores`` and ``report``: ``psnr_rgb,
+        psnr_y_mean_views, psnr_worst_view, psnr_centre_view, ssim_y_mean_views,
         angular_psnr_db, angular_correlation, psnr_no_angle_y_mean_views,
         gain_over_no_angle_db, psnr_lmmse_y_mean_views, gain_over_lmmse_db, border_px,
         time_capture_s, time_reconstruct_s, patches, solver, design, tau, mu`` and more
         (flat/dark counts, solve statistics).
-    reconstruction : LightField
-    capture : Capture (only with ``return_capture``)
     """
     lf = as_lightfield(lightfield)
     V, U = lf.shape[:2]
@@ -231,14 +215,14 @@ def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, 
            "flat": rep.get("flat"), "dark": rep.get("dark"), "solved": rep.get("solved"), "shots": rep["shots"],
            "solve": rep.get("solve"), "lightfield_shape": list(lf.shape),
            **({"disparity_px_per_view": rep["disparity_px_per_view"]} if "disparity_px_per_view" in rep else {})}
-    return (out, r.reconstruction, cap) if return_capture else (out, r.reconstruction)
+    return Result(cap, r.reconstruction, out, r.scores, r.time_capture_s, r.time_reconstruct_s)
 
 
-def run_config(capture, reference, dictionary, solver: str, stride: int, sparsity: int = 16,
-               lam: float | None = None, merge: str = "median", border: int | None = None, method: str = "atoms",
-               **kw) -> dict:
-    """Error against run time: reconstruct ``capture`` with one configuration (``method``; for
-    ``atoms`` the ``solver`` and its settings) at ``stride`` and score it against ``reference``.
+def run_config(capture, reference, dictionary, method: str = "atoms", border: int | None = None,
+               **options) -> dict:
+    """Error against run time: reconstruct ``capture`` with one configuration (``method`` and
+    its own ``options``, e.g. ``solver``, ``sparsity``, ``stride`` for ``atoms``; see
+    :func:`lfsim.solve.reconstruct`) and score it against ``reference``.
 
     ``reference`` is the ground-truth light field (LightField or (V, U, H, W, C) array).
     Returns ``{'method', 'solver', 'stride', 'psnr', 'psnr_rgb', 'angular_psnr', 'seconds',
@@ -247,16 +231,13 @@ def run_config(capture, reference, dictionary, solver: str, stride: int, sparsit
     """
     atoms = method.startswith("atoms")
     t0 = time.perf_counter()
-    if atoms:
-        rec, rep = reconstruct(capture, dictionary, solver=solver, sparsity=sparsity, lam=lam, stride=stride,
-                               merge=merge, method=method, **kw)
-    else:
-        rec, rep = reconstruct(capture, dictionary, stride=stride, method=method, **kw)
+    rec, rep = reconstruct(capture, dictionary, method=method, **options)
     sec = time.perf_counter() - t0
     sc = score(reference, rec, dictionary.p if border is None else border)
-    return {"method": method, "solver": solver if atoms else method, "stride": int(stride),
+    return {"method": method, "solver": rep.get("solver") if atoms else method, "stride": rep["stride"],
             "psnr": sc["psnr_y_mean_views"], "psnr_rgb": sc["psnr_rgb"], "ssim": sc["ssim_y_mean_views"],
             "angular_psnr": sc["angular_psnr_db"], "seconds": sec, "patches": rep.get("patches"),
             "flat": rep.get("flat"), "dark": rep.get("dark"),
             "iterations_mean": (rep.get("solve") or {}).get("iterations_mean"),
-            "sparsity": sparsity if atoms else None, "lam": lam if atoms else None, "merge": merge if atoms else None}
+            "sparsity": rep.get("sparsity") if atoms else None, "lam": rep.get("lam") if atoms else None,
+            "merge": rep.get("merge") if atoms else None}

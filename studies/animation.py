@@ -59,7 +59,7 @@ class Animation(Study):
         ctx.shared["D"] = D
 
     def run_cell(self, cell, ctx):
-        from lfsim.pipeline import capture_and_reconstruct
+        from lfsim.pipeline import run
         from lfsim.study.data import prepared
         from lfsim.lightfield import LightField
         from lfsim.metrics import lf_scores
@@ -71,8 +71,9 @@ class Animation(Study):
         lf = render_lightfield("carousel", views=5, size=c["render"], spp=c["spp"], aperture=APERTURE, frame=k,
                                params={"frames": c["frames"]})
         gt = prepared(lf.data)
-        rec, rep, cap = capture_and_reconstruct(LightField(gt), get_design("random"), ctx.shared["D"], method="atoms", solver="omp",
-                                                sparsity=c["K"], stride=1, merge="median")
+        r = run(LightField(gt), get_design("random"), ctx.shared["D"], method="atoms", solver="omp",
+                sparsity=c["K"], stride=1, merge="median", scored=False)
+        rec, rep, cap = r.reconstruction.data, r.report, r.capture
         d = ctx.outdir / "frames"
         d.mkdir(exist_ok=True)
         tau = cap.operator.tau()

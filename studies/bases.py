@@ -78,11 +78,12 @@ class Bases(Study):
             rec = decompress(comp, D.atoms)
             extra = {"coefficients": comp.coefficients}
         else:
-            from lfsim.pipeline import capture_and_reconstruct
+            from lfsim.pipeline import run
             from lfsim.optics import get_design
 
-            rec, rep, _ = capture_and_reconstruct(lf, get_design("random"), D, method="atoms", solver="omp", sparsity=c["K"],
-                                                  stride=1, merge="median")
+            r = run(lf, get_design("random"), D, method="atoms", solver="omp", sparsity=c["K"],
+                    stride=1, merge="median", scored=False)
+            rec, rep, _ = r.reconstruction.data, r.report, r.capture
             np.save(ctx.outdir / f"rec-{cell['basis']}.npy", rec[2, 2, :, :, 0])
             extra = {"sparsity": c["K"], "solve_seconds": rep["time_total_s"]}
         s = lf_scores(lf.data, rec)

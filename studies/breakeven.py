@@ -14,7 +14,9 @@ capture is reconstructed by every method that applies:
   benchmark): the paper's sparse coding (OMP, K = a quarter of the measurements) over atoms
   learned from the same scenes;
 
-and scored beside two baselines: the design's own *no-angle* image (the mask divided out,
+and, for the random mask and the ideal per-view code, the ORACLE bound of the default (its
+posterior with the truth's own per-window disparity; never counted as a best), all scored
+beside two baselines: the design's own *no-angle* image (the mask divided out,
 copied to every view) and the *conventional photo* (an open camera under the same sensor:
 the exact view mean plus its read noise).  Reported: the gain in Y-PSNR over each, the
 angular PSNR, and which reconstruction did best.  ``findings.md`` says, per design, from
@@ -42,6 +44,9 @@ LABELS = {"lenslet": "lenslet", "coded-aperture": "coded aperture", "ura": "URA 
           "random": "random mask", "optimised": "optimised mask", "dual-layer": "dual layer",
           "ideal-per-view": "ideal per-view code (reference ceiling)", "open": "open (no code)"}
 NOISE = 0.002
+#: designs also scored with the ORACLE sheared bound (the truth's own per-window disparity):
+#: what finding the parallax would be worth under the shifted mask and without its constraint
+ORACLE_DESIGNS = ("random", "ideal-per-view")
 #: a design "beats the conventional photo" when a reconstruction (not its own no-angle image) gains this much
 WIN_DB = 0.5
 
@@ -211,6 +216,16 @@ class BreakEven(Study):
             out[f"seconds_{m}"] = round(time.perf_counter() - t0, 2)
             if s["psnr_y_mean_views"] > best[1]:
                 best = (m, s["psnr_y_mean_views"], s["angular_psnr_db"])
+        if cell["design"] in ORACLE_DESIGNS:  # bounds, never a "best": they use the truth
+            from lfsim.atoms.sheared import default_disparities, lambertian_fit
+
+            fit = lambertian_fit(gt, default_disparities(), b)
+            t0 = time.perf_counter()
+            rec, _ = reconstruct(cap, None, method="sheared-capture", stride=c["stride"],
+                                 oracle_disparity=fit["disparity"])
+            s = score(gt, rec, b)
+            out.update({"psnr_oracle_sheared": s["psnr_y_mean_views"], "angular_psnr_oracle_sheared":
+                        s["angular_psnr_db"], "seconds_oracle_sheared": round(time.perf_counter() - t0, 2)})
         out.update({"best": best[0], "psnr_best": best[1], "angular_psnr_best": best[2],
                     "gain_over_no_angle": best[1] - na, "gain_over_conventional": best[1] - conv})
         return out
@@ -255,6 +270,15 @@ class BreakEven(Study):
                 where = (f"beats the conventional photo by >= {WIN_DB} dB from D = {min(wins):g} px/view"
                          if wins else f"never beats the conventional photo by {WIN_DB} dB")
                 out.append(f"{LABELS[d]}, {S} shot(s): {where}; gain over the photo by disparity {g} dB.")
+        for d in ORACLE_DESIGNS:  # the default beside what the true disparity would give it
+            for S in SHOTS:
+                rs = sorted([r for r in rows if r["design"] == d and r["shots"] == S and "psnr_oracle_sheared" in r
+                             and "psnr_sheared-capture" in r], key=lambda r: r["scene"])
+                if rs:
+                    g = "; ".join(f"{r['scene']}: {r['psnr_sheared-capture'] - r['psnr_no_angle']:+.2f} / "
+                                  f"{r['psnr_oracle_sheared'] - r['psnr_no_angle']:+.2f}" for r in rs)
+                    out.append(f"{LABELS[d]}, {S} shot(s), default / ORACLE sheared (true disparity), gain over "
+                               f"its own no-angle image, dB: {g}.")
         real = [r for r in rows if not r["scene"].startswith("rendered")]
         for r in sorted(real, key=lambda r: (r["scene"], r["design"], r["shots"])):
             if r["shots"] == 1:

@@ -100,7 +100,7 @@ class DepthOfField(Study):
     def run_cell(self, cell, ctx):
         import time
 
-        from lfsim.pipeline import capture_and_reconstruct
+        from lfsim.pipeline import run
         from lfsim.metrics import lf_scores
         from lfsim.optics import get_design
         from lfsim.render import disparity, render_lightfield
@@ -112,8 +112,9 @@ class DepthOfField(Study):
         gt = _mono(lf.data)
         gt = gt / max(float(gt.max()), 1e-6) * 0.9
         t0 = time.perf_counter()
-        rec, rep, cap = capture_and_reconstruct(gt, get_design("random"), ctx.shared["D"], method="atoms", solver="omp",
-                                                sparsity=c["K"], stride=1, merge="median")
+        r = run(gt, get_design("random"), ctx.shared["D"], method="atoms", solver="omp",
+                sparsity=c["K"], stride=1, merge="median", scored=False)
+        rec, rep, cap = r.reconstruction.data, r.report, r.capture
         t_rec = time.perf_counter() - t0
         # the testbed's default reconstruction of the same capture
         from lfsim.solve import reconstruct

@@ -155,7 +155,7 @@ class Overcompleteness(Study):
             K = c["K"]
         else:
             c = cfg["4d"]
-            from lfsim.pipeline import capture_and_reconstruct
+            from lfsim.pipeline import run
             from lfsim.study.data import TEST, study_lightfield
             from lfsim.optics import get_design
 
@@ -166,8 +166,9 @@ class Overcompleteness(Study):
             D = Dobj.atoms
             t1 = time.perf_counter()
             lf = study_lightfield(TEST, c["views"], c["scale"], size=c["size"])
-            rec, rep, _ = capture_and_reconstruct(lf, get_design("random"), Dobj, method="atoms", solver="omp", sparsity=c["K"],
-                                                  stride=1, merge="median")
+            r = run(lf, get_design("random"), Dobj, method="atoms", solver="omp", sparsity=c["K"],
+                    stride=1, merge="median", scored=False)
+            rec, rep, _ = r.reconstruction.data, r.report, r.capture
             q = psnr(lf.data, rec)
             from lfsim.study.data import TRAIN
             from lfsim.atoms.training import training_patches

@@ -72,7 +72,7 @@ class Refocus(Study):
 
     def _pair(self, scene, ctx):
         """(ground truth, reconstruction), solved once per scene (kept in the output folder)."""
-        from lfsim.pipeline import capture_and_reconstruct
+        from lfsim.pipeline import run
         from lfsim.study.data import TEST, real_lightfield, rendered_dictionary, standard_dictionary
         from lfsim.lightfield import LightField
         from lfsim.optics import get_design
@@ -97,8 +97,9 @@ class Refocus(Study):
         else:
             from lfsim.apps.undappling import divide_mask
 
-            rec, rep, cap = capture_and_reconstruct(LightField(gt), get_design("random"), D, method="atoms", solver="omp",
-                                                    sparsity=c["K"], stride=1, merge="median")
+            r = run(LightField(gt), get_design("random"), D, method="atoms", solver="omp",
+                    sparsity=c["K"], stride=1, merge="median", scored=False)
+            rec, rep, cap = r.reconstruction.data, r.report, r.capture
             secs = rep["time_total_s"]
             flat = divide_mask(cap.images, cap.operator)
             np.save(f, rec)

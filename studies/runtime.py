@@ -87,7 +87,7 @@ class Runtime(Study):
         return ctx.shared["dicts"][key]
 
     def run_cell(self, cell, ctx):
-        from lfsim.pipeline import capture_and_reconstruct
+        from lfsim.pipeline import run
         from lfsim.metrics import lf_scores
         from lfsim.optics import get_design
 
@@ -98,7 +98,8 @@ class Runtime(Study):
             kw["sparsity"] = cell["sparsity"]
         if cell["lam"] is not None:
             kw["lam"] = cell["lam"]
-        rec, rep, _ = capture_and_reconstruct(lf, get_design("random"), D, **kw)
+        r = run(lf, get_design("random"), D, **kw, scored=False)
+        rec, rep, _ = r.reconstruction.data, r.report, r.capture
         s = lf_scores(lf.data, rec, border=7)
         return {"psnr": s["psnr_rgb"], "psnr_worst_view": s["psnr_worst_view"], "seconds": rep["time_total_s"],
                 "seconds_solve": rep["time_solve_s"], "atoms": D.d, "patches": rep["patches"],
