@@ -84,3 +84,14 @@ def test_a_reconstructor_is_validated_at_construction():
         make_reconstructor("lmmse")
     with pytest.raises(LfsimError, match="unknown solver"):
         make_reconstructor("atoms", analytic_dictionary("dct", (5, 5, 3, 3)), solver="magic")
+
+
+def test_sheared_settings_are_checked_when_the_reconstructor_is_made():
+    with pytest.raises(LfsimError, match="still"):
+        make_reconstructor("sheared-capture", still=2.0)
+    with pytest.raises(LfsimError, match="precision"):
+        make_reconstructor("sheared-capture", precision="half")
+    with pytest.raises(LfsimError, match="moments=True needs"):
+        make_reconstructor("sheared-capture", moments=True)
+    r = make_reconstructor("sheared-capture", stride=3, decoys=0)
+    assert r.settings.stride == 3 and r.settings.decoys == 0 and r.settings.still == 0.5
