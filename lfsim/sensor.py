@@ -31,6 +31,25 @@ MAX_READ_NOISE = 1e3
 #: the exposure range the arithmetic carries (radiance x exposure, then / exposure, in float32)
 MIN_EXPOSURE, MAX_EXPOSURE = 1e-12, 1e6
 
+
+#: above this mean count the Poisson draw is its normal limit (relative error of the variance
+#: below 1e-7; numpy's Poisson sampler refuses means beyond about 9e18)
+POISSON_NORMAL = 1e7
+
+
+def shot_noise(rng: np.random.Generator, mean: np.ndarray) -> np.ndarray:
+    """Photon counts of the given means: Poisson, and its normal limit (mean + sqrt(mean) N(0, 1),
+    never negative) where the mean is above :data:`POISSON_NORMAL`."""
+    mean = np.asarray(mean, np.float64)
+    big = mean > POISSON_NORMAL
+    if not big.any():
+        return rng.poisson(mean).astype(np.float64)
+    out = np.empty_like(mean)
+    out[~big] = rng.poisson(mean[~big])
+    m = mean[big]
+    out[big] = np.maximum(m + np.sqrt(m) * rng.standard_normal(m.shape), 0.0)
+    return out
+
 @dataclass(frozen=True)
 class SensorModel:
     """Sensor settings.
@@ -65,8 +84,9 @@ class SensorModel:
         if not (np.isfinite(self.exposure) and MIN_EXPOSURE <= self.exposure <= MAX_EXPOSURE):
             raise LfsimError(f"sensor: exposure must lie in [{MIN_EXPOSURE:g}, {MAX_EXPOSURE:g}], got {self.exposure:g} "
                              f"(beyond it the images underflow to zero or overflow)")
-        if self.photons is not None and not (np.isfinite(self.photons) and 0 < self.photons <= 1e15):
-            raise LfsimError(f"sensor: photons must lie in (0, 1e15], got {self.photons}")
+        if self.photons is not None and not (np.isfinite(self.photons) and 1 <= self.photons <= 1e15):
+            raise LfsimError(f"sensor: photons must lie in [1, 1e15] (photo-electrons at full well; fewer than one "
+                             f"records no signal), got {self.photons}")
         if not (np.isfinite(self.read_noise) and 0 <= self.read_noise <= MAX_READ_NOISE):
             raise LfsimError(f"sensor: read noise must lie in [0, {MAX_READ_NOISE:g}] (units of the white level), "
                              f"got {self.read_noise}")
@@ -82,7 +102,7 @@ class SensorModel:
         x = check_array(image, "sensor input", nonneg=True)
         s = x.astype(np.float64) * self.exposure
         if self.photons is not None:
-            s = rng.poisson(s * self.photons) / self.photons
+            s = shot_noise(rng, s * self.photons) / self.photons
         if self.read_noise > 0:
             s = s + rng.normal(0.0, self.read_noise, s.shape)
         if self.saturate:
@@ -183,7 +203,7 @@ class RawSensor:
         """Sensor irradiance (H, W, C) -> file codes (uint8 or uint16), noise and all."""
         x = np.clip(np.asarray(irradiance, np.float64), 0, None) * float(exposure)
         if self.full_well is not None:
-            x = rng.poisson(x * self.full_well) / self.full_well
+            x = shot_noise(rng, x * self.full_well) / self.full_well
         white = self.white_level
         dn = self.black_level + self.dark_offsets(x.shape[:2], x.shape[2]) + x * (white - self.black_level)
         if self.read_noise > 0:

@@ -159,10 +159,10 @@ def test_seeded_determinism_and_independence():
 
 
 def test_sensor_settings_limits_and_round_trip():
-    for ok in (dict(bits=1), dict(bits=32), dict(read_noise=0.0), dict(exposure=1e-3), dict(photons=1e-3)):
+    for ok in (dict(bits=1), dict(bits=32), dict(read_noise=0.0), dict(exposure=1e-3), dict(photons=1.0)):
         s = SensorModel(**ok)
         assert SensorModel.from_dict(s.to_dict()) == s
-    for bad in (dict(bits=33), dict(exposure=np.inf), dict(exposure=-1.0), dict(photons=0.0), dict(photons=np.nan),
+    for bad in (dict(bits=33), dict(exposure=np.inf), dict(exposure=-1.0), dict(photons=0.0), dict(photons=0.5), dict(photons=np.nan),
                 dict(read_noise=np.inf)):
         with pytest.raises(LfsimError):
             SensorModel(**bad)

@@ -139,8 +139,10 @@ class ShearedPrior:
             raise LfsimError(f"sheared prior: rho must be finite and >= 0, got {self.rho}")
         if self.log_prior is not None:
             lp = np.asarray(self.log_prior, np.float64).ravel()
-            if lp.shape != self.disparities.shape or np.isnan(lp).any():
+            if lp.shape != self.disparities.shape:
                 raise LfsimError(f"sheared prior: log_prior has shape {lp.shape}, expected {self.disparities.shape}")
+            if np.isnan(lp).any():
+                raise LfsimError(f"sheared prior: log_prior contains {int(np.isnan(lp).sum())} NaN value(s)")
             if not np.isfinite(lp).all():
                 raise LfsimError("sheared prior: log_prior must be finite (a disparity ruled out entirely is "
                                  "a very negative number, not -inf)")
@@ -165,6 +167,11 @@ class ShearedPrior:
 
     @classmethod
     def from_arrays(cls, z, header: dict, prefix: str = "sheared_") -> "ShearedPrior":
+        if not isinstance(header, dict):
+            raise LfsimError(f"sheared prior: its header is a JSON {type(header).__name__}, not an object")
+        missing = [prefix + k for k in ("R", "disparities", "scales") if prefix + k not in z]
+        if missing or "rho" not in header:
+            raise LfsimError(f"sheared prior: missing {', '.join(missing + ([] if 'rho' in header else ['rho']))}")
         lp = z[prefix + "log_prior"] if prefix + "log_prior" in z else None
         meta = {k: v for k, v in header.items() if k not in ("patch", "rho")}
         meta.setdefault("scale_unit", "absolute")  # a file written before the scales were relative

@@ -100,7 +100,11 @@ def add_design_args(p, required: bool = True) -> None:
     p.add_argument("--mask", help="mask.npz with a 'tile' (from lfsim optimise-mask; designs optimised/custom)")
     p.add_argument("--shots", type=SHOTS, default=None,  # None: not given (a mask file's own count, else 1)
                    help="coded shots (default: 1, or as many as the --mask file holds)")
-    p.add_argument("--shear", type=FRACTION, help="mask shear s = d_l / d_a (default: the design's own)")
+    p.add_argument("--shear", type=FRACTION,
+                   help="mask shear s = d_l / d_a (default: the design's own); the mask pitch (1 - s) and aperture "
+                        "cell (q / s) follow it, one mask pixel per pixel and per view step as in the paper's "
+                        "prototype, so the discrete model is the same for every s in (0, 1): s sets the physical "
+                        "geometry (recorded, and rendered)")
     p.add_argument("--tile", type=TILE, help="mask tile side in mask pixels (default: the design's own)")
     p.add_argument("--tau", type=TRANSMISSION, help="transmission of random patterns (default: the design's own)")
 
@@ -321,7 +325,7 @@ def register(sub) -> None:
     p.add_argument("--views", type=VIEWS, help="keep the central N x N views (default: all; 5 with --physical)")
     p.add_argument("--noise", type=NOISE, default=0.0,
                    help="Gaussian read noise, normalised units (default: %(default)s)")
-    p.add_argument("--photons", type=Number(float, 0, 1e15, lo_open=True), help="photo-electrons at full well, adds Poisson noise (default: none)")
+    p.add_argument("--photons", type=Number(float, 1, 1e15), help="photo-electrons at full well (at least 1), adds Poisson noise (default: none)")
     p.add_argument("--bits", type=BITS, help="ADC bits (default: no quantisation)")
     p.add_argument("--exposure", type=Number(float, MIN_EXPOSURE, MAX_EXPOSURE), default=1.0,
                    help="exposure multiplier (default: %(default)s)")

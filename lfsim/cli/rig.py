@@ -321,7 +321,8 @@ def register(sub) -> None:
                    help="light field size W H after binning (default: 48 48)")
     _add_prototype_args(p)
     p.add_argument("--dark-frames", type=Number(int, 0, 1000), default=4, help="dark frames per set (default: %(default)s)")
-    p.add_argument("--calibration-exposure", type=POSITIVE, default=1.0, help="factor on the calibration exposure (default: %(default)s)")
+    p.add_argument("--calibration-exposure", type=Number(float, 0, 1e6, lo_open=True), default=1.0,
+                   help="factor on the calibration exposure, at most 1e6 (default: %(default)s)")
     p.add_argument("--train", nargs="*", help="training sources to record as pinhole scans (default: none)")
     p.add_argument("--spp", type=Number(int, 1, 2**20), help="samples per pixel for rendered scenes (default: the renderer's)")
     p.add_argument("--seed", type=SEED, default=0, help="seed of the simulated noise (default: %(default)s)")

@@ -68,6 +68,9 @@ def bin_lightfield(data: np.ndarray, b: int) -> np.ndarray:
     return data.reshape(V, U, H // b, b, W // b, b, Cc).mean(axis=(3, 5)).astype(np.float32)
 
 
+#: the largest factor on the calibration exposure (beyond it the frames' own exposures leave the sensor's range)
+MAX_CALIBRATION_EXPOSURE = 1e6
+
 class SimulatedRig:
     """A simulated LCoS prototype behind the :class:`~lfsim.rig.Rig` protocol.
 
@@ -126,8 +129,9 @@ class SimulatedRig:
             raise LfsimError(f"simulated rig: size must be positive, got {self.size}")
         if not self.white_radiance > 0:
             raise LfsimError("simulated rig: white_radiance must be > 0")
-        if self.calibration_exposure <= 0:
-            raise LfsimError("simulated rig: calibration_exposure must be > 0")
+        if not (np.isfinite(self.calibration_exposure) and 0 < self.calibration_exposure <= MAX_CALIBRATION_EXPOSURE):
+            raise LfsimError(f"simulated rig: calibration_exposure (a factor on the calibration frames' exposure) must "
+                             f"lie in (0, {MAX_CALIBRATION_EXPOSURE:g}], got {self.calibration_exposure:g}")
         self.spacing = (p.view_shift * (p.views - 1) + 1,) * 2
         C.check_spacing(p.views, p.view_shift, self.spacing)
         Hr, Wr = self.raw_shape  # the light field at raw size, its frames and the operator, float32

@@ -555,6 +555,8 @@ class ShearedSettings:
     ----------
     stride : int
         Patch stride.
+    patch : int
+        Window side of a prior made from the capture (a trained prior brings its own).
     mode : 'soft' or 'map'
     adapt : float
         Weight of the capture's own texture statistics in ``R`` (:func:`adapt_prior`).
@@ -605,6 +607,7 @@ class ShearedSettings:
     """
 
     stride: int = 2
+    patch: int = 7
     mode: str = "soft"
     adapt: float = 1.0
     hold_mean: bool = True
@@ -633,6 +636,8 @@ class ShearedSettings:
                 or int(stride) != stride or stride < 1):
             raise LfsimError(f"sheared reconstruction: stride must be a positive integer, got {stride!r}")
         object.__setattr__(self, "stride", int(stride))
+        if (not isinstance(self.patch, (int, np.integer)) or isinstance(self.patch, bool) or not 2 <= self.patch <= 64):
+            raise LfsimError(f"sheared reconstruction: patch must be an integer in [2, 64], got {self.patch!r}")
         if not 0 <= adapt <= 1:
             raise LfsimError(f"sheared prior: adapt weight must lie in [0, 1], got {adapt}")
         if mode not in MODES:
@@ -713,7 +718,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
     photo = view_mean(op, im)  # the no-angle image: the capture prior's texture, and the decoys'
     try:
         if prior is None:
-            prior = capture_prior(photo[..., 0], views=V, noise_var=nvar)
+            prior = capture_prior(photo[..., 0], patch=int(st.patch), views=V, noise_var=nvar)
         elif adapt > 0:
             prior = adapt_prior(prior, op, im, adapt, nvar)
     except NoTexture:  # a flat capture (a white wall, a flat field): the photo is all there is

@@ -1,0 +1,58 @@
+"""Cases from a third hostile sweep: products of in-range values that overflow the shot-noise
+sampler, photon counts that record nothing, settings that named an internal value, prior files
+whose message named the wrong cause."""
+
+import numpy as np
+import pytest
+
+from lfsim.errors import LfsimError
+from lfsim.sensor import POISSON_NORMAL, SensorModel, shot_noise
+
+
+def test_shot_noise_beyond_the_poisson_sampler_is_its_normal_limit(rng):
+    m = np.array([3.0, 5e7, 1e19, 1e25])
+    x = np.stack([shot_noise(rng, m) for _ in range(400)])
+    assert np.isfinite(x).all() and (x >= 0).all()
+    big = m > POISSON_NORMAL
+    assert np.allclose(x.mean(0)[big], m[big], rtol=1e-3)
+    assert np.allclose(x.std(0)[big], np.sqrt(m[big]), rtol=0.2)   # Poisson's variance, sampled
+    assert abs(x[:, 0].mean() - 3.0) < 0.5 and np.all(x[:, 0] == np.round(x[:, 0]))  # counts below the limit
+
+
+def test_a_bright_capture_with_many_photons_does_not_overflow(rng):
+    s = SensorModel(exposure=1e6, photons=1e15, saturate=False)
+    out = s.apply(np.full((4, 4), 0.5, np.float32), rng)
+    assert np.isfinite(out).all() and np.allclose(out, 0.5, rtol=1e-6)
+
+
+def test_fewer_than_one_photon_at_full_well_is_refused(tmp_path, capsys):
+    from lfsim.cli import main
+
+    with pytest.raises(LfsimError, match="photons must lie in"):
+        SensorModel(photons=0.5)
+    assert main(["capture", str(tmp_path / "lf.exr"), "-o", str(tmp_path / "c"), "--photons", "1e-6"]) == 2
+    assert "--photons" in capsys.readouterr().err
+
+
+def test_calibration_exposure_is_bounded_by_its_own_name(tmp_path, capsys):
+    from lfsim.cli import main
+    from lfsim.rig.simulated import MAX_CALIBRATION_EXPOSURE, SimulatedRig
+
+    assert main(["rig", "simulate", str(tmp_path / "lf.exr"), "-o", str(tmp_path / "r"),
+                 "--calibration-exposure", "1e15"]) == 2
+    assert "--calibration-exposure" in capsys.readouterr().err
+    with pytest.raises(LfsimError, match="calibration_exposure"):
+        SimulatedRig(calibration_exposure=MAX_CALIBRATION_EXPOSURE * 10)
+
+
+def test_prior_file_messages_name_the_cause():
+    from lfsim.atoms.sheared import ShearedPrior
+
+    R = np.zeros((9, 9))
+    R[4, 4] = 1.0
+    with pytest.raises(LfsimError, match="log_prior contains 3 NaN"):
+        ShearedPrior(R, 5, np.array([-1.0, 0.0, 1.0]), [1e-3], 0.05, np.full(3, np.nan))
+    with pytest.raises(LfsimError, match="header is a JSON NoneType"):
+        ShearedPrior.from_arrays({}, None)
+    with pytest.raises(LfsimError, match="missing sheared_R"):
+        ShearedPrior.from_arrays({}, {"patch": 5, "rho": 0.1})
