@@ -6,12 +6,10 @@ import json
 import os
 import time
 
-import numpy as np
-
 from ..capture import simulate_capture
 from ..errors import LfsimError
 from ..sensor import MAX_EXPOSURE, MIN_EXPOSURE
-from . import BITS, FRACTION, NOISE, Number, PIXELS, POSITIVE, SCALE, SEED, SHOTS, TILE, TRANSMISSION, VIEWS, add_force
+from . import BITS, FRACTION, NOISE, Number, PIXELS, SCALE, SEED, SHOTS, TILE, TRANSMISSION, VIEWS, add_force
 
 
 def _grid(s: str | None):
