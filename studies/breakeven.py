@@ -25,7 +25,7 @@ which disparity on its best reconstruction beats the conventional photo.
     python studies/breakeven.py            # or: lfsim study breakeven [--full]
 
 Default size: 48 x 48 px rendered scenes at D = 0, 1, 2, 3 and the real light fields (64 px
-crops, one shot), 7x7 windows, stride 3, read noise 0.002 -- about 40 minutes on 2 shared
+crops, one shot), 7x7 windows, stride 3, read noise 0.002 -- about 50 minutes on 2 shared
 cores (the prior and the optimised masks are learned once, a few minutes, cached);
 ``--full`` uses 128 x 128 px, D = 0, 0.5, 1, 2, 3, stride 2, every shot count on the real
 light fields at two scales, and adds the paper's atoms.
@@ -154,7 +154,7 @@ class BreakEven(Study):
     description = "gain over the no-angle photo against disparity, per design and shot count (the break-even map)"
     paper_claim = ("Coded light field cameras recover the light field from one coded shot (Sec. 4); this study asks "
                    "from which parallax on a coded design beats a conventional photo.")
-    runtime = "about 40 min at the default size on 2 shared cores (+5 min once for the prior and optimised masks)"
+    runtime = "about 50 min at the default size on 2 shared cores (+5 min once for the prior and optimised masks)"
     data = "rendered scenes (always); the real light fields when present (lfsim data)"
 
     def grid(self, full):
