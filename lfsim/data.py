@@ -159,7 +159,7 @@ def regular_file(path, what: str | None = None) -> str:
     return p
 
 
-def open_npz(path, what: str = "npz", limit: int | None = None):
+def open_npz(path, what: str = "npz", limit: int | None = None, limit_from: str = ""):
     """``numpy.load`` of an ``.npz`` archive that must be one: a regular file (:func:`regular_file`)
     that starts with a zip header -- anything else (a text file, a bare ``.npy``) is a one-line
     :class:`LfsimError` naming what was found, never numpy's guess that it is pickled data.
@@ -181,14 +181,14 @@ def open_npz(path, what: str = "npz", limit: int | None = None):
         found = ("a single .npy array" if head == b"\x93NUMPY" else "an empty file" if not head
                  else "text" if all(32 <= c < 127 or c in (9, 10, 13) for c in head) else "not a zip archive")
         raise LfsimError(f"{p}: not {art} {what} file (an .npz zip archive); found {found}")
-    check_npz_sizes(p, what, limit)
+    check_npz_sizes(p, what, limit, limit_from)
     try:
         return np.load(p, allow_pickle=False)
     except Exception as e:
         raise LfsimError(f"{p}: not {art} {what} file (a damaged archive: {type(e).__name__}: {e})") from None
 
 
-def check_npz_sizes(p: str, what: str = "npz", limit: int | None = None) -> None:
+def check_npz_sizes(p: str, what: str = "npz", limit: int | None = None, limit_from: str = "") -> None:
     """Refuse an ``.npz`` archive before any member is inflated when a member's declared
     uncompressed size (the zip directory's ``file_size``, which bounds what the reader will
     inflate), or the array its ``.npy`` header announces, exceeds ``limit`` bytes (when given), or
@@ -226,7 +226,8 @@ def check_npz_sizes(p: str, what: str = "npz", limit: int | None = None) -> None
                                          f"{tuple(shape)} ({_gib(claimed)}), but holds only {size - head} bytes")
             if limit is not None and max(size, claimed) > limit:
                 raise LfsimError(f"{p}: member {name!r} inflates to {_gib(size)} ({_gib(info.compress_size)} in "
-                                 f"the file), more than the {_gib(limit)} {art} {what} file of this kind may hold")
+                                 f"the file), more than the {_gib(limit)} {art} {what} file of this kind may hold"
+                                 + (f" ({limit_from})" if limit_from else ""))
             total += size
             if biggest is None or size > biggest.file_size:
                 biggest = info

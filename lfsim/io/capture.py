@@ -132,7 +132,9 @@ class Capture:
             regular_file(p)
         meta = read_json(jpath)
         try:
-            z = open_npz(opath, "operator", limit=_operator_limit(meta))
+            z = open_npz(opath, "operator", limit=_operator_limit(meta),
+                         limit_from=f"as capture.json's shots {meta.get('shots')!r} and lf_shape "
+                                    f"{meta.get('lf_shape')!r} say; if those are wrong, capture.json is at fault")
             w, per, name = z["weights"], z["period"], str(z["name"])
         except LfsimError:
             raise

@@ -56,3 +56,22 @@ def test_prior_file_messages_name_the_cause():
         ShearedPrior.from_arrays({}, None)
     with pytest.raises(LfsimError, match="missing sheared_R"):
         ShearedPrior.from_arrays({}, {"patch": 5, "rho": 0.1})
+
+
+def test_a_manifest_of_other_views_is_named_beside_the_operator_size(tmp_path, rng):
+    import json
+
+    from lfsim.capture import simulate_capture
+    from lfsim.io import Capture
+    from lfsim.lightfield import LightField
+    from lfsim.optics import get_design
+    from lfsim.sensor import SensorModel
+
+    lf = LightField(rng.uniform(0.1, 0.9, (5, 5, 16, 16, 1)).astype(np.float32))
+    simulate_capture(lf, get_design("random"), SensorModel(), 0).save(str(tmp_path / "c"))
+    j = tmp_path / "c" / "capture.json"
+    d = json.loads(j.read_text())
+    d["lf_shape"] = [3, 3, 16, 16, 1]
+    j.write_text(json.dumps(d))
+    with pytest.raises(LfsimError, match="lf_shape .* capture.json is at fault"):
+        Capture.load(str(tmp_path / "c"))
