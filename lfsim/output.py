@@ -511,10 +511,35 @@ def write_json(dest, obj, *, indent=2, default=None, **kw) -> str:
     return write_file(dest, dump, fileobj=True, text=True, **{"kind": "json", **kw})
 
 
+def npz_content(names) -> str | None:
+    """Which of lfsim's npz files members ``names`` make (None: not one lfsim writes)."""
+    n = {str(x)[:-4] if str(x).endswith(".npy") else str(x) for x in names}
+    if {"atoms", "header"} <= n:
+        return "dictionary"
+    if "meta" in n and ("tile" in n or "tiles" in n or "aperture_codes" in n):
+        return "mask"
+    if "meta" in n and any(x.startswith("w__") for x in n):
+        return "calibration"
+    return None
+
+
 def write_npz(dest, arrays: dict, *, compressed: bool = True, **kw) -> str:
-    """``np.savez[_compressed]`` through an open file (numpy appends no suffix)."""
+    """``np.savez[_compressed]`` through an open file (numpy appends no suffix).  With ``force``
+    an existing npz is replaced only by one of the same content (:func:`npz_content`): a mask
+    never replaces a dictionary, a calibration never a mask."""
+    import zipfile
+
     import numpy as np
 
+    ours = npz_content(arrays)
+    if kw.get("force") and ours and os.path.isfile(dest) and not os.path.islink(dest):
+        try:
+            with zipfile.ZipFile(dest) as z:
+                theirs = npz_content(z.namelist())
+        except (zipfile.BadZipFile, OSError, ValueError):
+            theirs = None
+        if theirs and theirs != ours:
+            raise LfsimError(f"{dest}: holds an lfsim {theirs} file, not a {ours}; not replacing it even with --force")
     save = np.savez_compressed if compressed else np.savez
     return write_file(dest, lambda f: save(f, **arrays), fileobj=True, **{"kind": "npz", **kw})
 

@@ -75,3 +75,22 @@ def test_a_manifest_of_other_views_is_named_beside_the_operator_size(tmp_path, r
     j.write_text(json.dumps(d))
     with pytest.raises(LfsimError, match="lf_shape .* capture.json is at fault"):
         Capture.load(str(tmp_path / "c"))
+
+
+def test_force_replaces_an_npz_only_with_one_of_its_own_content(tmp_path):
+    from lfsim.atoms import analytic_dictionary
+    from lfsim.output import npz_content, write_npz
+
+    p = str(tmp_path / "mine.npz")
+    analytic_dictionary("dct", (3, 3, 2, 2)).save(p)
+    calibration = {"w__open": np.ones((2, 2, 4, 4), np.float32), "meta": np.array("{}")}
+    with pytest.raises(LfsimError, match="holds an lfsim dictionary file, not a calibration"):
+        write_npz(p, calibration, force=True)
+    import zipfile
+
+    assert npz_content(zipfile.ZipFile(p).namelist()) == "dictionary"      # untouched
+    analytic_dictionary("dct", (3, 3, 2, 2)).save(p, force=True)             # the same content: replaced
+    q = str(tmp_path / "cal.npz")
+    write_npz(q, calibration)
+    write_npz(q, calibration, force=True)
+    assert npz_content(zipfile.ZipFile(q).namelist()) == "calibration"
