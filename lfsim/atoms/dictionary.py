@@ -181,6 +181,10 @@ class Dictionary:
             raise LfsimError(f"{path}: the header's patch_shape must be four positive integers (p, p, V, U), got {ps!r}")
         meta = {k: v for k, v in header.items()
                 if k not in ("format", "patch_shape", "atoms", "overcompleteness", "sheared_prior")}
+        d = getattr(atoms, "shape", (0, 0))[1:2]
+        if "atoms" in header and list(d) != [header["atoms"]]:
+            raise LfsimError(f"{path}: the header says {header['atoms']!r} atoms, the file holds "
+                             f"{d[0] if d else 'no'} (a damaged or edited file)")
         return cls(atoms, tuple(ps), meta, moments, sheared)
 
     def __repr__(self) -> str:

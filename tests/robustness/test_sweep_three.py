@@ -94,3 +94,20 @@ def test_force_replaces_an_npz_only_with_one_of_its_own_content(tmp_path):
     write_npz(q, calibration)
     write_npz(q, calibration, force=True)
     assert npz_content(zipfile.ZipFile(q).namelist()) == "calibration"
+
+
+def test_a_dictionary_header_that_disagrees_with_its_atoms_is_refused(tmp_path):
+    import json
+
+    from lfsim.atoms import Dictionary, analytic_dictionary
+
+    p = str(tmp_path / "d.npz")
+    analytic_dictionary("dct", (3, 3, 2, 2)).save(p)
+    z = dict(np.load(p))
+    h = json.loads(str(z["header"]))
+    h["atoms"] = 10 ** 9
+    z["header"] = np.array(json.dumps(h))
+    np.savez(str(tmp_path / "e.npz"), **z)
+    with pytest.raises(LfsimError, match="header says 1000000000 atoms, the file holds 36"):
+        Dictionary.load(str(tmp_path / "e.npz"))
+    assert Dictionary.load(p).d == 36
