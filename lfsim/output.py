@@ -35,6 +35,7 @@ import secrets
 import shutil
 import stat
 import warnings
+import zipfile
 
 from ._paths import cache_root
 from .errors import LfsimError
@@ -527,8 +528,6 @@ def write_npz(dest, arrays: dict, *, compressed: bool = True, **kw) -> str:
     """``np.savez[_compressed]`` through an open file (numpy appends no suffix).  With ``force``
     an existing npz is replaced only by one of the same content (:func:`npz_content`): a mask
     never replaces a dictionary, a calibration never a mask."""
-    import zipfile
-
     import numpy as np
 
     ours = npz_content(arrays)

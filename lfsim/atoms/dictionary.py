@@ -181,11 +181,11 @@ class Dictionary:
             raise LfsimError(f"{path}: the header's patch_shape must be four positive integers (p, p, V, U), got {ps!r}")
         meta = {k: v for k, v in header.items()
                 if k not in ("format", "patch_shape", "atoms", "overcompleteness", "sheared_prior")}
-        d = getattr(atoms, "shape", (0, 0))[1:2]
-        if "atoms" in header and list(d) != [header["atoms"]]:
-            raise LfsimError(f"{path}: the header says {header['atoms']!r} atoms, the file holds "
-                             f"{d[0] if d else 'no'} (a damaged or edited file)")
-        return cls(atoms, tuple(ps), meta, moments, sheared)
+        D = cls(atoms, tuple(ps), meta, moments, sheared)  # the arrays' own checks first
+        if "atoms" in header and header["atoms"] != D.d:
+            raise LfsimError(f"{path}: the header says {header['atoms']!r} atoms, the file holds {D.d} "
+                             "(a damaged or edited file)")
+        return D
 
     def __repr__(self) -> str:
         return (f"Dictionary({self.meta.get('kind', '?')}, patch {self.patch_shape}, {self.d} atoms, "

@@ -24,6 +24,7 @@ import numpy as np
 
 from ..data import open_npz, read_json, regular_file
 from ..errors import LfsimError
+from ..optics.designs import CATALOGUE
 from ..optics.pixelwise import PixelwiseOperator
 from ..output import write_folder
 from ..sensor import SensorModel
@@ -156,6 +157,16 @@ class Capture:
             raise LfsimError(f"{jpath}: 'shots' is {shots!r}, the operator has {w.shape[0]} shot(s)")
         im = np.stack([read_image(os.path.join(folder, f"shot_{s:02d}.exr"))[0] for s in range(shots)])
         said = meta.get("lf_shape")
+        if isinstance(said, list) and len(said) == 5 and said[:4] == list(op.ishape) and said[4] != im.shape[-1]:
+            raise LfsimError(f"{folder}: the shot images have {im.shape[-1]} channel(s), capture.json's lf_shape "
+                             f"says {said[4]!r} (a shot image replaced?)")
+        design = meta.get("design")
+        if design is not None and not isinstance(design, dict) and not (isinstance(design, str) and design in CATALOGUE):
+            raise LfsimError(f"{jpath}: 'design' must be a design's settings (an object) or a catalogue name "
+                             f"({', '.join(CATALOGUE)}), got {str(design)[:40]!r}")
+        sh = design.get("shear") if isinstance(design, dict) else None
+        if sh is not None and not (isinstance(sh, (int, float)) and not isinstance(sh, bool) and 0 <= sh <= 1):
+            raise LfsimError(f"{jpath}: the design's shear must be a number in [0, 1] (s = d_l / d_a), got {sh!r}")
         if said is not None and (not isinstance(said, list) or said[:4] != list(op.ishape)
                                  or (len(said) == 5 and said[4] != im.shape[-1]) or len(said) not in (4, 5)):
             raise LfsimError(f"{jpath}: 'lf_shape' {str(said)[:80]} does not match the operator's light field "

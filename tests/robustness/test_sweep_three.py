@@ -111,3 +111,41 @@ def test_a_dictionary_header_that_disagrees_with_its_atoms_is_refused(tmp_path):
     with pytest.raises(LfsimError, match="header says 1000000000 atoms, the file holds 36"):
         Dictionary.load(str(tmp_path / "e.npz"))
     assert Dictionary.load(p).d == 36
+
+
+def _saved_capture(tmp_path, rng):
+    from lfsim.capture import simulate_capture
+    from lfsim.lightfield import LightField
+    from lfsim.optics import get_design
+    from lfsim.sensor import SensorModel
+
+    lf = LightField(rng.uniform(0.1, 0.9, (3, 3, 12, 12, 3)).astype(np.float32))
+    simulate_capture(lf, get_design("random"), SensorModel(), 0).save(str(tmp_path / "c"))
+    return tmp_path / "c"
+
+
+@pytest.mark.parametrize("edit,match", [
+    (lambda d: d.__setitem__("design", "x"), "'design' must be a design's settings"),
+    (lambda d: d["design"].__setitem__("shear", 7), "shear must be a number in"),
+])
+def test_a_manifest_with_an_impossible_design_is_refused(tmp_path, rng, edit, match):
+    import json
+
+    from lfsim.io import Capture
+
+    c = _saved_capture(tmp_path, rng)
+    d = json.loads((c / "capture.json").read_text())
+    edit(d)
+    (c / "capture.json").write_text(json.dumps(d))
+    with pytest.raises(LfsimError, match=match):
+        Capture.load(str(c))
+
+
+def test_a_shot_image_of_other_channels_is_named(tmp_path, rng):
+    from lfsim.io import Capture, read_image, write_image
+
+    c = _saved_capture(tmp_path, rng)
+    img, meta = read_image(str(c / "shot_00.exr"))
+    write_image(str(c / "shot_00.exr"), img[..., :1], meta, force=True)
+    with pytest.raises(LfsimError, match="shot images have 1 channel"):
+        Capture.load(str(c))
