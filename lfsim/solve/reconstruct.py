@@ -13,7 +13,10 @@ file holds atoms, training moments and the disparity-aware prior) and a ``method
   (:mod:`lfsim.solve.lmmse`);
 * ``no-angle`` - the baseline itself (the mask divided out, copied to every view).
 
-Every method returns ``(LightField, report)``; the report names the method and its times.
+Every method is a :class:`Reconstructor` subclass in :data:`REGISTRY`, configured and checked
+when made (:func:`make_reconstructor`; its fields' defaults are *the* defaults, shared with the
+command line through :data:`DEFAULTS`), and returns ``(LightField, report)``; the report names
+the method and its times.  A new method is one subclass and one :func:`register` line.
 
 The paper's method (Sec. 3.3)
 -----------------------------
