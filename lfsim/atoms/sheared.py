@@ -175,11 +175,10 @@ class ShearedPrior:
         lp = z[prefix + "log_prior"] if prefix + "log_prior" in z else None
         meta = {k: v for k, v in header.items() if k not in ("patch", "rho")}
         meta.setdefault("scale_unit", "absolute")  # a file written before the scales were relative
-        patch = header.get("patch")
-        if isinstance(patch, bool) or not (isinstance(patch, int) or (isinstance(patch, float) and patch.is_integer())) \
-                or patch < 2:
+        patch = header.get("patch")  # the constructor refuses 5.5 and < 2; int() here would truncate
+        if isinstance(patch, bool) or not isinstance(patch, (int, float)):
             raise LfsimError(f"sheared prior: the header's patch must be an integer >= 2, got {patch!r}")
-        return cls(z[prefix + "R"], int(patch), z[prefix + "disparities"], z[prefix + "scales"],
+        return cls(z[prefix + "R"], patch, z[prefix + "disparities"], z[prefix + "scales"],
                    float(header["rho"]), lp, meta)
 
 

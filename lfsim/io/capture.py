@@ -132,6 +132,13 @@ class Capture:
                 raise LfsimError(f"{folder}: not a capture folder (missing {os.path.basename(p)})")
             regular_file(p)
         meta = read_json(jpath)
+        design = meta.get("design")
+        if design is not None and not isinstance(design, dict) and not (isinstance(design, str) and design in CATALOGUE):
+            raise LfsimError(f"{jpath}: 'design' must be a design's settings (an object) or a catalogue name "
+                             f"({', '.join(CATALOGUE)}), got {str(design)[:40]!r}")
+        sh = design.get("shear") if isinstance(design, dict) else None
+        if sh is not None and not (isinstance(sh, (int, float)) and not isinstance(sh, bool) and 0 <= sh <= 1):
+            raise LfsimError(f"{jpath}: the design's shear must be a number in [0, 1] (s = d_l / d_a), got {sh!r}")
         try:
             z = open_npz(opath, "operator", limit=_operator_limit(meta),
                          limit_from=f"as capture.json's shots {meta.get('shots')!r} and lf_shape "
@@ -160,13 +167,6 @@ class Capture:
         if isinstance(said, list) and len(said) == 5 and said[:4] == list(op.ishape) and said[4] != im.shape[-1]:
             raise LfsimError(f"{folder}: the shot images have {im.shape[-1]} channel(s), capture.json's lf_shape "
                              f"says {said[4]!r} (a shot image replaced?)")
-        design = meta.get("design")
-        if design is not None and not isinstance(design, dict) and not (isinstance(design, str) and design in CATALOGUE):
-            raise LfsimError(f"{jpath}: 'design' must be a design's settings (an object) or a catalogue name "
-                             f"({', '.join(CATALOGUE)}), got {str(design)[:40]!r}")
-        sh = design.get("shear") if isinstance(design, dict) else None
-        if sh is not None and not (isinstance(sh, (int, float)) and not isinstance(sh, bool) and 0 <= sh <= 1):
-            raise LfsimError(f"{jpath}: the design's shear must be a number in [0, 1] (s = d_l / d_a), got {sh!r}")
         if said is not None and (not isinstance(said, list) or said[:4] != list(op.ishape)
                                  or (len(said) == 5 and said[4] != im.shape[-1]) or len(said) not in (4, 5)):
             raise LfsimError(f"{jpath}: 'lf_shape' {str(said)[:80]} does not match the operator's light field "

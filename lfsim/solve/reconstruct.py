@@ -241,8 +241,9 @@ _SHEARED_OPTIONS = SETTINGS - {"stride", "clip", "progress"}
 def _finish(capture, method: str, stride: int, data: np.ndarray, clip: bool, t0: float, info: dict | None = None):
     """The report and light field of a one-pass method (everything but the atoms)."""
     info = info or {}
-    if clip:  # radiance is non-negative (a linear estimate can undershoot)
-        data = np.maximum(data, 0.0)
+    data = np.ascontiguousarray(data, np.float32)
+    if clip:  # radiance is non-negative (a linear estimate can undershoot); every method returns a fresh array
+        np.maximum(data, 0.0, out=data)
     images = capture.images
     dt = time.perf_counter() - t0
     report = {"method": method, "stride": int(stride), "time_total_s": dt, "time_solve_s": dt, "time_merge_s": 0.0,
@@ -256,7 +257,7 @@ def _finish(capture, method: str, stride: int, data: np.ndarray, clip: bool, t0:
                                            "p98": float(np.percentile(d, 98))}
     geo = Geometry(source={"reconstruction": {"method": method, "stride": int(stride)},
                            "capture": capture.meta.get("source")})
-    return LightField(np.ascontiguousarray(data, np.float32), geo, check=clip), report
+    return LightField(data, geo, check=clip), report
 
 
 def _check_views(dictionary, op):
@@ -324,9 +325,9 @@ class Lmmse(Reconstructor):
 @dataclass(frozen=True)
 class ShearedCapture(Reconstructor):
     """The posterior mean under the sheared Gaussian scale mixture (:mod:`lfsim.solve.sheared`)
-    with a prior made from the capture alone; ``options`` are
-    :func:`~lfsim.solve.sheared.reconstruct_sheared`'s (``moments=True`` takes the
-    dictionary's training moments as one more class)."""
+    with a prior made from the capture alone; ``options`` are the fields of
+    :class:`~lfsim.solve.sheared.ShearedSettings` (checked here, as ``settings``;
+    ``moments=True`` takes the dictionary's training moments as one more class)."""
 
     options: dict = field(default_factory=dict)
     settings: ShearedSettings | None = field(default=None, init=False, repr=False, compare=False)  # from options
@@ -473,7 +474,7 @@ def reconstruct(capture, dictionary: Dictionary | None = None, *, method: str = 
 
     ``options`` are the method's own (its :class:`Reconstructor` fields: ``stride``, ``clip``,
     ``progress`` for all; :class:`Atoms` the sparse-coding settings; :class:`ShearedCapture`
-    those of :func:`lfsim.solve.sheared.reconstruct_sheared`); any other is refused by name.
+    the fields of :class:`lfsim.solve.sheared.ShearedSettings`); any other is refused by name.
     ``dictionary`` holds atoms, training moments and a trained sheared prior, as the method
     needs (``sheared-capture`` and ``no-angle`` need none)."""
     if not isinstance(capture, Capture):

@@ -546,7 +546,6 @@ def trained_class(moments: np.ndarray, patch: int, views: tuple[int, int], dict_
     return 0.5 * (Mc + Mc.T) / level
 
 
-@small_pages()
 @dataclass(frozen=True)
 class ShearedSettings:
     """Everything :func:`reconstruct_sheared` can be told, checked at construction.
@@ -657,6 +656,7 @@ class ShearedSettings:
 SETTINGS = frozenset(f.name for f in dataclasses.fields(ShearedSettings))
 
 
+@small_pages()
 def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: ShearedSettings | None = None,
                         **options):
     """Reconstruct a capture's light field with the sheared Gaussian scale mixture.
@@ -692,6 +692,9 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
                                                                 st.still, st.temper)
     decoys, alpha, region, precision, scheduler = st.decoys, st.alpha, st.region, st.precision, st.scheduler
     moments, moments_patch, progress = st.moments, st.moments_patch, st.progress
+    if prior is not None and prior.meta.get("scale_unit", SCALE_UNIT) != SCALE_UNIT:
+        raise LfsimError("sheared prior: its contrast scales are absolute (learned by an earlier lfsim), so the "
+                         "result would depend on the capture's units; learn the prior again (lfsim learn ...)")
     op = capture.operator
     if getattr(op, "weights", None) is None:
         raise LfsimError(f"sheared reconstruction needs a per-pixel operator; {op.name!r} has no weights")
@@ -737,9 +740,6 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
     win = _Windows(op, im, grid, dtype)
     N, K, m, n = win.N, win.K, win.m, win.n
     ny, nx = grid.shape
-    if prior.meta.get("scale_unit", SCALE_UNIT) != SCALE_UNIT:
-        raise LfsimError("sheared prior: its contrast scales are absolute (learned by an earlier lfsim), so the "
-                         "result would depend on the capture's units; learn the prior again (lfsim learn ...)")
     # the scales are relative to the no-angle image's power: rec(a y) = a rec(y)
     power = float(np.mean(np.square(photo, dtype=np.float64)))
     sc = prior.scales * (power if np.isfinite(power) and power > 0 else 1.0)
@@ -872,7 +872,9 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
     if gain != 1.0 or units != 1.0:
         rec *= np.float32(gain / units)
     if not np.isfinite(rec).all():
-        raise LfsimError("sheared reconstruction: non-finite values produced")
+        raise LfsimError("sheared reconstruction: non-finite values produced" + (
+            f" (the radiance, {gain / units:.3g} times the images' RMS over the operator's transmission, "
+            "leaves float32's range)" if gain / units > 1e30 else ""))
     t4 = time.perf_counter()
     finite = np.isfinite(disp)
     info = {"disparity": (pd[:, finite] * disp[None, finite]).sum(1).reshape(grid.shape), "positions": (grid.ys, grid.xs),

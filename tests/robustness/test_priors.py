@@ -194,6 +194,6 @@ def test_a_fractional_patch_in_a_stored_prior_is_refused(rng, tmp_path):
     for patch in (5.5, "5", None):
         h["sheared_prior"]["patch"] = patch
         np.savez(tmp_path / "bad.npz", **{**z, "header": np.array(json.dumps(h))})
-        with pytest.raises(LfsimError, match=rf"bad.npz: sheared prior: the header's patch must be an integer >= 2, "
-                                             rf"got {patch!r}"):
+        with pytest.raises(LfsimError, match=rf"bad.npz: sheared prior: (the header's )?patch must be an integer "
+                                             rf">= 2, got {patch!r}"):
             Dictionary.load(str(tmp_path / "bad.npz"))
