@@ -121,8 +121,8 @@ def prior(c: dict, log=print):
 
 def optimised_codes(D, folder, log=print) -> dict:
     """Mask tiles optimised for coherence (Eq. 8) with the study's atoms, per shot count (cached)."""
-    from lfsim.design import optimise as O
-    from lfsim.design.optimise import load_mask
+    from lfsim import design as O
+    from lfsim.design.maskfile import load_mask
 
     out = {}
     for S in SHOTS:

@@ -126,7 +126,7 @@ def training_patches(c: dict, n: int | None = None, seed: int = 1) -> np.ndarray
 
 def cached_codes(path: Path, build, log=print):
     """An :class:`OptimisationResult`-like dict saved as ``mask.npz`` (resumable studies)."""
-    from lfsim.design.optimise import load_mask
+    from lfsim.design.maskfile import load_mask
 
     if path.exists():
         return load_mask(str(path))
@@ -291,7 +291,7 @@ class Designs(Study):
 
 def optimised_codes(c: dict, D, X: np.ndarray, folder: Path, log=print) -> dict:
     """Optimised codes of the study (cached as mask files in ``folder``)."""
-    from lfsim.design import optimise as O
+    from lfsim import design as O
     from lfsim.design.task import RidgeTaskObjective
 
     ps = D.patch_shape
@@ -311,7 +311,7 @@ def optimised_codes(c: dict, D, X: np.ndarray, folder: Path, log=print) -> dict:
     def task_opt():
         # fixed transmission (tau <= mean <= tau): the linear estimator's error alone would
         # favour the open mask (more light), which codes nothing
-        model = O.mask_model(ps, tile=T, tau=tau, tau_max=tau)
+        model = O.mask_model(ps, tile=T, tau=(tau, tau))
         obj = RidgeTaskObjective(model, X, sigma=sigma)
         return O.optimise_codes(model, None, objective=obj, provenance={**_prov(D), "objective": "ridge MSE",
                                                                          "sigma": sigma, "training": len(X)}, **kw)
@@ -331,7 +331,7 @@ def random_seed_check(c: dict, D, codes: dict, path: Path, log=print, seeds: int
     """mu (the optimiser's objective: mean over all distinct patch positions) of the optimised
     tiles and of ``seeds`` random tiles of the same tau: i.i.d. uniform tiles made feasible by
     the projection, and binary tiles with ceil(tau N) open pixels."""
-    from lfsim.design import optimise as O
+    from lfsim import design as O
     from lfsim.optics import patterns
 
     if path.exists():
@@ -443,7 +443,7 @@ def finish_designs(rows, ctx):
     for name in OPTIMISED:
         pth = ctx.outdir / "codes" / f"{name}.npz"
         if pth.exists():
-            from lfsim.design.optimise import load_mask
+            from lfsim.design.maskfile import load_mask
 
             codes[name] = load_mask(str(pth))
     rpath = ctx.outdir / "random_masks_mu.json"

@@ -77,7 +77,7 @@ def pattern_tiles(pattern: str, shots: int, codes: dict) -> list[np.ndarray]:
 
 
 def optimised_tiles(c: dict, D, folder: Path, log=print) -> dict:
-    from lfsim.design import optimise as O
+    from lfsim import design as O
 
     dm = _designs()
     A = np.asarray(D.atoms, np.float64)
@@ -162,7 +162,7 @@ class Shots(Study):
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        from lfsim.design.optimise import load_mask
+        from lfsim.design.maskfile import load_mask
 
         rows = [r for r in rows if "psnr" in r]
         if not rows:

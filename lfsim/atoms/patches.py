@@ -87,8 +87,14 @@ class PatchGrid:
         return cy[:, None] * cx[None, :]
 
 
+def _working(a, what, ndims) -> np.ndarray:
+    """``a`` checked, as float32 -- or float64 when it is float64 (gradients, references)."""
+    a = check_array(a, what, ndims, dtype=None)
+    return a if a.dtype == np.float64 else a.astype(np.float32, copy=False)
+
+
 def _lf4(lf) -> np.ndarray:
-    a = check_array(lf, "light field", (4, 5))
+    a = _working(lf, "light field", (4, 5))
     return a if a.ndim == 5 else a[..., None]
 
 
@@ -96,7 +102,8 @@ class LightFieldPatches:
     """Extraction of 4D patches from light fields (V, U, H, W[, C]) and its adjoint.
 
     ``forward(lf)`` returns ``(N, p*p*V*U)`` (one channel) or ``(N, p*p*V*U, C)``;
-    ``adjoint(patches)`` is overlap-add back to the light field.
+    ``adjoint(patches)`` is overlap-add back to the light field.  Both work in float32, or
+    in float64 for float64 input.
     """
 
     def __init__(self, lf_shape: tuple[int, int, int, int], p: int, stride: int = 1):
@@ -124,7 +131,7 @@ class LightFieldPatches:
         return out[..., 0] if np.ndim(lf) == 4 else out
 
     def adjoint(self, patches) -> np.ndarray:
-        P = check_array(patches, "patches", (2, 3))
+        P = _working(patches, "patches", (2, 3))
         squeeze = P.ndim == 2
         if squeeze:
             P = P[..., None]
@@ -135,7 +142,7 @@ class LightFieldPatches:
         ny, nx = self.grid.shape
         C = P.shape[-1]
         P = P.reshape(ny, nx, p, p, self.V, self.U, C)
-        out = np.zeros(self.lf_shape + (C,), np.float32)
+        out = np.zeros(self.lf_shape + (C,), P.dtype)
         ys, xs = self.grid.ys, self.grid.xs
         for dy in range(p):
             for dx in range(p):
@@ -185,7 +192,7 @@ class SensorPatches:
         return out[..., 0] if squeeze else out
 
     def adjoint(self, patches) -> np.ndarray:
-        P = check_array(patches, "patches", (2, 3))
+        P = _working(patches, "patches", (2, 3))
         squeeze = P.ndim == 2
         if squeeze:
             P = P[..., None]

@@ -115,7 +115,7 @@ def design_from_args(a):
     if getattr(a, "mask", None):
         if a.design not in ("optimised", "custom"):
             raise LfsimError(f"--mask goes with --design optimised or custom, not {a.design!r}")
-        from ..design.optimise import load_mask
+        from ..design.maskfile import load_mask
         from ..errors import check_array
         from ..optics.designs import CodedAperture, DualLayer
 

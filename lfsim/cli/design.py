@@ -34,7 +34,7 @@ def load_dictionary(path: str):
 
 def reference_mu(model, D, tau: float, seeds: int = 5) -> float:
     """Mean mu of random tiles of the same tau under the same model (for the printout)."""
-    from ..design.optimise import codes_mu, project_box_mean
+    from ..design import codes_mu, project_box_mean
 
     vals = []
     for s in range(seeds):
@@ -46,7 +46,7 @@ def reference_mu(model, D, tau: float, seeds: int = 5) -> float:
 
 
 def cmd_optimise_mask(a) -> int:
-    from ..design import optimise as O
+    from .. import design as O
     from ..output import check
 
     uses = {"mask": ("tile", "positions"), "coded-aperture": (), "dual-layer": ("tile", "positions", "aperture_tau")}

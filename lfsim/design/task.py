@@ -38,7 +38,9 @@ from scipy.linalg import cho_factor, cho_solve
 
 from ..errors import LfsimError
 from ..optics.wiener import RIDGE_FLOOR, ridge_estimate
-from .optimise import CodeModel, Objective, optimise_codes
+from .codes import CodeModel
+from .objective import Objective
+from .optimise import optimise_codes
 
 
 class RidgeTaskObjective(Objective):

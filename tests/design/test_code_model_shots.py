@@ -4,7 +4,7 @@ designs' shots stacked by :func:`lfsim.optics.pixelwise.stack_shots`)."""
 import numpy as np
 import pytest
 
-from lfsim.design.optimise import Shot, aperture_model, dual_layer_model, mask_model
+from lfsim.design import Shot, aperture_model, dual_layer_model, mask_model
 
 PS = (3, 3, 3, 3)
 

@@ -5,9 +5,9 @@ import pytest
 
 from lfsim.atoms.bases import dct4
 from lfsim.design.coherence import coherence, coherence_dense
-from lfsim.design.optimise import (CoherenceObjective, aperture_model, binarise, codes_mu, dual_layer_model,
-                                   load_mask, mask_model, operator_mu, optimise_aperture, optimise_codes,
-                                   optimise_dual_layer, optimise_mask, project_box_mean)
+from lfsim.design import (CoherenceObjective, aperture_model, binarise, codes_mu, dual_layer_model,
+                          load_mask, mask_model, operator_mu, optimise_aperture, optimise_codes,
+                          optimise_dual_layer, optimise_mask, project_box_mean)
 from lfsim.errors import LfsimError
 from lfsim.optics import MaskAtOffset, get_design, patterns
 
@@ -114,10 +114,10 @@ def test_constraints_hold_after_every_step(D_small):
         return orig(codes)
 
     obj.value = spy
-    from lfsim.design import optimise as O
+    from lfsim.design import optimise as search
 
     x0 = [np.random.default_rng(1).normal(0.5, 1.0, b.shape) for b in model.blocks]  # infeasible start
-    x, J, hist = O._spg(obj, x0, 40, 0.0, None, None, 0.0)
+    x, J, hist = search._spg(obj, x0, 40, 0.0, None, None, 0.0)
     assert len(seen) > 20 and all(seen)
     assert all(h1["mu"] <= h0["mu"] + 1e-12 for h0, h1 in zip(hist, hist[1:]))  # monotone
     for c, b in zip(x, model.blocks):
@@ -264,6 +264,23 @@ def test_projection_with_an_upper_bound_fixes_the_transmission(rng):
 
 def test_binarisation_refuses_an_unreachable_fixed_transmission():
     D = np.random.default_rng(0).standard_normal((81, 20))
-    model = mask_model(PS, tile=3, tau=0.5, tau_max=0.5)  # 9 pixels: no binary mean of exactly 0.5
+    model = mask_model(PS, tile=3, tau=(0.5, 0.5))  # 9 pixels: no binary mean of exactly 0.5
     with pytest.raises(LfsimError, match="no binary tile"):
         optimise_codes(model, D, max_iter=5, binary=True)
+
+
+def test_search_settings_are_checked_when_made_and_foreign_names_refused(D_small):
+    from lfsim.design import SearchSettings
+
+    for bad in ({"restarts": 0}, {"max_iter": -1}, {"swaps": 1.5}, {"rel_tol": float("nan")},
+                {"time_limit": 0}, {"zero_columns": "keep"}):
+        with pytest.raises(LfsimError, match=next(iter(bad))):
+            SearchSettings(**bad)
+    with pytest.raises(LfsimError, match="unknown setting.*tol"):
+        optimise_codes(mask_model(PS, tile=3, tau=0.5), D_small, tol=1e-3)
+    # settings and overrides compose: the override wins, the rest is kept
+    st = SearchSettings(restarts=2, max_iter=3)
+    assert SearchSettings.of(st, {"max_iter": 4}) == SearchSettings(restarts=2, max_iter=4)
+    a = optimise_codes(mask_model(PS, tile=3, tau=0.5), D_small, st)
+    b = optimise_codes(mask_model(PS, tile=3, tau=0.5), D_small, restarts=2, max_iter=3)
+    assert a.mu == b.mu and len(a.restarts) == 2

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lfsim.atoms.bases import dct4
-from lfsim.design import optimise as O
+from lfsim import design as O
 
 
 @pytest.mark.slow

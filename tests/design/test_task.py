@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from lfsim.design.optimise import aperture_model, codes_mu, dual_layer_model, mask_model
+from lfsim.design import aperture_model, codes_mu, dual_layer_model, mask_model
 from lfsim.design.task import RidgeTaskObjective, optimise_task, ridge_reconstruct
 from lfsim.errors import LfsimError
 

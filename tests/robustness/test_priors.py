@@ -97,7 +97,7 @@ def test_info_on_an_npz_with_an_object_array_is_one_line(tmp_path, capsys):
     ({"tile": np.ones((11, 11), np.float32), "meta": np.array("[1, 2]")}, "'meta' entry is a JSON list"),
 ])
 def test_a_malformed_mask_file_is_one_line(tmp_path, arrays, message):
-    from lfsim.design.optimise import load_mask
+    from lfsim.design.maskfile import load_mask
 
     np.savez(tmp_path / "m.npz", **arrays)
     with pytest.raises(LfsimError, match=message):
@@ -130,7 +130,7 @@ def test_a_file_that_is_not_an_npz_archive_is_named_for_what_it_is(tmp_path, con
     through one check: a text file or a bare .npy is not reported as "pickled data"."""
     from lfsim.atoms import Dictionary
     from lfsim.data import open_npz
-    from lfsim.design.optimise import load_mask
+    from lfsim.design.maskfile import load_mask
 
     p = tmp_path / "x.npz"
     if content is None:

@@ -1,0 +1,78 @@
+"""The mask file (``mask.npz``): codes found by the optimiser, as the capture side reads them.
+
+Arrays: ``tile`` (the first shot's tile, read by ``--design optimised --mask``), ``tiles``
+(S, Ty, Tx) when there are several, ``aperture_codes`` (S, V, U) when any, ``tau``, ``mu``,
+``mu_continuous``, ``mu_initial``, ``binary``, ``history`` (rows: iteration, mu, step,
+seconds) and ``meta`` (JSON: summary, patch geometry, the template design, provenance).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+from ..data import json_default as _json_default, open_npz, regular_file
+from ..errors import LfsimError
+from ..output import write_npz
+
+
+def save_mask(result, path: str, force: bool = False, inputs=()) -> str:
+    """Write ``result`` (an :class:`~lfsim.design.optimise.OptimisationResult`) as a mask file
+    (the layout above); refuses to replace a file without ``force``."""
+    if not str(path).endswith(".npz"):
+        raise LfsimError(f"{path}: a mask file must end in .npz")
+    arrays: dict = {}
+    tiles = [result.codes[k] for k in sorted(result.codes) if k.startswith("tile")]
+    aps = [result.codes[k] for k in sorted(result.codes) if k.startswith("aperture")]
+    if tiles:
+        arrays["tile"] = np.asarray(tiles[0], np.float32)
+        if len(tiles) > 1:
+            arrays["tiles"] = np.stack(tiles).astype(np.float32)
+    if aps:
+        arrays["aperture_codes"] = np.stack(aps).astype(np.float32)
+    tau_min = min(result.tau.values()) if result.tau else float("nan")
+    arrays["tau"] = np.float64(tau_min)
+    arrays["mu"] = np.float64(result.mu)
+    arrays["mu_continuous"] = np.float64(result.mu_continuous)
+    arrays["mu_initial"] = np.float64(result.mu_initial)
+    arrays["binary"] = np.bool_(result.binary)
+    arrays["history"] = np.array([[h["iteration"], h["mu"], h["step"], h["seconds"]] for h in result.history],
+                                 np.float64).reshape(-1, 4)
+    m = result.model
+    meta = {**result.summary(), "patch": [m.p, m.p, m.V, m.U] if m else None,
+            "template": m.template.to_dict() if m else None, "provenance": result.provenance}
+    arrays["meta"] = np.array(json.dumps(meta, default=_json_default))
+    return write_npz(path, arrays, force=force, inputs=inputs)
+
+
+def load_mask(path: str) -> dict:
+    """Read a ``mask.npz``: arrays plus the decoded ``meta`` dict."""
+    if not os.path.exists(path):
+        raise LfsimError(f"{path}: no such mask file")
+    regular_file(path)
+    try:
+        z = open_npz(path, "mask")
+        out = {k: z[k] for k in z.files}
+    except LfsimError:
+        raise
+    except Exception as e:
+        raise LfsimError(f"{path}: unreadable mask file ({e})") from None
+    if "tile" not in out and "aperture_codes" not in out:
+        raise LfsimError(f"{path}: not a mask file (no 'tile' or 'aperture_codes')")
+    for key, ndim in (("tile", (2,)), ("tiles", (3,)), ("aperture_codes", (2, 3))):
+        if key in out and (out[key].ndim not in ndim or out[key].dtype.kind not in "fiub"):
+            raise LfsimError(f"{path}: '{key}' must be a numeric array of {' or '.join(f'{d}' for d in ndim)} "
+                             f"dimensions, got {out[key].dtype} of shape {out[key].shape}")
+    if "meta" in out:
+        try:
+            meta = json.loads(str(out["meta"]))
+        except (ValueError, RecursionError):
+            raise LfsimError(f"{path}: its 'meta' entry is not JSON (or nested too deeply)") from None
+        if not isinstance(meta, dict):
+            raise LfsimError(f"{path}: its 'meta' entry is a JSON {type(meta).__name__}, not an object")
+        out["meta"] = meta
+    else:
+        out["meta"] = {}
+    return out
