@@ -59,9 +59,10 @@ def as_lightfield(lf) -> LightField:
     return load_lightfield(str(lf), views=None)
 
 
-def as_design(design, mask_tile=None, overrides=None) -> CameraDesign:
+def as_design(design) -> CameraDesign:
+    """A design from a catalogue name (its default settings) or a CameraDesign."""
     if isinstance(design, str):
-        return get_design(design, mask_tile=mask_tile, **(overrides or {}))
+        return get_design(design)
     if isinstance(design, CameraDesign):
         return design
     raise LfsimError(f"design must be a name or a CameraDesign, got {type(design).__name__}")
@@ -149,30 +150,29 @@ def run(lf, design, dictionary: Dictionary | None = None, sensor: SensorModel | 
     return Result(cap, rec, rep, score(L, rec, b) if scored else {}, t_cap, t_rec)
 
 
-def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, sensor=None, *,
-             method: str = DEFAULT_METHOD, stride: int = STRIDE, seed: int = 0, border: int | None = None,
-             patch: int = 7, mask_tile=None, design_overrides=None, with_lmmse: bool = True,
-             **solve_kw) -> Result:
+def evaluate(lightfield, design="random", dictionary="dct", sensor=0.0, *, seed: int = 0,
+             border: int | None = None, with_lmmse: bool = True, **solve) -> Result:
     """Capture ``lightfield`` with ``design``, reconstruct with ``dictionary``, score.
 
     Parameters
     ----------
     lightfield : LightField, or a path (EXR or importable folder)
     design : str or CameraDesign
+        A catalogue name (its default settings) or a design (:func:`lfsim.optics.get_design`).
     dictionary : Dictionary, a path to a dictionary file, or 'dct' | 'haar' | 'pca' | 'demo'
-    method : one of :data:`lfsim.solve.reconstruct.RECONSTRUCTIONS`
-        Default :data:`~lfsim.solve.reconstruct.DEFAULT_METHOD`, as on the command line;
-        ``solve_kw`` are the method's own options (``atoms``: ``solver``, ``sparsity``,
-        ``lam``, ``merge``, ``scheduler``, ...; see :func:`lfsim.solve.reconstruct`), any
-        other is refused.
-    patch : int
-        Patch size of an analytic basis given by name.
-    noise : float
-        Gaussian read noise (normalised units) when ``sensor`` is not given.
+        A basis given by name is built at 7x7 px (other sizes:
+        :func:`lfsim.atoms.training.resolve_dictionary`).
+    sensor : SensorModel, or a float
+        The sensor; a number is the Gaussian read noise (normalised units) of an ideal one.
     border : int
         Pixels excluded from the scores (default: the patch size).
     with_lmmse : bool
         Score the linear-MMSE baseline too (the no-angle baseline is always scored).
+    solve
+        ``method`` (one of :data:`lfsim.solve.reconstruct.RECONSTRUCTIONS`, default
+        :data:`~lfsim.solve.reconstruct.DEFAULT_METHOD`, as on the command line) and the
+        method's own options (``stride``; ``atoms``: ``solver``, ``sparsity``, ``lam``,
+        ``merge``, ``scheduler``, ...; see :func:`lfsim.solve.reconstruct`); any other is refused.
 
     Returns
     -------
@@ -186,16 +186,24 @@ def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, 
     """
     lf = as_lightfield(lightfield)
     V, U = lf.shape[:2]
-    des = as_design(design, mask_tile, design_overrides)
+    des = as_design(design)
+    method = solve.setdefault("method", DEFAULT_METHOD)
     if isinstance(dictionary, Dictionary):
         D = dictionary
     else:
-        D = resolve_dictionary(str(dictionary), (int(patch), int(patch), V, U))
+        D = resolve_dictionary(str(dictionary), (7, 7, V, U))
     if D.views != (V, U):
         raise LfsimError(f"evaluate: dictionary has {D.views[0]}x{D.views[1]} views, the light field {V}x{U}")
-    sens = sensor if sensor is not None else SensorModel(read_noise=float(noise))
-    r = run(lf, des, D, sens, seed=seed, border=border, stride=stride, method=method, **solve_kw)
+    if isinstance(sensor, SensorModel):
+        sens = sensor
+    else:
+        try:
+            sens = SensorModel(read_noise=float(sensor))
+        except (TypeError, ValueError):
+            raise LfsimError(f"evaluate: sensor must be a SensorModel or a read noise, got {sensor!r}") from None
+    r = run(lf, des, D, sens, seed=seed, border=border, **solve)
     cap, rep = r.capture, r.report
+    stride = int(rep.get("stride", STRIDE))
     try:
         mu = design_mu(cap.operator, D.atoms, D.p, zero_columns="drop")
     except LfsimError:
@@ -209,7 +217,7 @@ def evaluate(lightfield, design="random", dictionary="dct", noise: float = 0.0, 
            "design_config": des.to_dict(), "tau": cap.operator.tau(), "mu": mu,
            "dictionary": {"kind": D.meta.get("kind"), "patch": list(D.patch_shape), "atoms": D.d,
                           "moments": D.moments is not None, "sheared_prior": D.sheared is not None},
-           "noise": float(noise) if sensor is None else sens.to_dict(), "stride": int(stride),
+           "noise": sens.to_dict() if isinstance(sensor, SensorModel) else sens.read_noise, "stride": stride,
            "merge": rep.get("merge") if atoms else None, "sparsity": rep.get("sparsity"),
            "lam": rep.get("lam") if atoms else None,
            "flat": rep.get("flat"), "dark": rep.get("dark"), "solved": rep.get("solved"), "shots": rep["shots"],

@@ -148,7 +148,7 @@ def evaluate_design(lf: np.ndarray, design, D, noise: float, seed: int = 7):
 
     L = LightField(lf, Geometry(source={"study": "designs/shots"}), check=False)
     K = sparsity_for(design.shots * D.p * D.p)
-    r = evaluate(L, design=design, dictionary=D, noise=float(noise), method="atoms", sparsity=K, stride=1,
+    r = evaluate(L, design=design, dictionary=D, sensor=float(noise), method="atoms", sparsity=K, stride=1,
                  merge="median", seed=seed, with_lmmse=False)  # the study scores its own ridge (training patches)
     return r.report, r.reconstruction.data, r.capture
 

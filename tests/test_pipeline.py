@@ -33,13 +33,19 @@ def test_run_scores_unless_told_not_to(lf):
 
 
 def test_evaluate_uses_the_command_lines_defaults_and_reports_the_baselines(lf):
-    res = evaluate(lf, design="random", dictionary="dct", patch=5, noise=0.0)
+    D = analytic_dictionary("dct", (5, 5, 3, 3))
+    res = evaluate(lf, design="random", dictionary=D, sensor=0.0)
     rep = res.report
     assert rep["method"] == DEFAULTS["method"] and rep["stride"] == DEFAULTS["stride"]
     assert rep["gain_over_no_angle_db"] == pytest.approx(rep["psnr_y_mean_views"] - rep["psnr_no_angle_y_mean_views"])
     assert res.capture.images.shape[0] == 1 and res.reconstruction.shape == lf.shape
     with pytest.raises(LfsimError, match="takes no option"):
-        evaluate(lf, design="random", dictionary="dct", patch=5, solver="omp")  # not an option of the default
+        evaluate(lf, design="random", dictionary=D, solver="omp")  # not an option of the default
+    with pytest.raises(LfsimError, match="sensor must be"):
+        evaluate(lf, design="random", dictionary=D, sensor="loud")
+    # a sensor model is used as given, a number is an ideal sensor's read noise
+    q = evaluate(lf, design="random", dictionary=D, sensor=SensorModel(read_noise=0.0), method="no-angle", stride=3)
+    assert q.report["stride"] == 3 and q.report["noise"]["read_noise"] == 0.0
 
 
 def test_run_config_scores_any_method(lf):

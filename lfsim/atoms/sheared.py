@@ -6,7 +6,7 @@ Inside a ``p x p`` window a light field is modelled as Lambertian with one dispa
     l_j(x) = mu + f_j(x),     f ~ N(0, s^2 (Sigma_delta + rho I)),
     Sigma_delta[(x, j), (y, k)] = R(x - y + delta (r_j - r_k)),
 
-with ``r_j = (v - V//2, u - U//2)`` the view offset, ``R`` the normalised, stationary
+with ``r_j = (v - (V-1)/2, u - (U-1)/2)`` the view offset from the centre (``lightfield.centre_views``), ``R`` the normalised, stationary
 autocovariance of the centre view's texture (local mean removed), ``s^2`` the window's
 contrast (a scale mixture over a log grid), ``rho`` the relative non-Lambertian residual and
 ``mu`` the window mean (flat prior).  A class is one ``(delta, s^2)`` pair; the disparity
@@ -409,8 +409,10 @@ def train_sheared_prior(lightfields, patch: int = 7, disparities=None, scales=No
             a = a[..., 0]
         if a.ndim != 4:
             raise LfsimError(f"sheared prior: training light field has shape {a.shape}, expected (V, U, H, W[, C])")
-        Vv, Uu = a.shape[:2]
-        Rs.append(autocovariance(a[Vv // 2, Uu // 2], L, hp))
+        cvs, cus = centre_views(*a.shape[:2])
+        # the centre view's texture (an even grid's four central views each: averaging the views
+        # first would blur the texture)
+        Rs.append(np.mean([autocovariance(a[v, u], L, hp) for v in cvs for u in cus], axis=0))
         if rho is None or learn_disparity_prior:
             H, W = a.shape[2:4]  # the per-window fits on a random crop of at most fit_size^2 px
             h, w = min(H, fit_size), min(W, fit_size)

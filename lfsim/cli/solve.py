@@ -148,8 +148,11 @@ def cmd_evaluate(a) -> int:
     print(f"light field {a.lightfield}: {lf.V}x{lf.U} views of {lf.W}x{lf.H} px; design {design.label()}, "
           f"read noise {a.noise:g}; dictionary {a.dictionary}", flush=True)
     print(describe_settings(a.method, a.stride, a.solver, a.sparsity, a.merge, _lam(a)), flush=True)
-    res = evaluate(lf, design=design, dictionary=a.dictionary, noise=a.noise, stride=a.stride, seed=a.seed,
-                   border=a.border, patch=a.patch, method=a.method, **kw)
+    from ..atoms.training import resolve_dictionary
+
+    D = resolve_dictionary(a.dictionary, (a.patch, a.patch, lf.V, lf.U))
+    res = evaluate(lf, design=design, dictionary=D, sensor=a.noise, stride=a.stride, seed=a.seed,
+                   border=a.border, method=a.method, **kw)
     rep, rec = res.report, res.reconstruction
     _print_scores(rep)
     print(f"  tau {rep['tau']:.3f}, mu {rep['mu']:.1f}; reconstruct {rep['time_reconstruct_s']:.1f} s, "

@@ -396,14 +396,30 @@ def _key_bytes(m: int, n: int) -> int:
     return 8 * m * n + 32 * m * m
 
 
+@dataclass(frozen=True, eq=False)
+class _Classes:
+    """The mixture's classes: the texture autocovariance ``R`` (``blurred``: the no-angle image's
+    view-average blur is undone per disparity), one disparity and residual level per class
+    (``disp``, ``rhos``; an infinite disparity is the training moments' class, covariance
+    ``trained``) and the contrast scales ``scales`` every class is mixed over."""
+
+    R: np.ndarray
+    disp: np.ndarray
+    rhos: np.ndarray
+    blurred: bool
+    scales: np.ndarray
+    trained: np.ndarray | None = None
+
+
 class _ClassPasses:
     """The two passes for one class at a time -- the unit of parallel work (threads here, or Dask
     tasks: everything a pass needs travels with this object, results come back as values)."""
 
-    def __init__(self, win, Yp, idx1, R, disp, rhos, blurred, sc, noise_var, key_chunk, cache, trained=None):
-        self.win, self.Yp, self.idx1, self.trained = win, Yp, idx1, trained
-        self.R, self.disp, self.rhos, self.blurred = R, disp, rhos, blurred
-        self.sc, self.noise_var, self.key_chunk, self.cache = sc, noise_var, key_chunk, cache
+    def __init__(self, win, Yp, idx1, classes: _Classes, noise_var, key_chunk, cache):
+        self.win, self.Yp, self.idx1 = win, Yp, idx1
+        self.R, self.disp, self.rhos, self.blurred = classes.R, classes.disp, classes.rhos, classes.blurred
+        self.sc, self.trained = classes.scales, classes.trained
+        self.noise_var, self.key_chunk, self.cache = noise_var, key_chunk, cache
 
     def covariance(self, di):  # Sigma_delta + rho I (float64)
         w = self.win
@@ -782,8 +798,8 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
     Yp = np.empty(idx1.shape + (C, m), dtype)  # every window and decoy, grouped by key: built in chunks
     for ks in _key_chunks(idx1, key_chunk, m, n):
         Yp[ks] = win.gather(idx1[ks], np.arange(ks.start, ks.stop))
-    job = _ClassPasses(win, Yp, idx1, prior.R, disp, rhos, bool(prior.meta.get("blurred")),
-                       sc, noise_var, key_chunk, cache, Strained)
+    job = _ClassPasses(win, Yp, idx1, _Classes(prior.R, disp, rhos, bool(prior.meta.get("blurred")), sc, Strained),
+                       noise_var, key_chunk, cache)
     lamc = np.zeros((nD, K, m)) if cache else None
     PUc = np.zeros((nD, K, m, m)) if cache else None
     ev = np.zeros((nD, N, C))  # log p(y_i | delta), the scales marginalised, per channel

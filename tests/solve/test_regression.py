@@ -56,7 +56,7 @@ def test_learned_dictionary_beats_dct_by_3db_on_held_out_real_lightfield(shared_
     lf = load_lightfield(f"{shared_lf_dir}/hci-antinous", views=5, scale=0.25)
     D = demo_dictionary(verbose=False)
     learned = evaluate(lf, design="random", dictionary=D, method="atoms", solver="omp", sparsity=8, stride=2).report
-    dct = evaluate(lf, design="random", dictionary="dct", patch=7, method="atoms", solver="omp", sparsity=8,
+    dct = evaluate(lf, design="random", dictionary="dct", method="atoms", solver="omp", sparsity=8,
                    stride=2).report
     gain = learned["psnr_y_mean_views"] - dct["psnr_y_mean_views"]
     assert gain >= 3.0, (learned["psnr_y_mean_views"], dct["psnr_y_mean_views"])  # measured 30.97 vs 26.03 dB
