@@ -208,7 +208,7 @@ def check_npz_sizes(p: str, what: str = "npz", limit: int | None = None, limit_f
     with zf:
         for info in zf.infolist():
             name, size = info.filename, int(info.file_size)
-            claimed = size
+            claimed, dtype = size, None
             if name.endswith(".npy") and size:
                 try:
                     with zf.open(info) as f:
@@ -227,7 +227,9 @@ def check_npz_sizes(p: str, what: str = "npz", limit: int | None = None, limit_f
             if limit is not None and max(size, claimed) > limit:
                 raise LfsimError(f"{p}: member {name!r} inflates to {_gib(size)} ({_gib(info.compress_size)} in "
                                  f"the file), more than the {_gib(limit)} {art} {what} file of this kind may hold"
-                                 + (f" ({limit_from})" if limit_from else ""))
+                                 + (f" ({limit_from})" if limit_from else "")
+                                 + (f"; its values are {dtype}, where lfsim writes float32"
+                                    if dtype is not None and dtype.kind not in "f" else ""))
             total += size
             if biggest is None or size > biggest.file_size:
                 biggest = info

@@ -184,6 +184,13 @@ class RawSensor:
             raise LfsimError(f"sensor: gamma must be > 0, got {self.gamma}")
         if self.black_level >= self.white_level / 2:
             raise LfsimError(f"sensor: black level {self.black_level} leaves too little range below {self.white_level}")
+        for name in ("dsnu", "read_noise"):  # beyond the whole range a sensor records nothing but noise
+            v = getattr(self, name)
+            if v > self.white_level:
+                raise LfsimError(f"sensor: {name} {v:g} DN exceeds the {self.bits}-bit sensor's whole range "
+                                 f"({self.white_level} DN): it would record only noise")
+        if self.encoding == "gamma" and not 0.1 <= self.gamma <= 10:
+            raise LfsimError(f"sensor: gamma must lie in [0.1, 10] (a display-like encoding), got {self.gamma}")
 
     @property
     def white_level(self) -> int:

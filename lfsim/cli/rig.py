@@ -252,15 +252,15 @@ def _add_prototype_args(p) -> None:
     p.add_argument("--blur", type=Number(float, 0, 50), help="LCoS image blur sigma in LCoS pixels (default: the preset's)")
     p.add_argument("--vignetting", type=FRACTION, help="radial fall-off at the corner, 0..1 (default: the preset's)")
     p.add_argument("--angular-falloff", type=FRACTION, help="angle-dependent attenuation of outer views, 0..1 (default: the preset's)")
-    p.add_argument("--lcos-gamma", type=POSITIVE, help="LCoS response exponent (default: the preset's)")
+    p.add_argument("--lcos-gamma", type=Number(float, 0.05, 20), help="LCoS response exponent, 0.05..20 (default: the preset's)")
     p.add_argument("--encoding", choices=["linear", "gamma", "srgb"], help="file encoding (default: linear)")
-    p.add_argument("--gamma", type=POSITIVE, help="exponent of --encoding gamma (default: 2.2)")
+    p.add_argument("--gamma", type=Number(float, 0.1, 10), help="exponent of --encoding gamma, 0.1..10 (default: 2.2)")
     p.add_argument("--bits", type=BITS, help="ADC bits (default: 12)")
     p.add_argument("--file-bits", type=int, choices=[8, 16], help="bit depth of the written files (default: 16)")
     p.add_argument("--black-level", type=NONNEG_REAL, help="linear DN without light (default: the preset's)")
     p.add_argument("--full-well", type=Number(float, 0, 1e12), help="electrons at the white level, 0: no shot noise (default: the preset's)")
-    p.add_argument("--read-noise", type=NONNEG_REAL, help="read noise in DN (default: the preset's)")
-    p.add_argument("--dsnu", type=NONNEG_REAL, help="fixed per-pixel dark offsets, DN rms (default: the preset's)")
+    p.add_argument("--read-noise", type=NONNEG_REAL, help="read noise in DN, at most the sensor's range (default: the preset's)")
+    p.add_argument("--dsnu", type=NONNEG_REAL, help="fixed per-pixel dark offsets, DN rms, at most the sensor's range (default: the preset's)")
 
 
 def cmd_capture(a) -> int:

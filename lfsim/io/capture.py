@@ -24,18 +24,61 @@ import numpy as np
 
 from ..data import open_npz, read_json, regular_file
 from ..errors import LfsimError
-from ..optics.designs import CATALOGUE
+from ..lightfield import Geometry
+from ..optics.designs import CATALOGUE, design_from_dict
 from ..optics.pixelwise import PixelwiseOperator
 from ..output import write_folder
 from ..sensor import SensorModel
 from .exr import read_image, write_image
 
 
+def _number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x)
+
+
+def check_manifest(meta: dict, path: str) -> None:
+    """``capture.json`` against the rules its writer follows (one line naming the entry at fault):
+    ``shots`` and ``lf_shape`` present (every lfsim capture says them), ``tau`` a finite
+    transmission, ``design`` settings that build a design (or a catalogue name), ``geometry`` an
+    object the light field geometry reads, ``saturated_fraction`` in [0, 1]."""
+    missing = [k for k in ("shots", "lf_shape") if k not in meta]
+    if missing:
+        raise LfsimError(f"{path}: no {' or '.join(repr(k) for k in missing)} entry (every capture lfsim writes "
+                         "has them; not a capture manifest, or one cut short)")
+    tau = meta.get("tau")
+    if tau is not None and not (_number(tau) and tau > 0):
+        raise LfsimError(f"{path}: 'tau' (the mean transmission) must be a finite positive number, got {tau!r}")
+    design = meta.get("design")
+    if design is not None and not isinstance(design, dict) and not (isinstance(design, str) and design in CATALOGUE):
+        raise LfsimError(f"{path}: 'design' must be a design's settings (an object) or a catalogue name "
+                         f"({', '.join(CATALOGUE)}), got {str(design)[:40]!r}")
+    if isinstance(design, dict):
+        sh = design.get("shear")
+        if sh is not None and not (_number(sh) and 0 <= sh <= 1):
+            raise LfsimError(f"{path}: the design's shear must be a number in [0, 1] (s = d_l / d_a), got {sh!r}")
+        try:
+            design_from_dict(design)
+        except (LfsimError, TypeError, ValueError) as e:
+            raise LfsimError(f"{path}: its design does not build: {str(e)[:200]}") from None
+    geometry = meta.get("geometry")
+    if geometry is not None:
+        if not isinstance(geometry, dict):
+            raise LfsimError(f"{path}: 'geometry' must be an object, got {type(geometry).__name__}")
+        try:
+            Geometry.from_dict(geometry)
+        except (LfsimError, TypeError, ValueError) as e:
+            raise LfsimError(f"{path}: its geometry does not read: {str(e)[:200]}") from None
+    sat = meta.get("saturated_fraction")
+    if sat is not None and not (_number(sat) and 0 <= sat <= 1):
+        raise LfsimError(f"{path}: 'saturated_fraction' must be a fraction in [0, 1], got {sat!r}")
+
+
 def check_operator_weights(path: str, w, per) -> np.ndarray:
     """An operator read from a file: finite, non-negative, some light per shot, an honest period."""
     w = np.asarray(w)
-    if w.ndim != 5 or not np.issubdtype(w.dtype, np.number) or np.issubdtype(w.dtype, np.complexfloating):
-        raise LfsimError(f"{path}: operator weights must be a real (S, V, U, H, W) array, got {w.dtype} {w.shape}")
+    if w.ndim != 5 or not np.issubdtype(w.dtype, np.floating):
+        raise LfsimError(f"{path}: operator weights must be a real floating-point (S, V, U, H, W) array (lfsim "
+                         f"writes float32), got {w.dtype} {w.shape}")
     w = w.astype(np.float32, copy=False)
     if not np.isfinite(w).all():
         raise LfsimError(f"{path}: operator weights contain NaN/Inf")
@@ -132,13 +175,7 @@ class Capture:
                 raise LfsimError(f"{folder}: not a capture folder (missing {os.path.basename(p)})")
             regular_file(p)
         meta = read_json(jpath)
-        design = meta.get("design")
-        if design is not None and not isinstance(design, dict) and not (isinstance(design, str) and design in CATALOGUE):
-            raise LfsimError(f"{jpath}: 'design' must be a design's settings (an object) or a catalogue name "
-                             f"({', '.join(CATALOGUE)}), got {str(design)[:40]!r}")
-        sh = design.get("shear") if isinstance(design, dict) else None
-        if sh is not None and not (isinstance(sh, (int, float)) and not isinstance(sh, bool) and 0 <= sh <= 1):
-            raise LfsimError(f"{jpath}: the design's shear must be a number in [0, 1] (s = d_l / d_a), got {sh!r}")
+        check_manifest(meta, jpath)
         try:
             z = open_npz(opath, "operator", limit=_operator_limit(meta),
                          limit_from=f"as capture.json's shots {meta.get('shots')!r} and lf_shape "
@@ -150,6 +187,10 @@ class Capture:
             raise LfsimError(f"{opath}: unreadable operator ({e})") from None
         w = check_operator_weights(opath, w, per)
         op = PixelwiseOperator(w, None if per[0] < 0 else tuple(int(p) for p in per), name)
+        tau = meta.get("tau")
+        if tau is not None and abs(float(tau) - op.tau()) > 1e-4 * max(abs(op.tau()), 1e-30):
+            raise LfsimError(f"{folder}: capture.json's tau {float(tau):.6g} does not match the operator's mean "
+                             f"transmission {op.tau():.6g} (the operator or the manifest was replaced)")
         sensor = meta.get("sensor")
         if sensor is not None:
             known = {f.name for f in dataclasses.fields(SensorModel)}

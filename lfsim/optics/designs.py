@@ -134,12 +134,20 @@ class CameraDesign:
         return self.build((views, views, *s)).tau()
 
 
-def _tile_tuple(t):
+def _tile_tuple(t, kind: str = "mask"):
+    """A tile period: None (untiled), a positive integer T or a pair (Ty, Tx); anything else is refused."""
+    def one(x):
+        if isinstance(x, bool) or not isinstance(x, (int, np.integer, float, np.floating)) or x != int(x) or x < 1:
+            raise LfsimError(f"{kind}: tile must be None, a positive integer or two of them, got {t!r}")
+        return int(x)
+
     if t is None:
         return None
     if isinstance(t, (list, tuple)):
-        return tuple(int(x) for x in t) if len(t) == 2 else None
-    return int(t)
+        if len(t) != 2:
+            raise LfsimError(f"{kind}: tile must be None, a positive integer or two of them, got {t!r}")
+        return tuple(one(x) for x in t)
+    return one(t)
 
 
 def _pattern_tile(pattern: str, tile, transmission: float, rng, custom):
@@ -178,7 +186,7 @@ class MaskAtOffset(CameraDesign):
 
     def __post_init__(self):
         super().__post_init__()
-        object.__setattr__(self, "tile", _tile_tuple(self.tile) if not isinstance(self.tile, int) else self.tile)
+        object.__setattr__(self, "tile", _tile_tuple(self.tile, self.kind))
         if self.custom is not None:
             c = np.asarray(self.custom, np.float32)
             P.user_tile(c)

@@ -44,6 +44,10 @@ IMAGE_EXT = (".png", ".tif", ".tiff", ".exr")
 #: minimum correlation between a pattern's calibrated weights and its nominal weights
 MATCH_MIN = 0.3
 
+#: the flat field's source radiance (calibration.white_radiance, in units of the white level per
+#: unit exposure) that the scans' arithmetic carries: beyond, a transmission is 0 or inf
+MIN_WHITE, MAX_WHITE = 1e-6, 1e6
+
 
 def bin_image(img: np.ndarray, b: int) -> np.ndarray:
     """Mean over ``b x b`` blocks of an (H, W, C) image (H, W multiples of b)."""
@@ -202,6 +206,10 @@ class Recording:
             raise LfsimError(f"{w}: white level {self.white_level:g} does not fit {self.sensor['bit_depth']}-bit files")
         if self.black_level >= self.white_level:
             raise LfsimError(f"{w}: black level {self.black_level:g} is not below the white level {self.white_level:g}")
+        wr = s["calibration"].get("white_radiance", 1.0)
+        if isinstance(wr, bool) or not isinstance(wr, (int, float)) or not (MIN_WHITE <= wr <= MAX_WHITE):
+            raise LfsimError(f"{w}: calibration.white_radiance (the radiance of the flat field's source, in the "
+                             f"white level's units) must be a number in [{MIN_WHITE:g}, {MAX_WHITE:g}], got {wr!r}")
         try:
             C.view_offsets(self.views, self.view_shift)
             C.check_spacing(self.views, self.view_shift, self.spacing)
@@ -442,7 +450,9 @@ class Recording:
             if name == "open":
                 if w.mean() * V * U < 0.02:
                     raise LfsimError(f"{what}: the flat field is nearly black (mean transmission "
-                                     f"{w.mean() * V * U:.3g}); pinholes closed or lens capped?")
+                                     f"{w.mean() * V * U:.3g} of calibration.white_radiance "
+                                     f"{self.white_radiance:g}); white_radiance too large, pinholes closed or "
+                                     "lens capped?")
                 # the angular flat field: how much light each view brings; its centroid should sit
                 # on the centre view (a whole-macropixel error in mask.origin moves it by a view)
                 pv = w.mean(axis=(2, 3)) * V * U

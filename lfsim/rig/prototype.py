@@ -122,8 +122,9 @@ class Prototype:
                 raise LfsimError(f"prototype: {name} must be >= 0, got {v}")
         if self.vignetting >= 1 or self.angular_falloff >= 1:
             raise LfsimError("prototype: vignetting and angular_falloff must be < 1 (some light must arrive)")
-        if not (np.isfinite(self.lcos_gamma) and self.lcos_gamma > 0):
-            raise LfsimError(f"prototype: lcos_gamma must be > 0, got {self.lcos_gamma}")
+        if not (np.isfinite(self.lcos_gamma) and 0.05 <= self.lcos_gamma <= 20):
+            raise LfsimError(f"prototype: lcos_gamma must lie in [0.05, 20], got {self.lcos_gamma} (beyond, every "
+                             "code but 0 and 1 is fully open or shut: the mask would be binary by accident)")
         try:
             object.__setattr__(self, "_sensor", RawSensor(**{k: getattr(self, k) for k in SENSOR_FIELDS}))
         except LfsimError as e:
