@@ -34,6 +34,8 @@ from pathlib import Path
 import numpy as np
 
 from lfsim.study import REAL_LIGHTFIELDS, Study, register
+from lfsim.study.cells import (cached_codes, config, default_and_baselines, evaluate_design, load_dictionary,
+                               provenance, score, test_lightfields, training_patches)
 
 #: τ ≥ 0.5 single-shot designs the paper compares its masks with
 DESIGNS = ("lenslet", "coded-lenslet", "coded-aperture", "coded-aperture-opt", "ura", "mura", "pinhole", "sos",
@@ -48,140 +50,6 @@ LABELS = {
     "optimised-task": "optimised mask (task)", "dual-layer": "dual layer", "dual-layer-opt": "dual layer (opt.)",
     "open": "open (no code)",
 }
-
-
-def config(full: bool) -> dict:
-    if full:
-        return {"patch": 11, "views": 5, "atoms": 5000, "coreset": 50000, "scale": 0.5, "size": 128,
-                "render_size": 192, "epochs": 10, "dict_sparsity": 8, "tile": 11, "tau": 0.5, "restarts": 3,
-                "iterations": 150, "train_patches": 40000, "noises": (0.0, 0.005), "spp": 64, "swaps": 200,
-                "scenes": ("hci-antinous", "cards", "occluded")}
-    return {"patch": 5, "views": 5, "atoms": None, "coreset": 12000, "scale": 0.25, "size": 64, "render_size": 96,
-            "epochs": 6, "dict_sparsity": 6, "tile": 11, "tau": 0.5, "restarts": 3, "iterations": 150,
-            "train_patches": 20000, "noises": (0.0, 0.005), "spp": 16, "swaps": 40,
-            "scenes": ("hci-antinous", "cards", "occluded")}
-
-
-def sparsity_for(m: int) -> int:
-    """OMP atoms per patch: a quarter of the measurements (6 for one 5x5 shot)."""
-    return max(2, m // 4)
-
-
-# ---------------------------------------------------------------------------------------
-# shared data: dictionary, held-out light fields, training patches (also used by shots.py)
-# ---------------------------------------------------------------------------------------
-
-def load_dictionary(c: dict, log=print):
-    from lfsim.study.data import standard_dictionary
-
-    D, secs, hit = standard_dictionary(patch=c["patch"], views=c["views"], atoms=c["atoms"], coreset=c["coreset"],
-                                       sparsity=c["dict_sparsity"], epochs=c["epochs"], scale=c["scale"], log=log)
-    return D, secs
-
-
-def _normalise(a: np.ndarray) -> np.ndarray:
-    from lfsim.study.data import prepared
-
-    return prepared(a, mono=False)
-
-
-def test_lightfields(c: dict, log=print) -> dict:
-    """Held-out light fields (V, U, size, size, 1): luma, 99.5th percentile at 0.9."""
-    from lfsim.data import available
-    from lfsim.study.data import TEST, real_lightfield
-    from lfsim.metrics import luma
-
-    out = {}
-    s = c["size"]
-    for name in c["scenes"]:
-        if name == TEST:
-            if available([TEST])[TEST]:
-                out[name] = real_lightfield(TEST, c["views"], c["scale"], size=(s, s)).data
-            else:
-                log(f"  real light field {TEST!r} absent; its cells are skipped")
-            continue
-        try:
-            from lfsim.render import render_lightfield
-
-            r = c["render_size"]
-            lf = render_lightfield(name, views=c["views"], size=(r, r), spp=c["spp"])
-        except Exception as e:  # a machine without a working Mitsuba still runs the real scene
-            log(f"  rendered scene {name!r} unavailable ({type(e).__name__}: {e}); skipped")
-            continue
-        a = luma(lf.data)[..., None] if lf.data.shape[-1] == 3 else lf.data
-        y0 = (a.shape[2] - s) // 2
-        x0 = (a.shape[3] - s) // 2
-        out[name] = _normalise(np.ascontiguousarray(a[:, :, y0:y0 + s, x0:x0 + s]))
-    return out
-
-
-def training_patches(c: dict, n: int | None = None, seed: int = 1) -> np.ndarray:
-    """Random (not coreset) training patches from the dictionary's training light fields."""
-    from lfsim.study.data import TRAIN, study_lightfield
-    from lfsim.atoms.training import training_patches as tp
-
-    lfs = [study_lightfield(s, c["views"], c["scale"]) for s in TRAIN]
-    return tp(lfs, c["patch"], int(n or c["train_patches"]), None, np.random.default_rng(seed)).astype(np.float64)
-
-
-def cached_codes(path: Path, build, log=print):
-    """An :class:`OptimisationResult`-like dict saved as ``mask.npz`` (resumable studies)."""
-    from lfsim.design.maskfile import load_mask
-
-    if path.exists():
-        return load_mask(str(path))
-    t0 = time.perf_counter()
-    res = build()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    res.save(str(path), force=True)  # the cache's own file
-    log(f"  {path.stem}: {res.note + '; ' if res.note else ''}objective {res.mu_initial:.5g} -> {res.mu:.5g} "
-        f"in {time.perf_counter() - t0:.1f} s")
-    return load_mask(str(path))
-
-
-def evaluate_design(lf: np.ndarray, design, D, noise: float, seed: int = 7):
-    """Capture, reconstruct and score with the project's loop (:func:`lfsim.pipeline.evaluate`):
-    OMP with a quarter of the measurements as atoms per patch, stride 1, median merge,
-    border of one patch.  Returns (report, reconstruction (V, U, H, W, C), capture)."""
-    from lfsim.lightfield import Geometry, LightField
-    from lfsim.pipeline import evaluate
-
-    L = LightField(lf, Geometry(source={"study": "designs/shots"}), check=False)
-    K = sparsity_for(design.shots * D.p * D.p)
-    r = evaluate(L, design=design, dictionary=D, sensor=float(noise), method="atoms", sparsity=K, stride=1,
-                 merge="median", seed=seed, with_lmmse=False)  # the study scores its own ridge (training patches)
-    return r.report, r.reconstruction.data, r.capture
-
-
-def default_and_baselines(lf, cap, D, X, noise: float) -> dict:
-    """The testbed's default reconstruction of ``cap`` and the baselines of the same capture
-    (no-angle photo, ridge LMMSE with training patches ``X``), scored with a border of one
-    patch: ``default_*``, ``no_angle_*``, ``ridge_*`` and their seconds (shared with shots)."""
-    from lfsim.solve import no_angle, reconstruct
-    from lfsim.solve.lmmse import ridge_reconstruct_lightfield
-    from lfsim.solve.reconstruct import DEFAULTS
-
-    p = D.p
-    out = {}
-    t0 = time.perf_counter()
-    dr, _ = reconstruct(cap, D, method=DEFAULTS["method"], stride=DEFAULTS["stride"])
-    out.update({"default_" + k: v for k, v in score(lf, dr.data, p).items()})
-    out["default_seconds"] = time.perf_counter() - t0
-    out.update({"no_angle_" + k: v for k, v in score(lf, no_angle(cap.operator, cap.images), p).items()})
-    t0 = time.perf_counter()
-    rr = ridge_reconstruct_lightfield(cap.operator, cap.images, X, p, sigma=max(float(noise), 1e-3))
-    out.update({"ridge_" + k: v for k, v in score(lf, rr, p).items()})
-    out["ridge_seconds"] = time.perf_counter() - t0
-    return out
-
-
-def score(lf, rec, border) -> dict:
-    from lfsim.metrics import lf_scores
-
-    s = lf_scores(lf, rec, border=border)
-    return {"psnr": s["psnr_y_mean_views"], "psnr_worst_view": s["psnr_worst_view"],
-            "psnr_centre_view": s["psnr_centre_view"], "ssim": s["ssim_y_mean_views"],
-            "angular_psnr": s["angular_psnr_db"]}
 
 
 def lenslet_upsample(images: np.ndarray, V: int, U: int, H: int, W: int) -> np.ndarray:
@@ -224,7 +92,7 @@ class Designs(Study):
 
     def grid(self, full):
         c = config(full)
-        return [{"design": d, "scene": s, "noise": nz} for nz in c["noises"] for s in c["scenes"] for d in DESIGNS]
+        return [{"design": d, "scene": s, "noise": nz} for nz in c.noises for s in c.scenes for d in DESIGNS]
 
     # -- setup: dictionary, light fields, optimised codes ------------------------------
     def setup(self, ctx):
@@ -261,7 +129,7 @@ class Designs(Study):
         if name not in ctx.shared["mu"]:
             t0 = time.perf_counter()
             n = max(64, 60 + p)
-            op_mu = design.build((c["views"], c["views"], n, n))
+            op_mu = design.build((c.views, c.views, n, n))
             ctx.shared["mu"][name] = (design_mu(op_mu, D.atoms, p, max_patches=128, zero_columns="drop"),
                                       time.perf_counter() - t0)
         mu, mu_s = ctx.shared["mu"][name]
@@ -277,7 +145,7 @@ class Designs(Study):
         if name == "open":  # the conventional photo copied to every view: no angular information at all
             rep_lf = np.broadcast_to(cap.images[0][None, None] * 1.0, lf.shape)
             out.update({"replicate_" + k: v for k, v in score(lf, np.ascontiguousarray(rep_lf), p).items()})
-        if cell["scene"] == c["scenes"][0] and cell["noise"] == 0:
+        if cell["scene"] == c.scenes[0] and cell["noise"] == 0:
             np.save(ctx.outdir / f"centre-{name}.npy", rec[shape[0] // 2, shape[1] // 2, :, :, 0])
         return out
 
@@ -296,14 +164,14 @@ def optimised_codes(c: dict, D, X: np.ndarray, folder: Path, log=print) -> dict:
 
     ps = D.patch_shape
     A = np.asarray(D.atoms, np.float64)
-    kw = {"restarts": c["restarts"], "max_iter": c["iterations"], "seed": 0}
-    tau, T = c["tau"], c["tile"]
-    sigma = max(c["noises"])
+    kw = {"restarts": c.restarts, "max_iter": c.iterations, "seed": 0}
+    tau, T = c.tau, c.tile
+    sigma = max(c.noises)
     out = {}
 
     def mask_opt(binary):
-        return O.optimise_codes(O.mask_model(ps, tile=T, tau=tau), A, binary=binary, swaps=c["swaps"],
-                                provenance=_prov(D), **kw)
+        return O.optimise_codes(O.mask_model(ps, tile=T, tau=tau), A, binary=binary, swaps=c.swaps,
+                                provenance=provenance(D), **kw)
 
     out["optimised"] = cached_codes(folder / "optimised.npz", lambda: mask_opt(False), log)
     out["optimised-binary"] = cached_codes(folder / "optimised-binary.npz", lambda: mask_opt(True), log)
@@ -313,17 +181,17 @@ def optimised_codes(c: dict, D, X: np.ndarray, folder: Path, log=print) -> dict:
         # favour the open mask (more light), which codes nothing
         model = O.mask_model(ps, tile=T, tau=(tau, tau))
         obj = RidgeTaskObjective(model, X, sigma=sigma)
-        return O.optimise_codes(model, None, objective=obj, provenance={**_prov(D), "objective": "ridge MSE",
+        return O.optimise_codes(model, None, objective=obj, provenance={**provenance(D), "objective": "ridge MSE",
                                                                          "sigma": sigma, "training": len(X)}, **kw)
 
     out["optimised-task"] = cached_codes(folder / "optimised-task.npz", task_opt, log)
     out["coded-aperture-opt"] = cached_codes(
         folder / "coded-aperture-opt.npz",
-        lambda: O.optimise_codes(O.aperture_model(ps, tau=tau), A, provenance=_prov(D), **kw), log)
+        lambda: O.optimise_codes(O.aperture_model(ps, tau=tau), A, provenance=provenance(D), **kw), log)
     out["dual-layer-opt"] = cached_codes(
         folder / "dual-layer-opt.npz",
         lambda: O.optimise_codes(O.dual_layer_model(ps, tile=T, tau=tau, aperture_tau=0.5), A,
-                                 provenance=_prov(D), **kw), log)
+                                 provenance=provenance(D), **kw), log)
     return out
 
 
@@ -336,11 +204,11 @@ def random_seed_check(c: dict, D, codes: dict, path: Path, log=print, seeds: int
 
     if path.exists():
         return json.loads(path.read_text())
-    model = O.mask_model(D.patch_shape, tile=c["tile"], tau=c["tau"])
+    model = O.mask_model(D.patch_shape, tile=c.tile, tau=c.tau)
     obj = O.CoherenceObjective(model, np.asarray(D.atoms, np.float64))
-    T = c["tile"]
-    k = int(np.ceil(c["tau"] * T * T))
-    uni = [obj.value([O.project_box_mean(np.random.default_rng([s, 5]).uniform(0, 1, (T, T)), c["tau"])])
+    T = c.tile
+    k = int(np.ceil(c.tau * T * T))
+    uni = [obj.value([O.project_box_mean(np.random.default_rng([s, 5]).uniform(0, 1, (T, T)), c.tau)])
            for s in range(seeds)]
     binr = [obj.value([patterns.random_binary(T, k / (T * T), np.random.default_rng([s, 6]))]) for s in range(seeds)]
     from lfsim.design.coherence import coherence
@@ -353,11 +221,6 @@ def random_seed_check(c: dict, D, codes: dict, path: Path, log=print, seeds: int
     log(f"  mu over all patch positions: optimised {out['optimised']:.3f}, binary {out['optimised_binary']:.3f}; "
         f"{seeds} random uniform min {min(uni):.3f}, binary min {min(binr):.3f}")
     return out
-
-
-def _prov(D) -> dict:
-    return {"dictionary": {"patch_shape": list(D.patch_shape), "atoms": D.d, **{k: v for k, v in D.meta.items()
-                                                                                 if k != "relative_error"}}}
 
 
 def build_design(name: str, codes: dict):
@@ -386,7 +249,7 @@ def design_tile(name: str, codes: dict, c: dict) -> np.ndarray | None:
     if hasattr(d, "mask_tile") and getattr(d, "tile", None) is not None:
         return d.mask_tile(0)
     if name == "coded-aperture":
-        return d.code(c["views"], c["views"], 0)
+        return d.code(c.views, c.views, 0)
     return None
 
 
@@ -451,7 +314,7 @@ def finish_designs(rows, ctx):
     opt_info = {k: {kk: v["meta"].get(kk) for kk in ("mu", "mu_initial", "mu_continuous", "seconds", "iterations",
                                                       "transmission", "note")} for k, v in codes.items()}
     with open(ctx.outdir / "summary.json", "w") as f:
-        json.dump({"config": {k: list(v) if isinstance(v, tuple) else v for k, v in c.items()}, "designs": summ,
+        json.dump({"config": c.to_dict(), "designs": summ,
                    "optimisation": opt_info}, f, indent=2, default=str)
     by = {s["design"]: s for s in summ}
 
@@ -471,7 +334,7 @@ def finish_designs(rows, ctx):
                     xytext=(0, 3), textcoords="offset points")
     ax.set_xlabel("light transmission tau (higher is better)")
     ax.set_ylabel("mu = ||I - G^T G||_F (lower is better)")
-    ax.set_title(f"Camera designs, {c['patch']}x{c['patch']}x{c['views']}x{c['views']} atoms "
+    ax.set_title(f"Camera designs, {c.patch}x{c.patch}x{c.views}x{c.views} atoms "
                  f"(cf. Marwah et al. 2013, Fig. 8)")
     ax.grid(alpha=0.3)
     fig.tight_layout()

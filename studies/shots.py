@@ -25,8 +25,7 @@ optimise the 5-shot tiles, the default reconstruction takes 4 / 10 / 41 s per ce
 
 from __future__ import annotations
 
-import importlib.util
-import sys
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +33,9 @@ import numpy as np
 from lfsim.optics import CameraDesign
 from lfsim.optics.designs import MaskPerShot
 from lfsim.study import REAL_LIGHTFIELDS, Study, register
+from lfsim.study.cells import (DesignsConfig, cached_codes, default_and_baselines, evaluate_design, load_dictionary,
+                               provenance, test_lightfields, training_patches)
+from lfsim.study.cells import config as designs_config
 
 PATTERNS = ("random", "mura", "sos", "optimised")
 SHOTS = (1, 2, 5)
@@ -41,22 +43,9 @@ LABELS = {"random": "random", "mura": "MURA (broadband)", "sos": "sum of sinusoi
           "optimised": "optimised (mu, joint)"}
 
 
-def _designs():
-    """The designs study module (shared data helpers)."""
-    name = "lfsim_studies.designs"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name("designs.py"))
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def config(full: bool) -> dict:
-    c = dict(_designs().config(full))
-    c["noises"] = (0.0, 0.005) if full else (0.0,)
-    return c
+def config(full: bool) -> DesignsConfig:
+    """The designs study's configuration, with one noise level at the default size."""
+    return dataclasses.replace(designs_config(full), noises=(0.0, 0.005) if full else (0.0,))
 
 
 def build_design(pattern: str, shots: int, codes: dict) -> CameraDesign:
@@ -79,16 +68,15 @@ def pattern_tiles(pattern: str, shots: int, codes: dict) -> list[np.ndarray]:
 def optimised_tiles(c: dict, D, folder: Path, log=print) -> dict:
     from lfsim import design as O
 
-    dm = _designs()
     A = np.asarray(D.atoms, np.float64)
     out = {}
     for S in SHOTS:
         def build(S=S):
-            model = O.mask_model(D.patch_shape, tile=c["tile"], tau=c["tau"], shots=S)
-            return O.optimise_codes(model, A, restarts=c["restarts"], max_iter=c["iterations"], seed=0,
-                                    provenance=dm._prov(D))
+            model = O.mask_model(D.patch_shape, tile=c.tile, tau=c.tau, shots=S)
+            return O.optimise_codes(model, A, restarts=c.restarts, max_iter=c.iterations, seed=0,
+                                    provenance=provenance(D))
 
-        z = dm.cached_codes(folder / f"optimised-{S}shots.npz", build, log)
+        z = cached_codes(folder / f"optimised-{S}shots.npz", build, log)
         out[S] = list(z["tiles"]) if "tiles" in z else [z["tile"]]
     return out
 
@@ -109,16 +97,15 @@ class Shots(Study):
     def grid(self, full):
         c = config(full)
         return [{"pattern": pt, "shots": s, "scene": sc, "noise": nz}
-                for nz in c["noises"] for sc in c["scenes"] for pt in PATTERNS for s in SHOTS]
+                for nz in c.noises for sc in c.scenes for pt in PATTERNS for s in SHOTS]
 
     def setup(self, ctx):
-        dm = _designs()
         c = config(ctx.full)
         ctx.shared["cfg"] = c
-        D, _ = dm.load_dictionary(c, ctx.log)
+        D, _ = load_dictionary(c, ctx.log)
         ctx.shared["D"] = D
-        ctx.shared["lfs"] = dm.test_lightfields(c, ctx.log)
-        ctx.shared["X"] = dm.training_patches(c)
+        ctx.shared["lfs"] = test_lightfields(c, ctx.log)
+        ctx.shared["X"] = training_patches(c)
         ctx.shared["codes"] = optimised_tiles(c, D, ctx.outdir / "codes", ctx.log)
         ctx.shared["mu"] = {}
 
@@ -131,7 +118,6 @@ class Shots(Study):
     def _run_cell(self, cell, ctx):
         from lfsim.design.coherence import design_mu
 
-        dm = _designs()
         c = ctx.shared["cfg"]
         D = ctx.shared["D"]
         lfs = ctx.shared["lfs"]
@@ -143,14 +129,14 @@ class Shots(Study):
         p = D.p
         if key not in ctx.shared["mu"]:
             n = max(64, 60 + p)
-            ctx.shared["mu"][key] = design_mu(design.build((c["views"], c["views"], n, n)), D.atoms, p,
+            ctx.shared["mu"][key] = design_mu(design.build((c.views, c.views, n, n)), D.atoms, p,
                                               max_patches=128, zero_columns="drop")
-        rep, rec, cap = dm.evaluate_design(lf, design, D, cell["noise"])
+        rep, rec, cap = evaluate_design(lf, design, D, cell["noise"])
         out = {"label": LABELS[cell["pattern"]], "tau": rep["tau"], "mu": ctx.shared["mu"][key],
                "sparsity": rep["sparsity"], "psnr": rep["psnr_y_mean_views"], "psnr_worst_view": rep["psnr_worst_view"],
                "ssim": rep["ssim_y_mean_views"], "angular_psnr": rep["angular_psnr_db"],
                "solve_seconds": rep["time_reconstruct_s"]}
-        out.update(dm.default_and_baselines(lf, cap, D, ctx.shared["X"], cell["noise"]))
+        out.update(default_and_baselines(lf, cap, D, ctx.shared["X"], cell["noise"]))
         return out
 
     def finish(self, rows, ctx):
