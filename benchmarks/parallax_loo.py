@@ -37,7 +37,7 @@ from lfsim.sensor import SensorModel
 from lfsim.solve import reconstruct
 from lfsim.solve.baselines import no_angle
 from lfsim.solve.sheared import reconstruct_sheared
-from lfsim.study.data import prepared, real_lightfield
+from lfsim.study.kit import prepared, real_lightfield
 
 BORDER = 7
 METHODS = ("atoms", "atoms+mean", "lmmse", "sheared", "sheared-capture")

@@ -48,7 +48,7 @@ def make_capture(case: str, shots: int):
     from lfsim.capture import simulate_capture
     from lfsim.optics import get_design
     from lfsim.sensor import SensorModel
-    from lfsim.study.data import real_lightfield
+    from lfsim.study.kit import real_lightfield
 
     design = get_design("random", shear=0.5, shots=shots)
     if case == "demo":

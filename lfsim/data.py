@@ -50,7 +50,7 @@ DATASETS = {
 }
 
 
-#: what stands in for each real light field where it is absent (studies, lfsim.study.data):
+#: what stands in for each real light field where it is absent (studies, lfsim.study.kit):
 #: a rendered scene of the size the real one has, luma and normalised alike
 STAND_INS = {
     "hci-antinous": ("cards", {}),

@@ -49,7 +49,7 @@ class Animation(Study):
         return [{"frame": k} for k in range(_config(full)["frames"])]
 
     def setup(self, ctx):
-        from lfsim.study.data import rendered_dictionary
+        from lfsim.study.kit import rendered_dictionary
 
         c = _config(ctx.full)
         ctx.shared["cfg"] = c
@@ -60,7 +60,7 @@ class Animation(Study):
 
     def run_cell(self, cell, ctx):
         from lfsim.pipeline import run
-        from lfsim.study.data import prepared
+        from lfsim.study.kit import prepared
         from lfsim.lightfield import LightField
         from lfsim.metrics import lf_scores
         from lfsim.optics import get_design

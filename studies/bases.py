@@ -44,7 +44,7 @@ class Bases(Study):
                 + [{"task": "reconstruct", "basis": b, "kappa": 0} for b in BASES])
 
     def setup(self, ctx):
-        from lfsim.study.data import TEST, TRAIN, study_lightfield, standard_dictionary
+        from lfsim.study.kit import TEST, TRAIN, study_lightfield, standard_dictionary
         from lfsim.atoms.bases import dct4, haar4, pca_basis
         from lfsim.atoms.dictionary import Dictionary
         from lfsim.atoms.training import training_patches

@@ -62,7 +62,7 @@ def config(full: bool) -> dict:
 
 
 def _luma(a: np.ndarray) -> np.ndarray:
-    from lfsim.study.data import prepared
+    from lfsim.study.kit import prepared
 
     return prepared(a)
 
@@ -95,7 +95,7 @@ def load_scene(spec, c: dict) -> np.ndarray:
     size = c["size"]
     if kind == "rendered":
         return rendered(300 + int(10 * a), size, a)
-    from lfsim.study.data import real_lightfield
+    from lfsim.study.kit import real_lightfield
 
     short = {"hci-antinous": 512, "lytro1-img0001": 256, "illum-IMG_0288_eslf": 376, "illum-bikes_4_eslf": 376}[a]
     return real_lightfield(a, 5, b / short, size=(size, size)).data
@@ -105,7 +105,7 @@ def prior(c: dict, log=print):
     """Atoms, moments and sheared prior learned from rendered scenes spanning +-3 px/view (cached)."""
     from lfsim.atoms import learn_dictionary
     from lfsim.lightfield import LightField
-    from lfsim.study.data import cached
+    from lfsim.study.kit import cached
 
     cfg = {k: c[k] for k in ("size", "patch", "atoms", "coreset", "epochs", "train_scenes")}
 

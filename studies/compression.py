@@ -42,7 +42,7 @@ class Compression(Study):
         return [{"basis": b, "kappa": k} for b in ("dct", "atoms") for k in KAPPAS]
 
     def setup(self, ctx):
-        from lfsim.study.data import TEST, study_lightfield, standard_dictionary
+        from lfsim.study.kit import TEST, study_lightfield, standard_dictionary
         from lfsim.atoms.bases import dct4
 
         c = _config(ctx.full)
@@ -77,7 +77,7 @@ class Compression(Study):
 
     def finish(self, rows, ctx):
         from lfsim import viz
-        from lfsim.study.data import TEST, study_lightfield
+        from lfsim.study.kit import TEST, study_lightfield
 
         c = _config(ctx.full)
         by = {b: sorted([r for r in rows if r["basis"] == b], key=lambda r: r["kappa"]) for b in ("dct", "atoms")}

@@ -43,7 +43,7 @@ class Denoising(Study):
         return [{"sigma": s, "method": m} for s in SIGMAS for m in METHODS]
 
     def setup(self, ctx):
-        from lfsim.study.data import TEST, TRAIN, cached, dictionary_from_patches, study_lightfield, standard_dictionary
+        from lfsim.study.kit import TEST, TRAIN, cached, dictionary_from_patches, study_lightfield, standard_dictionary
         from lfsim.atoms.bases import dct4
 
         c = _config(ctx.full)
@@ -104,7 +104,7 @@ class Denoising(Study):
         try:
             imgs = [ctx.shared["test"][2, 2, :, :, 0]] if "test" in ctx.shared else []
             if not imgs:
-                from lfsim.study.data import TEST, study_lightfield
+                from lfsim.study.kit import TEST, study_lightfield
                 c = _config(ctx.full)
                 imgs = [study_lightfield(TEST, c["views"], c["scale"], size=c["size"]).data[2, 2, :, :, 0]]
             imgs += [np.load(ctx.outdir / f"centre-{m}.npy") for m in METHODS]

@@ -43,7 +43,7 @@ def _camera(c):
 
 
 def _mono(a):
-    from lfsim.study.data import to_luma
+    from lfsim.study.kit import to_luma
 
     return to_luma(a)
 
@@ -87,7 +87,7 @@ class DepthOfField(Study):
         return [{"aperture": a, "distance": z} for a in APERTURES for z in DISTANCES]
 
     def setup(self, ctx):
-        from lfsim.study.data import rendered_dictionary
+        from lfsim.study.kit import rendered_dictionary
 
         c = _config(ctx.full)
         cam, a_train = _camera(c)

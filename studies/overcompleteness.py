@@ -107,7 +107,7 @@ class Overcompleteness(Study):
         ctx.shared["cfg"] = _config(ctx.full)
 
     def _flat_data(self, ctx):
-        from lfsim.study.data import TEST, TRAIN, study_lightfield
+        from lfsim.study.kit import TEST, TRAIN, study_lightfield
 
         c = ctx.shared["cfg"]["flat"]
         if "flat" not in ctx.shared:
@@ -132,7 +132,7 @@ class Overcompleteness(Study):
     def run_cell(self, cell, ctx):
         import time
 
-        from lfsim.study.data import cached, dictionary_from_patches, standard_dictionary
+        from lfsim.study.kit import cached, dictionary_from_patches, standard_dictionary
         from lfsim.metrics import psnr
 
         cfg = ctx.shared["cfg"]
@@ -156,7 +156,7 @@ class Overcompleteness(Study):
         else:
             c = cfg["4d"]
             from lfsim.pipeline import run
-            from lfsim.study.data import TEST, study_lightfield
+            from lfsim.study.kit import TEST, study_lightfield
             from lfsim.optics import get_design
 
             n = c["patch"] ** 2 * c["views"] ** 2
@@ -170,7 +170,7 @@ class Overcompleteness(Study):
                     stride=1, merge="median", scored=False)
             rec, rep, _ = r.reconstruction.data, r.report, r.capture
             q = psnr(lf.data, rec)
-            from lfsim.study.data import TRAIN
+            from lfsim.study.kit import TRAIN
             from lfsim.atoms.training import training_patches
 
             Xs = training_patches([study_lightfield(s, c["views"], c["scale"]) for s in TRAIN], c["patch"], 60000, 6000,

@@ -30,7 +30,7 @@ def _config(full: bool) -> dict:
 
 
 def _cards_lf(c):
-    from lfsim.study.data import prepared
+    from lfsim.study.kit import prepared
     from lfsim.render import render_lightfield
 
     lf = render_lightfield("cards", views=5, size=c["render"], spp=c["spp"], aperture=APERTURE)
@@ -73,7 +73,7 @@ class Refocus(Study):
     def _pair(self, scene, ctx):
         """(ground truth, reconstruction), solved once per scene (kept in the output folder)."""
         from lfsim.pipeline import run
-        from lfsim.study.data import TEST, real_lightfield, rendered_dictionary, standard_dictionary
+        from lfsim.study.kit import TEST, real_lightfield, rendered_dictionary, standard_dictionary
         from lfsim.lightfield import LightField
         from lfsim.optics import get_design
 

@@ -68,7 +68,7 @@ class Runtime(Study):
         return _grid()
 
     def setup(self, ctx):
-        from lfsim.study.data import TEST, study_lightfield
+        from lfsim.study.kit import TEST, study_lightfield
 
         c = _config(ctx.full)
         ctx.shared["cfg"] = c
@@ -76,7 +76,7 @@ class Runtime(Study):
         ctx.shared["dicts"] = {}
 
     def _dict(self, p, o, ctx):
-        from lfsim.study.data import standard_dictionary
+        from lfsim.study.kit import standard_dictionary
 
         c = ctx.shared["cfg"]
         key = (p, o)

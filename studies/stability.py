@@ -63,7 +63,7 @@ class Stability(Study):
         return _cases()
 
     def setup(self, ctx):
-        from lfsim.study.data import TEST, study_lightfield, standard_dictionary
+        from lfsim.study.kit import TEST, study_lightfield, standard_dictionary
 
         size = (96, 96) if ctx.full else (48, 48)
         ctx.shared["test"] = study_lightfield(TEST, 5, 0.25, size=size)

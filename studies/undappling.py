@@ -19,7 +19,7 @@ from lfsim.study import REAL_LIGHTFIELDS, Study, register
 
 DESIGNS = ("random", "random-binary")
 SCENES = ("hci-antinous", "cards")
-_TRAIN = ("illum-bikes_4_eslf", "illum-IMG_0288_eslf", "lytro1-img0001")  # lfsim.study.data.TRAIN
+_TRAIN = ("illum-bikes_4_eslf", "illum-IMG_0288_eslf", "lytro1-img0001")  # lfsim.study.kit.TRAIN
 APERTURE = 0.08  # cards: larger than the scene default, so the cards off the focal plane dapple
 
 
@@ -32,7 +32,7 @@ def _config(full: bool) -> dict:
 
 
 def _test_lf(scene: str, c: dict):
-    from lfsim.study.data import prepared, real_lightfield
+    from lfsim.study.kit import prepared, real_lightfield
 
     if scene == "cards":
         from lfsim.render import render_lightfield
@@ -67,7 +67,7 @@ class Undappling(Study):
         ctx.shared["coupled"] = {}
 
     def _coupled(self, design_name, scene, ctx):
-        from lfsim.study.data import TRAIN, real_lightfield
+        from lfsim.study.kit import TRAIN, real_lightfield
         from lfsim.apps.undappling import CoupledDictionary, training_pairs
         from lfsim.optics import get_design
         from lfsim.study import cache_dir
@@ -86,7 +86,7 @@ class Undappling(Study):
 
             t0 = time.perf_counter()
             if train == "rendered":
-                from lfsim.study.data import rendered_training
+                from lfsim.study.kit import rendered_training
 
                 lfs = rendered_training(c["render"], APERTURE, 1.0, (0.75, 2.5), scenes=8, spp=c["spp"])
             else:

@@ -91,12 +91,13 @@ class Dictionary:
         if bad.size:
             raise LfsimError(f"dictionary: {bad.size} of {A.shape[1]} atoms are degenerate (zero, or norms more than "
                              f"1e8 from the median {med:.3g}; first: atom {int(bad[0])}, norm {norms[bad[0]]:.3g})")
-        # atoms that repeat (up to sign and scale: the same direction) add nothing; a dictionary of
-        # mostly repeated atoms spans too little to reconstruct with (one projection on a random
-        # direction per atom, O(n d), tells the directions apart)
+        # atoms that repeat (up to sign and scale: the same direction) add nothing; a dictionary whose
+        # atoms take fewer than a tenth of the directions it could span is degenerate (a learner fed
+        # repeated patches may repeat some atoms; this is far beyond that).  One projection on a
+        # random direction per atom, O(n d), tells the directions apart
         h = np.abs(np.random.default_rng(0).standard_normal(A.shape[0]) @ A) / norms
         distinct = int(np.unique(np.round(h / max(float(h.max()), 1e-300), 5)).size)  # float32 products agree to ~1e-6
-        if A.shape[1] >= 4 and distinct < A.shape[1] / 2:
+        if distinct < A.shape[1] and distinct < max(2, min(A.shape) // 10):
             raise LfsimError(f"dictionary: only {distinct} of its {A.shape[1]} atoms point in different directions "
                              "(the rest repeat them): degenerate atoms, not a learned dictionary")
         self.atoms = np.ascontiguousarray(A)

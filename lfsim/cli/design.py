@@ -3,7 +3,7 @@
 ::
 
     lfsim optimise-mask dict.npz -o mask.npz [--tau 0.5 --tile T --binary --seed S]
-                        [--design mask|coded-aperture|dual-layer --shots N --restarts R]
+                        [--kind mask|coded-aperture|dual-layer --shots N --restarts R]
 
 The mask file stores ``tile`` (read by ``lfsim capture --design optimised --mask mask.npz``),
 ``tiles`` / ``aperture_codes`` for several shots or other designs, ``tau``, ``mu``, the
@@ -51,8 +51,8 @@ def cmd_optimise_mask(a) -> int:
 
     uses = {"mask": ("tile", "positions"), "coded-aperture": (), "dual-layer": ("tile", "positions", "aperture_tau")}
     for opt in ("tile", "positions", "aperture_tau"):  # an option the design ignores is refused, not dropped
-        if getattr(a, opt) is not None and opt not in uses[a.design]:
-            raise LfsimError(f"--{opt.replace('_', '-')} does not apply to --design {a.design} (it would be "
+        if getattr(a, opt) is not None and opt not in uses[a.kind]:
+            raise LfsimError(f"--{opt.replace('_', '-')} does not apply to --kind {a.kind} (it would be "
                              f"ignored); drop it")
     a.tile = 11 if a.tile is None else a.tile
     a.aperture_tau = 0.5 if a.aperture_tau is None else a.aperture_tau
@@ -63,15 +63,15 @@ def cmd_optimise_mask(a) -> int:
     print(f"dictionary {a.dictionary}: {D.shape[1]} atoms of {p}x{p}x{V}x{U}")
     tau = O.check_feasible_tau(a.tau)
     positions = "all" if a.positions is None else a.positions
-    if a.design == "mask":
+    if a.kind == "mask":
         model = O.mask_model(ps, tile=a.tile, tau=tau, shots=a.shots, positions=positions, seed=a.seed)
-    elif a.design == "coded-aperture":
+    elif a.kind == "coded-aperture":
         model = O.aperture_model(ps, tau=tau, shots=a.shots)
     else:
         model = O.dual_layer_model(ps, tile=a.tile, tau=tau, aperture_tau=a.aperture_tau, shots=a.shots,
                                    positions=positions, seed=a.seed)
     n_free = sum(int(np.prod(b.shape)) for b in model.blocks)
-    print(f"optimising {a.design} ({a.shots} shot(s)): {n_free} free code values, {model.K} patch position(s), "
+    print(f"optimising {a.kind} ({a.shots} shot(s)): {n_free} free code values, {model.K} patch position(s), "
           f"tau >= {tau:g}, {a.restarts} restart(s), seed {a.seed}")
     log = print if a.verbose else None
     res = O.optimise_codes(model, D, restarts=a.restarts, seed=a.seed, max_iter=a.iterations, binary=a.binary,
@@ -104,8 +104,9 @@ def register(sub) -> None:
     p.add_argument("--restarts", type=COUNT, default=3, help="random restarts, the best kept (default: %(default)s)")
     p.add_argument("--iterations", type=COUNT, default=150, help="maximum iterations per restart (default: %(default)s)")
     p.add_argument("--shots", type=SHOTS, default=1, help="optimise one code per shot (default: %(default)s)")
-    p.add_argument("--design", choices=["mask", "coded-aperture", "dual-layer"], default="mask",
-                   help="what is optimised (default: %(default)s)")
+    p.add_argument("--kind", choices=["mask", "coded-aperture", "dual-layer"], default="mask",
+                   help="the kind of camera whose codes are optimised: a mask tile per shot, aperture codes, or "
+                        "both layers (default: %(default)s)")
     p.add_argument("--aperture-tau", type=TRANSMISSION, help="dual layer: aperture code transmission (default: 0.5)")
     p.add_argument("--positions", type=COUNT,
                    help="use a seeded subset of the distinct patch positions, for speed (default: all)")

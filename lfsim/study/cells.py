@@ -27,7 +27,7 @@ from ..render import render_lightfield
 from ..solve import no_angle, reconstruct
 from ..solve.lmmse import ridge_reconstruct_lightfield
 from ..solve.reconstruct import DEFAULTS
-from .data import TEST, TRAIN, prepared, real_lightfield, standard_dictionary, study_lightfield
+from .kit import TEST, TRAIN, prepared, real_lightfield, standard_dictionary, study_lightfield
 
 
 @dataclass(frozen=True)
@@ -86,7 +86,7 @@ def load_dictionary(c: DesignsConfig, log=print):
 
 def test_lightfields(c: DesignsConfig, log=print) -> dict:
     """Held-out light fields (V, U, size, size, 1) by scene name: luma, prepared as every study
-    prepares them (:func:`lfsim.study.data.prepared`).  A scene that cannot be had (the real one
+    prepares them (:func:`lfsim.study.kit.prepared`).  A scene that cannot be had (the real one
     absent, a machine without a working renderer) is skipped with a line in the log."""
     out = {}
     s = c.size

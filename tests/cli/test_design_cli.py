@@ -36,7 +36,7 @@ def test_optimise_mask_command(tmp_path, dict_file, capsys):
 def test_optimise_other_designs(tmp_path, dict_file, design):
     out = tmp_path / f"{design}.npz"
     tile = ["--tile", "3"] if design == "dual-layer" else []  # a coded aperture has no mask tile to set
-    assert main(["optimise-mask", str(dict_file), "-o", str(out), "--design", design, *tile,
+    assert main(["optimise-mask", str(dict_file), "-o", str(out), "--kind", design, *tile,
                  "--shots", "2", "--restarts", "1", "--iterations", "10"]) == 0
     z = np.load(out)
     assert z["aperture_codes"].shape == (2, 3, 3)

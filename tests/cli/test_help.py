@@ -89,7 +89,7 @@ def test_every_numeric_option_is_bounded(name, action):
     (["optimise-mask", "d", "-o", "m.npz", "--iterations", "-5"], "--iterations: must be an integer >= 1"),
     (["evaluate", "x", "--scale", "nan"], "--scale: must be a number in (0, 16]"),
     (["show-setup", "cards", "-o", "s.png", "--window", "100000", "100000"], "--window: must be an integer in [16, 8192]"),
-    (["rig", "simulate", "cards", "-o", "r", "--gamma", "0"], "--gamma: must be a number > 0"),
+    (["rig", "simulate", "cards", "-o", "r", "--gamma", "0"], "--gamma: must be a number in [0.1, 10]"),
 ])
 def test_out_of_range_options_are_refused_in_one_line(capsys, argv, message):
     from lfsim.cli import main

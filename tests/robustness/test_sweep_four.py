@@ -109,8 +109,10 @@ def test_a_dictionary_of_repeated_atoms_is_refused_and_a_basis_is_not():
     one = np.repeat(B[:, 1:2], 50, 1) * np.linspace(0.5, 2.0, 50, dtype=np.float32)[None]
     with pytest.raises(LfsimError, match="only 1 of its 50 atoms point in different directions"):
         Dictionary(one, (3, 3, 3, 3))
-    with pytest.raises(LfsimError, match="only 20 of its 80 atoms"):
-        Dictionary(np.concatenate([B[:, :20], -B[:, :20], 2 * B[:, :20], B[:, :20]], 1), (3, 3, 3, 3))
+    with pytest.raises(LfsimError, match="only 3 of its 81 atoms"):
+        Dictionary(np.concatenate([B[:, :3]] * 27, 1) * rng.uniform(-2, 2, 81).astype(np.float32), (3, 3, 3, 3))
+    # a learner fed repeated patches may repeat some atoms: that is kept
+    assert Dictionary(np.concatenate([B[:, :20], -B[:, :20], 2 * B[:, :20], B[:, :20]], 1), (3, 3, 3, 3)).d == 80
 
 
 @pytest.mark.parametrize("white, match", [

@@ -112,7 +112,7 @@ def test_pareto_front():
 @pytest.mark.needs_lightfields("hci-antinous")
 def test_resumes_from_finished_cells(studies, shared_lf_dir, tmp_path, monkeypatch):
     """Run a tiny compression study, delete one cell, rerun: only that cell is recomputed."""
-    import lfsim.study.data as data
+    import lfsim.study.kit as data
     from lfsim.atoms.bases import dct4
     from lfsim.atoms.dictionary import Dictionary
 
@@ -189,7 +189,7 @@ def test_without_real_data_the_findings_say_so_and_cells_are_cached_apart(tmp_pa
 
 
 def test_study_lightfield_without_data_is_a_rendered_stand_in(monkeypatch):
-    from lfsim.study import data as sd
+    from lfsim.study import kit as sd
 
     monkeypatch.setenv("LFSIM_SHARED_LIGHTFIELDS", "/nonexistent")
     calls = []
