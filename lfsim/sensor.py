@@ -10,6 +10,11 @@ Two views of one sensor physics:
   fixed per-pixel dark offsets, shot noise (``full_well`` electrons), read noise in DN, an
   ``bits``-bit ADC and the file encoding (linear DN, or a developed gamma / sRGB curve).
 
+The raw sensor's file side lives in one place, :class:`FileCoding`, in both directions: DN to
+file codes (``encode``, what a camera writes) and back (``decode``), saturation, and the
+normalised signal of a dark-subtracted frame (``signal``) -- the forward model the simulated rig
+records with and the inverse a rig folder's frames are read with (tested as a round trip).
+
 Units: the optics produces an image in radiance units.  ``exposure`` maps it to the
 normalised sensor signal (1 = full well / white level).  Noise and clipping act there; the
 result is mapped back to radiance units so ``images ~ Phi l`` holds for reconstruction.
@@ -22,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .colour import ENCODINGS, encode_curve
+from .colour import ENCODINGS, decode_curve, encode_curve
 from .errors import LfsimError, check_array
 
 
@@ -128,6 +133,60 @@ IDEAL = SensorModel(saturate=False)
 
 
 @dataclass(frozen=True)
+class FileCoding:
+    """How raw DN are written to image files and read back: the white and black levels (DN), the
+    encoding (linear DN, or a developed ``gamma`` / sRGB curve of ``DN / white_level``) and the
+    files' bit depth."""
+
+    white_level: float
+    black_level: float = 0.0
+    encoding: str = "linear"
+    gamma: float = 2.2
+    file_bits: int = 16
+
+    def __post_init__(self):
+        if self.encoding not in ENCODINGS:
+            raise LfsimError(f"sensor: unknown encoding {self.encoding!r}; known: {', '.join(ENCODINGS)}")
+        if not (np.isfinite(self.white_level) and 0 <= self.black_level < self.white_level):
+            raise LfsimError(f"sensor: black level {self.black_level:g} must lie below the white level "
+                             f"{self.white_level:g}")
+
+    @property
+    def code_max(self) -> int:
+        return 2 ** int(self.file_bits) - 1
+
+    def encode(self, dn: np.ndarray) -> np.ndarray:
+        """DN (already clipped to [0, white_level] and rounded) -> file codes (float, integral)."""
+        if self.encoding == "linear":
+            return np.asarray(dn, np.float64)
+        return np.round(encode_curve(np.asarray(dn, np.float64) / self.white_level, self.encoding, self.gamma)
+                        * self.code_max)
+
+    def decode(self, codes: np.ndarray) -> np.ndarray:
+        """File codes -> DN (the inverse of :meth:`encode`, up to its rounding)."""
+        if self.encoding == "linear":
+            return codes
+        return self.white_level * decode_curve(codes / self.code_max, self.encoding, self.gamma)
+
+    def saturated(self, codes: np.ndarray) -> int:
+        """Pixels recorded at the top of the range."""
+        if self.encoding == "linear":
+            return int((codes >= self.white_level - 0.5).sum())
+        return int((codes >= self.code_max).sum())
+
+    def dn(self, signal: np.ndarray, exposure: float = 1.0, gain: float = 1.0) -> np.ndarray:
+        """Normalised signal (1 = white at unit exposure and gain) -> DN above nothing: the
+        forward map, before dark offsets, noise and clipping."""
+        return self.black_level + np.asarray(signal, np.float64) * (
+            (self.white_level - self.black_level) * float(exposure) * float(gain))
+
+    def signal(self, dn: np.ndarray, dark, exposure: float = 1.0, gain: float = 1.0) -> np.ndarray:
+        """DN of a frame and its dark reference (a frame or the black level) -> normalised
+        signal: the inverse of :meth:`dn`."""
+        return (dn - dark) / ((self.white_level - self.black_level) * float(exposure) * float(gain))
+
+
+@dataclass(frozen=True)
 class RawSensor:
     """A raw-DN sensor: what a prototype's camera writes to its image files.
 
@@ -200,6 +259,12 @@ class RawSensor:
     def code_max(self) -> int:
         return 2 ** int(self.file_bits) - 1
 
+    @property
+    def coding(self) -> FileCoding:
+        """The files' side of this sensor (what :mod:`lfsim.rig` reads frames back with)."""
+        return FileCoding(float(self.white_level), float(self.black_level), self.encoding, float(self.gamma),
+                          int(self.file_bits))
+
     def dark_offsets(self, shape: tuple[int, int], channels: int) -> np.ndarray:
         """The sensor's fixed per-pixel dark offset (DN), from ``seed``."""
         rng = np.random.default_rng([self.seed, 4242])
@@ -211,15 +276,11 @@ class RawSensor:
         x = np.clip(np.asarray(irradiance, np.float64), 0, None) * float(exposure)
         if self.full_well is not None:
             x = shot_noise(rng, x * self.full_well) / self.full_well
-        white = self.white_level
-        dn = self.black_level + self.dark_offsets(x.shape[:2], x.shape[2]) + x * (white - self.black_level)
+        fc = self.coding
+        dn = fc.dn(x) + self.dark_offsets(x.shape[:2], x.shape[2])
         if self.read_noise > 0:
             dn = dn + rng.normal(0.0, self.read_noise, dn.shape)
-        dn = np.clip(np.round(dn), 0, white)
-        if self.encoding == "linear":
-            code = dn
-        else:
-            code = np.round(encode_curve(dn / white, self.encoding, self.gamma) * self.code_max)
+        code = fc.encode(np.clip(np.round(dn), 0, fc.white_level))
         return code.astype(np.uint16 if self.file_bits == 16 else np.uint8)
 
     def dn_variance(self, signal: np.ndarray, dark_frames: int = 0) -> np.ndarray:

@@ -286,3 +286,38 @@ def test_raw_default_gamma_is_2_2():
     c = RawSensor(bits=8, file_bits=8, encoding="gamma").record(x, 1.0, None)
     assert np.array_equal(c, RawSensor(bits=8, file_bits=8, encoding="gamma", gamma=2.2).record(x, 1.0, None))
     assert not np.array_equal(c, RawSensor(bits=8, file_bits=8, encoding="gamma", gamma=2.0).record(x, 1.0, None))
+
+
+@pytest.mark.parametrize("encoding, bits, file_bits", [("linear", 12, 16), ("gamma", 12, 16), ("srgb", 12, 8)])
+def test_the_raw_sensors_file_coding_inverts_what_it_records(encoding, bits, file_bits):
+    """Forward (RawSensor.record) and inverse (FileCoding.decode + signal, what a rig folder's
+    frames are read with) are one model: a noiseless record reads back to its signal within
+    the quantisation of the ADC and the file."""
+    from lfsim.sensor import RawSensor
+
+    s = RawSensor(bits=bits, black_level=64.0, encoding=encoding, file_bits=file_bits)
+    x = np.linspace(0.0, 1.0, 4096).reshape(64, 64, 1)
+    codes = s.record(x, 1.0, np.random.default_rng(0))
+    back = s.coding.signal(s.coding.decode(codes.astype(np.float64)), s.black_level)
+    rng_dn = s.white_level - s.black_level
+    # half a DN of the ADC, and for a developed file half a code through the curve's steepest
+    # inverse slope (2.2 for gamma 2.2, 2.4 / 1.055 for sRGB)
+    tol = 0.5 / rng_dn + (0.0 if encoding == "linear" else 0.5 * 2.3 * s.white_level / (s.code_max * rng_dn))
+    inside = (x > 0.02) & (x < 0.98)
+    assert np.abs(back - x)[inside].max() <= tol + 1e-12
+    assert s.coding.saturated(codes) == int((x >= 1 - 0.5 / rng_dn).sum()) if encoding == "linear" else True
+    # exposure and gain divide out: twice the exposure at half the signal reads the same
+    c2 = s.record(x / 2, 2.0, np.random.default_rng(0))
+    assert np.array_equal(c2, codes) or np.abs(c2.astype(int) - codes.astype(int)).max() <= 1
+
+
+def test_a_rig_folder_reads_its_frames_with_the_sensors_own_coding(tmp_path):
+    from lfsim.lightfield import LightField
+    from lfsim.rig import FolderRig, Prototype, SimulatedRig
+
+    p = Prototype.ideal(views=3, encoding="gamma", gamma=2.2, bits=12, black_level=100.0)
+    lf = LightField(np.full((3, 3, 8, 8, 1), 0.4, np.float32))
+    SimulatedRig("random", p, size=(8, 8), dark_frames=0).write_folder(str(tmp_path / "r"), captures={"s": lf})
+    rig = FolderRig(str(tmp_path / "r"))
+    c = rig.coding
+    assert (c.white_level, c.black_level, c.encoding, c.gamma) == (p.white_level, 100.0, "gamma", 2.2)

@@ -30,7 +30,7 @@ from ..io.capture import Capture
 from ..lightfield import Geometry, LightField
 from ..optics.pixelwise import PixelwiseOperator
 from . import calibrate as C
-from ..colour import decode_curve
+from ..sensor import FileCoding
 from .schema import validate
 from ..io.exr import read_image
 from ..io import import_lightfield, read_lightfield
@@ -305,15 +305,18 @@ class Recording:
                              f"{self.white_level:g} ({SPEC_FILE} bit depth or white_level wrong?)")
         return a
 
+    @property
+    def coding(self) -> FileCoding:
+        """How this rig's files hold DN (:class:`lfsim.sensor.FileCoding`, the one place the
+        simulated rig's forward model and this inverse share)."""
+        return FileCoding(self.white_level, self.black_level, self.encoding, float(self.sensor.get("gamma", 2.2)),
+                          int(self.sensor["bit_depth"]))
+
     def linear_dn(self, codes: np.ndarray) -> np.ndarray:
-        if self.encoding == "linear":
-            return codes
-        return self.white_level * decode_curve(codes / self.code_max, self.encoding, float(self.sensor.get("gamma", 2.2)))
+        return self.coding.decode(codes)
 
     def saturated(self, codes: np.ndarray) -> int:
-        if self.encoding == "linear":
-            return int((codes >= self.white_level - 0.5).sum())
-        return int((codes >= self.code_max).sum())
+        return self.coding.saturated(codes)
 
     def dark(self, name: str) -> np.ndarray:
         if name not in self._dark_cache:
@@ -346,8 +349,7 @@ class Recording:
             if dn.mean() < self.black_level - 1.0:
                 raise LfsimError(f"{self._describe(frame['file'])}: mean {dn.mean():.1f} DN lies below the black level "
                                  f"{self.black_level:g} ({SPEC_FILE} black_level wrong?)")
-        sig = (dn - dark) / ((self.white_level - self.black_level) * exposure * gain)
-        return sig.astype(np.float32), sat
+        return self.coding.signal(dn, dark, exposure, gain).astype(np.float32), sat
 
     def binned(self, frame: dict) -> tuple[np.ndarray, int]:
         sig, sat = self.decode(frame)
