@@ -67,7 +67,7 @@ def compare(scene, reconstructor, design="random", prototype: Prototype | None =
         for op in ("calibrated", "ideal"):
             name = {("nonideal", "calibrated"): "calibrated", ("nonideal", "ideal"): "ideal",
                     ("aligned", "ideal"): "aligned", ("aligned", "calibrated"): "aligned_calibrated"}[(label, op)]
-            cap = rec.capture("scene", operator=op)
+            cap = rec.capture(scene="scene", operator=op)
             resid = float(np.linalg.norm(cap.operator.forward(truth) - cap.images) / np.linalg.norm(cap.images))
             t0 = time.perf_counter()
             lf = reconstructor(cap)

@@ -522,18 +522,46 @@ class Recording:
                 raise LfsimError(f"calibration was made with a different pattern {p!r} than {SPEC_FILE} shows")
         self._calibration = cal
 
-    def calibrated_operator(self, patterns: list[str] | str | None = None) -> PixelwiseOperator:
+    def calibrated_operator(self, design=None, patterns: list[str] | str | None = None) -> PixelwiseOperator:
+        """The calibrated forward model of ``design``'s shots (the folder's patterns that realise
+        it), of the named ``patterns``, or of every calibrated pattern."""
         cal = self.calibrate()
+        if design is not None:
+            patterns = self._patterns_for(design)
         if patterns is None:
             patterns = [p for p in self.pattern_names() if p in cal.weights]
         return cal.operator(patterns)
 
+    def _patterns_for(self, design) -> list[str]:
+        """The recording's patterns that realise ``design`` (its nominal operator must match)."""
+        if isinstance(design, str):
+            design = get_design(design)
+        ideal = design.build(self.shape).weights
+        out = []
+        for k in range(ideal.shape[0]):
+            hit = [p for p in self.pattern_names() if np.allclose(self.ideal_weights(p), ideal[k], atol=1e-3)]
+            if not hit:
+                raise LfsimError(f"{self.where}: no displayed pattern realises shot {k} of design {design.label()!r}")
+            out.append(hit[0])
+        return out
+
     # -- captures ------------------------------------------------------------------------
-    def capture(self, name: str | None = None, operator: str = "calibrated") -> Capture:
-        """A recorded coded capture with the calibrated (or ``operator='ideal'``) forward model."""
+    def capture(self, design=None, scene: str | None = None, operator: str = "calibrated") -> Capture:
+        """Recorded capture ``scene`` (a name in rig.json; the only one when not given) with the
+        calibrated (or ``operator='ideal'``) forward model; with ``design``, only a capture whose
+        shots show that design's patterns qualifies."""
         caps = self.spec.get("captures", {})
         if not caps:
             raise LfsimError(f"{self.where}: no captures recorded")
+        if design is not None:
+            pats = self._patterns_for(design)
+            names = [n for n in caps if [s["pattern"] for s in caps[n]["shots"]] == pats]
+            if scene is None and len(names) == 1:
+                scene = names[0]
+            elif scene is None or scene not in names:
+                raise LfsimError(f"{self.where}: {len(names)} capture(s) taken through the design's patterns "
+                                 f"{pats}{'' if scene is None else f', and {scene!r} is not one'}")
+        name = scene
         if name is None:
             if len(caps) > 1:
                 raise LfsimError(f"{self.where}: {len(caps)} captures ({', '.join(caps)}); name one")
@@ -548,7 +576,7 @@ class Recording:
             sats.append(sat)
         patterns = [sh["pattern"] for sh in shots]
         if operator == "calibrated":
-            op = Recording.calibrated_operator(self, patterns)
+            op = self.calibrated_operator(patterns=patterns)
         elif operator == "ideal":
             op = self.ideal_operator(patterns)
         else:
@@ -640,7 +668,7 @@ class FolderRig(Recording):
     Examples
     --------
     >>> rig = FolderRig("prototype-run/")                     # doctest: +SKIP
-    >>> cap = rig.capture("cards")                            # doctest: +SKIP
+    >>> cap = rig.capture(scene="cards")                      # doctest: +SKIP
     >>> rig.calibrate().save("calibration.npz")               # doctest: +SKIP
     """
 
@@ -709,40 +737,6 @@ class FolderRig(Recording):
 
     def _base_dir(self) -> str:
         return self.folder
-
-    # -- the Rig protocol ----------------------------------------------------------------
-    def calibrated_operator(self, design=None, patterns=None) -> PixelwiseOperator:  # type: ignore[override]
-        if design is not None:
-            patterns = self._patterns_for(design)
-        return Recording.calibrated_operator(self, patterns)
-
-    def capture(self, design=None, scene: str | None = None, operator: str = "calibrated") -> Capture:  # type: ignore[override]
-        """Recorded capture ``scene`` (a name in rig.json); with ``design``, only a capture
-        whose shots show that design's patterns qualifies."""
-        if design is not None:
-            pats = self._patterns_for(design)
-            names = [n for n in self.capture_names()
-                     if [s["pattern"] for s in self.spec["captures"][n]["shots"]] == pats]
-            if scene is None and len(names) == 1:
-                scene = names[0]
-            elif scene is None or scene not in names:
-                raise LfsimError(f"{self.where}: {len(names)} capture(s) taken through the design's patterns "
-                                 f"{pats}{'' if scene is None else f', and {scene!r} is not one'}")
-        return Recording.capture(self, scene, operator=operator)
-
-    def _patterns_for(self, design) -> list[str]:
-        """The folder's patterns that realise ``design`` (its nominal operator must match)."""
-
-        if isinstance(design, str):
-            design = get_design(design)
-        ideal = design.build(self.shape).weights
-        out = []
-        for k in range(ideal.shape[0]):
-            hit = [p for p in self.pattern_names() if np.allclose(self.ideal_weights(p), ideal[k], atol=1e-3)]
-            if not hit:
-                raise LfsimError(f"{self.where}: no displayed pattern realises shot {k} of design {design.label()!r}")
-            out.append(hit[0])
-        return out
 
 
 class MemoryRecording(Recording):

@@ -403,7 +403,7 @@ class SimulatedRig:
         if scene is None:
             raise LfsimError("simulated rig: capture needs a scene")
         rec = self.record(captures={"scene": scene})
-        return rec.capture("scene", operator=operator)
+        return rec.capture(scene="scene", operator=operator)
 
     def training_lightfields(self) -> list[LightField]:
         """The training sources, recorded as shifting-pinhole scans and recovered."""

@@ -58,10 +58,10 @@ def test_misaligned_vignetted_rig_calibrated_beats_ideal(planted, subspace, scor
     proto = Prototype.typical()
     rec = SimulatedRig("random", proto, size=(24, 24)).record(captures={"scene": lf})
     truth = rec.truth("scene").data
-    cal = score(truth, subspace(rec.capture("scene", operator="calibrated"), 4))
-    ideal = score(truth, subspace(rec.capture("scene", operator="ideal"), 4))
+    cal = score(truth, subspace(rec.capture(scene="scene", operator="calibrated"), 4))
+    ideal = score(truth, subspace(rec.capture(scene="scene", operator="ideal"), 4))
     rec_al = SimulatedRig("random", proto.aligned(), size=(24, 24)).record(captures={"scene": lf})
-    aligned = score(truth, subspace(rec_al.capture("scene", operator="ideal"), 4))
+    aligned = score(truth, subspace(rec_al.capture(scene="scene", operator="ideal"), 4))
     assert cal > ideal + 8            # measured: ~28 vs ~15 dB
     assert cal > aligned - 8          # measured: ~34.5 dB aligned
     assert aligned > cal              # the non-idealities still cost something
@@ -74,7 +74,7 @@ def test_calibrated_operator_explains_captures_within_noise():
     lf = LightField(rng.uniform(0.2, 0.8, (5, 5, 16, 16, 1)).astype(np.float32))
     rec = SimulatedRig("random", Prototype.typical(), size=(16, 16)).record(captures={"s": lf})
     truth = rec.truth("s").data
-    cal, ideal = rec.capture("s"), rec.capture("s", operator="ideal")
+    cal, ideal = rec.capture(scene="s"), rec.capture(scene="s", operator="ideal")
     r_cal = np.linalg.norm(cal.operator.forward(truth) - cal.images) / np.linalg.norm(cal.images)
     r_ideal = np.linalg.norm(ideal.operator.forward(truth) - ideal.images) / np.linalg.norm(ideal.images)
     assert r_cal < 0.05 and r_ideal > 4 * r_cal
@@ -103,7 +103,7 @@ def test_folder_round_trip_matches_memory(tmp_path):
     rec = rig.write_folder(str(tmp_path / "rig"), captures={"s": lf}, training={"t": lf})
     frig = FolderRig(str(tmp_path / "rig"))
     assert isinstance(frig, Rig) and isinstance(rig, Rig)
-    np.testing.assert_array_equal(frig.capture(scene="s").images, rec.capture("s").images)
+    np.testing.assert_array_equal(frig.capture(scene="s").images, rec.capture(scene="s").images)
     np.testing.assert_array_equal(frig.calibrate().weights["mask_00"], rec.calibrate().weights["mask_00"])
     np.testing.assert_array_equal(frig.truth("s").data, rec.truth("s").data)
     assert frig.capture(rig.design).meta["capture"] == "s"

@@ -15,6 +15,6 @@ def test_rendered_scene_through_the_nonideal_prototype():
     truth = rec.truth("cards")
     assert truth.shape == (5, 5, 16, 16, 3)
     assert truth.geometry.source.get("scene") == "cards"
-    cal, ideal = rec.capture("cards"), rec.capture("cards", operator="ideal")
+    cal, ideal = rec.capture(scene="cards"), rec.capture(scene="cards", operator="ideal")
     r = [np.linalg.norm(c.operator.forward(truth.data) - c.images) / np.linalg.norm(c.images) for c in (cal, ideal)]
     assert r[0] < 0.06 and r[1] > 3 * r[0]
