@@ -503,6 +503,7 @@ def scale_evidence(q, half_logdet, e, cond, rows):
     K, R, nS = q.shape
     buf = np.empty(nS, q.dtype)
     half = q.dtype.type(0.5)
+    cut = q.dtype.type(-30.0)
     for k in range(K):
         for r in range(R):
             mx = q.dtype.type(-np.inf)
@@ -512,7 +513,9 @@ def scale_evidence(q, half_logdet, e, cond, rows):
                 mx = max(mx, v)
             acc = q.dtype.type(0.0)
             for s in range(nS):
-                acc += np.exp(buf[s] - mx)
+                d = buf[s] - mx
+                if d > cut:  # below, exp(d) < 1e-13 of the largest term: nothing in float32 or float64
+                    acc += np.exp(d)
             lse = mx + np.log(acc)
             e[k, r] = lse
             j = rows[k, r]
