@@ -238,6 +238,21 @@ def check_npz_sizes(p: str, what: str = "npz", limit: int | None = None, limit_f
                             f"{_gib(biggest.file_size)} ({_gib(biggest.compress_size)} in the file),")
 
 
+def check_npz_members(p: str, what: str, limits: dict, default: int | None = None) -> None:
+    """Refuse an ``.npz`` whose members would inflate beyond what its own header allows, before
+    they are read: ``limits`` maps member names (without ``.npy``) to bytes, ``default`` bounds
+    the others.  For files whose size follows from a small header (a dictionary: its patch
+    shape and atom count) -- a bomb that fits in memory is then refused too."""
+    with zipfile.ZipFile(p) as zf:
+        for info in zf.infolist():
+            name = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
+            lim = limits.get(name, default)
+            if lim is not None and info.file_size > lim:
+                raise LfsimError(f"{p}: member {info.filename!r} inflates to {_gib(info.file_size)} "
+                                 f"({_gib(info.compress_size)} in the file), more than the {_gib(lim)} its header "
+                                 f"allows {what}")
+
+
 def json_default(o):
     """``json.dump(default=...)`` for numpy scalars and arrays (anything else: ``str``)."""
     import numpy as np

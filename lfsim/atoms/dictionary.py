@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import LfsimError, check_array
-from ..data import open_npz
+from ..data import check_npz_members, open_npz
 from ..output import write_npz
 from .sheared import ShearedPrior
 
@@ -47,6 +47,21 @@ def generic_moments(patch_shape, disparity=(-1.0, 1.0), rho: float = 0.85, mean_
         rx = (x[:, None] - x[None]) + d * (u[:, None] - u[None])
         K += rho ** np.hypot(ry, rx)
     return mean_var + detail_var * K / int(steps)
+
+
+def _check_member_sizes(path: str, header: dict) -> None:
+    """Before the arrays are inflated: no member larger than the header's patch shape and atom
+    count allow (float64 at most, the second moments' factor at most square, a sheared prior's
+    tables at most 64 MiB each)."""
+    ps, d = header.get("patch_shape"), header.get("atoms")
+    if not (isinstance(ps, list) and len(ps) == 4 and all(isinstance(v, int) and not isinstance(v, bool) and v > 0
+                                                          for v in ps) and isinstance(d, int) and d > 0):
+        return  # the header's own checks name what is wrong
+    n = int(np.prod(ps))
+    pad = 1 << 12  # the .npy header
+    check_npz_members(path, f"for {d} atoms of {'x'.join(map(str, ps))}",
+                      {"header": 1 << 24, "atoms": 8 * n * d + pad, "moments": 8 * n * max(n, d) + pad},
+                      default=64 << 20)
 
 
 @dataclass
@@ -173,9 +188,12 @@ class Dictionary:
             raise LfsimError(f"{path}: no such dictionary file")
         z = open_npz(path, "dictionary")
         try:
-            atoms, header = z["atoms"], json.loads(str(z["header"]))
+            check_npz_members(path, "(a header is a few KiB)", {"header": 1 << 24}, None)
+            header = json.loads(str(z["header"]))
             if not isinstance(header, dict):
                 raise LfsimError(f"the header is a JSON {type(header).__name__}, not an object")
+            _check_member_sizes(path, header)
+            atoms = z["atoms"]
             moments = z["moments"] if "moments" in z.files else None
             sheared = ShearedPrior.from_arrays(z, header["sheared_prior"]) if "sheared_prior" in header else None
         except LfsimError as e:

@@ -129,3 +129,18 @@ def test_a_rigs_flat_field_radiance_is_checked_and_named(base, tmp_path, white, 
     (r / "rig.json").write_text(json.dumps(spec))
     with pytest.raises(LfsimError, match=match):
         FolderRig(str(r)).calibrate()
+
+
+def test_a_dictionary_member_beyond_its_header_is_refused_before_it_is_inflated(tmp_path):
+    from lfsim.atoms.bases import dct4
+    from lfsim.atoms.dictionary import Dictionary
+
+    p = tmp_path / "d.npz"
+    Dictionary(dct4((3, 3, 3, 3)).astype(np.float32), (3, 3, 3, 3), {"kind": "dct"}).save(str(p))
+    z = dict(np.load(p))
+    z["atoms"] = np.zeros((81, 20000), np.float32)  # 6.5 MB of zeros, a few KB compressed
+    np.savez_compressed(p, **z)
+    assert p.stat().st_size < 1e5
+    with pytest.raises(LfsimError, match="member 'atoms.npy' inflates to .* more than the .* its header allows "
+                                         "for 81 atoms of 3x3x3x3"):
+        Dictionary.load(str(p))
