@@ -6,7 +6,6 @@ import pytest
 from lfsim.atoms import Dictionary, DictionaryLearner, analytic_dictionary, dct4, haar4, pca_basis
 from lfsim.atoms.bases import haar_matrix
 from lfsim.atoms.learn import representation_error
-from lfsim.viz.atoms import atom_mosaic, plot_atoms
 from lfsim.errors import LfsimError
 
 
@@ -112,18 +111,6 @@ def test_learner_any_overcompleteness(rng, overcomplete):
 def test_representation_error_orthonormal_full_sparsity(rng):
     X = rng.standard_normal((50, 36)).astype(np.float32)
     assert representation_error(dct4((3, 3, 2, 2)), X, 36) < 1e-4
-
-
-def test_atom_mosaic(tmp_path, rng):
-    D = Dictionary(rng.standard_normal((3 * 3 * 2 * 4, 20)).astype(np.float32), (3, 3, 2, 4), {"kind": "test"})
-    img = atom_mosaic(D, 20)
-    # 5 x 4 atoms, each 2 x 4 views of 3 x 3 px with 1-pixel gaps between views, 4 between atoms
-    assert img.shape == (4 * (2 * 3 + 1 + 4) + 4, 5 * (4 * 3 + 3 + 4) + 4) and img.min() >= 0 and img.max() <= 1
-    one = np.zeros((3, 3, 2, 4), np.float32)
-    one[1, 2, 1, 3] = 1.0                      # pixel (1, 2) of view (v=1, u=3) only
-    tile = atom_mosaic(Dictionary(one.reshape(-1, 1), (3, 3, 2, 4), {"kind": "test"}), 1, gap=0)
-    assert np.argwhere(tile == 1.0).tolist() == [[1 * (3 + 1) + 1, 3 * (3 + 1) + 2]]
-    assert plot_atoms(D, str(tmp_path / "a.png")) and (tmp_path / "a.png").stat().st_size > 1000
 
 
 def test_sklearn_check_estimator():

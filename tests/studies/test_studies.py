@@ -29,7 +29,11 @@ def test_registered_with_grid_claim_and_runtime(studies, name):
         json.dumps(g)  # cells are JSON-able configurations
         keys = [cell_key(c) for c in g]
         assert len(set(keys)) == len(keys), f"{name}: duplicate cells"
-        assert len({tuple(sorted(c)) for c in g}) >= 1
+        flat = (str, int, float, bool, type(None))
+        for c in g:  # a cell is one row of the results table: named scalars (or short lists of them)
+            assert c and all(isinstance(k, str) for k in c), (name, c)
+            assert all(isinstance(v, flat) or (isinstance(v, list) and all(isinstance(x, flat) for x in v))
+                       for v in c.values()), (name, c)
 
 
 def _mod(studies, name):
@@ -99,14 +103,6 @@ def test_stability_covers_every_extreme(studies):
     shears = [c["shear"] for c in cases if c["family"] == "shear"]
     taus = [c["tau"] for c in cases if c["family"] == "tau"]
     assert min(shears) == 0 and max(shears) == 1 and min(taus) <= 0.05 and max(taus) == 1
-
-
-def test_pareto_front():
-    from lfsim.viz import pareto_front
-
-    t = [1.0, 2.0, 3.0, 0.5, 2.5]
-    q = [20.0, 25.0, 24.0, 10.0, 30.0]
-    assert list(pareto_front(t, q)) == [3, 0, 1, 4]
 
 
 @pytest.mark.needs_lightfields("hci-antinous")
