@@ -325,7 +325,7 @@ class Recording:
             self._dark_cache[name] = np.mean(frames, axis=0)
         return self._dark_cache[name]
 
-    def decode(self, frame: dict) -> tuple[np.ndarray, int]:
+    def frame_signal(self, frame: dict) -> tuple[np.ndarray, int]:
         """A frame entry -> (signal (H, W, C) at raw resolution, saturated pixel count)."""
         codes = self.codes(frame["file"])
         dn = self.linear_dn(codes)
@@ -352,7 +352,7 @@ class Recording:
         return self.coding.signal(dn, dark, exposure, gain).astype(np.float32), sat
 
     def binned(self, frame: dict) -> tuple[np.ndarray, int]:
-        sig, sat = self.decode(frame)
+        sig, sat = self.frame_signal(frame)
         return bin_image(sig, self.binning), sat
 
     # -- patterns ------------------------------------------------------------------------
