@@ -217,6 +217,11 @@ _TINY = 1e-12
 #: the largest job (GFLOP of the evidence pass, estimated before anything is allocated) taken
 #: on: about 20 min at 100 GFLOP/s; the demo needs 0.1 TFLOP, 5 shots at 256 px about 6
 MAX_GFLOP = 1.0e5
+#: the residual levels a capture's own prior chooses from by its evidence (:func:`_choose_rho`),
+#: the disparity classes and the number of patch matrices that evidence is taken on
+RHO_GRID = (0.005, 0.01, 0.02, 0.04, 0.08, 0.16)
+RHO_CLASSES = (-2.0, -1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0, 2.0)
+RHO_KEYS = 24
 #: per-key matrices processed together at most this size (many shots make them large)
 CHUNK_BYTES = 256 * 2 ** 20
 #: items (patches or decoys) per batched product: bounds the temporaries of one key chunk
@@ -519,6 +524,42 @@ def _mats_flop(win: "_Windows", k: int) -> float:
     return 2.0 * k * (win.S * win.P * win.J * win.n + win.m * win.m * win.J) + 10.0 * k * win.m ** 3
 
 
+def _choose_rho(win, prior: ShearedPrior, sc: np.ndarray, noise_var: float) -> tuple[float, np.ndarray]:
+    """The residual level ``rho`` of :data:`RHO_GRID` under which the capture's windows are most
+    probable: the exact log evidence, scales and disparity marginalised, of the observed windows
+    of :data:`RHO_KEYS` patch matrices spread over the grid, under the prior's disparity classes
+    nearest :data:`RHO_CLASSES` (uniform over them).  ``Sigma_delta + rho I`` gives
+    ``A = Phi Sigma_delta Phi^T + rho Phi Phi^T``: one product per class, one eigen-decomposition
+    per class, level and patch matrix.  Returns (rho, log evidence per level)."""
+    p, (V, U), n, m, C = win.grid.p, win.views, win.n, win.m, win.C
+    blurred = bool(prior.meta.get("blurred"))
+    dsub = np.unique([prior.disparities[np.abs(prior.disparities - d).argmin()] for d in RHO_CLASSES])
+    keys = np.unique(np.linspace(0, win.K - 1, min(win.K, RHO_KEYS)).round().astype(int))
+    pos = _padded(win.key_of, win.K)[keys]  # the observed windows of those keys, (k, G)
+    k, G = pos.shape
+    Y = win.gather(pos, keys).reshape(k, G * C, m).astype(np.float64)
+    AI = win.cov_mats(np.eye(n, dtype=win.dtype), keys)[1]  # Phi Phi^T
+
+    def one_class(j, d):  # (levels, k, G): the evidence of every level under disparity d
+        out = np.zeros((len(RHO_GRID), k, G))
+        Sd = sheared_covariance(prior.R, p, V, U, float(d), deblur=blurred)
+        A0 = win.stationary_A(Sd, keys) if win.codes is not None else win.cov_mats(Sd.astype(win.dtype), keys)[1]
+        for i, r in enumerate(RHO_GRID):
+            lam, PU = win.eig(A0 + r * AI, keys)
+            z2 = np.square(np.matmul(Y, PU))  # (k, G C, m)
+            v = sc[None, :, None] * lam[:, None, :] + noise_var  # (k, nS, m)
+            ld = -0.5 * np.matmul(z2, (1.0 / v).transpose(0, 2, 1)) - 0.5 * np.log(v).sum(-1)[:, None, :]
+            out[i] = np.logaddexp.reduce(ld, axis=-1).reshape(k, G, C).sum(-1)  # scales out, channels summed
+        return out
+
+    ev = np.zeros((len(RHO_GRID), len(dsub), k, G))
+    with threadpool_limits(1):  # small products: one BLAS thread each, classes in parallel (set once)
+        for j, e in tasks.run(one_class, list(enumerate(dsub)), None, cpu_threads()):
+            ev[:, j] = e
+    le = np.where(pos >= 0, np.logaddexp.reduce(ev, axis=1), 0.0).sum(axis=(1, 2))
+    return float(RHO_GRID[int(np.argmax(le))]), le
+
+
 def _hypotheses(prior: ShearedPrior, still: float, trained: bool = False):
     """The classes' disparities, residual variances and log prior: the prior's disparity
     classes, then (``trained``) the class of the training moments (disparity ``inf``: it has
@@ -612,6 +653,10 @@ class ShearedSettings:
     scheduler : None, 'threads', 'sync', 'processes' or a ``dask.distributed`` address
         Where the classes' passes run (:mod:`lfsim.solve.tasks`): ``None`` on this process's
         cores; the result does not depend on it.
+    rho : float, optional
+        The non-Lambertian residual (per-ray variance relative to the texture's) of a prior made
+        from the capture; default: chosen by the capture's own evidence from :data:`RHO_GRID`
+        (:func:`_choose_rho`).  A trained prior brings its own.
     moments, moments_patch : ndarray (n, n) and int, optional
         Second moments of training patches of ``moments_patch`` px (default: the prior's
         patch; e.g. a dictionary's, :meth:`~lfsim.atoms.dictionary.Dictionary.second_moments`):
@@ -638,6 +683,7 @@ class ShearedSettings:
     alpha: float = 0.01
     region: int = 4
     precision: str = "single"
+    rho: float | None = None
     scheduler: str | None = None
     moments: np.ndarray | None = None
     moments_patch: int | None = None
@@ -657,6 +703,10 @@ class ShearedSettings:
             raise LfsimError(f"sheared prior: adapt weight must lie in [0, 1], got {adapt}")
         if mode not in MODES:
             raise LfsimError(f"sheared reconstruction: mode must be one of {', '.join(MODES)}, got {mode!r}")
+        if self.rho is not None and (isinstance(self.rho, bool) or not isinstance(self.rho, (int, float))
+                                     or not 0 < self.rho <= 10):
+            raise LfsimError(f"sheared reconstruction: rho must be a number in (0, 10] or None (chosen by the "
+                             f"evidence), got {self.rho!r}")
         if precision not in ("single", "double"):
             raise LfsimError(f"sheared reconstruction: precision must be 'single' or 'double', got {precision!r}")
         if not (0 <= still < 1 and 0 < alpha < 1 and int(decoys) == decoys >= 0 and int(region) == region >= 0
@@ -708,6 +758,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
                                                                 st.still, st.temper)
     decoys, alpha, region, precision, scheduler = st.decoys, st.alpha, st.region, st.precision, st.scheduler
     moments, moments_patch, progress = st.moments, st.moments_patch, st.progress
+    own_prior = prior is None
     if prior is not None and prior.meta.get("scale_unit", SCALE_UNIT) != SCALE_UNIT:
         raise LfsimError("sheared prior: its contrast scales are absolute (learned by an earlier lfsim), so the "
                          "result would depend on the capture's units; learn the prior again (lfsim learn ...)")
@@ -763,6 +814,11 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
     # the noise variance, with a floor: a model is never exact, and a noiseless capture would
     # otherwise make its evidence infinitely confident (NOISE_FLOOR of the images' RMS)
     noise_var = sigma ** 2 + (NOISE_FLOOR * float(np.sqrt(np.mean(np.square(im, dtype=np.float64))))) ** 2 + 1e-30
+    rho_evidence = None
+    if own_prior:  # the capture's own prior: its residual level from its own evidence, or as stated
+        rho, rho_evidence = (st.rho, None) if st.rho is not None else _choose_rho(win, prior, sc, noise_var)
+        prior = ShearedPrior(prior.R, prior.patch, prior.disparities, prior.scales, float(rho), prior.log_prior,
+                             {**prior.meta, "rho_from": "stated" if st.rho is not None else "evidence"})
     Strained = None if moments is None else trained_class(moments, p, (V, U), int(moments_patch or p))
     disp, rhos, logp0, nd0 = _hypotheses(prior, still, Strained is not None)
     nD = len(disp)
@@ -898,7 +954,9 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
             "pool": int(pool), "log_evidence": log_evidence, "parallax_test": None if odds is None else
             {"z_critical": odds["z_critical"], "p_parallax_mean": float(odds["p_parallax"].mean())},
             "p_parallax": None if odds is None else odds["p_parallax"].reshape(grid.shape),
-            "prior": {"rho": float(prior.rho), "learned_disparity_prior": prior.log_prior is not None,
+            "prior": {"rho": float(prior.rho), "rho_from": prior.meta.get("rho_from", "prior"),
+                      "rho_log_evidence": None if rho_evidence is None else dict(zip(RHO_GRID, rho_evidence.tolist())),
+                      "learned_disparity_prior": prior.log_prior is not None,
                       "source": prior.meta.get("source", "training"), "adapted": float(adapt)},
             "classes_per_window": float((pd >= min_weight).sum() / N),
             "p_trained": None if Strained is None else float(pd[:, ~finite].sum() / N), "gflop": flop / 1e9, "threads": threads,

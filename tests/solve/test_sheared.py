@@ -114,7 +114,7 @@ def test_a_plane_without_parallax_stays_the_photo(smooth):
 def test_a_plane_with_parallax_is_found(delta, smooth):
     got, photo, d, frac, _ = _plane_case(delta, smooth)
     assert frac > 0.5, "the test found no parallax"
-    assert d == pytest.approx(delta, abs=0.1)
+    assert d == pytest.approx(delta, abs=0.125)  # within one class of the grid (its step near +-0.5)
     assert got > photo + 3.0
 
 
@@ -130,7 +130,7 @@ def test_planted_planes_every_mask_and_noise(design, smooth, noise):
     for delta in (0.5, -0.5, 1.0, -1.0):
         got, photo, d, frac, _ = _plane_case(delta, smooth, design, noise)
         assert got > photo + 3.0, (delta, got, photo)
-        assert d == pytest.approx(delta, abs=0.1), (delta, d)
+        assert d == pytest.approx(delta, abs=0.125), (delta, d)  # within one class of the grid
 
 
 def test_without_the_test_the_evidence_invents_parallax():
@@ -351,3 +351,26 @@ def test_stationary_patch_products_equal_the_general_ones(shots, rng):
     k = np.arange(w.K)
     _, A = w.cov_mats(Sd, k)
     assert np.abs(w.stationary_A(Sd, k) - A).max() < 1e-12 * np.abs(A).max()
+
+
+def test_the_residual_level_follows_the_captures_evidence():
+    """A Lambertian plane is explained with the least per-ray residual of the grid; the same
+    plane with independent per-ray variation needs more (the evidence, not a fixed rho)."""
+    from lfsim.solve.sheared import RHO_GRID
+
+    gt = _plane(0.5, 4.0)
+    rng = np.random.default_rng(3)
+    rough = np.clip(gt + 0.5 * 0.12 * rng.standard_normal(gt.shape).astype(np.float32), 0.02, None)
+    chosen = []
+    for lf in (gt, rough):
+        cap = simulate_capture(LightField(lf), get_design("random", shear=0.5), SensorModel(read_noise=0.002), 0)
+        _, info = reconstruct_sheared(cap, None)
+        pr = info["prior"]
+        assert pr["rho_from"] == "evidence" and set(pr["rho_log_evidence"]) == set(RHO_GRID)
+        assert pr["rho"] == max(pr["rho_log_evidence"], key=pr["rho_log_evidence"].get)
+        chosen.append(pr["rho"])
+    assert chosen[0] == min(RHO_GRID) and chosen[1] > chosen[0], chosen
+    _, info = reconstruct_sheared(cap, None, rho=0.07)
+    assert info["prior"]["rho"] == 0.07 and info["prior"]["rho_from"] == "stated"
+    with pytest.raises(LfsimError, match="rho must be a number in"):
+        reconstruct_sheared(cap, None, rho=0.0)
