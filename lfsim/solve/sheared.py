@@ -814,11 +814,12 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
     # the noise variance, with a floor: a model is never exact, and a noiseless capture would
     # otherwise make its evidence infinitely confident (NOISE_FLOOR of the images' RMS)
     noise_var = sigma ** 2 + (NOISE_FLOOR * float(np.sqrt(np.mean(np.square(im, dtype=np.float64))))) ** 2 + 1e-30
-    rho_evidence = None
+    rho_evidence, t_rho = None, time.perf_counter()
     if own_prior:  # the capture's own prior: its residual level from its own evidence, or as stated
         rho, rho_evidence = (st.rho, None) if st.rho is not None else _choose_rho(win, prior, sc, noise_var)
         prior = ShearedPrior(prior.R, prior.patch, prior.disparities, prior.scales, float(rho), prior.log_prior,
                              {**prior.meta, "rho_from": "stated" if st.rho is not None else "evidence"})
+    t_rho = time.perf_counter() - t_rho
     Strained = None if moments is None else trained_class(moments, p, (V, U), int(moments_patch or p))
     disp, rhos, logp0, nd0 = _hypotheses(prior, still, Strained is not None)
     nD = len(disp)
@@ -960,6 +961,6 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
                       "source": prior.meta.get("source", "training"), "adapted": float(adapt)},
             "classes_per_window": float((pd >= min_weight).sum() / N),
             "p_trained": None if Strained is None else float(pd[:, ~finite].sum() / N), "gflop": flop / 1e9, "threads": threads,
-            "time_covariance_s": t_cov, "time_evidence_s": t1 - t0, "time_posterior_s": t2 - t1,
+            "time_covariance_s": t_cov, "time_rho_s": t_rho, "time_evidence_s": t1 - t0 - t_rho, "time_posterior_s": t2 - t1,
             "time_estimate_s": t3 - t2, "time_merge_s": t4 - t3, "time_total_s": t4 - t0}
     return rec, info
