@@ -46,6 +46,7 @@ import math
 import os
 import time
 from dataclasses import dataclass, field, fields
+from typing import NamedTuple
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -161,7 +162,27 @@ def _solve_rows(pb: _Problem, op, Yg: np.ndarray, yn: np.ndarray, solve: np.ndar
     return cs, st
 
 
-def _solve_tile(pb: _Problem, images: np.ndarray, r0: int, r1: int):
+class ChannelCodes(NamedTuple):
+    """One channel of a tile: the sparse codes of its patches (CSR, rows in grid order), the
+    closed-form value of each flat patch (NaN where solved), the patch kind (0 solved, 1 flat,
+    2 dark) and the solver's statistics."""
+
+    codes: sp.csr_matrix
+    flat: np.ndarray
+    kind: np.ndarray
+    stats: SolveStats
+
+
+class TileResult(NamedTuple):
+    """Grid rows ``[r0, r1)`` solved: one :class:`ChannelCodes` per colour channel, and the seconds taken."""
+
+    r0: int
+    r1: int
+    channels: list
+    seconds: float
+
+
+def _solve_tile(pb: _Problem, images: np.ndarray, r0: int, r1: int) -> TileResult:
     """Solve grid rows [r0, r1) for every channel. ``images`` (S, H, W, C)."""
     t0 = time.perf_counter()
     grid = pb.grid
@@ -211,8 +232,9 @@ def _solve_tile(pb: _Problem, images: np.ndarray, r0: int, r1: int):
             stats.append(st)
         codes = (sp.vstack(parts).tocsr() if len(parts) > 1 else parts[0])[inv] if parts else \
             sp.csr_matrix((0, d), dtype=np.float32)
-        out.append((codes, np.concatenate(flats)[inv], np.concatenate(kinds)[inv], SolveStats.concat(stats, pb.solver)))
-    return r0, r1, out, time.perf_counter() - t0
+        out.append(ChannelCodes(codes, np.concatenate(flats)[inv], np.concatenate(kinds)[inv],
+                                SolveStats.concat(stats, pb.solver)))
+    return TileResult(r0, r1, out, time.perf_counter() - t0)
 
 
 def _check_settings(solver, sparsity, lam, tol, stride, merge):
@@ -537,7 +559,7 @@ def _reconstruct_atoms(cfg: Atoms, capture):
                 for i, (a, b) in enumerate(tiles):
                     results.append(_solve_tile(pb, images, a, b))
                     if progress:
-                        print(f"  tile {i + 1}/{len(tiles)}: grid rows {a}-{b - 1} in {results[-1][3]:.1f} s",
+                        print(f"  tile {i + 1}/{len(tiles)}: grid rows {a}-{b - 1} in {results[-1].seconds:.1f} s",
                               flush=True)
         else:
             results = _run_dask(pb, images, tiles, scheduler)
@@ -549,10 +571,11 @@ def _reconstruct_atoms(cfg: Atoms, capture):
     counts = {"solved": 0, "flat": 0, "dark": 0}
     stats_all = []
     for ch in range(C):
-        codes = sp.vstack([r[2][ch][0] for r in results]).tocsr()
-        flat = np.concatenate([r[2][ch][1] for r in results])
-        kind = np.concatenate([r[2][ch][2] for r in results])
-        stats_all.append(SolveStats.concat([r[2][ch][3] for r in results], solver))
+        part = [r.channels[ch] for r in results]
+        codes = sp.vstack([c.codes for c in part]).tocsr()
+        flat = np.concatenate([c.flat for c in part])
+        kind = np.concatenate([c.kind for c in part])
+        stats_all.append(SolveStats.concat([c.stats for c in part], solver))
         for name, k in (("solved", 0), ("flat", 1), ("dark", 2)):
             counts[name] += int((kind == k).sum())
 
