@@ -28,6 +28,11 @@ Each sensor patch ``y`` (all shots) of a per-pixel coded camera is
    the result is held to the data (:func:`lfsim.solve.baselines.hold_view_mean`): its view
    mean comes from the coded image, only its parallax from the prior.
 
+A prior made from the capture (``sheared-capture``) takes its texture statistics from the
+no-angle image and its residual level ``rho`` from the capture's own evidence
+(:func:`_choose_rho`: the level of :data:`RHO_GRID` under which a sample of the windows is most
+probable); a trained prior brings both.
+
 Cost: about (distinct patch matrices) x (disparity classes) eigen-decompositions of
 ``m x m`` matrices plus batched products over patches.  An untiled (calibrated) operator has
 one patch matrix per patch and costs proportionally more.
