@@ -764,6 +764,9 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
     decoys, alpha, region, precision, scheduler = st.decoys, st.alpha, st.region, st.precision, st.scheduler
     moments, moments_patch, progress = st.moments, st.moments_patch, st.progress
     own_prior = prior is None
+    if not own_prior and st.rho is not None:
+        raise LfsimError("sheared reconstruction: rho sets the residual level of a prior made from the capture; "
+                         f"a trained prior brings its own ({prior.rho:g}); drop rho, or use the capture's prior")
     if prior is not None and prior.meta.get("scale_unit", SCALE_UNIT) != SCALE_UNIT:
         raise LfsimError("sheared prior: its contrast scales are absolute (learned by an earlier lfsim), so the "
                          "result would depend on the capture's units; learn the prior again (lfsim learn ...)")

@@ -374,3 +374,5 @@ def test_the_residual_level_follows_the_captures_evidence():
     assert info["prior"]["rho"] == 0.07 and info["prior"]["rho_from"] == "stated"
     with pytest.raises(LfsimError, match="rho must be a number in"):
         reconstruct_sheared(cap, None, rho=0.0)
+    with pytest.raises(LfsimError, match="a trained prior brings its own"):  # never silently ignored
+        reconstruct_sheared(cap, capture_prior(no_angle(cap.operator, cap.images)[2, 2, ..., 0]), rho=0.07)
