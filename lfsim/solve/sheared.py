@@ -822,12 +822,6 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
     # the noise variance, with a floor: a model is never exact, and a noiseless capture would
     # otherwise make its evidence infinitely confident (NOISE_FLOOR of the images' RMS)
     noise_var = sigma ** 2 + (NOISE_FLOOR * float(np.sqrt(np.mean(np.square(im, dtype=np.float64))))) ** 2 + 1e-30
-    rho_evidence, t_rho = None, time.perf_counter()
-    if own_prior:  # the capture's own prior: its residual level from its own evidence, or as stated
-        rho, rho_evidence = (st.rho, None) if st.rho is not None else _choose_rho(win, prior, sc, noise_var)
-        prior = ShearedPrior(prior.R, prior.patch, prior.disparities, prior.scales, float(rho), prior.log_prior,
-                             {**prior.meta, "rho_from": "stated" if st.rho is not None else "evidence"})
-    t_rho = time.perf_counter() - t_rho
     Strained = None if moments is None else trained_class(moments, p, (V, U), int(moments_patch or p))
     disp, rhos, logp0, nd0 = _hypotheses(prior, still, Strained is not None)
     nD = len(disp)
@@ -860,6 +854,15 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
                  + threads * (max(CHUNK_BYTES, _key_bytes(m, n)) + ITEM_CHUNK * C * (3 * m + nS + n) * 8)
                  + (16.0 + 4 * threads) * V * U * H * W * C, f"the sheared reconstruction of {W}x{H} px x {C} channels, "
                  f"{S} shot(s), {nD} classes")
+    # the capture's own prior: its residual level from its own evidence (a small fraction of the
+    # evidence pass, so after the job's cost and memory are known to be affordable), or as stated
+    rho_evidence, t_rho = None, time.perf_counter()
+    if own_prior:
+        rho, rho_evidence = (st.rho, None) if st.rho is not None else _choose_rho(win, prior, sc, noise_var)
+        prior = ShearedPrior(prior.R, prior.patch, prior.disparities, prior.scales, float(rho), prior.log_prior,
+                             {**prior.meta, "rho_from": "stated" if st.rho is not None else "evidence"})
+        disp, rhos, logp0, nd0 = _hypotheses(prior, still, Strained is not None)
+    t_rho = time.perf_counter() - t_rho
     Yp = np.empty(idx1.shape + (C, m), dtype)  # every window and decoy, grouped by key: built in chunks
     for ks in _key_chunks(idx1, key_chunk, m, n):
         Yp[ks] = win.gather(idx1[ks], np.arange(ks.start, ks.stop))
