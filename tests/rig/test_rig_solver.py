@@ -21,7 +21,7 @@ def test_calibrated_operator_reconstructs_better_than_ideal(shared_lf_dir):
     rig = SimulatedRig("random", Prototype.typical(), size=(48, 48), training=src)
     train = rig.training_lightfields()
     d = learn_dictionary(train, patch=5, views=5, atoms=400, coreset_size=4000, epochs=2, seed=0)
-    rec = solver_reconstructor(d, solver="omp", sparsity=8, stride=1)
+    rec = solver_reconstructor(d, method="atoms", solver="omp", sparsity=8, stride=1)  # the paper's method
     rep = compare(os.path.join(shared_lf_dir, "hci-antinous"), rec, prototype=Prototype.typical(), size=(32, 32),
                   border=4)
     cal, ideal, aligned = (rep[k]["psnr_rgb"] for k in ("calibrated", "ideal", "aligned"))
