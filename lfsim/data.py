@@ -188,13 +188,14 @@ def open_npz(path, what: str = "npz", limit: int | None = None, limit_from: str 
         raise LfsimError(f"{p}: not {art} {what} file (a damaged archive: {type(e).__name__}: {e})") from None
 
 
-def check_npz_sizes(p: str, what: str = "npz", limit: int | None = None, limit_from: str = "") -> None:
+def check_npz_sizes(p: str, what: str = "npz", limit: int | dict | None = None, limit_from: str = "") -> None:
     """Refuse an ``.npz`` archive before any member is inflated when a member's declared
     uncompressed size (the zip directory's ``file_size``, which bounds what the reader will
     inflate), or the array its ``.npy`` header announces, exceeds ``limit`` bytes (when given), or
     when all members together would not fit in memory (:func:`lfsim.errors.check_memory`); a
     header that claims more data than its member holds is refused too.  Only the few bytes of
-    each ``.npy`` header are inflated."""
+    each ``.npy`` header are inflated.  ``limit`` is one bound for every member, or a dict of
+    bounds by member name (without ``.npy``; key ``None``: the others')."""
 
     import numpy as np
     from numpy.lib import format as npf
@@ -224,9 +225,11 @@ def check_npz_sizes(p: str, what: str = "npz", limit: int | None = None, limit_f
                     if claimed > size - head:
                         raise LfsimError(f"{p}: member {name!r} says it holds a {dtype} array of shape "
                                          f"{tuple(shape)} ({_gib(claimed)}), but holds only {size - head} bytes")
-            if limit is not None and max(size, claimed) > limit:
+            lim = limit.get(name[:-4] if name.endswith(".npy") else name, limit.get(None)) \
+                if isinstance(limit, dict) else limit
+            if lim is not None and max(size, claimed) > lim:
                 raise LfsimError(f"{p}: member {name!r} inflates to {_gib(size)} ({_gib(info.compress_size)} in "
-                                 f"the file), more than the {_gib(limit)} {art} {what} file of this kind may hold"
+                                 f"the file), more than the {_gib(lim)} {art} {what} file of this kind may hold"
                                  + (f" ({limit_from})" if limit_from else "")
                                  + (f"; its values are {dtype}, where lfsim writes float32"
                                     if dtype is not None and dtype.kind not in "f" else ""))
@@ -236,21 +239,6 @@ def check_npz_sizes(p: str, what: str = "npz", limit: int | None = None, limit_f
     if biggest is not None:
         check_memory(total, f"{p}: reading member {biggest.filename!r}, which inflates to "
                             f"{_gib(biggest.file_size)} ({_gib(biggest.compress_size)} in the file),")
-
-
-def check_npz_members(p: str, what: str, limits: dict, default: int | None = None) -> None:
-    """Refuse an ``.npz`` whose members would inflate beyond what its own header allows, before
-    they are read: ``limits`` maps member names (without ``.npy``) to bytes, ``default`` bounds
-    the others.  For files whose size follows from a small header (a dictionary: its patch
-    shape and atom count) -- a bomb that fits in memory is then refused too."""
-    with zipfile.ZipFile(p) as zf:
-        for info in zf.infolist():
-            name = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
-            lim = limits.get(name, default)
-            if lim is not None and info.file_size > lim:
-                raise LfsimError(f"{p}: member {info.filename!r} inflates to {_gib(info.file_size)} "
-                                 f"({_gib(info.compress_size)} in the file), more than the {_gib(lim)} its header "
-                                 f"allows {what}")
 
 
 def json_default(o):

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import LfsimError, check_array
-from ..data import check_npz_members, open_npz
+from ..data import check_npz_sizes, open_npz
 from ..output import write_npz
 from .sheared import ShearedPrior
 
@@ -59,9 +59,8 @@ def _check_member_sizes(path: str, header: dict) -> None:
         return  # the header's own checks name what is wrong
     n = int(np.prod(ps))
     pad = 1 << 12  # the .npy header
-    check_npz_members(path, f"for {d} atoms of {'x'.join(map(str, ps))}",
-                      {"header": 1 << 24, "atoms": 8 * n * d + pad, "moments": 8 * n * max(n, d) + pad},
-                      default=64 << 20)
+    check_npz_sizes(path, "dictionary", {"atoms": 8 * n * d + pad, "moments": 8 * n * max(n, d) + pad, None: 64 << 20},
+                    f"for {d} atoms of {'x'.join(map(str, ps))}, as its header says")
 
 
 @dataclass
@@ -188,8 +187,7 @@ class Dictionary:
             raise LfsimError(f"{path}: no such dictionary file")
         z = open_npz(path, "dictionary")
         try:
-            check_npz_members(path, "(a header is a few KiB)", {"header": 1 << 24}, None)
-            header = json.loads(str(z["header"]))
+            header = json.loads(str(z["header"]))  # a few KiB: the archive's sizes were checked on opening
             if not isinstance(header, dict):
                 raise LfsimError(f"the header is a JSON {type(header).__name__}, not an object")
             _check_member_sizes(path, header)
@@ -197,7 +195,7 @@ class Dictionary:
             moments = z["moments"] if "moments" in z.files else None
             sheared = ShearedPrior.from_arrays(z, header["sheared_prior"]) if "sheared_prior" in header else None
         except LfsimError as e:
-            raise LfsimError(f"{path}: {e}") from None
+            raise LfsimError(str(e) if str(e).startswith(f"{path}: ") else f"{path}: {e}") from None
         except Exception as e:
             raise LfsimError(f"{path}: not a dictionary file ({type(e).__name__}: {e})") from None
         if header.get("format") != FORMAT:

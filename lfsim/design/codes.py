@@ -142,7 +142,7 @@ class CodeModel:
                     grads[ab] += (g * m).sum(axis=(0, 1))
                 gm = g * (a[None, None] if a is not None else 1.0)
                 gpatch = np.zeros((self._patches.grid.n_patches, self._patches.n))
-                np.add.at(gpatch, self._rows, gm.reshape(self.K, -1))
+                gpatch[self._rows] = gm.reshape(self.K, -1)  # the positions are distinct
                 gimg = self._patches.adjoint(gpatch).ravel()  # the adjoint of the cut
                 bi = sh.mask_block
                 grads[bi] += (sh.mask_basis @ gimg).reshape(self.blocks[bi].shape)

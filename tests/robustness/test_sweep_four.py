@@ -141,6 +141,6 @@ def test_a_dictionary_member_beyond_its_header_is_refused_before_it_is_inflated(
     z["atoms"] = np.zeros((81, 20000), np.float32)  # 6.5 MB of zeros, a few KB compressed
     np.savez_compressed(p, **z)
     assert p.stat().st_size < 1e5
-    with pytest.raises(LfsimError, match="member 'atoms.npy' inflates to .* more than the .* its header allows "
-                                         "for 81 atoms of 3x3x3x3"):
+    with pytest.raises(LfsimError, match=r"d.npz: member 'atoms.npy' inflates to .* more than the .* dictionary file "
+                                         r"of this kind may hold \(for 81 atoms of 3x3x3x3, as its header says\)"):
         Dictionary.load(str(p))
