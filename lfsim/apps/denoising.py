@@ -25,7 +25,7 @@ def _code_patches(Y: np.ndarray, D: np.ndarray, sigma: float, gain: float, max_a
     n = D.shape[0]
     tol = float(gain * sigma * np.sqrt(n))
     K = int(max_atoms) if max_atoms is not None else max(1, n // 4)
-    res = sparse_code(D, Y, method="omp", sparsity=K, tol=tol)
+    res = sparse_code(D, Y, method="omp", sparsity=K, residual_tol=tol)
     return np.asarray(res.codes @ D.T, np.float32), float(res.stats.iterations.mean()) if len(Y) else 0.0
 
 

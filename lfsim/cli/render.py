@@ -6,7 +6,7 @@ import json
 import time
 
 from ..errors import LfsimError
-from . import NONNEG, Number, PIXELS, POSITIVE, SEED, VIEWS, add_force
+from . import NONNEG, Number, PIXELS, SEED, VIEWS, add_force
 
 
 def _params(pairs) -> dict:

@@ -36,7 +36,7 @@ def _solver_args(p):
     g.add_argument("--sparsity", type=COUNT, default=DEFAULTS["sparsity"],
                    help="atoms per patch, greedy solvers (default: %(default)s)")
     g.add_argument("--lam", type=POSITIVE, help="L1 weight relative to each patch, lasso/fista (default: 0.02)")
-    g.add_argument("--tol", type=Number(float, 0, 1, hi_open=True), default=_CODING["tol"], help="relative residual for early stopping (default: %(default)s)")
+    g.add_argument("--tol", type=Number(float, 0, 1, hi_open=True), default=_CODING["tol"], help="relative residual at which a greedy solver stops a patch (omp, ormp, spams-omp; default: %(default)s)")
     g.add_argument("--merge", default=DEFAULTS["merge"], choices=["median", "mean"],
                    help="how overlapping patch estimates are merged (default: %(default)s)")
     g.add_argument("--max-iter", type=COUNT, default=_CODING["max_iter"], help="FISTA iterations (default: %(default)s)")

@@ -30,7 +30,7 @@ overlapping estimates are merged by the median (the paper's choice) or the mean.
   Untiled or calibrated operators (every ``Phi_b`` distinct) use
   :class:`~lfsim.sparse.ops.PixelwiseBatch`, still one GEMM per iteration per batch.
 * Each ``y_b`` is divided by its norm before the solve (and the codes multiplied back), so
-  ``tol`` is a *relative* residual ``||y - A x|| / ||y||`` and ``lam`` is relative to the
+  ``tol`` (greedy solvers) is a *relative* residual ``||y - A x|| / ||y||`` and ``lam`` is relative to the
   patch's own scale.
 * Flat patches (``y`` proportional to ``Phi 1`` within ``flat_tol``) are solved in closed
   form as a constant light field patch; dark patches (``max|y| <= dark_level``) are zero.
@@ -57,7 +57,7 @@ from ..atoms.dictionary import Dictionary
 from ..atoms.patches import PatchGrid, SensorPatches, merge_mean, merge_median
 from ..errors import LfsimError
 from ..sparse.ops import KeyedMatrices, PixelwiseBatch, SharedMatrix
-from ..sparse.coders import GREEDY, L1, METHODS, SolveStats, sparse_code
+from ..sparse.coders import GREEDY, L1, METHODS, RESIDUAL_STOP, SolveStats, sparse_code
 from ..io.capture import Capture
 from ..lightfield import Geometry, LightField
 from .baselines import hold_view_mean, no_angle
@@ -151,7 +151,7 @@ def _solve_rows(pb: _Problem, op, Yg: np.ndarray, yn: np.ndarray, solve: np.ndar
         return sp.csr_matrix((B, d), dtype=np.float32), None
     s_op = op.sub(solve)
     Ys = (Yg[solve] / yn[solve, None]).astype(np.float32)
-    r = sparse_code(s_op, Ys, pb.solver, sparsity=pb.sparsity, lam=pb.lam, tol=pb.tol, max_iter=pb.max_iter,
+    r = sparse_code(s_op, Ys, pb.solver, sparsity=pb.sparsity, lam=pb.lam, residual_tol=pb.tol, max_iter=pb.max_iter,
                     batch=pb.batch if pb.solver in ("omp", "ormp", "fista") else None)
     cs = r.codes.tocsr()
     cs = sp.csr_matrix((cs.data * np.repeat(yn[solve], np.diff(cs.indptr)).astype(np.float32),
@@ -251,6 +251,9 @@ def _check_settings(solver, sparsity, lam, tol, stride, merge):
             raise LfsimError(f"solver {solver!r} needs a finite lam >= 0 (relative to each patch), got {lam}")
     if not (np.isfinite(tol) and tol >= 0):
         raise LfsimError(f"tol must be finite and >= 0, got {tol}")
+    if tol and solver not in RESIDUAL_STOP:
+        raise LfsimError(f"tol (the relative residual at which a greedy solver stops) does not apply to solver "
+                         f"{solver!r}; it applies to {', '.join(RESIDUAL_STOP)}")
 
 
 #: patch stride of every method unless set (the one default all methods share)
@@ -406,7 +409,7 @@ class Atoms(Reconstructor):
 
     ``solver`` one of :data:`lfsim.sparse.METHODS`; ``sparsity`` atoms per patch (greedy
     solvers); ``lam`` the L1 weight of the lasso solvers relative to each patch's norm; ``tol``
-    the relative residual at which greedy solvers stop; ``merge`` 'median' or 'mean';
+    the relative residual ``||y - A x|| / ||y||`` at which the greedy solvers stop; ``merge`` 'median' or 'mean';
     ``flat_tol``, ``dark_level`` the closed-form shortcuts (0 disables flat detection except for
     exactly flat patches); ``tile_patches`` patches per tile (the unit of Dask parallelism);
     ``scheduler`` None (in-process), 'threads', 'sync', 'processes' or a ``dask.distributed``

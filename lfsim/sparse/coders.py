@@ -7,7 +7,7 @@ normalised to unit norm, and return codes in the *original* column units.
 Problems solved (``a_j`` the normalised columns, ``x`` the normalised coefficients):
 
 * ``omp`` / ``ormp``: greedy ``min ||y - A x||_2 s.t. ||x||_0 <= K`` (stop early when
-  ``||y - A x||_2 <= tol``).  OMP picks ``argmax_j |a_j^T r|``; ORMP (optimised OMP, order
+  ``||y - A x||_2 <= residual_tol``, an absolute residual norm).  OMP picks ``argmax_j |a_j^T r|``; ORMP (optimised OMP, order
   recursive matching pursuit) picks ``argmax_j |a_j^T r| / ||P_perp a_j||``, the atom that
   most reduces the residual.  Both run in *residual form*: an orthonormal basis ``Q`` of
   the selected columns is kept per patch (classical Gram-Schmidt, twice, in one compiled
@@ -19,7 +19,8 @@ Problems solved (``a_j`` the normalised columns, ``x`` the normalised coefficien
   per-patch bookkeeping (step lengths over the ``d`` atoms, bordered / downdated inverse
   Gram of the active set) runs in compiled loops (:mod:`lfsim._kernels`).  The final
   coefficients are the exact solution of the KKT system on the active set.
-* ``fista``: the same problem by FISTA (Beck & Teboulle 2009), two GEMMs per iteration.
+* ``fista``: the same problem by FISTA (Beck & Teboulle 2009), two GEMMs per iteration; a
+  patch stops when its relative change ``||x_k - x_{k-1}|| / ||x_k||`` is below ``change_tol``.
 * ``sklearn-omp``, ``sklearn-lars``, ``spams-omp``, ``spams-lasso``: reference solvers
   behind the same call (per signal, float64).  SPAMS' ``omp`` is forward selection, i.e.
   the reference for ``ormp`` (same supports, tested); scikit-learn's is the one for ``omp``.
@@ -42,6 +43,8 @@ from .ops import KeyedMatrices, PixelwiseBatch, SharedMatrix
 METHODS = ("omp", "ormp", "lasso", "fista", "sklearn-omp", "sklearn-lars", "spams-omp", "spams-lasso")
 GREEDY = ("omp", "ormp", "sklearn-omp", "spams-omp")
 L1 = ("lasso", "fista", "sklearn-lars", "spams-lasso")
+#: the solvers that stop a patch at a residual norm (``residual_tol``)
+RESIDUAL_STOP = ("omp", "ormp", "spams-omp")
 
 
 @dataclass
@@ -138,7 +141,7 @@ def _solve_padded(G: np.ndarray, rhs: np.ndarray, n: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------------
 # greedy: OMP / ORMP in residual form
 # ---------------------------------------------------------------------------------------
-def greedy_codes(op, Y: np.ndarray, K: int, tol: float = 0.0, ormp: bool = False):
+def greedy_codes(op, Y: np.ndarray, K: int, residual_tol: float = 0.0, ormp: bool = False):
     """Batched OMP (or ORMP) of ``Y`` (B, m) over the unit-norm columns of ``op``.
 
     The building block of :func:`omp` / :func:`ormp`, public for dictionary learning.
@@ -160,7 +163,7 @@ def greedy_codes(op, Y: np.ndarray, K: int, tol: float = 0.0, ormp: bool = False
     z = np.zeros((B, K))
     idx = np.zeros((B, K), np.int64)
     nsel = np.zeros(B, np.int64)
-    active = ynorm > max(tol, 0.0)
+    active = ynorm > max(residual_tol, 0.0)
     active &= ynorm > 0
     q_out = np.empty((B, m))
     z_out = np.empty(B)
@@ -194,7 +197,7 @@ def greedy_codes(op, Y: np.ndarray, K: int, tol: float = 0.0, ormp: bool = False
         a = np.ascontiguousarray(sop.cols(j[:, None])[:, 0, :], np.float64)  # unit norm (or 0 if blocked)
         b = act.size
         _k.omp_update(act, a, j, best.astype(np.float64), k, Q, Rt, z, idx, R, nsel, active, ynorm, thr,
-                      float(tol), q_out[:b], z_out[:b], ok[:b], hbuf[:b])
+                      float(residual_tol), q_out[:b], z_out[:b], ok[:b], hbuf[:b])
         if ormp:
             okb = ok[:b]
             if not okb.any():
@@ -212,7 +215,7 @@ def greedy_codes(op, Y: np.ndarray, K: int, tol: float = 0.0, ormp: bool = False
     return idx, xn, nsel, res, R
 
 
-def omp(A, Y, sparsity: int, tol: float = 0.0, ormp: bool = False, batch: int = 1024) -> SparseResult:
+def omp(A, Y, sparsity: int, residual_tol: float = 0.0, ormp: bool = False, batch: int = 1024) -> SparseResult:
     """Batched OMP (or ORMP) in residual form.
 
     Parameters
@@ -221,8 +224,8 @@ def omp(A, Y, sparsity: int, tol: float = 0.0, ormp: bool = False, batch: int = 
     Y : ndarray (B, m)
     sparsity : int
         Maximum number of atoms K per patch (capped at m).
-    tol : float
-        Stop a patch when its residual norm is ``<= tol``.
+    residual_tol : float
+        Stop a patch when its residual norm is ``<= residual_tol`` (absolute).
     """
     op = _as_op(A)
     Y = _check_problem(op, Y)
@@ -234,7 +237,7 @@ def omp(A, Y, sparsity: int, tol: float = 0.0, ormp: bool = False, batch: int = 
     for s in range(0, B, batch):
         rows = np.arange(s, min(B, s + batch))
         sop = op.sub(rows)
-        idx, xn, nsel, r, _ = greedy_codes(sop, Y[rows], int(sparsity), float(tol), ormp)
+        idx, xn, nsel, r, _ = greedy_codes(sop, Y[rows], int(sparsity), float(residual_tol), ormp)
         scale = sop.col_scale(idx)
         parts_idx.append(idx)
         parts_val.append((xn * scale).astype(np.float32))
@@ -246,7 +249,7 @@ def omp(A, Y, sparsity: int, tol: float = 0.0, ormp: bool = False, batch: int = 
     res = np.concatenate(res) if B else np.zeros(0)
     its = np.concatenate(its) if B else np.zeros(0, int)
     codes = _to_csr(idx, val, op.d)
-    # a greedy solve always terminates: K atoms, residual <= tol, or no correlated atom left
+    # a greedy solve always terminates: K atoms, residual <= residual_tol, or no correlated atom left
     st = SolveStats("ormp" if ormp else "omp", its, res, 0.5 * res ** 2, np.ones(B, bool),
                     time.perf_counter() - t0)
     return SparseResult(codes, st)
@@ -375,11 +378,11 @@ def lasso(A, Y, lam: float, max_steps: int | None = None, max_active: int | None
 # ---------------------------------------------------------------------------------------
 # FISTA
 # ---------------------------------------------------------------------------------------
-def fista(A, Y, lam: float, max_iter: int = 300, tol: float = 1e-4, batch: int = 1024) -> SparseResult:
+def fista(A, Y, lam: float, max_iter: int = 300, change_tol: float = 1e-4, batch: int = 1024) -> SparseResult:
     """Batched FISTA for ``min 0.5||y - A x||^2 + lam ||x||_1`` (normalised columns).
 
     Stops a batch when every patch's relative change ``||x_k - x_{k-1}|| / ||x_k||`` is
-    below ``tol`` or after ``max_iter`` iterations.
+    below ``change_tol`` or after ``max_iter`` iterations.
     """
     op = _as_op(A)
     Y = _check_problem(op, Y, lam, "fista")
@@ -406,7 +409,7 @@ def fista(A, Y, lam: float, max_iter: int = 300, tol: float = 1e-4, batch: int =
             zv = xn + np.float32((t - 1.0) / t1) * (xn - x)
             dx = np.linalg.norm(xn - x, axis=1)
             nx = np.linalg.norm(xn, axis=1)
-            newly = ~conv & (dx <= tol * np.maximum(nx, 1e-30))
+            newly = ~conv & (dx <= change_tol * np.maximum(nx, 1e-30))
             its[newly] = it + 1
             conv |= newly
             x, t = xn, t1
@@ -440,7 +443,7 @@ def _dense_groups(op):
             yield np.array([b]), s.cols(np.arange(op.d)[None, :])[0].T.astype(np.float64), s.scale[0]
 
 
-def _reference(method: str, op, Y: np.ndarray, sparsity: int, lam: float, tol: float) -> SparseResult:
+def _reference(method: str, op, Y: np.ndarray, sparsity: int, lam: float, residual_tol: float) -> SparseResult:
     t0 = time.perf_counter()
     B, m = Y.shape
     X = np.zeros((B, op.d))
@@ -470,8 +473,8 @@ def _reference(method: str, op, Y: np.ndarray, sparsity: int, lam: float, tol: f
                 Xg[i] = est.coef_
         elif method == "spams-omp":
             K = max(1, min(int(sparsity), m, Av.shape[1]))
-            Xg = spams.omp(np.asfortranarray(Yg.T), Av, L=K, eps=float(tol) ** 2 if tol else None,
-                           numThreads=-1).toarray().T if tol else \
+            Xg = spams.omp(np.asfortranarray(Yg.T), Av, L=K, eps=float(residual_tol) ** 2,
+                           numThreads=-1).toarray().T if residual_tol else \
                 spams.omp(np.asfortranarray(Yg.T), Av, L=K, numThreads=-1).toarray().T
         elif method == "spams-lasso":
             Xg = spams.lasso(np.asfortranarray(Yg.T), D=Av, lambda1=float(lam), mode=2,
@@ -488,13 +491,14 @@ def _reference(method: str, op, Y: np.ndarray, sparsity: int, lam: float, tol: f
     return SparseResult(sp.csr_matrix(Xs.astype(np.float32)), st)
 
 
-def sparse_code(A, Y, method: str = "omp", sparsity: int = 16, lam: float | None = None, tol: float = 0.0,
-                max_iter: int = 300, batch: int | None = None) -> SparseResult:
+def sparse_code(A, Y, method: str = "omp", sparsity: int = 16, lam: float | None = None, residual_tol: float = 0.0,
+                max_iter: int = 300, change_tol: float = 1e-4, batch: int | None = None) -> SparseResult:
     """Sparse codes of measurements ``Y`` (B, m) over ``A`` (m, d) by any of :data:`METHODS`.
 
-    ``lam`` is required by the L1 methods; ``sparsity`` by the greedy ones.  ``tol`` is the
-    residual norm at which greedy solvers stop, and FISTA's relative-change tolerance
-    (default 1e-4 there).
+    ``lam`` is required by the L1 methods; ``sparsity`` by the greedy ones.  ``residual_tol``
+    is the absolute residual norm at which the greedy solvers stop a patch (0: after
+    ``sparsity`` atoms); ``max_iter`` and ``change_tol`` (the relative change of the codes)
+    stop FISTA.  A setting the chosen method does not use is refused.
     """
     if method not in METHODS:
         raise LfsimError(f"unknown solver {method!r}; known: {', '.join(METHODS)}")
@@ -502,11 +506,18 @@ def sparse_code(A, Y, method: str = "omp", sparsity: int = 16, lam: float | None
     Y = _check_problem(op, Y)
     if method in L1 and lam is None:
         raise LfsimError(f"solver {method!r} needs lam (the L1 weight)")
+    if not (np.isfinite(residual_tol) and residual_tol >= 0):
+        raise LfsimError(f"residual_tol must be finite and >= 0, got {residual_tol}")
+    if residual_tol and method not in RESIDUAL_STOP:
+        raise LfsimError(f"solver {method!r} has no residual stop (residual_tol applies to "
+                         f"{', '.join(RESIDUAL_STOP)})")
+    if not (np.isfinite(change_tol) and change_tol > 0):
+        raise LfsimError(f"change_tol must be finite and > 0, got {change_tol}")
     kw = {} if batch is None else {"batch": int(batch)}
     if method in ("omp", "ormp"):
-        return omp(op, Y, sparsity, tol, ormp=method == "ormp", **kw)
+        return omp(op, Y, sparsity, residual_tol, ormp=method == "ormp", **kw)
     if method == "lasso":
         return lasso(op, Y, float(lam), **kw)
     if method == "fista":
-        return fista(op, Y, float(lam), max_iter=max_iter, tol=tol if tol > 0 else 1e-4, **kw)
-    return _reference(method, op, Y, sparsity, float(lam or 0.0), tol)
+        return fista(op, Y, float(lam), max_iter=max_iter, change_tol=change_tol, **kw)
+    return _reference(method, op, Y, sparsity, float(lam or 0.0), residual_tol)

@@ -10,6 +10,7 @@ from lfsim.errors import LfsimError
 from lfsim.io import Capture
 from lfsim.optics import PixelwiseOperator, get_design
 from lfsim.solve import reconstruct
+from lfsim.solve.reconstruct import Atoms
 
 
 def smooth_lf(rng, V=3, H=20, W=20, C=1):
@@ -253,7 +254,7 @@ def test_reconstruction_is_scale_equivariant(rng, solver):
     objective, a squared residual, x a^2; the lasso's relative objective unchanged)."""
     cap = _near_flat_capture(rng)
     D = analytic_dictionary("dct", (4, 4, 3, 3))
-    kw = dict(solver=solver, sparsity=5, lam=0.01, stride=2, tol=1e-3)
+    kw = dict(solver=solver, sparsity=5, lam=0.01, stride=2, **({"tol": 1e-3} if solver == "omp" else {}))
     rec, rep = reconstruct(cap, D, method="atoms", **kw)
     assert rep["flat"] > 0 and rep["solved"] > 0
     for a in (100.0, 0.01):
@@ -368,3 +369,9 @@ def test_linear_methods_refuse_a_dictionary_of_other_views_and_report_without_ma
         reconstruct(cap, D3, method="lmmse")
     _, rep = reconstruct(cap, None, method="sheared-capture", stride=4)
     assert "noise_sigma" in rep and "disparity" not in rep and "positions" not in rep
+
+
+@pytest.mark.parametrize("solver", ["lasso", "fista"])
+def test_a_residual_stop_is_refused_for_solvers_without_one(solver):
+    with pytest.raises(LfsimError, match="does not apply to solver"):
+        Atoms(dictionary=analytic_dictionary("dct", (4, 4, 3, 3)), solver=solver, lam=0.01, tol=1e-3)

@@ -37,7 +37,7 @@ def test_greedy_recovers_planted_codes_exactly(rng, method):
 @pytest.mark.parametrize("method", ["lasso", "fista"])
 def test_l1_recovers_planted_support(rng, method):
     A, X, Y = planted(rng, B=60, k=4)
-    r = sparse_code(A, Y, method, lam=1e-2, max_iter=20000, tol=1e-7 if method == "fista" else 0.0)
+    r = sparse_code(A, Y, method, lam=1e-2, max_iter=20000, **({"change_tol": 1e-7} if method == "fista" else {}))
     Xr = r.codes.toarray()
     # small lambda: the support is recovered and the values are biased by at most ~lam
     assert np.abs(Xr - X).max() < 1e-2 * np.abs(X).max()
@@ -81,7 +81,7 @@ def test_lasso_equals_reference_solvers(rng):
     # tolerance: float32 effective dictionary, coefficients of order 1
     assert np.abs(ours.codes.toarray() - ref.codes.toarray()).max() < 1e-3
     assert np.allclose(ours.stats.objective, ref.stats.objective, rtol=1e-4)
-    fi = sparse_code(A, Y, "fista", lam=0.3, max_iter=20000, tol=1e-8)
+    fi = sparse_code(A, Y, "fista", lam=0.3, max_iter=20000, change_tol=1e-8)
     assert np.allclose(fi.stats.objective, ours.stats.objective, rtol=1e-3)
     assert (ours.stats.objective <= fi.stats.objective * (1 + 1e-5)).all()
 
@@ -183,3 +183,22 @@ def test_bad_input_raises_clear_errors(rng):
         sparse_code(A, Yn, "omp")
     with pytest.raises(LfsimError, match="lambda"):
         sparse_code(A, Y, "lasso", lam=-1)
+
+
+def test_each_stopping_rule_has_one_name_and_is_refused_where_it_does_not_apply(rng):
+    """``residual_tol`` is an absolute residual norm (greedy solvers stop there: every patch
+    that needs fewer atoms ends at or below it); FISTA's ``change_tol`` is a relative change
+    of its codes; a rule given to a solver that has no such stop is refused."""
+    A, X, Y = planted(rng, k=8)
+    target = 0.5 * float(np.linalg.norm(Y, axis=1).min())
+    r = sparse_code(A, Y, "omp", sparsity=60, residual_tol=target)
+    assert np.all(r.stats.residual <= target * (1 + 1e-5))
+    assert r.stats.iterations.max() < 60  # it stopped early, at the residual
+    loose = sparse_code(A, Y, "fista", lam=0.1, max_iter=5000, change_tol=1e-2)
+    tight = sparse_code(A, Y, "fista", lam=0.1, max_iter=5000, change_tol=1e-7)
+    assert loose.stats.iterations.mean() < tight.stats.iterations.mean()
+    for method in ("lasso", "fista", "sklearn-omp"):
+        with pytest.raises(LfsimError, match="no residual stop"):
+            sparse_code(A, Y, method, sparsity=5, lam=0.1, residual_tol=0.1)
+    with pytest.raises(LfsimError, match="change_tol"):
+        sparse_code(A, Y, "fista", lam=0.1, change_tol=0)
