@@ -11,20 +11,36 @@ ground-truth centre view and the reconstructed view grid, per frame; PSNR per fr
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from lfsim.study import Study, register
+from lfsim.study import Study, StudyConfig, register
 
 APERTURE = 0.02  # the scene default: at most ~0.65 px per view step at 192 px wide
 FOCUS = 1.1  # the carousel manifest's focal distance
 
 
-def _config(full: bool) -> dict:
+@dataclass(frozen=True)
+class AnimationConfig(StudyConfig):
+    """The animation study's settings at the default size (:func:`_config`)."""
+
+    frames: int = 8
+    render: tuple[int, int] = (192, 108)  # (W, H) of the rendered frames
+    spp: int = 16
+    patch: int = 5
+    atoms: int = 1250
+    coreset: int = 12000
+    epochs: int = 6
+    K: int = 8
+    train_scenes: int = 8
+
+
+def _config(full: bool) -> AnimationConfig:
     if full:
-        return {"frames": 8, "render": (240, 136), "spp": 64, "patch": 7, "atoms": 2450, "coreset": 30000,
-                "epochs": 8, "K": 10, "train_scenes": 16}
-    return {"frames": 8, "render": (192, 108), "spp": 16, "patch": 5, "atoms": 1250, "coreset": 12000,
-            "epochs": 6, "K": 8, "train_scenes": 8}
+        return AnimationConfig(render=(240, 136), spp=64, patch=7, atoms=2450, coreset=30000, epochs=8, K=10,
+                               train_scenes=16)
+    return AnimationConfig()
 
 
 def _png(path, img, white=1.0):
@@ -38,6 +54,7 @@ def _png(path, img, white=1.0):
 
 @register
 class Animation(Study):
+    configure = staticmethod(_config)
     name = "animation"
     description = "Every frame of the animated carousel captured with one coded image and reconstructed (Fig. 12)"
     paper_claim = ("Dynamic events can be recovered because a 4D light field is reconstructed from a single 2D "
@@ -46,15 +63,15 @@ class Animation(Study):
     data = "rendered scenes only: learns from rendered 'training' scenes, tests on rendered 'carousel' frames"
 
     def grid(self, full):
-        return [{"frame": k} for k in range(_config(full)["frames"])]
+        return [{"frame": k} for k in range(_config(full).frames)]
 
     def setup(self, ctx):
         from lfsim.study.kit import rendered_dictionary
 
         c = _config(ctx.full)
         ctx.shared["cfg"] = c
-        D, _, _ = rendered_dictionary(c["render"], APERTURE, FOCUS, (0.8, 2.2), scenes=c["train_scenes"], spp=c["spp"],
-                                      patch=c["patch"], atoms=c["atoms"], coreset=c["coreset"], epochs=c["epochs"],
+        D, _, _ = rendered_dictionary(c.render, APERTURE, FOCUS, (0.8, 2.2), scenes=c.train_scenes, spp=c.spp,
+                                      patch=c.patch, atoms=c.atoms, coreset=c.coreset, epochs=c.epochs,
                                       log=ctx.log)
         ctx.shared["D"] = D
 
@@ -68,11 +85,11 @@ class Animation(Study):
 
         c = ctx.shared["cfg"]
         k = cell["frame"]
-        lf = render_lightfield("carousel", views=5, size=c["render"], spp=c["spp"], aperture=APERTURE, frame=k,
-                               params={"frames": c["frames"]})
+        lf = render_lightfield("carousel", views=5, size=c.render, spp=c.spp, aperture=APERTURE, frame=k,
+                               params={"frames": c.frames})
         gt = prepared(lf.data)
         r = run(LightField(gt), get_design("random"), ctx.shared["D"], method="atoms", solver="omp",
-                sparsity=c["K"], stride=1, merge="median", scored=False)
+                sparsity=c.K, stride=1, merge="median", scored=False)
         rec, rep, cap = r.reconstruction.data, r.report, r.capture
         d = ctx.outdir / "frames"
         d.mkdir(exist_ok=True)
@@ -81,14 +98,14 @@ class Animation(Study):
         _png(d / f"reconstructed_{k:02d}.png", rec[2, 2])
         _png(d / f"truth_{k:02d}.png", gt[2, 2])
         _png(d / f"views_{k:02d}.png", LightField(rec, check=False).view_grid(gap=2))
-        s = lf_scores(gt, rec, border=c["patch"])
+        s = lf_scores(gt, rec, border=c.patch)
         # baseline: the coded image with the mask divided out, as every view (no angular information)
         from lfsim.apps.undappling import divide_mask
 
         flat = np.broadcast_to(divide_mask(cap.images, cap.operator)[None, None], gt.shape)
-        base = lf_scores(gt, np.clip(flat, 0, 1), border=c["patch"])["psnr_rgb"]
+        base = lf_scores(gt, np.clip(flat, 0, 1), border=c.patch)["psnr_rgb"]
         return {"psnr": s["psnr_rgb"], "psnr_baseline_2d": base, "psnr_worst_view": s["psnr_worst_view"], "ssim": s["ssim_y_mean_views"],
-                "reconstruct_seconds": rep["time_total_s"], "border_px": c["patch"]}
+                "reconstruct_seconds": rep["time_total_s"], "border_px": c.patch}
 
     def finish(self, rows, ctx):
         from PIL import Image

@@ -11,24 +11,39 @@ dictionary.  PCA is learned from the same training patches as the atoms.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from lfsim.study import REAL_LIGHTFIELDS, Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, StudyConfig, register
 
 BASES = ("dct", "haar", "pca", "atoms")
 KAPPAS = (1, 2, 4, 8, 16, 32, 64)
 
 
-def _config(full: bool) -> dict:
+@dataclass(frozen=True)
+class BasesConfig(StudyConfig):
+    """The bases study's settings at the default size (:func:`_config`)."""
+
+    patch: int = 5
+    views: int = 5
+    scale: float = 0.25
+    size: tuple[int, int] = (64, 64)
+    atoms: int = 1250
+    coreset: int = 12000
+    epochs: int = 6
+    K: int = 8
+
+
+def _config(full: bool) -> BasesConfig:
     if full:
-        return {"patch": 7, "views": 5, "scale": 0.5, "size": (128, 128), "atoms": 2450, "coreset": 30000,
-                "epochs": 8, "K": 12}
-    return {"patch": 5, "views": 5, "scale": 0.25, "size": (64, 64), "atoms": 1250, "coreset": 12000,
-            "epochs": 6, "K": 8}
+        return BasesConfig(patch=7, scale=0.5, size=(128, 128), atoms=2450, coreset=30000, epochs=8, K=12)
+    return BasesConfig()
 
 
 @register
 class Bases(Study):
+    configure = staticmethod(_config)
     name = "bases"
     description = "Compressibility in DCT / Haar / PCA / learned atoms and single-shot reconstruction with each (Fig. 2, 14)"
     paper_claim = ("Light field atoms give better compression quality than DCT, Haar or PCA bases, and combined "
@@ -50,13 +65,13 @@ class Bases(Study):
         from lfsim.atoms.training import training_patches
 
         c = _config(ctx.full)
-        p, V = c["patch"], c["views"]
+        p, V = c.patch, c.views
         ps = (p, p, V, V)
         ctx.shared["cfg"] = c
-        ctx.shared["test"] = study_lightfield(TEST, V, c["scale"], size=c["size"])
-        Dl, _, _ = standard_dictionary(patch=p, views=V, atoms=c["atoms"], coreset=c["coreset"], epochs=c["epochs"],
-                                       scale=c["scale"], log=ctx.log)
-        X = training_patches([study_lightfield(s, V, c["scale"]) for s in TRAIN], p, 10 * c["coreset"], c["coreset"],
+        ctx.shared["test"] = study_lightfield(TEST, V, c.scale, size=c.size)
+        Dl, _, _ = standard_dictionary(patch=p, views=V, atoms=c.atoms, coreset=c.coreset, epochs=c.epochs,
+                                       scale=c.scale, log=ctx.log)
+        X = training_patches([study_lightfield(s, V, c.scale) for s in TRAIN], p, 10 * c.coreset, c.coreset,
                              np.random.default_rng(0))
         ctx.shared["D"] = {"dct": Dictionary(dct4(ps), ps, {"kind": "dct"}),
                            "haar": Dictionary(haar4(ps), ps, {"kind": "haar"}),
@@ -74,18 +89,18 @@ class Bases(Study):
         if cell["task"] == "compress":
             from lfsim.apps.compression import compress, decompress
 
-            comp = compress(lf.data, D.atoms, c["patch"], cell["kappa"], value_bits=32)
+            comp = compress(lf.data, D.atoms, c.patch, cell["kappa"], value_bits=32)
             rec = decompress(comp, D.atoms)
             extra = {"coefficients": comp.coefficients}
         else:
             from lfsim.pipeline import run
             from lfsim.optics import get_design
 
-            r = run(lf, get_design("random"), D, method="atoms", solver="omp", sparsity=c["K"],
+            r = run(lf, get_design("random"), D, method="atoms", solver="omp", sparsity=c.K,
                     stride=1, merge="median", scored=False)
             rec, rep, _ = r.reconstruction.data, r.report, r.capture
             np.save(ctx.outdir / f"rec-{cell['basis']}.npy", rec[2, 2, :, :, 0])
-            extra = {"sparsity": c["K"], "solve_seconds": rep["time_total_s"]}
+            extra = {"sparsity": c.K, "solve_seconds": rep["time_total_s"]}
         s = lf_scores(lf.data, rec)
         return {"psnr": s["psnr_rgb"], "ssim": s["ssim_y_mean_views"], "atoms": D.d, "seconds": time.perf_counter() - t0,
                 **extra}
@@ -123,7 +138,7 @@ class Bases(Study):
                    + "; ".join(f"kappa={k}: " + ", ".join(f"{b} {get[(b, k)]:.2f}" for b in BASES) for k in ks) + " dB.")
         if len(rec) == len(BASES):
             best = max(rec.values(), key=lambda r: r["psnr"])
-            out.append(f"Single-shot reconstruction (OMP, K={_config(ctx.full)['K']}): "
+            out.append(f"Single-shot reconstruction (OMP, K={_config(ctx.full).K}): "
                        + ", ".join(f"{b} {rec[b]['psnr']:.2f} dB" for b in BASES)
                        + f"; best: {best['basis']} "
                        f"({'agrees' if best['basis'] == 'atoms' else 'differs'} with 'atoms perform best').")

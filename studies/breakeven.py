@@ -33,9 +33,11 @@ light fields at two scales, and adds the paper's atoms.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from lfsim.study import Study, register
+from lfsim.study import Study, StudyConfig, register
 
 DESIGNS = ("lenslet", "coded-aperture", "ura", "mura", "random", "optimised", "dual-layer", "ideal-per-view", "open")
 SHOTS = (1, 2, 5)
@@ -51,14 +53,28 @@ ORACLE_DESIGNS = ("random", "ideal-per-view")
 WIN_DB = 0.5
 
 
-def config(full: bool) -> dict:
+@dataclass(frozen=True)
+class BreakEvenConfig(StudyConfig):
+    """The break-even study's settings at the default size (:func:`config`)."""
+
+    size: int = 48
+    real_sizes: tuple[int, ...] = (64,)  # px: each real light field resampled to this short side, then cropped to size
+    patch: int = 7
+    atoms: int = 1225
+    coreset: int = 12000
+    epochs: int = 3
+    train_scenes: int = 3
+    spp: int = 16
+    methods: tuple[str, ...] = ("sheared-capture", "lmmse")
+    stride: int = 3
+    disparities: tuple[float, ...] = (0.0, 1.0, 2.0, 3.0)
+
+
+def config(full: bool) -> BreakEvenConfig:
     if full:
-        return {"size": 128, "real_sizes": (128, 256), "patch": 7, "atoms": 1225, "coreset": 16000, "epochs": 4,
-                "train_scenes": 4, "spp": 16, "methods": ("sheared-capture", "lmmse", "atoms"), "stride": 2,
-                "disparities": DISPARITIES}
-    return {"size": 48, "real_sizes": (64,), "patch": 7, "atoms": 1225, "coreset": 12000, "epochs": 3,
-            "train_scenes": 3, "spp": 16, "methods": ("sheared-capture", "lmmse"), "stride": 3,
-            "disparities": (0.0, 1.0, 2.0, 3.0)}
+        return BreakEvenConfig(size=128, real_sizes=(128, 256), coreset=16000, epochs=4, train_scenes=4,
+                               methods=("sheared-capture", "lmmse", "atoms"), stride=2, disparities=DISPARITIES)
+    return BreakEvenConfig()
 
 
 def _luma(a: np.ndarray) -> np.ndarray:
@@ -79,20 +95,20 @@ def rendered(seed: int, size: int, disparity: float) -> np.ndarray:
     return _luma(lf.data)
 
 
-def scenes(c: dict) -> dict:
-    out = {f"rendered d={d:g}": ("rendered", d, None) for d in c["disparities"]}
+def scenes(c: BreakEvenConfig) -> dict:
+    out = {f"rendered d={d:g}": ("rendered", d, None) for d in c.disparities}
     from lfsim.data import available
 
     for name, ok in available().items():
         if ok:
-            for s in c["real_sizes"]:
+            for s in c.real_sizes:
                 out[f"{name} @{s}px"] = ("real", name, s)
     return out
 
 
-def load_scene(spec, c: dict) -> np.ndarray:
+def load_scene(spec, c: BreakEvenConfig) -> np.ndarray:
     kind, a, b = spec
-    size = c["size"]
+    size = c.size
     if kind == "rendered":
         return rendered(300 + int(10 * a), size, a)
     from lfsim.study.kit import real_lightfield
@@ -101,19 +117,19 @@ def load_scene(spec, c: dict) -> np.ndarray:
     return real_lightfield(a, 5, b / short, size=(size, size)).data
 
 
-def prior(c: dict, log=print):
+def prior(c: BreakEvenConfig, log=print):
     """Atoms, moments and sheared prior learned from rendered scenes spanning +-3 px/view (cached)."""
     from lfsim.atoms import learn_dictionary
     from lfsim.lightfield import LightField
     from lfsim.study.kit import cached
 
-    cfg = {k: c[k] for k in ("size", "patch", "atoms", "coreset", "epochs", "train_scenes")}
+    cfg = {k: getattr(c, k) for k in ("size", "patch", "atoms", "coreset", "epochs", "train_scenes")}
 
     def build():
-        lfs = [LightField(rendered(s, c["size"], d), check=False)
-               for s in range(c["train_scenes"]) for d in (1.0, 3.0)]
-        return learn_dictionary(lfs, patch=c["patch"], views=5, atoms=c["atoms"], coreset_size=c["coreset"],
-                                random_count=10 * c["coreset"], sparsity=8, epochs=c["epochs"], seed=0)
+        lfs = [LightField(rendered(s, c.size, d), check=False)
+               for s in range(c.train_scenes) for d in (1.0, 3.0)]
+        return learn_dictionary(lfs, patch=c.patch, views=5, atoms=c.atoms, coreset_size=c.coreset,
+                                random_count=10 * c.coreset, sparsity=8, epochs=c.epochs, seed=0)
 
     D, _, _ = cached("breakeven", cfg, build, log)
     return D
@@ -150,6 +166,7 @@ def build_design(name: str, shots: int, codes: dict):
 
 @register
 class BreakEven(Study):
+    configure = staticmethod(config)
     name = "breakeven"
     description = "gain over the no-angle photo against disparity, per design and shot count (the break-even map)"
     paper_claim = ("Coded light field cameras recover the light field from one coded shot (Sec. 4); this study asks "
@@ -202,10 +219,10 @@ class BreakEven(Study):
         conv = score(gt, np.broadcast_to(photo, gt.shape), b)["psnr_y_mean_views"]
         out = {"label": LABELS[cell["design"]], "tau": cap.operator.tau(), "psnr_no_angle": na,
                "psnr_conventional": conv}
-        methods = list(c["methods"])
+        methods = list(c.methods)
         best = ("no-angle", na, 0.0)
         for m in methods:
-            kw = {"stride": c["stride"]}
+            kw = {"stride": c.stride}
             if m == "atoms":
                 kw.update(solver="omp", sparsity=max(2, cell["shots"] * b * b // 4), merge="median")
             t0 = time.perf_counter()
@@ -221,7 +238,7 @@ class BreakEven(Study):
 
             fit = lambertian_fit(gt, default_disparities(), b)
             t0 = time.perf_counter()
-            rec, _ = reconstruct(cap, None, method="sheared-capture", stride=c["stride"],
+            rec, _ = reconstruct(cap, None, method="sheared-capture", stride=c.stride,
                                  oracle_disparity=fit["disparity"])
             s = score(gt, rec, b)
             out.update({"psnr_oracle_sheared": s["psnr_y_mean_views"], "angular_psnr_oracle_sheared":

@@ -10,24 +10,39 @@ field atoms or in the 4D DCT.  Reported: PSNR against kappa and against bits per
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from lfsim.data import shown_name
-from lfsim.study import REAL_LIGHTFIELDS, Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, StudyConfig, register
 
 KAPPAS = (1, 2, 4, 8, 16, 32, 64)
 
 
-def _config(full: bool) -> dict:
+@dataclass(frozen=True)
+class CompressionConfig(StudyConfig):
+    """The compression study's settings at the default size (:func:`_config`)."""
+
+    patch: int = 9
+    views: int = 5
+    scale: float = 0.25
+    size: tuple[int, int] = (126, 126)
+    atoms: int = 2025
+    coreset: int = 8000
+    epochs: int = 5
+    sparsity: int = 8
+
+
+def _config(full: bool) -> CompressionConfig:
     if full:
-        return {"patch": 9, "views": 5, "scale": 0.5, "size": (252, 252), "atoms": 3400, "coreset": 50000,
-                "epochs": 10, "sparsity": 12}
-    return {"patch": 9, "views": 5, "scale": 0.25, "size": (126, 126), "atoms": 2025, "coreset": 8000,
-            "epochs": 5, "sparsity": 8}
+        return CompressionConfig(scale=0.5, size=(252, 252), atoms=3400, coreset=50000, epochs=10, sparsity=12)
+    return CompressionConfig()
 
 
 @register
 class Compression(Study):
+    configure = staticmethod(_config)
     name = "compression"
     description = "4D light field compression: kappa coefficients per 9x9x5x5 patch, atoms vs DCT (Sec. 7.2, Fig. 14)"
     paper_claim = ("Light field atoms allow high image quality with a low number of coefficients; "
@@ -47,10 +62,10 @@ class Compression(Study):
 
         c = _config(ctx.full)
         ctx.shared["cfg"] = c
-        ctx.shared["test"] = study_lightfield(TEST, c["views"], c["scale"], size=c["size"])
-        D, secs, hit = standard_dictionary(patch=c["patch"], views=c["views"], atoms=c["atoms"], coreset=c["coreset"],
-                                           sparsity=c["sparsity"], epochs=c["epochs"], scale=c["scale"], log=ctx.log)
-        ctx.shared["D"] = {"atoms": D.atoms, "dct": dct4((c["patch"], c["patch"], c["views"], c["views"]))}
+        ctx.shared["test"] = study_lightfield(TEST, c.views, c.scale, size=c.size)
+        D, secs, hit = standard_dictionary(patch=c.patch, views=c.views, atoms=c.atoms, coreset=c.coreset,
+                                           sparsity=c.sparsity, epochs=c.epochs, scale=c.scale, log=ctx.log)
+        ctx.shared["D"] = {"atoms": D.atoms, "dct": dct4((c.patch, c.patch, c.views, c.views))}
         ctx.shared["learn_seconds"] = secs
 
     def run_cell(self, cell, ctx):
@@ -63,7 +78,7 @@ class Compression(Study):
         D = ctx.shared["D"][cell["basis"]]
         c = ctx.shared["cfg"]
         t0 = time.perf_counter()
-        comp = compress(lf, D, patch=c["patch"], kappa=cell["kappa"])
+        comp = compress(lf, D, patch=c.patch, kappa=cell["kappa"])
         rec = decompress(comp, D)
         dt = time.perf_counter() - t0
         s = lf_scores(lf, rec)
@@ -91,7 +106,7 @@ class Compression(Study):
                       "Rate-distortion", logx=True)
         figs = ["compression_psnr_kappa.png", "compression_psnr_bits.png"]
         try:
-            lf = study_lightfield(TEST, c["views"], c["scale"], size=c["size"]).data
+            lf = study_lightfield(TEST, c.views, c.scale, size=c.size).data
             imgs = [lf[2, 2, :, :, 0]] + [np.load(ctx.outdir / f"rec-{b}-k8.npy") for b in ("dct", "atoms")]
             p8 = {b: next(r["psnr"] for r in by[b] if r["kappa"] == 8) for b in by}
             viz.image_panels(ctx.outdir / "compression_views.png", imgs,
@@ -115,7 +130,7 @@ class Compression(Study):
                     f"kappa={r['kappa']} -> {r['psnr']:.2f} dB at {r['bits_per_ray']:.3f} bits/ray" for r in v))
         rising = all(all(b2["psnr"] >= b1["psnr"] - 0.05 for b1, b2 in zip(v, v[1:])) for v in by.values())
         out.append(f"PSNR rises with kappa for both bases: {'yes' if rising else 'no'} "
-                   f"(dictionary {c['patch']}x{c['patch']}x{c['views']}x{c['views']}, "
+                   f"(dictionary {c.patch}x{c.patch}x{c.views}x{c.views}, "
                    f"{by['atoms'][0]['atoms'] if by['atoms'] else '?'} atoms learned on {', '.join(['3 real light fields'])}, "
                    f"tested on held-out {TEST}). Figures: {', '.join(figs)}.")
         return out

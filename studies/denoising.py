@@ -10,25 +10,40 @@ the noise level) with learned 4D atoms and with the 4D DCT, against a 2D per-vie
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from lfsim.data import shown_name
-from lfsim.study import REAL_LIGHTFIELDS, Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, StudyConfig, register
 
 SIGMAS = (0.02, 0.05, 0.1, 0.2)
 METHODS = ("noisy", "2d-dct", "2d-atoms", "4d-dct", "4d-atoms")
 
 
-def _config(full: bool) -> dict:
+@dataclass(frozen=True)
+class DenoisingConfig(StudyConfig):
+    """The denoising study's settings at the default size (:func:`_config`)."""
+
+    patch: int = 5
+    views: int = 5
+    scale: float = 0.25
+    size: tuple[int, int] = (80, 80)
+    stride: int = 2
+    atoms: int = 1250
+    coreset: int = 12000
+    epochs: int = 6
+
+
+def _config(full: bool) -> DenoisingConfig:
     if full:
-        return {"patch": 7, "views": 5, "scale": 0.5, "size": (192, 192), "stride": 1, "atoms": 2450,
-                "coreset": 30000, "epochs": 8}
-    return {"patch": 5, "views": 5, "scale": 0.25, "size": (80, 80), "stride": 2, "atoms": 1250,
-            "coreset": 12000, "epochs": 6}
+        return DenoisingConfig(patch=7, scale=0.5, size=(192, 192), stride=1, atoms=2450, coreset=30000, epochs=8)
+    return DenoisingConfig()
 
 
 @register
 class Denoising(Study):
+    configure = staticmethod(_config)
     name = "denoising"
     description = "4D light field denoising by sparse coding with atoms vs a 2D per-view baseline (Sec. 7.3, Fig. 15)"
     paper_claim = ("Sparse coding with 4D dictionaries removes noise from 4D light fields, a nonlinear 4D "
@@ -47,21 +62,21 @@ class Denoising(Study):
         from lfsim.atoms.bases import dct4
 
         c = _config(ctx.full)
-        p, V = c["patch"], c["views"]
+        p, V = c.patch, c.views
         ctx.shared["cfg"] = c
-        ctx.shared["test"] = study_lightfield(TEST, V, c["scale"], size=c["size"]).data
-        D4, _, _ = standard_dictionary(patch=p, views=V, atoms=c["atoms"], coreset=c["coreset"], epochs=c["epochs"],
-                                       scale=c["scale"], log=ctx.log)
+        ctx.shared["test"] = study_lightfield(TEST, V, c.scale, size=c.size).data
+        D4, _, _ = standard_dictionary(patch=p, views=V, atoms=c.atoms, coreset=c.coreset, epochs=c.epochs,
+                                       scale=c.scale, log=ctx.log)
 
         def build2d():
             from lfsim.atoms.training import training_patches
 
-            lfs = [study_lightfield(s, V, c["scale"]) for s in TRAIN]
+            lfs = [study_lightfield(s, V, c.scale) for s in TRAIN]
             views = [lf.data[v:v + 1, u:u + 1] for lf in lfs for v in range(V) for u in range(V)]
             X = training_patches(views, p, 60000, 8000, np.random.default_rng(1))
             return dictionary_from_patches(X, (p, p, 1, 1), 4 * p * p, 4, seed=1, epochs=8, sources=list(TRAIN))
 
-        D2, _, _ = cached("learned2d", {"patch": p, "views": V, "scale": c["scale"], "atoms": 4 * p * p}, build2d, ctx.log)
+        D2, _, _ = cached("learned2d", {"patch": p, "views": V, "scale": c.scale, "atoms": 4 * p * p}, build2d, ctx.log)
         ctx.shared["D"] = {"2d-dct": dct4((p, p, 1, 1)), "2d-atoms": D2.atoms,
                            "4d-dct": dct4((p, p, V, V)), "4d-atoms": D4.atoms}
 
@@ -81,14 +96,14 @@ class Denoising(Study):
         if m == "noisy":
             out = noisy
         elif m.startswith("2d"):
-            out, info = denoise_views_2d(noisy, ctx.shared["D"][m], s, c["patch"], c["stride"])
+            out, info = denoise_views_2d(noisy, ctx.shared["D"][m], s, c.patch, c.stride)
         else:
-            out, info = denoise_lightfield(noisy, ctx.shared["D"][m], s, c["patch"], c["stride"])
+            out, info = denoise_lightfield(noisy, ctx.shared["D"][m], s, c.patch, c.stride)
         dt = time.perf_counter() - t0
         sc = lf_scores(lf, out)
         if s == 0.1:
             np.save(ctx.outdir / f"centre-{m}.npy", np.clip(out[2, 2, :, :, 0], 0, 1))
-            np.save(ctx.outdir / f"epi-{m}.npy", np.clip(out[2, :, c["size"][0] // 2, :, 0], 0, 1))
+            np.save(ctx.outdir / f"epi-{m}.npy", np.clip(out[2, :, c.size[0] // 2, :, 0], 0, 1))
         return {"psnr": sc["psnr_rgb"], "psnr_y_mean_views": sc["psnr_y_mean_views"], "ssim": sc["ssim_y_mean_views"],
                 "atoms_per_patch": info.get("atoms_per_patch", 0.0), "seconds": dt}
 
@@ -106,7 +121,7 @@ class Denoising(Study):
             if not imgs:
                 from lfsim.study.kit import TEST, study_lightfield
                 c = _config(ctx.full)
-                imgs = [study_lightfield(TEST, c["views"], c["scale"], size=c["size"]).data[2, 2, :, :, 0]]
+                imgs = [study_lightfield(TEST, c.views, c.scale, size=c.size).data[2, 2, :, :, 0]]
             imgs += [np.load(ctx.outdir / f"centre-{m}.npy") for m in METHODS]
             titles = ["clean"] + [f"{m}: {get[(0.1, m)]['psnr']:.1f} dB" for m in METHODS]
             viz.image_panels(ctx.outdir / "denoising_views.png", imgs, titles, ncols=3,

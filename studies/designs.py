@@ -34,8 +34,8 @@ from pathlib import Path
 import numpy as np
 
 from lfsim.study import REAL_LIGHTFIELDS, Study, register
-from lfsim.study.cells import (cached_codes, config, default_and_baselines, evaluate_design, load_dictionary,
-                               provenance, score, test_lightfields, training_patches)
+from lfsim.study.cells import (DesignsConfig, cached_codes, config, default_and_baselines, evaluate_design,
+                               load_dictionary, provenance, score, test_lightfields, training_patches)
 
 #: τ ≥ 0.5 single-shot designs the paper compares its masks with
 DESIGNS = ("lenslet", "coded-lenslet", "coded-aperture", "coded-aperture-opt", "ura", "mura", "pinhole", "sos",
@@ -79,6 +79,7 @@ def lenslet_upsample(images: np.ndarray, V: int, U: int, H: int, W: int) -> np.n
 
 @register
 class Designs(Study):
+    configure = staticmethod(config)
     name = "designs"
     description = "tau, mu and single-shot PSNR of light field camera designs (Sec. 4.6, Fig. 8)"
     paper_claim = ("Lenslets have the best transmission but the worst mu; random and optimised masks have the best "
@@ -157,7 +158,7 @@ class Designs(Study):
 # optimised codes and operators
 # ---------------------------------------------------------------------------------------
 
-def optimised_codes(c: dict, D, X: np.ndarray, folder: Path, log=print) -> dict:
+def optimised_codes(c: DesignsConfig, D, X: np.ndarray, folder: Path, log=print) -> dict:
     """Optimised codes of the study (cached as mask files in ``folder``)."""
     from lfsim import design as O
     from lfsim.design.task import RidgeTaskObjective
@@ -195,7 +196,7 @@ def optimised_codes(c: dict, D, X: np.ndarray, folder: Path, log=print) -> dict:
     return out
 
 
-def random_seed_check(c: dict, D, codes: dict, path: Path, log=print, seeds: int = 20) -> dict:
+def random_seed_check(c: DesignsConfig, D, codes: dict, path: Path, log=print, seeds: int = 20) -> dict:
     """mu (the optimiser's objective: mean over all distinct patch positions) of the optimised
     tiles and of ``seeds`` random tiles of the same tau: i.i.d. uniform tiles made feasible by
     the projection, and binary tiles with ceil(tau N) open pixels."""
@@ -237,7 +238,7 @@ def build_design(name: str, codes: dict):
     return get_design(name)
 
 
-def design_tile(name: str, codes: dict, c: dict) -> np.ndarray | None:
+def design_tile(name: str, codes: dict, c: DesignsConfig) -> np.ndarray | None:
     """The 2D code shown for a design in figures (mask tile or aperture code)."""
     from lfsim.optics import get_design
 

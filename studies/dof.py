@@ -16,9 +16,11 @@ so the training aperture gives at most ``TRAIN_DISPARITY`` px at the nearest dis
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from lfsim.study import Study, register
+from lfsim.study import Study, StudyConfig, register
 
 DISTANCES = (0.7, 0.8, 0.9, 1.0, 1.15, 1.35, 1.6)
 APERTURES = (0.5, 1.0, 2.0)  # multiples of the training aperture
@@ -26,18 +28,30 @@ TRAIN_DISPARITY = 1.0
 FOCUS = 1.0
 
 
-def _config(full: bool) -> dict:
+@dataclass(frozen=True)
+class DepthOfFieldConfig(StudyConfig):
+    """The depth-of-field study's settings at the default size (:func:`_config`)."""
+
+    size: int = 80
+    spp: int = 16
+    train_scenes: int = 12
+    patch: int = 5
+    atoms: int = 1250
+    coreset: int = 12000
+    K: int = 8
+    epochs: int = 6
+
+
+def _config(full: bool) -> DepthOfFieldConfig:
     if full:
-        return {"size": 130, "spp": 64, "train_scenes": 16, "patch": 7, "atoms": 2450, "coreset": 30000, "K": 10,
-                "epochs": 8}
-    return {"size": 80, "spp": 16, "train_scenes": 12, "patch": 5, "atoms": 1250, "coreset": 12000, "K": 8,
-            "epochs": 6}
+        return DepthOfFieldConfig(size=130, spp=64, train_scenes=16, patch=7, atoms=2450, coreset=30000, K=10, epochs=8)
+    return DepthOfFieldConfig()
 
 
 def _camera(c):
     from lfsim.render import camera, get_scene
 
-    cam = camera(get_scene("chart-at-depth"), views=5, size=(c["size"], c["size"]), focus=FOCUS)
+    cam = camera(get_scene("chart-at-depth"), views=5, size=(c.size, c.size), focus=FOCUS)
     a_train = 5 * cam["footprint"] * TRAIN_DISPARITY / (FOCUS / min(DISTANCES) - 1)
     return cam, a_train
 
@@ -75,6 +89,7 @@ def lenslet_views(lf: np.ndarray) -> np.ndarray:
 
 @register
 class DepthOfField(Study):
+    configure = staticmethod(_config)
     name = "dof"
     description = "Depth of field: PSNR vs chart distance for 3 apertures, compressive vs lenslet (Sec. 4.5, Fig. 7)"
     paper_claim = ("The compressive camera preserves most of the image resolution at the focal plane, unlike a lenslet "
@@ -92,9 +107,9 @@ class DepthOfField(Study):
         c = _config(ctx.full)
         cam, a_train = _camera(c)
         ctx.shared.update(cfg=c, cam=cam, a_train=a_train)
-        D, _, _ = rendered_dictionary((c["size"], c["size"]), a_train, FOCUS, (min(DISTANCES), max(DISTANCES)),
-                                      scenes=c["train_scenes"], spp=c["spp"], patch=c["patch"], atoms=c["atoms"],
-                                      coreset=c["coreset"], epochs=c["epochs"], log=ctx.log)
+        D, _, _ = rendered_dictionary((c.size, c.size), a_train, FOCUS, (min(DISTANCES), max(DISTANCES)),
+                                      scenes=c.train_scenes, spp=c.spp, patch=c.patch, atoms=c.atoms,
+                                      coreset=c.coreset, epochs=c.epochs, log=ctx.log)
         ctx.shared["D"] = D
 
     def run_cell(self, cell, ctx):
@@ -107,13 +122,13 @@ class DepthOfField(Study):
 
         c, cam = ctx.shared["cfg"], ctx.shared["cam"]
         A = cell["aperture"] * ctx.shared["a_train"]
-        lf = render_lightfield("chart-at-depth", views=5, size=(c["size"], c["size"]), spp=c["spp"], focus=FOCUS,
+        lf = render_lightfield("chart-at-depth", views=5, size=(c.size, c.size), spp=c.spp, focus=FOCUS,
                                aperture=A, params={"distance": cell["distance"]})
         gt = _mono(lf.data)
         gt = gt / max(float(gt.max()), 1e-6) * 0.9
         t0 = time.perf_counter()
         r = run(gt, get_design("random"), ctx.shared["D"], method="atoms", solver="omp",
-                sparsity=c["K"], stride=1, merge="median", scored=False)
+                sparsity=c.K, stride=1, merge="median", scored=False)
         rec, rep, cap = r.reconstruction.data, r.report, r.capture
         t_rec = time.perf_counter() - t0
         # the testbed's default reconstruction of the same capture
@@ -128,7 +143,7 @@ class DepthOfField(Study):
 
         flat = np.clip(np.broadcast_to(divide_mask(cap.images, cap.operator)[None, None], gt.shape), 0, 1)
         len_lf = lenslet_views(gt)
-        b = c["patch"]
+        b = c.patch
         sc, sl = lf_scores(gt, rec, border=b), lf_scores(gt, len_lf, border=b)
         s2 = lf_scores(gt, flat, border=b)
         sd = lf_scores(gt, drec.data, border=b)

@@ -12,22 +12,57 @@ when coding the training set is counted (the paper's histograms).
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
 from lfsim.data import shown_name
-from lfsim.study import REAL_LIGHTFIELDS, Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, StudyConfig, register
 
 RATIOS = (0.5, 1, 2, 5, 10)
 
 
-def _config(full: bool) -> dict:
+@dataclass(frozen=True)
+class FlatlandConfig(StudyConfig):
+    """The flatland case: atoms of ``px`` pixels x ``views`` views, tested on ``rows`` EPI rows."""
+
+    px: int = 20
+    views: int = 5
+    scale: float = 0.5
+    coreset: int = 12000
+    rows: int = 48
+    K: int = 4  # OMP atoms per patch, reconstructing
+    Klearn: int = 4  # OMP atoms per patch, learning and counting usage
+
+
+@dataclass(frozen=True)
+class FourDConfig(StudyConfig):
+    """The 4D case: ``patch x patch x views x views`` atoms, tested on a ``size`` crop."""
+
+    patch: int = 5
+    views: int = 5
+    scale: float = 0.25
+    coreset: int = 12000
+    size: tuple[int, int] = (64, 64)
+    K: int = 8
+    Klearn: int = 6
+    epochs: int = 6
+
+
+@dataclass(frozen=True)
+class OvercompletenessConfig(StudyConfig):
+    """The overcompleteness study's settings at the default size (:func:`_config`), per case;
+    recorded as ``{"flat": ..., "4d": ...}``."""
+
+    flat: FlatlandConfig = field(default_factory=FlatlandConfig)
+    four_d: FourDConfig = field(default_factory=FourDConfig, metadata={"key": "4d"})
+
+
+def _config(full: bool) -> OvercompletenessConfig:
     if full:
-        return {"flat": {"px": 20, "views": 5, "scale": 0.5, "coreset": 40000, "rows": 128, "K": 4, "Klearn": 4},
-                "4d": {"patch": 7, "views": 5, "scale": 0.5, "coreset": 40000, "size": (128, 128), "K": 8, "Klearn": 6,
-                       "epochs": 8}}
-    return {"flat": {"px": 20, "views": 5, "scale": 0.5, "coreset": 12000, "rows": 48, "K": 4, "Klearn": 4},
-            "4d": {"patch": 5, "views": 5, "scale": 0.25, "coreset": 12000, "size": (64, 64), "K": 8, "Klearn": 6,
-                   "epochs": 6}}
+        return OvercompletenessConfig(flat=FlatlandConfig(coreset=40000, rows=128),
+                                      four_d=FourDConfig(patch=7, scale=0.5, coreset=40000, size=(128, 128), epochs=8))
+    return OvercompletenessConfig()
 
 
 # -- flatland ------------------------------------------------------------------------------
@@ -89,6 +124,7 @@ def usage(D: np.ndarray, X: np.ndarray, K: int) -> np.ndarray:
 
 @register
 class Overcompleteness(Study):
+    configure = staticmethod(_config)
     name = "overcompleteness"
     description = "Dictionary overcompleteness 0.5x-10x in flatland (2D) and 4D: reconstruction PSNR, atom usage (Fig. 5)"
     paper_claim = ("Reconstruction quality is best for 1-2x overcomplete dictionaries and drops below and above; "
@@ -109,23 +145,23 @@ class Overcompleteness(Study):
     def _flat_data(self, ctx):
         from lfsim.study.kit import TEST, TRAIN, study_lightfield
 
-        c = ctx.shared["cfg"]["flat"]
+        c = ctx.shared["cfg"].flat
         if "flat" not in ctx.shared:
             rng = np.random.default_rng(0)
-            n = 10 * c["coreset"]
+            n = 10 * c.coreset
             parts = []
             for s in TRAIN:  # EPIs of different widths: sample patches light field by light field
-                tr = epis(study_lightfield(s, c["views"], c["scale"]).data)
+                tr = epis(study_lightfield(s, c.views, c.scale).data)
                 k = n // len(TRAIN)
                 rows = rng.integers(0, tr.shape[0], k)
-                starts = rng.integers(0, tr.shape[2] - c["px"] + 1, k)
-                parts.append(flat_patches(tr, c["px"], starts, rows))
+                starts = rng.integers(0, tr.shape[2] - c.px + 1, k)
+                parts.append(flat_patches(tr, c.px, starts, rows))
             from lfsim.atoms.coreset import coreset
 
-            X = coreset(np.concatenate(parts), c["coreset"])
-            te = epis(study_lightfield(TEST, c["views"], c["scale"]).data)
+            X = coreset(np.concatenate(parts), c.coreset)
+            te = epis(study_lightfield(TEST, c.views, c.scale).data)
             mid = te.shape[0] // 2
-            sel = np.arange(mid - c["rows"], mid + c["rows"], 2)
+            sel = np.arange(mid - c.rows, mid + c.rows, 2)
             ctx.shared["flat"] = (X, te[sel])
         return ctx.shared["flat"]
 
@@ -139,44 +175,44 @@ class Overcompleteness(Study):
         r = cell["overcompleteness"]
         t0 = time.perf_counter()
         if cell["case"] == "flatland":
-            c = cfg["flat"]
+            c = cfg.flat
             X, E = self._flat_data(ctx)
-            n = c["px"] * c["views"]
+            n = c.px * c.views
             d = int(round(r * n))
-            key = {"case": "flatland", "px": c["px"], "views": c["views"], "atoms": d, "coreset": c["coreset"],
-                   "K": c["Klearn"], "scale": c["scale"]}
+            key = {"case": "flatland", "px": c.px, "views": c.views, "atoms": d, "coreset": c.coreset,
+                   "K": c.Klearn, "scale": c.scale}
             Dobj, learn_s, _ = cached("flatland", key, lambda: dictionary_from_patches(
-                X, _flat_shape(c), d, c["Klearn"], seed=0, epochs=10), ctx.log)
+                X, _flat_shape(c), d, c.Klearn, seed=0, epochs=10), ctx.log)
             D = Dobj.atoms
             t1 = time.perf_counter()
-            rec = flat_reconstruct(E, D, c["px"], c["K"])
+            rec = flat_reconstruct(E, D, c.px, c.K)
             q = psnr(E, rec)
-            use = usage(D, X[:6000], c["Klearn"])
-            K = c["K"]
+            use = usage(D, X[:6000], c.Klearn)
+            K = c.K
         else:
-            c = cfg["4d"]
+            c = cfg.four_d
             from lfsim.pipeline import run
             from lfsim.study.kit import TEST, study_lightfield
             from lfsim.optics import get_design
 
-            n = c["patch"] ** 2 * c["views"] ** 2
+            n = c.patch ** 2 * c.views ** 2
             d = int(round(r * n))
-            Dobj, learn_s, _ = standard_dictionary(patch=c["patch"], views=c["views"], atoms=d, coreset=c["coreset"],
-                                                   sparsity=c["Klearn"], epochs=c["epochs"], scale=c["scale"], log=ctx.log)
+            Dobj, learn_s, _ = standard_dictionary(patch=c.patch, views=c.views, atoms=d, coreset=c.coreset,
+                                                   sparsity=c.Klearn, epochs=c.epochs, scale=c.scale, log=ctx.log)
             D = Dobj.atoms
             t1 = time.perf_counter()
-            lf = study_lightfield(TEST, c["views"], c["scale"], size=c["size"])
-            r = run(lf, get_design("random"), Dobj, method="atoms", solver="omp", sparsity=c["K"],
+            lf = study_lightfield(TEST, c.views, c.scale, size=c.size)
+            r = run(lf, get_design("random"), Dobj, method="atoms", solver="omp", sparsity=c.K,
                     stride=1, merge="median", scored=False)
             rec, rep, _ = r.reconstruction.data, r.report, r.capture
             q = psnr(lf.data, rec)
             from lfsim.study.kit import TRAIN
             from lfsim.atoms.training import training_patches
 
-            Xs = training_patches([study_lightfield(s, c["views"], c["scale"]) for s in TRAIN], c["patch"], 60000, 6000,
+            Xs = training_patches([study_lightfield(s, c.views, c.scale) for s in TRAIN], c.patch, 60000, 6000,
                                   np.random.default_rng(5))
-            use = usage(D, Xs, c["Klearn"])
-            K = c["K"]
+            use = usage(D, Xs, c.Klearn)
+            K = c.K
         tot = use.sum()
         share = use / max(tot, 1)
         return {"n": n, "atoms": d, "psnr": q, "sparsity": K, "learn_seconds": learn_s,
@@ -227,7 +263,7 @@ class Overcompleteness(Study):
 def _flat_shape(c):
     """Flatland atoms stored with the (p, p, V, U) patch-shape convention of Dictionary files:
     (1, 1, px, U) would violate p == p, so a flatland atom of px x U is recorded as (1, 1, 1, px*U)."""
-    return (1, 1, 1, c["px"] * c["views"])
+    return (1, 1, 1, c.px * c.views)
 
 
 def _gini(use) -> float:

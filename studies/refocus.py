@@ -12,43 +12,61 @@ depths, next to the ground truth refocused the same way; PSNR per refocused phot
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from lfsim.study import REAL_LIGHTFIELDS, Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, StudyConfig, register
 
 CARD_DEPTHS = (0.75, 1.0, 1.4, 2.5)
 HCI_DISPARITIES = (-0.5, 0.0, 0.5)
 APERTURE = 0.05  # cards: larger than the scene default so refocus is visible at this size
 
 
-def _config(full: bool) -> dict:
+@dataclass(frozen=True)
+class RefocusConfig(StudyConfig):
+    """The refocus study's settings at the default size (:func:`_config`)."""
+
+    render: tuple[int, int] = (128, 72)  # (W, H) of the rendered cards
+    spp: int = 16
+    scale: float = 0.5
+    size: tuple[int, int] = (96, 96)  # the real light field's crop
+    patch: int = 5
+    atoms: int = 1250
+    coreset: int = 12000
+    epochs: int = 6
+    K: int = 8
+    train_scenes: int = 8
+
+
+def _config(full: bool) -> RefocusConfig:
     if full:
-        return {"render": (240, 136), "spp": 64, "scale": 0.5, "size": (192, 192), "patch": 7, "atoms": 2450,
-                "coreset": 30000, "epochs": 8, "K": 10, "train_scenes": 16}
-    return {"render": (128, 72), "spp": 16, "scale": 0.5, "size": (96, 96), "patch": 5, "atoms": 1250,
-            "coreset": 12000, "epochs": 6, "K": 8, "train_scenes": 8}
+        return RefocusConfig(render=(240, 136), spp=64, size=(192, 192), patch=7, atoms=2450, coreset=30000, epochs=8,
+                             K=10, train_scenes=16)
+    return RefocusConfig()
 
 
 def _cards_lf(c):
     from lfsim.study.kit import prepared
     from lfsim.render import render_lightfield
 
-    lf = render_lightfield("cards", views=5, size=c["render"], spp=c["spp"], aperture=APERTURE)
+    lf = render_lightfield("cards", views=5, size=c.render, spp=c.spp, aperture=APERTURE)
     return prepared(lf.data), lf.geometry
 
 
-def _targets(scene: str, c: dict):
+def _targets(scene: str, c: RefocusConfig):
     """(label, disparity) pairs to refocus at."""
     if scene == "cards":
         from lfsim.render import camera, disparity, get_scene
 
-        cam = camera(get_scene("cards"), views=5, size=c["render"], aperture=APERTURE)
+        cam = camera(get_scene("cards"), views=5, size=c.render, aperture=APERTURE)
         return [(f"{z:g} m", float(disparity(cam, z))) for z in CARD_DEPTHS]
     return [(f"d={d:+g}", d) for d in HCI_DISPARITIES]
 
 
 @register
 class Refocus(Study):
+    configure = staticmethod(_config)
     name = "refocus"
     description = "Synthetic refocus of light fields reconstructed from one coded image vs ground truth (Fig. 10)"
     paper_claim = ("A 4D light field reconstructed from a single coded projection shows parallax and allows "
@@ -82,13 +100,13 @@ class Refocus(Study):
             return ctx.shared["rec"][scene]
         if scene == "cards":
             gt, geo = _cards_lf(c)
-            D, _, _ = rendered_dictionary(c["render"], APERTURE, 1.0, (0.75, 2.5), scenes=c["train_scenes"],
-                                          spp=c["spp"], patch=c["patch"], atoms=c["atoms"], coreset=c["coreset"],
-                                          epochs=c["epochs"], log=ctx.log)
+            D, _, _ = rendered_dictionary(c.render, APERTURE, 1.0, (0.75, 2.5), scenes=c.train_scenes,
+                                          spp=c.spp, patch=c.patch, atoms=c.atoms, coreset=c.coreset,
+                                          epochs=c.epochs, log=ctx.log)
         else:
-            gt = real_lightfield(TEST, 5, c["scale"], size=c["size"]).data
-            D, _, _ = standard_dictionary(patch=c["patch"], views=5, atoms=c["atoms"], coreset=c["coreset"],
-                                          epochs=c["epochs"], scale=0.25 if not ctx.full else c["scale"], log=ctx.log)
+            gt = real_lightfield(TEST, 5, c.scale, size=c.size).data
+            D, _, _ = standard_dictionary(patch=c.patch, views=5, atoms=c.atoms, coreset=c.coreset,
+                                          epochs=c.epochs, scale=0.25 if not ctx.full else c.scale, log=ctx.log)
         f = ctx.outdir / f"recon-{scene}.npy"
         if f.exists():
             rec = np.load(f)
@@ -98,7 +116,7 @@ class Refocus(Study):
             from lfsim.apps.undappling import divide_mask
 
             r = run(LightField(gt), get_design("random"), D, method="atoms", solver="omp",
-                    sparsity=c["K"], stride=1, merge="median", scored=False)
+                    sparsity=c.K, stride=1, merge="median", scored=False)
             rec, rep, cap = r.reconstruction.data, r.report, r.capture
             secs = rep["time_total_s"]
             flat = divide_mask(cap.images, cap.operator)

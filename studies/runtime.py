@@ -13,16 +13,26 @@ the reconstruction's own (capture excluded), measured on this machine; the Paret
 from __future__ import annotations
 
 import os
-
+from dataclasses import dataclass
 
 from lfsim.data import shown_name
-from lfsim.study import REAL_LIGHTFIELDS, Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, StudyConfig, register
 
 
-def _config(full: bool) -> dict:
+@dataclass(frozen=True)
+class RuntimeConfig(StudyConfig):
+    """The runtime study's settings at the default size (:func:`_config`)."""
+
+    scale: float = 0.25
+    size: tuple[int, int] = (64, 64)
+    coreset: int = 12000
+    epochs: int = 6
+
+
+def _config(full: bool) -> RuntimeConfig:
     if full:
-        return {"scale": 0.5, "size": (128, 128), "coreset": 30000, "epochs": 8}
-    return {"scale": 0.25, "size": (64, 64), "coreset": 12000, "epochs": 6}
+        return RuntimeConfig(scale=0.5, size=(128, 128), coreset=30000, epochs=8)
+    return RuntimeConfig()
 
 
 def _grid() -> list[dict]:
@@ -54,6 +64,7 @@ def _grid() -> list[dict]:
 
 @register
 class Runtime(Study):
+    configure = staticmethod(_config)
     name = "runtime"
     description = "PSNR against wall time across solvers, K / lambda, stride, patch and dictionary size, Pareto front"
     paper_claim = ("Reconstruction solves many small independent problems; the paper's exact L1 homotopy took ~18 h "
@@ -72,7 +83,7 @@ class Runtime(Study):
 
         c = _config(ctx.full)
         ctx.shared["cfg"] = c
-        ctx.shared["test"] = study_lightfield(TEST, 5, c["scale"], size=c["size"])
+        ctx.shared["test"] = study_lightfield(TEST, 5, c.scale, size=c.size)
         ctx.shared["dicts"] = {}
 
     def _dict(self, p, o, ctx):
@@ -81,8 +92,8 @@ class Runtime(Study):
         c = ctx.shared["cfg"]
         key = (p, o)
         if key not in ctx.shared["dicts"]:
-            D, _, _ = standard_dictionary(patch=p, views=5, atoms=int(round(o * p * p * 25)), coreset=c["coreset"],
-                                          epochs=c["epochs"], scale=c["scale"], log=ctx.log)
+            D, _, _ = standard_dictionary(patch=p, views=5, atoms=int(round(o * p * p * 25)), coreset=c.coreset,
+                                          epochs=c.epochs, scale=c.scale, log=ctx.log)
             ctx.shared["dicts"][key] = D
         return ctx.shared["dicts"][key]
 

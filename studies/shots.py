@@ -65,7 +65,7 @@ def pattern_tiles(pattern: str, shots: int, codes: dict) -> list[np.ndarray]:
     return [d.mask_tile(k) for k in range(shots)]
 
 
-def optimised_tiles(c: dict, D, folder: Path, log=print) -> dict:
+def optimised_tiles(c: DesignsConfig, D, folder: Path, log=print) -> dict:
     from lfsim import design as O
 
     A = np.asarray(D.atoms, np.float64)
@@ -83,6 +83,7 @@ def optimised_tiles(c: dict, D, folder: Path, log=print) -> dict:
 
 @register
 class Shots(Study):
+    configure = staticmethod(config)
     name = "shots"
     description = "PSNR against the number of shots for random, broadband and optimised masks (Sec. 4.4, Fig. 6)"
     paper_claim = ("Quality rises with the number of shots for every code, with little gain from two to five; "

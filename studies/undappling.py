@@ -13,9 +13,11 @@ conventional photo (the mean of the views).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from lfsim.study import REAL_LIGHTFIELDS, Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, StudyConfig, register
 
 DESIGNS = ("random", "random-binary")
 SCENES = ("hci-antinous", "cards")
@@ -23,28 +25,42 @@ _TRAIN = ("illum-bikes_4_eslf", "illum-IMG_0288_eslf", "lytro1-img0001")  # lfsi
 APERTURE = 0.08  # cards: larger than the scene default, so the cards off the focal plane dapple
 
 
-def _config(full: bool) -> dict:
+@dataclass(frozen=True)
+class UndapplingConfig(StudyConfig):
+    """The undappling study's settings at the default size (:func:`_config`)."""
+
+    scale: float = 0.5
+    size: tuple[int, int] = (128, 128)  # the real light field's crop
+    render: tuple[int, int] = (128, 96)  # (W, H) of the rendered cards
+    spp: int = 16
+    patch: int = 8
+    atoms: int = 256
+    sparsity: int = 6
+    pairs: int = 20000  # training pairs of the coupled dictionary
+    read_noise: float = 0.003
+
+
+def _config(full: bool) -> UndapplingConfig:
     if full:
-        return {"scale": 0.5, "size": (192, 192), "render": (240, 180), "spp": 64, "patch": 8, "atoms": 512,
-                "sparsity": 6, "pairs": 60000, "read_noise": 0.003}
-    return {"scale": 0.5, "size": (128, 128), "render": (128, 96), "spp": 16, "patch": 8, "atoms": 256,
-            "sparsity": 6, "pairs": 20000, "read_noise": 0.003}
+        return UndapplingConfig(size=(192, 192), render=(240, 180), spp=64, atoms=512, pairs=60000)
+    return UndapplingConfig()
 
 
-def _test_lf(scene: str, c: dict):
+def _test_lf(scene: str, c: UndapplingConfig):
     from lfsim.study.kit import prepared, real_lightfield
 
     if scene == "cards":
         from lfsim.render import render_lightfield
 
         # a larger aperture than the scene's default, so the cards off the focal plane dapple
-        lf = render_lightfield("cards", views=5, size=c["render"], spp=c["spp"], aperture=APERTURE)
+        lf = render_lightfield("cards", views=5, size=c.render, spp=c.spp, aperture=APERTURE)
         return prepared(lf.data)
-    return real_lightfield(scene, 5, c["scale"], size=c["size"]).data
+    return real_lightfield(scene, 5, c.scale, size=c.size).data
 
 
 @register
 class Undappling(Study):
+    configure = staticmethod(_config)
     name = "undappling"
     description = "Conventional photo from a coded image: divide the mask out, clean with a coupled 2D dictionary (Sec. 7.1, Fig. 13)"
     paper_claim = ("The known projection of the mask can be divided out; remaining noise patterns in out-of-focus "
@@ -76,8 +92,8 @@ class Undappling(Study):
         train = "rendered" if scene == "cards" else "real"
         if (design_name, train) in ctx.shared["coupled"]:
             return ctx.shared["coupled"][(design_name, train)]
-        rs = f"-w{c['render'][0]}x{c['render'][1]}-spp{c['spp']}" if train == "rendered" else ""
-        key = f"residual-balanced-{train}{rs}-{design_name}-p{c['patch']}-a{c['atoms']}-k{c['sparsity']}-n{c['pairs']}-s{c['scale']}"
+        rs = f"-w{c.render[0]}x{c.render[1]}-spp{c.spp}" if train == "rendered" else ""
+        key = f"residual-balanced-{train}{rs}-{design_name}-p{c.patch}-a{c.atoms}-k{c.sparsity}-n{c.pairs}-s{c.scale}"
         path = cache_dir() / "undappling" / f"coupled-{key}.npz"
         if path.exists():
             cd = CoupledDictionary.from_arrays(np.load(path))
@@ -88,12 +104,12 @@ class Undappling(Study):
             if train == "rendered":
                 from lfsim.study.kit import rendered_training
 
-                lfs = rendered_training(c["render"], APERTURE, 1.0, (0.75, 2.5), scenes=8, spp=c["spp"])
+                lfs = rendered_training(c.render, APERTURE, 1.0, (0.75, 2.5), scenes=8, spp=c.spp)
             else:
-                lfs = [real_lightfield(s, 5, c["scale"]) for s in TRAIN]
-            Xd, Xu = training_pairs(lfs, get_design(design_name), c["patch"], max_pairs=c["pairs"],
+                lfs = [real_lightfield(s, 5, c.scale) for s in TRAIN]
+            Xd, Xu = training_pairs(lfs, get_design(design_name), c.patch, max_pairs=c.pairs,
                                     rng=np.random.default_rng(0))
-            cd = CoupledDictionary(c["patch"], c["atoms"], c["sparsity"]).fit(Xd, Xu)
+            cd = CoupledDictionary(c.patch, c.atoms, c.sparsity).fit(Xd, Xu)
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = path.with_name(".tmp-" + path.name)
             np.savez(tmp, **cd.to_arrays())
@@ -116,7 +132,7 @@ class Undappling(Study):
         c = ctx.shared["cfg"]
         lf = _test_lf(cell["scene"], c)
         design = get_design(cell["design"])
-        cap = simulate_capture(LightField(lf), design, SensorModel(read_noise=c["read_noise"]), seed=0)
+        cap = simulate_capture(LightField(lf), design, SensorModel(read_noise=c.read_noise), seed=0)
         op = cap.operator
         truth = lf.mean(axis=(0, 1))[..., 0]
         coded = cap.images[0, :, :, 0]

@@ -10,7 +10,6 @@ median merge), the testbed's default and the baselines of the same capture
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,10 +27,11 @@ from ..solve import no_angle, reconstruct
 from ..solve.lmmse import ridge_reconstruct_lightfield
 from ..solve.reconstruct import DEFAULTS
 from .kit import TEST, TRAIN, prepared, real_lightfield, standard_dictionary, study_lightfield
+from .runner import StudyConfig
 
 
 @dataclass(frozen=True)
-class DesignsConfig:
+class DesignsConfig(StudyConfig):
     """The designs and shots studies' settings (:func:`config` gives the default and the paper's
     sizes; ``dataclasses.replace`` derives another)."""
 
@@ -53,9 +53,6 @@ class DesignsConfig:
     spp: int = 16
     swaps: int = 40
     scenes: tuple = ("hci-antinous", "cards", "occluded")
-
-    def to_dict(self) -> dict:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
 
 
 def config(full: bool) -> DesignsConfig:

@@ -39,7 +39,7 @@ import json
 import os
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from ..progress import progress_bar
@@ -117,6 +117,25 @@ def _cached_cell(p: Path, log=print) -> dict | None:
     return row
 
 
+@dataclass(frozen=True)
+class StudyConfig:
+    """Base of a study's settings: a frozen dataclass (``dataclasses.replace`` derives another),
+    recorded in results and cache keys as :meth:`to_dict`."""
+
+    def to_dict(self) -> dict:
+        """The settings as JSON data by field name (or a field's ``metadata["key"]``): tuples as
+        lists, a nested configuration as its own dict."""
+        return {f.metadata.get("key", f.name): _plain(getattr(self, f.name)) for f in fields(self)}
+
+
+def _plain(v):
+    if isinstance(v, StudyConfig):
+        return v.to_dict()
+    if isinstance(v, (tuple, list)):
+        return [_plain(x) for x in v]
+    return v
+
+
 @dataclass
 class Context:
     """What a study's cells share: output folder, size flag, a scratch dict for cached data."""
@@ -134,6 +153,8 @@ class Study:
     runtime = ""  # documented runtime at default size on 2 cores
     data = "rendered scenes"  # what data it uses, with and without the real light fields (lfsim study --list)
     real_data: tuple = ()  # the real light fields it reads when present (rendered stand-ins where absent)
+    #: ``configure(full) -> StudyConfig``: the study's settings, recorded in ``results.json``
+    configure = None
 
     def grid(self, full: bool) -> list[dict]:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -226,8 +247,10 @@ def _write_table(out: Path, name: str, rows: list[dict], study: Study, full: boo
     for r in rows:
         w.writerow({k: r.get(k, "") for k in keys})
     write_text(out / "results.csv", buf.getvalue(), force=True)
+    conf = study.configure(full).to_dict() if study.configure is not None else None
     atomic_json(out / "results.json", {"study": name, "description": study.description,
-                                        "paper_claim": study.paper_claim, "full": full, "rows": rows})
+                                        "paper_claim": study.paper_claim, "full": full, "configuration": conf,
+                                        "rows": rows})
 
 
 def main(name: str, argv: list[str] | None = None) -> None:

@@ -1,12 +1,13 @@
 """The ten parameter studies: registration, grids, cell logic on tiny inputs, resumption."""
 
+import dataclasses
 import json
 
 import numpy as np
 import pytest
 
 from lfsim.data import DATASETS
-from lfsim.study import REAL_LIGHTFIELDS, Context, Study, cell_key, load_studies, run_study
+from lfsim.study import REAL_LIGHTFIELDS, Context, Study, StudyConfig, cell_key, load_studies, run_study
 
 MINE = ("dof", "overcompleteness", "bases", "compression", "denoising", "undappling", "refocus", "animation",
         "runtime", "stability")
@@ -40,6 +41,22 @@ def _mod(studies, name):
     import sys
 
     return sys.modules[studies[name].__module__]
+
+
+@pytest.mark.parametrize("name", [n for n in MINE if n != "stability"] + ["breakeven"])
+def test_configuration_is_frozen_and_recorded_as_json(studies, name):
+    make = studies[name].configure
+    c, full = make(False), make(True)
+    assert isinstance(c, StudyConfig) and c != full
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        c.spp = 1
+    d = json.loads(json.dumps(c.to_dict()))
+    assert d == c.to_dict() and type(c)(**{f.name: getattr(c, f.name) for f in dataclasses.fields(c)}) == c
+
+
+def test_overcompleteness_records_its_cases_by_name(studies):
+    d = _mod(studies, "overcompleteness")._config(False).to_dict()
+    assert list(d) == ["flat", "4d"] and d["4d"]["size"] == [64, 64] and d["flat"]["px"] == 20
 
 
 def test_dof_lenslet_decodes_each_view(studies):
@@ -114,8 +131,9 @@ def test_resumes_from_finished_cells(studies, shared_lf_dir, tmp_path, monkeypat
 
     m = _mod(studies, "compression")
     monkeypatch.setattr(m, "KAPPAS", (1, 4))
-    monkeypatch.setattr(m, "_config", lambda full: {"patch": 9, "views": 5, "scale": 0.25, "size": (18, 18),
-                                                     "atoms": 2025, "coreset": 10, "epochs": 1, "sparsity": 2})
+    tiny = m.CompressionConfig(size=(18, 18), coreset=10, epochs=1, sparsity=2)
+    monkeypatch.setattr(m, "_config", lambda full: tiny)
+    monkeypatch.setattr(m.Compression, "configure", staticmethod(lambda full: tiny))
     ps = (9, 9, 5, 5)
     monkeypatch.setattr(data, "standard_dictionary",
                         lambda **kw: (Dictionary(dct4(ps), ps, {"kind": "dct"}), 0.0, True))
@@ -126,6 +144,7 @@ def test_resumes_from_finished_cells(studies, shared_lf_dir, tmp_path, monkeypat
     rows = run_study("compression", out, log=lambda *a: None)
     assert len(rows) == 4 and len(calls) == 4
     assert (out / "results.csv").exists() and (out / "findings.md").exists()
+    assert json.loads((out / "results.json").read_text())["configuration"] == tiny.to_dict()
     assert (out / "compression_psnr_kappa.png").stat().st_size > 1000
     victim = sorted((out / "cells").glob("*.json"))[0]
     gone = json.loads(victim.read_text())
