@@ -148,7 +148,7 @@ def optimised_codes(D, folder, log=print) -> dict:
             res = O.optimise_codes(model, np.asarray(D.atoms, np.float64), restarts=2, max_iter=100, seed=0)
             path.parent.mkdir(parents=True, exist_ok=True)
             res.save(str(path), force=True)
-            log(f"  optimised {S}-shot mask: mu {res.mu_initial:.4g} -> {res.mu:.4g}")
+            log(f"  optimised {S}-shot mask: mu {res.value_initial:.4g} -> {res.mu:.4g}")
         z = load_mask(str(path))
         out[S] = list(z["tiles"]) if "tiles" in z else [z["tile"]]
     return out

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lfsim.study import REAL_LIGHTFIELDS, Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, atomic_json, register, write_table
 from lfsim.study.cells import (DesignsConfig, cached_codes, config, default_and_baselines, evaluate_design,
                                load_dictionary, provenance, score, test_lightfields, training_patches)
 
@@ -218,7 +218,7 @@ def random_seed_check(c: DesignsConfig, D, codes: dict, path: Path, log=print, s
            "mu_identity": coherence(np.eye(D.n), np.asarray(D.atoms, np.float64)),
            "optimised": obj.value([np.asarray(codes["optimised"]["tile"], np.float64)]),
            "optimised_binary": obj.value([np.asarray(codes["optimised-binary"]["tile"], np.float64)])}
-    path.write_text(json.dumps(out, indent=2))
+    atomic_json(path, out)
     log(f"  mu over all patch positions: optimised {out['optimised']:.3f}, binary {out['optimised_binary']:.3f}; "
         f"{seeds} random uniform min {min(uni):.3f}, binary min {min(binr):.3f}")
     return out
@@ -286,8 +286,6 @@ def summarise(rows: list[dict]) -> list[dict]:
 
 
 def finish_designs(rows, ctx):
-    import csv
-
     import matplotlib
 
     matplotlib.use("Agg")
@@ -298,11 +296,7 @@ def finish_designs(rows, ctx):
     if not summ:
         return ["no cells produced results"]
     keys = list(dict.fromkeys(k for s in summ for k in s))
-    with open(ctx.outdir / "summary.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        for s in summ:
-            w.writerow(s)
+    write_table(ctx.outdir / "summary.csv", summ, keys)
     codes = {}
     for name in OPTIMISED:
         pth = ctx.outdir / "codes" / f"{name}.npz"
@@ -312,11 +306,10 @@ def finish_designs(rows, ctx):
             codes[name] = load_mask(str(pth))
     rpath = ctx.outdir / "random_masks_mu.json"
     rand = json.loads(rpath.read_text()) if rpath.exists() else None
-    opt_info = {k: {kk: v["meta"].get(kk) for kk in ("mu", "mu_initial", "mu_continuous", "seconds", "iterations",
-                                                      "transmission", "note")} for k, v in codes.items()}
-    with open(ctx.outdir / "summary.json", "w") as f:
-        json.dump({"config": c.to_dict(), "designs": summ,
-                   "optimisation": opt_info}, f, indent=2, default=str)
+    opt_info = {k: {kk: v["meta"].get(kk) for kk in ("objective", "value", "value_initial", "value_continuous",
+                                                      "seconds", "iterations", "transmission", "note")}
+                for k, v in codes.items()}
+    atomic_json(ctx.outdir / "summary.json", {"config": c.to_dict(), "designs": summ, "optimisation": opt_info})
     by = {s["design"]: s for s in summ}
 
     # Fig. 8: tau-mu scatter
@@ -475,8 +468,9 @@ def findings(summ: list[dict], opt_info: dict, rand: dict | None = None) -> list
                          "camera" + (" -- the held-out scenes' parallax is not recovered beyond the prior at this atom "
                                      "size (m = p^2 measurements per patch)" if gain < 0.5 else "") + ".")
     for k, v in opt_info.items():
-        if v.get("mu") is not None:
-            f.append(f"optimisation {k}: objective {v['mu_initial']:.4g} -> {v['mu']:.4g} in {v['seconds']:.1f} s"
+        if v.get("value") is not None:
+            f.append(f"optimisation {k}: {v['objective']} {v['value_initial']:.4g} -> {v['value']:.4g} in "
+                     f"{v['seconds']:.1f} s"
                      + (f" ({v['note']})" if v.get("note") else ""))
     return f
 

@@ -32,7 +32,7 @@ import numpy as np
 
 from lfsim.optics import CameraDesign
 from lfsim.optics.designs import MaskPerShot
-from lfsim.study import REAL_LIGHTFIELDS, Study, register
+from lfsim.study import REAL_LIGHTFIELDS, Study, atomic_json, register, write_table
 from lfsim.study.cells import (DesignsConfig, cached_codes, default_and_baselines, evaluate_design, load_dictionary,
                                provenance, test_lightfields, training_patches)
 from lfsim.study.cells import config as designs_config
@@ -141,9 +141,6 @@ class Shots(Study):
         return out
 
     def finish(self, rows, ctx):
-        import csv
-        import json
-
         import matplotlib
 
         matplotlib.use("Agg")
@@ -169,13 +166,8 @@ class Shots(Study):
                                       "default_seconds": m("default_seconds"), "no_angle_psnr": m("no_angle_psnr"),
                                       "ridge_psnr": m("ridge_psnr"), "mu": rs[0]["mu"], "tau": rs[0]["tau"],
                                       "scenes": len(rs)})
-        with open(ctx.outdir / "summary.csv", "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(table[0]))
-            w.writeheader()
-            for t in table:
-                w.writerow(t)
-        with open(ctx.outdir / "summary.json", "w") as f:
-            json.dump(table, f, indent=2)
+        write_table(ctx.outdir / "summary.csv", table, list(table[0]))
+        atomic_json(ctx.outdir / "summary.json", table)
         # tiles for the insets (first shot of each pattern, and the optimised tiles of each S)
         codes = {}
         for S in SHOTS:

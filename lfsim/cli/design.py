@@ -82,7 +82,7 @@ def cmd_optimise_mask(a) -> int:
     if res.note:
         print(res.note)
     for r in res.restarts:
-        print(f"  restart {r['restart']}: mu {r['mu_initial']:.4f} -> {r['mu']:.4f} "
+        print(f"  restart {r['restart']}: mu {r['value_initial']:.4f} -> {r['value']:.4f} "
               f"({r['iterations']} iterations, {r['seconds']:.1f} s)")
     if tau < 1:
         ref = reference_mu(model, D, tau)

@@ -1,9 +1,10 @@
 """The mask file (``mask.npz``): codes found by the optimiser, as the capture side reads them.
 
 Arrays: ``tile`` (the first shot's tile, read by ``--design optimised --mask``), ``tiles``
-(S, Ty, Tx) when there are several, ``aperture_codes`` (S, V, U) when any, ``tau``, ``mu``,
-``mu_continuous``, ``mu_initial``, ``binary``, ``history`` (rows: iteration, mu, step,
-seconds) and ``meta`` (JSON: summary, patch geometry, the template design, provenance).
+(S, Ty, Tx) when there are several, ``aperture_codes`` (S, V, U) when any, ``tau``,
+``objective`` (what was minimised: ``mu`` or ``task-mse``), its ``value``,
+``value_continuous`` and ``value_initial``, ``binary``, ``history`` (rows: iteration, value,
+step, seconds) and ``meta`` (JSON: summary, patch geometry, the template design, provenance).
 """
 
 from __future__ import annotations
@@ -34,11 +35,12 @@ def save_mask(result, path: str, force: bool = False, inputs=()) -> str:
         arrays["aperture_codes"] = np.stack(aps).astype(np.float32)
     tau_min = min(result.tau.values()) if result.tau else float("nan")
     arrays["tau"] = np.float64(tau_min)
-    arrays["mu"] = np.float64(result.mu)
-    arrays["mu_continuous"] = np.float64(result.mu_continuous)
-    arrays["mu_initial"] = np.float64(result.mu_initial)
+    arrays["objective"] = np.array(result.objective)
+    arrays["value"] = np.float64(result.value)
+    arrays["value_continuous"] = np.float64(result.value_continuous)
+    arrays["value_initial"] = np.float64(result.value_initial)
     arrays["binary"] = np.bool_(result.binary)
-    arrays["history"] = np.array([[h["iteration"], h["mu"], h["step"], h["seconds"]] for h in result.history],
+    arrays["history"] = np.array([[h["iteration"], h["value"], h["step"], h["seconds"]] for h in result.history],
                                  np.float64).reshape(-1, 4)
     m = result.model
     meta = {**result.summary(), "patch": [m.p, m.p, m.V, m.U] if m else None,

@@ -33,7 +33,10 @@ from .coherence import coherence
 
 class Objective:
     """What the optimiser needs of an objective: ``_evaluate(codes, want_grad, per_position)``
-    returning ``(value, gradient or None)`` or the per-position values."""
+    returning ``(value, gradient or None)`` or the per-position values; ``name`` says what the
+    value is (results and mask files record it)."""
+
+    name = "objective"
 
     def value(self, codes) -> float:
         return self._evaluate(codes, False)[0]
@@ -64,6 +67,8 @@ class CoherenceObjective(Objective):
     dtype : numpy dtype
         Precision of the large products (float64 for gradient checks, float32 for speed).
     """
+
+    name = "mu"
 
     def __init__(self, model: CodeModel, D: np.ndarray, zero_columns: str = "error", dtype=np.float64):
         D = np.asarray(D)

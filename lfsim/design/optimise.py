@@ -95,17 +95,21 @@ class OptimisationResult:
     """Codes found by :func:`optimise_codes` and how they were found.
 
     ``codes`` maps block names (``tile``, ``tile_0``..., ``aperture``...) to arrays in [0, 1];
-    ``mu`` is the objective (mean ``mu`` over the patch positions) of the final codes,
-    ``mu_continuous`` before binarisation, ``mu_initial`` at the best restart's start.
-    ``history`` has one row per iteration of the best restart: iteration, mu, step, seconds.
+    ``objective`` names what was minimised (``"mu"``, the mean coherence over the patch
+    positions, Eq. 8; or another objective's :attr:`~lfsim.design.objective.Objective.name`,
+    e.g. ``"task-mse"``); ``value`` is its value at the final codes, ``value_continuous``
+    before binarisation, ``value_initial`` at the best restart's start; :attr:`mu` is
+    ``value`` where the objective is the coherence (an error otherwise).
+    ``history`` has one row per iteration of the best restart: iteration, value, step, seconds.
     """
 
     kind: str
     codes: dict
     tau: dict
-    mu: float
-    mu_initial: float
-    mu_continuous: float
+    objective: str
+    value: float
+    value_initial: float
+    value_continuous: float
     binary: bool
     history: list = field(default_factory=list)
     restarts: list = field(default_factory=list)
@@ -113,6 +117,13 @@ class OptimisationResult:
     note: str = ""
     provenance: dict = field(default_factory=dict)
     model: CodeModel | None = None
+
+    @property
+    def mu(self) -> float:
+        """The mean coherence of the final codes (only when that is what was minimised)."""
+        if self.objective != "mu":
+            raise LfsimError(f"these codes minimised {self.objective!r}, not mu: read .value")
+        return self.value
 
     @property
     def tile(self) -> np.ndarray | None:
@@ -134,7 +145,8 @@ class OptimisationResult:
         return {k: float(np.mean(v)) for k, v in self.codes.items()}
 
     def summary(self) -> dict:
-        return {"kind": self.kind, "mu": self.mu, "mu_initial": self.mu_initial, "mu_continuous": self.mu_continuous,
+        return {"kind": self.kind, "objective": self.objective, "value": self.value,
+                "value_initial": self.value_initial, "value_continuous": self.value_continuous,
                 "binary": self.binary, "tau": self.tau, "transmission": self.transmission(),
                 "iterations": len(self.history) - 1 if self.history else 0, "seconds": self.seconds,
                 "restarts": self.restarts, "note": self.note}
@@ -154,7 +166,7 @@ def _spg(obj: CoherenceObjective, x0, max_iter, tol, log, time_limit, t_start):
     x = model.project(x0)
     J, g = obj.value_and_grad(x)
     t0 = time.perf_counter()
-    hist = [{"iteration": 0, "mu": J, "step": 0.0, "seconds": 0.0}]
+    hist = [{"iteration": 0, "value": J, "step": 0.0, "seconds": 0.0}]
     gmax = max(float(np.abs(gi).max()) for gi in g)
     alpha = 0.1 / max(gmax, 1e-12)
     stall = 0
@@ -182,9 +194,9 @@ def _spg(obj: CoherenceObjective, x0, max_iter, tol, log, time_limit, t_start):
         alpha = min(max(alpha, 1e-8 / max(gmax, 1e-12)), 1e8)
         rel = (J - Jn) / max(abs(J), 1e-300)
         x, J, g = xn, Jn, gn
-        hist.append({"iteration": it, "mu": J, "step": lam * dnorm, "seconds": time.perf_counter() - t0})
+        hist.append({"iteration": it, "value": J, "step": lam * dnorm, "seconds": time.perf_counter() - t0})
         if log and (it % 10 == 0 or it == 1):
-            log(f"  iter {it:4d}  mu {J:.5f}  step {lam * dnorm:.2e}")
+            log(f"  iter {it:4d}  {obj.name} {J:.5f}  step {lam * dnorm:.2e}")
         stall = stall + 1 if rel < tol else 0
         if stall >= 3:
             break
@@ -197,9 +209,9 @@ def binarise(obj: CoherenceObjective, codes: list[np.ndarray], swaps: int = 200,
              log=None) -> tuple[list[np.ndarray], float, float]:
     """Binary codes from continuous ones: keep the ``ceil(tau N)`` largest values of each block
     open (the fewest open pixels that satisfy ``mean >= tau``), then greedy swaps of one open
-    and one closed pixel, guided by the gradient, while ``mu`` decreases.
+    and one closed pixel, guided by the gradient, while the objective decreases.
 
-    Returns (codes, mu after thresholding, mu after the swaps)."""
+    Returns (codes, the objective after thresholding, after the swaps)."""
     model = obj.model
     out = []
     for c, b in zip(codes, model.blocks):
@@ -243,7 +255,7 @@ def binarise(obj: CoherenceObjective, codes: list[np.ndarray], swaps: int = 200,
         if not improved:
             break
     if log:
-        log(f"  binarised: mu {J0:.5f} after thresholding, {J:.5f} after swaps")
+        log(f"  binarised: {obj.name} {J0:.5f} after thresholding, {J:.5f} after swaps")
     return out, J0, J
 
 
@@ -266,8 +278,8 @@ def optimise_codes(model: CodeModel, D: np.ndarray, settings: SearchSettings | N
     objective : object, optional
         Another differentiable objective of the same model (``value(codes)``,
         ``value_and_grad(codes)``, attribute ``model``), e.g.
-        :class:`lfsim.design.task.RidgeTaskObjective`; ``D`` is then unused and ``mu`` in the
-        result holds that objective's value.
+        :class:`lfsim.design.task.RidgeTaskObjective`; ``D`` is then unused and the result's
+        ``objective`` names it.
 
     Returns
     -------
@@ -282,12 +294,12 @@ def optimise_codes(model: CodeModel, D: np.ndarray, settings: SearchSettings | N
     taus = {b.name: b.tau for b in model.blocks}
     if all(b.tau >= 1.0 for b in model.blocks):
         ones = [np.ones(b.shape) for b in model.blocks]
-        mu = obj.value(ones)
-        return OptimisationResult(model.kind, {b.name: o for b, o in zip(model.blocks, ones)}, taus, mu, mu, mu,
-                                  st.binary, [{"iteration": 0, "mu": mu, "step": 0.0, "seconds": 0.0}], [],
-                                  time.perf_counter() - t_all,
-                                  note=f"tau = 1 admits only the open mask: no coding is possible; mu of the open "
-                                       f"mask is {mu:.4f}", provenance=provenance or {}, model=model)
+        J = obj.value(ones)
+        return OptimisationResult(model.kind, {b.name: o for b, o in zip(model.blocks, ones)}, taus, obj.name,
+                                  J, J, J, st.binary, [{"iteration": 0, "value": J, "step": 0.0, "seconds": 0.0}],
+                                  [], time.perf_counter() - t_all,
+                                  note=f"tau = 1 admits only the open mask: no coding is possible; {obj.name} of "
+                                       f"the open mask is {J:.4f}", provenance=provenance or {}, model=model)
     best = None
     runs = []
     for r in range(st.restarts):
@@ -297,10 +309,10 @@ def optimise_codes(model: CodeModel, D: np.ndarray, settings: SearchSettings | N
         J0 = obj.value(x0)
         t0 = time.perf_counter()
         x, J, hist = _spg(obj, x0, st.max_iter, st.rel_tol, log, st.time_limit, t0)
-        runs.append({"restart": r, "mu_initial": J0, "mu": J, "iterations": len(hist) - 1,
+        runs.append({"restart": r, "value_initial": J0, "value": J, "iterations": len(hist) - 1,
                      "seconds": time.perf_counter() - t0})
         if log:
-            log(f"restart {r}: mu {J0:.5f} -> {J:.5f} in {len(hist) - 1} iterations, {time.perf_counter() - t0:.1f} s")
+            log(f"restart {r}: {obj.name} {J0:.5f} -> {J:.5f} in {len(hist) - 1} iterations, {time.perf_counter() - t0:.1f} s")
         if best is None or J < best[1]:
             best = (x, J, hist, J0)
     x, J, hist, J0 = best
@@ -308,9 +320,9 @@ def optimise_codes(model: CodeModel, D: np.ndarray, settings: SearchSettings | N
     note = ""
     if st.binary:
         x, Jt, J = binarise(obj, x, swaps=st.swaps, log=log)
-        note = f"binarised: mu {Jc:.5f} (continuous) -> {Jt:.5f} (thresholded) -> {J:.5f} (after swaps)"
+        note = f"binarised: {obj.name} {Jc:.5f} (continuous) -> {Jt:.5f} (thresholded) -> {J:.5f} (after swaps)"
     codes = {b.name: np.asarray(c, np.float64) for b, c in zip(model.blocks, x)}
-    return OptimisationResult(model.kind, codes, taus, float(J), float(J0), float(Jc), st.binary, hist, runs,
+    return OptimisationResult(model.kind, codes, taus, obj.name, float(J), float(J0), float(Jc), st.binary, hist, runs,
                               time.perf_counter() - t_all, note, provenance or {}, model)
 
 
@@ -325,7 +337,7 @@ def optimise_mask(D: np.ndarray, patch_shape, *, tau: float = 0.5, tile=11, shot
     >>> from lfsim.atoms.bases import dct4
     >>> D = dct4((3, 3, 3, 3))
     >>> res = optimise_mask(D, (3, 3, 3, 3), tau=0.5, tile=3, max_iter=20)
-    >>> bool(res.mu <= res.mu_initial) and bool(res.tile.mean() >= 0.5)
+    >>> bool(res.mu <= res.value_initial) and bool(res.tile.mean() >= 0.5)
     True
     """
     tau = check_feasible_tau(tau)

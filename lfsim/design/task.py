@@ -59,6 +59,8 @@ class RidgeTaskObjective(Objective):
         energy above 1e-10 of the largest).
     """
 
+    name = "task-mse"
+
     def __init__(self, model: CodeModel, X: np.ndarray, sigma: float = 0.01, rank: int | None = None):
         X = np.asarray(X, np.float64)
         n = model.n_atoms_entries

@@ -121,7 +121,7 @@ def cached_codes(path: Path, build, log=print) -> dict:
     res = build()
     path.parent.mkdir(parents=True, exist_ok=True)
     res.save(str(path), force=True)  # the cache's own file
-    log(f"  {path.stem}: {res.note + '; ' if res.note else ''}objective {res.mu_initial:.5g} -> {res.mu:.5g} "
+    log(f"  {path.stem}: {res.note + '; ' if res.note else ''}{res.objective} {res.value_initial:.5g} -> {res.value:.5g} "
         f"in {time.perf_counter() - t0:.1f} s")
     return load_mask(str(path))
 

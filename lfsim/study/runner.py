@@ -76,6 +76,21 @@ def atomic_json(path: Path, obj) -> None:
     write_json(path, obj, default=_json_default, force=True)
 
 
+def write_table(path: Path, rows: list[dict], fieldnames: list[str] | None = None) -> None:
+    """A study's own CSV table, (re-)written atomically: one column per scalar key (first seen
+    first) unless ``fieldnames`` are given."""
+    if fieldnames is None:
+        fieldnames = []
+        for r in rows:
+            fieldnames += [k for k in r if k not in fieldnames and not isinstance(r[k], (list, dict))]
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=fieldnames, extrasaction="ignore")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: r.get(k, "") for k in fieldnames})
+    write_text(path, buf.getvalue(), force=True)
+
+
 MANIFEST = "study.json"
 
 
@@ -236,17 +251,7 @@ def run_study(name: str, outdir: str | Path | None = None, full: bool = False, l
 
 
 def _write_table(out: Path, name: str, rows: list[dict], study: Study, full: bool) -> None:
-    keys: list[str] = []
-    for r in rows:
-        for k in r:
-            if k not in keys and not isinstance(r[k], (list, dict)):
-                keys.append(k)
-    buf = io.StringIO(newline="")
-    w = csv.DictWriter(buf, fieldnames=keys, extrasaction="ignore")
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: r.get(k, "") for k in keys})
-    write_text(out / "results.csv", buf.getvalue(), force=True)
+    write_table(out / "results.csv", rows)
     conf = study.configure(full).to_dict() if study.configure is not None else None
     atomic_json(out / "results.json", {"study": name, "description": study.description,
                                         "paper_claim": study.paper_claim, "full": full, "configuration": conf,

@@ -119,7 +119,7 @@ def test_constraints_hold_after_every_step(D_small):
     x0 = [np.random.default_rng(1).normal(0.5, 1.0, b.shape) for b in model.blocks]  # infeasible start
     x, J, hist = search._spg(obj, x0, 40, 0.0, None, None, 0.0)
     assert len(seen) > 20 and all(seen)
-    assert all(h1["mu"] <= h0["mu"] + 1e-12 for h0, h1 in zip(hist, hist[1:]))  # monotone
+    assert all(h1["value"] <= h0["value"] + 1e-12 for h0, h1 in zip(hist, hist[1:]))  # monotone
     for c, b in zip(x, model.blocks):
         assert c.min() >= 0.0 and c.max() <= 1.0 and c.mean() >= b.tau
 
@@ -138,7 +138,7 @@ def test_optimised_mask_beats_twenty_random_masks_of_the_same_tau():
     k = int(np.ceil(tau * 25))
     binr = [codes_mu(model, D, [patterns.random_binary(5, k / 25, np.random.default_rng(s))]) for s in range(20)]
     assert res.mu < min(rand) and res.mu < min(binr)
-    assert res.mu < res.mu_initial
+    assert res.mu < res.value_initial
     # the saved mask works with the catalogue's 'optimised' design and reproduces mu
     op = get_design("optimised", mask_tile=res.tile).build(model.ref_shape)
     assert operator_mu(op, D, 5, model.positions) == pytest.approx(res.mu, rel=1e-5)
@@ -153,8 +153,8 @@ def test_binarise_reports_mu_before_and_after():
     assert res.binary and "binarised" in res.note
     assert res.mu == pytest.approx(codes_mu(res.model, D, [t]), rel=1e-9)
     cont = optimise_mask(D, ps, tau=0.5, tile=5, max_iter=60)  # same seed: the continuous solution
-    assert res.mu_continuous == pytest.approx(cont.mu, rel=1e-12)
-    assert f"{res.mu_continuous:.5f}" in res.note and f"{res.mu:.5f}" in res.note
+    assert res.value_continuous == pytest.approx(cont.mu, rel=1e-12)
+    assert f"{res.value_continuous:.5f}" in res.note and f"{res.mu:.5f}" in res.note
     obj = CoherenceObjective(res.model, D)
     _, mu_thr, mu_swp = binarise(obj, [res.model.random_codes(np.random.default_rng(0))[0]], swaps=30)
     assert mu_swp <= mu_thr
@@ -164,12 +164,12 @@ def test_aperture_and_dual_layer_optimisation_lower_mu():
     ps = (3, 3, 3, 3)
     D = smooth_dictionary(np.random.default_rng(5), ps, 120)
     ca = optimise_aperture(D, ps, tau=0.5, shots=2, max_iter=60)
-    assert ca.mu < ca.mu_initial
+    assert ca.mu < ca.value_initial
     assert all(c.mean() >= 0.5 and c.min() >= 0 and c.max() <= 1 for c in ca.codes.values())
     op = ca.operator((3, 3, 8, 8))
     assert op.oshape[0] == 2 and operator_mu(op, D, 3, [(0, 0)]) == pytest.approx(ca.mu, rel=1e-5)
     dl = optimise_dual_layer(D, ps, tau=0.5, aperture_tau=0.5, tile=4, max_iter=60)
-    assert dl.mu < dl.mu_initial and set(dl.codes) == {"tile", "aperture"}
+    assert dl.mu < dl.value_initial and set(dl.codes) == {"tile", "aperture"}
     assert dl.operator(dl.model.ref_shape).tau() < 0.5
 
 
@@ -224,7 +224,7 @@ def test_restarts_are_seeded_and_best_is_kept(D_small):
     a = optimise_mask(D_small, PS, tau=0.5, tile=3, restarts=3, seed=11, max_iter=15)
     b = optimise_mask(D_small, PS, tau=0.5, tile=3, restarts=3, seed=11, max_iter=15)
     assert np.array_equal(a.tile, b.tile) and a.mu == b.mu
-    assert len(a.restarts) == 3 and a.mu == pytest.approx(min(r["mu"] for r in a.restarts))
+    assert len(a.restarts) == 3 and a.mu == pytest.approx(min(r["value"] for r in a.restarts))
 
 
 def test_mask_file_round_trip(tmp_path, D_small):
@@ -233,7 +233,7 @@ def test_mask_file_round_trip(tmp_path, D_small):
     res.save(str(path))
     z = np.load(path)
     assert z["tile"].shape == (4, 4) and z["tiles"].shape == (2, 4, 4)
-    assert float(z["mu"]) == pytest.approx(res.mu) and float(z["tau"]) == 0.5
+    assert float(z["value"]) == pytest.approx(res.mu) and str(z["objective"]) == "mu" and float(z["tau"]) == 0.5
     assert z["history"].shape[1] == 4 and z["history"].shape[0] == len(res.history)
     m = load_mask(str(path))
     assert m["meta"]["provenance"]["dictionary"] == "x.npz" and m["meta"]["patch"] == [3, 3, 3, 3]

@@ -23,5 +23,5 @@ def test_paper_size_dictionary_optimises_in_minutes():
     t0 = time.perf_counter()
     res = O.optimise_codes(model, D, restarts=1, max_iter=5, dtype=np.float32)
     dt = time.perf_counter() - t0
-    assert res.mu < res.mu_initial and res.tile.mean() >= 0.5
+    assert res.mu < res.value_initial and res.tile.mean() >= 0.5
     assert dt < 600, f"5 iterations took {dt:.0f} s"

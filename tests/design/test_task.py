@@ -62,12 +62,15 @@ def test_objective_is_the_exact_training_error_of_the_ridge_estimate(X, rng):
 def test_task_optimisation_lowers_training_error_and_keeps_constraints(X):
     model = mask_model(PS, tile=4, tau=0.5)
     res = optimise_task(model, X, sigma=0.02, restarts=2, max_iter=60)
-    assert res.mu < res.mu_initial
+    assert res.value < res.value_initial
     t = res.tile
     assert t.min() >= 0 and t.max() <= 1 and t.mean() >= 0.5
     obj = RidgeTaskObjective(model, X, sigma=0.02)
     rand = [obj.value(model.random_codes(np.random.default_rng([s, 77]))) for s in range(20)]
-    assert res.mu < min(rand)
+    assert res.value < min(rand)
+    assert res.objective == "task-mse" and res.summary()["objective"] == "task-mse"
+    with pytest.raises(LfsimError, match="not mu"):
+        res.mu  # the value is a mean squared error, not a coherence
     assert np.isfinite(codes_mu(model, np.random.default_rng(0).standard_normal((81, 30)), [t]))
 
 
