@@ -20,6 +20,12 @@ What a white target cannot tell apart is *which view* brought the light through 
 ray whose footprint straddles two macropixels (a misaligned mask) is credited to the nominal
 view of each macropixel.  This is exact for Lambertian content on the focal plane and a small
 model error elsewhere; it is the calibration of the paper.
+
+:class:`Calibrator` runs it on a recording: every scan set is checked (each pinhole offset once,
+none missing, calibration frames not saturated), every scanned pattern's weights are measured
+and compared with the displayed pattern (a mismatch names the better-matching pattern or a
+mask origin under which the scans match), and a saved :class:`Calibration` is checked against
+the recording's geometry and patterns before it is used.
 """
 
 from __future__ import annotations
@@ -33,6 +39,11 @@ from ..optics.pixelwise import PixelwiseOperator
 from ..data import open_npz, regular_file
 from ..io.capture import check_operator_weights
 from ..output import write_npz
+from ..progress import progress_bar
+from .schema import SPEC_FILE
+
+#: minimum correlation between a pattern's calibrated weights and its nominal weights
+MATCH_MIN = 0.3
 
 
 def view_offsets(views: int, view_shift: int) -> np.ndarray:
@@ -199,3 +210,142 @@ class Calibration:
     def __repr__(self) -> str:
         V, U, H, W = self.shape
         return f"Calibration({', '.join(self.patterns)}; {V}x{U} views, {W}x{H} px)"
+
+
+class Calibrator:
+    """The calibration of one recording from its pinhole scans.
+
+    ``spec``, ``decoder`` and ``patterns`` are the recording's :class:`~lfsim.rig.spec.RigSpec`,
+    :class:`~lfsim.rig.frames.FrameDecoder` and :class:`~lfsim.rig.patterns.Patterns`.
+    """
+
+    def __init__(self, spec, decoder, patterns):
+        self.spec = spec
+        self.decoder = decoder
+        self.patterns = patterns
+
+    def scans(self, frames: list, what: str, check_saturation: bool) -> dict:
+        """Binned scans {(a, b): (H, W, C)} of a list of pinhole frames, checked."""
+        s = self.spec
+        V, U, H, W = s.shape
+        need = required_offsets(s.views, s.view_shift, s.origin, s.spacing, H, W)
+        seen: dict = {}
+        for i, f in enumerate(frames):
+            key = (int(f["offset"][0]), int(f["offset"][1]))
+            if key in seen:
+                raise LfsimError(f"{what}: pinhole offset {list(key)} appears twice ({frames[seen[key]]['file']} and "
+                                 f"{f['file']})")
+            seen[key] = i
+        missing = [k for k in need if k not in seen]
+        if missing:
+            raise LfsimError(f"{what}: {len(missing)} of {len(need)} pinhole scans missing (offsets "
+                             f"{', '.join(str(list(k)) for k in missing[:6])}{' ...' if len(missing) > 6 else ''})")
+        out, sats = {}, []
+        for key in need:
+            f = frames[seen[key]]
+            img, sat = self.decoder.binned(f)
+            out[key] = img
+            sats.append((sat, f["file"]))
+        if check_saturation:
+            tol = float(s.sensor.get("saturation_tolerance", 1e-4))
+            npx = s.raw_shape[0] * s.raw_shape[1] * s.channels
+            bad = [(n, fn) for n, fn in sats if n > tol * npx]
+            if bad:
+                worst = max(bad)
+                raise LfsimError(f"{what}: {len(bad)} of {len(sats)} frames saturated (more than {tol:.2%} of pixels "
+                                 f"at the white level; worst {self.decoder.describe(worst[1])} with {worst[0]} "
+                                 f"pixels): recapture them with a shorter exposure")
+        return out
+
+    def calibrate(self, source: str, progress: bool = False) -> Calibration:
+        """Calibrate every scanned pattern; ``source`` names the recording in the result's meta."""
+        s, pats = self.spec, self.patterns
+        scans = s.data["calibration"]["scans"]
+        V, U, H, W = s.shape
+        weights, stats = {}, {}
+        items = list(scans.items())
+        if progress:
+            items = progress_bar(items, desc="calibrate", unit="pattern", leave=False)
+        nominal = {p: pats.ideal_weights(p) for p in pats.names()}
+        for name, frames in items:
+            what = f"calibration scans of pattern {name!r}"
+            sc = self.scans(frames, what, check_saturation=True)
+            ray = assemble(sc, s.views, s.view_shift, s.origin, s.spacing) / s.white_radiance
+            gains = ray.mean(axis=(0, 1, 2, 3))
+            w = ray.mean(axis=-1)
+            neg = int((w < 0).sum())
+            w = np.clip(w, 0, None)
+            st = {"channel_means": [float(g) for g in gains], "clipped_negative": neg,
+                  "mean_weight_x_views": float(w.mean() * V * U)}
+            if name == "open":
+                if w.mean() * V * U < 0.02:
+                    raise LfsimError(f"{what}: the flat field is nearly black (mean transmission "
+                                     f"{w.mean() * V * U:.3g} of calibration.white_radiance "
+                                     f"{s.white_radiance:g}); white_radiance too large, pinholes closed or "
+                                     "lens capped?")
+                # the angular flat field: how much light each view brings; its centroid should sit
+                # on the centre view (a whole-macropixel error in mask.origin moves it by a view)
+                pv = w.mean(axis=(2, 3)) * V * U
+                cy = float((pv.sum(axis=1) * np.arange(V)).sum() / pv.sum() - (V - 1) / 2)
+                cx = float((pv.sum(axis=0) * np.arange(U)).sum() / pv.sum() - (U - 1) / 2)
+                st["flat_per_view"] = np.round(pv, 4).tolist()
+                st["flat_centroid_views"] = [cy, cx]
+            else:
+                corr = correlation(w, nominal[name])
+                per_view = np.array([[correlation(w[v, u], nominal[name][v, u]) for u in range(U)]
+                                     for v in range(V)])
+                worst = np.unravel_index(int(np.argmin(per_view)), per_view.shape)
+                others = {p: correlation(w, n) for p, n in nominal.items() if p != name}
+                better = {p: c for p, c in others.items() if c > corr + 0.1}
+                if corr < MATCH_MIN or per_view.min() < MATCH_MIN or better:
+                    hint = (f"; pattern {max(better, key=better.get)!r} matches better "
+                            f"({max(better.values()):.2f})") if better else self._origin_hint(name, sc, per_view.min())
+                    raise LfsimError(f"{what} do not match the displayed pattern {s.data['patterns'][name]} "
+                                     f"(correlation {corr:.2f} with its nominal weights, worst view "
+                                     f"{tuple(int(i) for i in worst)} {per_view.min():.2f}, needs >= {MATCH_MIN}{hint}): "
+                                     f"wrong pattern file, scans or mask.origin?")
+                st["correlation_with_nominal"] = corr
+                st["worst_view_correlation"] = float(per_view.min())
+            weights[name] = w
+            stats[name] = st
+        return Calibration(weights, {
+            "kind": "lfsim-rig-calibration", "views": s.views, "binning": s.binning,
+            "origin": list(s.origin), "spacing": list(s.spacing), "view_shift": s.view_shift,
+            "white_radiance": s.white_radiance, "source": source, "stats": stats,
+            "pattern_hashes": {p: pats.digest(p) for p in weights}})
+
+    def _origin_hint(self, name: str, scans: dict, current: float) -> str:
+        """Suggest a mask origin within 2 macropixels under which the scans match ``name``."""
+        s = self.spec
+        V, U, H, W = s.shape
+        best = (current, None)
+        for dy in range(-2, 3):
+            for dx in range(-2, 3):
+                o = (s.origin[0] + dy, s.origin[1] + dx)
+                if (dy, dx) == (0, 0):
+                    continue
+                try:
+                    nom = nominal_weights(self.patterns.pattern(name), s.views, s.view_shift, o, H, W)
+                    ray = assemble(scans, s.views, s.view_shift, o, s.spacing).mean(axis=-1)
+                except LfsimError:
+                    continue
+                score = min(correlation(ray[v, u], nom[v, u]) for v in range(V) for u in range(U))
+                if score > best[0]:
+                    best = (score, o)
+        if best[1] is None or best[0] < MATCH_MIN:
+            return ""
+        return f"; with mask.origin {list(best[1])} they match (worst view {best[0]:.2f})"
+
+    def check(self, cal: Calibration) -> None:
+        """Refuse a saved calibration unless it was made with this recording's geometry and patterns."""
+        s = self.spec
+        if tuple(cal.shape) != s.shape:
+            raise LfsimError(f"calibration is for a {cal.shape} light field, this rig records {s.shape}")
+        ours = {"binning": s.binning, "origin": list(s.origin), "spacing": list(s.spacing),
+                "view_shift": s.view_shift}
+        for k, v in ours.items():   # the geometry the weights were measured with must be this rig's
+            if k in cal.meta and cal.meta[k] != v:
+                raise LfsimError(f"calibration was made with {k} {cal.meta[k]}, this rig's {SPEC_FILE} says {v}")
+        for p, h in cal.meta.get("pattern_hashes", {}).items():
+            if p in s.pattern_names() + ["open"] and self.patterns.digest(p) != h:
+                raise LfsimError(f"calibration was made with a different pattern {p!r} than {SPEC_FILE} shows")

@@ -14,6 +14,8 @@ import os
 
 from ..errors import LfsimError
 
+#: the description of a rig folder, the file this schema checks
+SPEC_FILE = "rig.json"
 SCHEMA_PATH = os.path.join(os.path.dirname(__file__), "folder.schema.json")
 
 _TYPES = {
@@ -109,7 +111,7 @@ def _check(x, node: dict, root: dict, path: str) -> str | None:
     return None
 
 
-def validate(spec, where: str = "rig.json", schema: dict | None = None) -> None:
+def validate(spec, where: str = SPEC_FILE, schema: dict | None = None) -> None:
     """Raise :class:`LfsimError` at the first place ``spec`` violates the folder schema."""
     schema = schema or load_schema()
     e = _check(spec, schema, schema, "")

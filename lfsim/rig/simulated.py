@@ -24,7 +24,8 @@ from ..lightfield import LightField
 from ..optics.designs import MaskAtOffset
 from ..optics.pixelwise import PixelwiseOperator
 from . import calibrate as C
-from .folder import MemoryRecording, SPEC_FILE
+from .folder import MemoryRecording
+from .schema import SPEC_FILE
 from .prototype import Prototype
 from ..io.exr import write_image
 from ..io import write_lightfield

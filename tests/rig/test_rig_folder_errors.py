@@ -255,7 +255,7 @@ def test_sixteen_bit_colour_png_is_refused(tmp_path):
     import struct
     import zlib
 
-    from lfsim.rig.folder import read_frame_file
+    from lfsim.rig.frames import read_frame_file
 
     raw = b"".join(b"\x00" + b"\x00" * (2 * 3 * 4) for _ in range(4))
     def chunk(t, d):
