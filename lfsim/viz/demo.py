@@ -8,6 +8,7 @@ import numpy as np
 from ..colour import linear_to_srgb
 from ..lightfield import centre_views
 from ..output import write_file
+from .plots import white_level
 
 
 def demo_figure(path: str, gt, coded, recs: dict, scores: dict, default: str, force: bool = False) -> None:
@@ -19,7 +20,7 @@ def demo_figure(path: str, gt, coded, recs: dict, scores: dict, default: str, fo
 
     V, U, H, W = gt.shape[:4]
     c, cu = (v[0] for v in centre_views(V, U))  # the (first) centre view
-    white = max(float(np.percentile(gt, 99.5)), 1e-6)
+    white = white_level(gt)
     disp = lambda a: linear_to_srgb(np.clip(a / white, 0, 1))  # noqa: E731
     row = H // 2
     stretch = max(4, int(round(0.12 * W / U)))  # EPI rows tall enough to read
