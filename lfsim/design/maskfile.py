@@ -49,13 +49,21 @@ def save_mask(result, path: str, force: bool = False, inputs=()) -> str:
     return write_npz(path, arrays, force=force, inputs=inputs)
 
 
+#: the most a mask file's members may inflate to (bytes): a tile of 4096 x 4096 float32 (the
+#: side of a mask that covers a large sensor untiled), 16 such tiles, aperture codes of 64 shots
+#: of 64 x 64 views, an optimisation history of a million rows; the scalars and ``meta`` little
+MASK_LIMITS = {"tile": 4 << 24, "tiles": 64 << 24, "aperture_codes": 8 << 18, "history": 32 << 20,
+               "meta": 1 << 20, None: 1 << 16}
+
+
 def load_mask(path: str) -> dict:
-    """Read a ``mask.npz``: arrays plus the decoded ``meta`` dict."""
+    """Read a ``mask.npz``: arrays plus the decoded ``meta`` dict (each member bounded by
+    :data:`MASK_LIMITS` before anything is inflated)."""
     if not os.path.exists(path):
         raise LfsimError(f"{path}: no such mask file")
     regular_file(path)
     try:
-        z = open_npz(path, "mask")
+        z = open_npz(path, "mask", limit=MASK_LIMITS, limit_from="a tile of at most 4096 x 4096 float32 per shot")
         out = {k: z[k] for k in z.files}
     except LfsimError:
         raise
