@@ -112,7 +112,7 @@ def run_demo(outdir: str = "demo-out", quick: bool = False, force: bool = False)
     write_json(os.path.join(outdir, "report.json"),
                {"scene": "cards", "size": size, "design": design.to_dict(), "tau": cap.operator.tau(),
                 "defaults": DEFAULTS, "scores": scores, "time_render_s": t_render, "time_capture_s": t_cap},
-               default=float, force=True)
+               default=float, force=True, manifest=True)
     print(f"6. figure {outdir}/demo.png, report {outdir}/report.json; demo finished in {time.perf_counter() - t_all:.1f} s")
     return 0
 

@@ -6,7 +6,8 @@
   ...) *and* by the stamp file :data:`STAMP` that only lfsim writes into its folders (a rig
   folder recorded by hardware has a ``rig.json`` but no stamp, so it is never replaced).
   Never an arbitrary folder, a symbolic link, the working directory, one of its parents, or
-  the home folder.
+  the home folder; never a single file of a capture or rig folder (those are written whole),
+  nor a study's or the demo's manifest (only their own writer re-writes it).
 * No output lies inside (or replaces) one of the command's inputs.
 * Writes go to a temporary sibling ``.tmp-lfsim-<pid>-<nonce>-<seal>-<name>`` (same suffix as
   the output, so numpy appends nothing), created with ``O_EXCL | O_NOFOLLOW`` (a planted
@@ -294,18 +295,42 @@ def _sniff(path: str, kind: str | None) -> bool:
     return b"\0" not in head  # text
 
 
+#: the manifests of data folders (a capture, a rig recording): written only as whole folders,
+#: so no file inside one is ever replaced by a single-file output
+DATA_MANIFESTS = ("capture.json", "rig.json")
+#: the manifests of workspaces (a study's, the demo's): replaced only by their own writer
+WORKSPACE_MANIFESTS = ("study.json", "report.json")
+
+
+def _data_folder(path: str) -> str | None:
+    """The capture or rig folder (up to three levels up: a rig's frames are nested) that the
+    file ``path`` belongs to, if any."""
+    d = os.path.dirname(path)
+    for _ in range(3):
+        for m in DATA_MANIFESTS:
+            if os.path.isfile(os.path.join(d, m)):
+                return os.path.join(d, m)
+        up = os.path.dirname(d)
+        if up == d:
+            break
+        d = up
+    return None
+
+
 def _what(kind: str | None) -> str:
     return {"exr": "an EXR file", "npz": "an npz file", "png": "a PNG file", "json": "a JSON file"}.get(kind, "a text file")
 
 
 def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, kind: str | None = None,
-          reuse: bool = False, own=()) -> str:
+          reuse: bool = False, own=(), manifest: bool = False) -> str:
     """Refuse ``dest`` unless writing it obeys the output rule; return it as an absolute path.
 
     ``folder`` is the manifest file name that marks a folder output (``"capture.json"``);
     ``kind`` the type of a file output.  ``reuse`` accepts an existing folder with the manifest
     without ``force`` (a command whose folder is its own workspace: the demo, a study); a folder
     holding nothing but the names in ``own`` (and temporaries) counts as written by lfsim too.
+    A file output never replaces a file of a capture or rig folder (:data:`DATA_MANIFESTS`), nor
+    a workspace's manifest (:data:`WORKSPACE_MANIFESTS`) unless ``manifest`` (its own writer).
     """
     if dest is None or os.fspath(dest) == "":
         raise LfsimError("empty output path")
@@ -366,6 +391,13 @@ def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, ki
         raise LfsimError(f"{dest}: exists and is not a regular file; not replacing it")
     if not force:
         raise LfsimError(f"{dest}: exists; not replacing it (pass --force to replace it)")
+    owner = _data_folder(dest)
+    if owner is not None:
+        raise LfsimError(f"{dest}: belongs to the {os.path.basename(owner)[:-5]} folder {os.path.dirname(owner)}; "
+                         "not replacing it even with --force (write the output elsewhere)")
+    if os.path.basename(dest) in WORKSPACE_MANIFESTS and _stamped(os.path.dirname(dest)) and not manifest:
+        raise LfsimError(f"{dest}: is the manifest of the lfsim folder {os.path.dirname(dest)}; not replacing it "
+                         "even with --force (write the output elsewhere)")
     if not _sniff(dest, kind):
         raise LfsimError(f"{dest}: exists and is not {_what(kind)} lfsim would write; not replacing it even with --force")
     return _suffixed(dest, kind)
@@ -437,13 +469,14 @@ def _commit_file(tmp: str, dest: str, force: bool) -> None:
 
 
 def write_file(dest, write, *, force: bool = False, inputs=(), kind: str | None = None, fileobj: bool = False,
-               text: bool = False) -> str:
+               text: bool = False, manifest: bool = False) -> str:
     """Write one file atomically under the output rule.
 
     ``write(tmp_path)`` (a path with the final suffix) or, with ``fileobj``, ``write(f)`` on an
-    open file (binary, or text with ``text``).  Returns the absolute path written.
+    open file (binary, or text with ``text``); ``manifest``: the file is its folder's own manifest
+    (:func:`check`).  Returns the absolute path written.
     """
-    dest = check(dest, force=force, inputs=inputs, kind=kind)
+    dest = check(dest, force=force, inputs=inputs, kind=kind, manifest=manifest)
     d = os.path.dirname(dest)
     tmp = _prepare(dest)
     try:

@@ -199,15 +199,16 @@ def cmd_capture(a) -> int:
 # -- designs ---------------------------------------------------------------------------
 def cmd_designs(a) -> int:
     from ..optics import CATALOGUE, DESCRIPTIONS
+    from ..output import check, write_json
 
+    if a.json:
+        check(a.json, force=a.force, kind="json")
     print(f"{'design':16s} {'tau':>6s}  description")
     for name, d in CATALOGUE.items():
         print(f"{name:16s} {d.tau(views=a.views):6.3f}  {DESCRIPTIONS[name]}")
     for name in ("optimised", "custom"):
         print(f"{name:16s} {'-':>6s}  {DESCRIPTIONS[name]}")
     if a.json:
-        from ..output import write_json
-
         rows = [{"design": n, "tau": d.tau(views=a.views), "config": d.to_dict()} for n, d in CATALOGUE.items()]
         write_json(a.json, rows, force=a.force)
     return 0

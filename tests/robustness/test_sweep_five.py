@@ -18,3 +18,37 @@ def test_a_mask_tile_beyond_its_bound_is_refused_before_it_is_inflated(tmp_path)
     ok = tmp_path / "ok.npz"
     np.savez_compressed(ok, tile=np.full((11, 11), 0.5, np.float32))
     assert load_mask(str(ok))["tile"].shape == (11, 11)
+
+
+@pytest.mark.parametrize("target", ["cap0/capture.json", "cap0/shot_00.exr", "rig/rig.json", "rig/darks/dark_00/frame_00.exr"])
+def test_force_never_replaces_one_file_of_a_capture_or_rig_folder(base, tmp_path, capsys, target):
+    """A capture or rig folder is written whole: ``--force`` on a single-file output (a JSON
+    report, a reconstruction) that names a file inside one is refused, and nothing changes."""
+    import shutil
+
+    from .conftest import assert_refused
+
+    ws = tmp_path / "ws"
+    shutil.copytree(base / "cap0", ws / "cap0")
+    (ws / "rig" / "darks" / "dark_00").mkdir(parents=True)
+    (ws / "rig" / "rig.json").write_text('{"rig": 1}')
+    shutil.copy(base / "cap0" / "shot_00.exr", ws / "rig" / "darks" / "dark_00" / "frame_00.exr")
+    dest = str(ws / target)
+    if target.endswith(".json"):
+        argv = ["designs", "--json", dest, "--force"]
+    else:
+        argv = ["reconstruct", str(base / "cap0"), "dct", "--method", "no-angle", "-o", dest, "--force"]
+    assert_refused(ws, capsys, argv, "not replacing it even with --force")
+
+
+def test_force_never_replaces_a_workspace_manifest_but_its_writer_does(tmp_path, capsys):
+    from lfsim.output import claim_folder, write_json
+
+    from .conftest import assert_refused
+
+    ws = tmp_path / "ws"
+    claim_folder(ws / "study", "study.json")
+    write_json(ws / "study" / "study.json", {"kind": "lfsim-study", "study": "dof"})
+    assert_refused(ws, capsys, ["designs", "--json", str(ws / "study" / "study.json"), "--force"],
+                   "is the manifest of the lfsim folder")
+    write_json(ws / "study" / "study.json", {"kind": "lfsim-study", "study": "dof"}, force=True, manifest=True)
