@@ -137,6 +137,10 @@ class ShearedPrior:
                              f"of a {w}x{w} window built from it has eigenvalue {lam:.4g} < 0)")
         if not (np.isfinite(self.rho) and self.rho >= 0):
             raise LfsimError(f"sheared prior: rho must be finite and >= 0, got {self.rho}")
+        hp = self.meta.get("highpass")
+        if hp is not None and not _valid_highpass(hp):
+            raise LfsimError(f"sheared prior: highpass must be a width in pixels in (0, {MAX_HIGHPASS:g}] or inf "
+                             f"(only the global mean removed), got {hp!r}")
         if self.log_prior is not None:
             lp = np.asarray(self.log_prior, np.float64).ravel()
             if lp.shape != self.disparities.shape:
@@ -182,6 +186,16 @@ class ShearedPrior:
                    float(header["rho"]), lp, meta)
 
 
+#: the widest local-mean removal (px) a texture statistic takes; wider is the same as ``inf``
+#: for any image lfsim reads, and its square would overflow
+MAX_HIGHPASS = 1e6
+
+
+def _valid_highpass(hp) -> bool:
+    return (not isinstance(hp, bool) and isinstance(hp, (int, float, np.integer, np.floating))
+            and hp > 0 and (hp <= MAX_HIGHPASS or hp == np.inf))
+
+
 def autocovariance(img: np.ndarray, lag: int, highpass: float, noise_var: float = 0.0) -> np.ndarray:
     """Normalised autocovariance (2 lag + 1, 2 lag + 1) of a 2D image's texture, positive
     semi-definite by construction.
@@ -212,9 +226,9 @@ def autocovariance(img: np.ndarray, lag: int, highpass: float, noise_var: float 
     H, W = x.shape
     if not 0 <= lag <= min(H, W) - 1:
         raise LfsimError(f"autocovariance: lag {lag} needs an image of at least {lag + 1} px, got {W}x{H}")
-    if not (highpass > 0 and np.isfinite(noise_var) and noise_var >= 0):
-        raise LfsimError(f"autocovariance: highpass must be > 0 and noise_var finite and >= 0, got "
-                         f"{highpass}, {noise_var}")
+    if not (_valid_highpass(highpass) and np.isfinite(noise_var) and noise_var >= 0):
+        raise LfsimError(f"autocovariance: highpass must lie in (0, {MAX_HIGHPASS:g}] or be inf, and noise_var "
+                         f"be finite and >= 0; got {highpass}, {noise_var}")
     taper = np.outer(np.hanning(H + 2)[1:-1], np.hanning(W + 2)[1:-1])
     x = (x - (taper * x).sum() / taper.sum()) * taper
     Ny, Nx = 2 * H - 1, 2 * W - 1

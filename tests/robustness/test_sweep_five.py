@@ -52,3 +52,14 @@ def test_force_never_replaces_a_workspace_manifest_but_its_writer_does(tmp_path,
     assert_refused(ws, capsys, ["designs", "--json", str(ws / "study" / "study.json"), "--force"],
                    "is the manifest of the lfsim folder")
     write_json(ws / "study" / "study.json", {"kind": "lfsim-study", "study": "dof"}, force=True, manifest=True)
+
+
+@pytest.mark.parametrize("hp", [1e308, -1.0, 0.0, "wide", True, float("nan")])
+def test_a_sheared_priors_highpass_is_checked_when_it_is_made(hp):
+    from lfsim.atoms.sheared import ShearedPrior
+
+    R = np.zeros((9, 9))
+    R[4, 4] = 1.0
+    with pytest.raises(LfsimError, match="highpass must be a width in pixels"):
+        ShearedPrior(R, 3, [0.0], [1.0], 0.01, None, {"highpass": hp})
+    assert ShearedPrior(R, 3, [0.0], [1.0], 0.01, None, {"highpass": float("inf")}).meta["highpass"] == float("inf")
