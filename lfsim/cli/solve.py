@@ -80,10 +80,24 @@ def _check_outputs(a, inputs) -> None:
         check(a.json, force=a.force, inputs=inputs, kind="json")
 
 
-def _dictionary(spec: str, patch: int, views):
-    from ..atoms.training import resolve_dictionary
+#: the patch side of an analytic basis and of sheared-capture's windows unless --patch is given
+PATCH_DEFAULT = 7
 
-    return resolve_dictionary(spec, (patch, patch) + tuple(views))
+
+def _dictionary(a, views, kw: dict):
+    """The dictionary of ``a.dictionary``: an analytic basis of ``--patch`` px (default
+    :data:`PATCH_DEFAULT`), or a file, which brings its own patch size (a different ``--patch``
+    is refused).  ``--patch`` is also the window of ``sheared-capture`` (set in ``kw``)."""
+    from ..atoms.training import ANALYTIC, resolve_dictionary
+
+    p = PATCH_DEFAULT if a.patch is None else a.patch
+    D = resolve_dictionary(a.dictionary, (p, p) + tuple(views))
+    if a.dictionary not in ANALYTIC and a.patch is not None and a.patch != D.p and a.method != "sheared-capture":
+        raise LfsimError(f"--patch {a.patch}: {a.dictionary} brings its own {D.p} px patches; drop --patch "
+                         f"(it sets the size of an analytic basis and the windows of sheared-capture)")
+    if a.method == "sheared-capture" and a.patch is not None:
+        kw["patch"] = a.patch
+    return D
 
 
 def cmd_reconstruct(a) -> int:
@@ -101,7 +115,7 @@ def cmd_reconstruct(a) -> int:
     _check_outputs(a, [a.capture, a.dictionary] + ([a.truth] if a.truth else []))
     kw = _solve_kw(a)
     cap = Capture.load(a.capture)
-    D = _dictionary(a.dictionary, a.patch, cap.operator.ishape[:2])
+    D = _dictionary(a, cap.operator.ishape[:2], kw)
     gt = None
     if a.truth:  # read and checked before any work, so a bad --truth writes nothing
         from .core import load_from_args
@@ -148,9 +162,7 @@ def cmd_evaluate(a) -> int:
     print(f"light field {a.lightfield}: {lf.V}x{lf.U} views of {lf.W}x{lf.H} px; design {design.label()}, "
           f"read noise {a.noise:g}; dictionary {a.dictionary}", flush=True)
     print(describe_settings(a.method, a.stride, a.solver, a.sparsity, a.merge, _lam(a)), flush=True)
-    from ..atoms.training import resolve_dictionary
-
-    D = resolve_dictionary(a.dictionary, (a.patch, a.patch, lf.V, lf.U))
+    D = _dictionary(a, (lf.V, lf.U), kw)
     res = evaluate(lf, design=design, dictionary=D, sensor=a.noise, stride=a.stride, seed=a.seed,
                    border=a.border, method=a.method, **kw)
     rep, rec = res.report, res.reconstruction
@@ -171,7 +183,8 @@ def register(sub) -> None:
     p.add_argument("capture")
     p.add_argument("dictionary", help="dictionary .npz, or dct | haar | pca | demo")
     p.add_argument("-o", "--output", required=True, help="reconstructed light field (EXR)")
-    p.add_argument("--patch", type=PATCH, default=7, help="patch size of an analytic basis (default: %(default)s)")
+    p.add_argument("--patch", type=PATCH, help="patch side in pixels of an analytic basis and of sheared-capture's "
+                                                "windows (default: 7; a dictionary file brings its own)")
     p.add_argument("--truth", metavar="LF", help="ground-truth light field (EXR or folder): score the result beside "
                                                  "the no-angle and linear-MMSE baselines")
     p.add_argument("--border", type=NONNEG, help="pixels excluded from the scores with --truth (default: patch size)")
@@ -188,7 +201,8 @@ def register(sub) -> None:
     add_design_args(p, required=False)
     p.add_argument("--dictionary", default="dct",
                    help="dictionary .npz, or dct | haar | pca | demo (default: %(default)s)")
-    p.add_argument("--patch", type=PATCH, default=7, help="patch size of an analytic basis (default: %(default)s)")
+    p.add_argument("--patch", type=PATCH, help="patch side in pixels of an analytic basis and of sheared-capture's "
+                                                "windows (default: 7; a dictionary file brings its own)")
     p.add_argument("--views", type=VIEWS, default=5, help="keep the central N x N views (default: %(default)s)")
     p.add_argument("--scale", type=SCALE, help="resample the light field first (default: as stored)")
     p.add_argument("--noise", type=NOISE, default=0.0, help="Gaussian read noise, normalised units (default: %(default)s)")

@@ -966,7 +966,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
             "pool": int(pool), "log_evidence": log_evidence, "parallax_test": None if odds is None else
             {"z_critical": odds["z_critical"], "p_parallax_mean": float(odds["p_parallax"].mean())},
             "p_parallax": None if odds is None else odds["p_parallax"].reshape(grid.shape),
-            "prior": {"rho": float(prior.rho), "rho_from": prior.meta.get("rho_from", "prior"),
+            "prior": {"patch": int(prior.patch), "rho": float(prior.rho), "rho_from": prior.meta.get("rho_from", "prior"),
                       "rho_log_evidence": None if rho_evidence is None else dict(zip(RHO_GRID, rho_evidence.tolist())),
                       "learned_disparity_prior": prior.log_prior is not None,
                       "source": prior.meta.get("source", "training"), "adapted": float(adapt)},

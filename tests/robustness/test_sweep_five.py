@@ -63,3 +63,24 @@ def test_a_sheared_priors_highpass_is_checked_when_it_is_made(hp):
     with pytest.raises(LfsimError, match="highpass must be a width in pixels"):
         ShearedPrior(R, 3, [0.0], [1.0], 0.01, None, {"highpass": hp})
     assert ShearedPrior(R, 3, [0.0], [1.0], 0.01, None, {"highpass": float("inf")}).meta["highpass"] == float("inf")
+
+
+def test_patch_is_refused_where_a_dictionary_file_brings_its_own_and_sets_sheared_windows(base, tmp_path, capsys):
+    """``--patch`` sizes an analytic basis and sheared-capture's windows; a dictionary file's
+    patches are its own, so a different ``--patch`` is refused rather than ignored."""
+    from lfsim.atoms import Dictionary, analytic_dictionary
+    from lfsim.cli import main
+
+    from .conftest import assert_refused
+
+    ws = tmp_path / "ws"
+    ws.mkdir()
+    D = analytic_dictionary("dct", (5, 5, 3, 3))
+    Dictionary(D.atoms, D.patch_shape, {"kind": "dct"}).save(str(ws / "d5.npz"))
+    cap = str(base / "cap0")
+    assert_refused(ws, capsys, ["reconstruct", cap, str(ws / "d5.npz"), "--method", "atoms", "--patch", "3",
+                                "-o", str(ws / "r.exr")], "brings its own 5 px patches")
+    assert main(["reconstruct", cap, "dct", "--patch", "4", "-o", str(ws / "r.exr"), "--json", str(ws / "r.json")]) == 0
+    import json
+
+    assert json.loads((ws / "r.json").read_text())["prior"]["patch"] == 4
