@@ -10,13 +10,20 @@ Known layouts (detected by :func:`detect_layout`):
               (Illum exports of the Light Field Toolbox), ``img_0_0.png``...
 
 Any other grid goes through a pattern: ``'name-{k:02d}.png'`` (row-major index ``k``) or
-``'img_{v}_{u}.png'`` (view row and column).  The grid and the index base are inferred from
-the file names (grid = largest index - smallest + 1; base = the smallest index when it is 0
-or 1) unless given; missing views are reported with the option that would fix them.
+``'img_{v}_{u}.png'`` (view row and column); a field is read in the base its format names
+(d, x, X, o or b, with an optional zero-padded width: ``{k:x}``, ``{v:03d}``), other formats are
+refused.  The grid and the index base are inferred from the file names (grid = largest index -
+smallest + 1; base = the smallest index when it is 0 or 1) unless given; missing views are
+reported with the option that would fix them.  A grid read from the file names holds at
+most ``MAX_GRID`` (64) views a side, as ``--grid`` does.
 
-8-bit and 16-bit PNG (and TIFF) values are display-encoded (sRGB); they are converted to
-linear radiance in [0, 1].  An alpha channel is dropped.  ``views=N`` keeps the central
-N x N views, ``scale=F`` resamples each view by the factor F (area averaging on linear values).
+Integer values (8- and 16-bit PNG and TIFF, 32-bit integer TIFF) are fractions of their type's
+full range: 255, 65535, and 2**31 - 1 for the signed 32-bit TIFFs of PIL mode ``I`` (so a 32-bit
+file holding 16-bit data comes out dark: convert it to 16-bit first); negative values are
+refused.  Float TIFF values are read as stored and must lie in [0, 1].  Values are
+display-encoded (sRGB) unless ``srgb=False``, and converted to linear radiance in [0, 1].
+An alpha channel is dropped.  ``views=N`` keeps the central N x N views, ``scale=F``
+resamples each view by the factor F (area averaging on linear values).
 """
 
 from __future__ import annotations
@@ -35,10 +42,12 @@ from ..errors import LfsimError
 from ..lightfield import MAX_SCALE, Geometry, LightField, check_resample, resize_image
 
 IMAGE_EXT = (".png", ".tif", ".tiff", ".jpg", ".jpeg")
+MAX_GRID = 64   # views a side of an imported grid, as for --grid
 
 
 def read_png(path: str, srgb: bool = True) -> np.ndarray:
-    """An image file as float32 (H, W, 3) or (H, W, 1) in [0, 1], linear when ``srgb``."""
+    """An image file as float32 (H, W, 3) or (H, W, 1) in [0, 1], linear when ``srgb``; integer
+    values are fractions of their type's full range (see the module docstring)."""
     from PIL import Image
 
     regular_file(path)  # a FIFO or device is refused before it is opened
@@ -51,17 +60,18 @@ def read_png(path: str, srgb: bool = True) -> np.ndarray:
         raise LfsimError(f"{path}: no such file") from None
     except Exception as e:
         raise LfsimError(f"{path}: unreadable image ({e})") from None
-    if a.dtype == np.uint8:
-        x = a.astype(np.float32) / 255.0
-    elif a.dtype in (np.uint16, np.int32, np.uint32) or a.dtype == np.dtype(">u2"):
-        x = a.astype(np.float32) / 65535.0
-    elif a.dtype == bool:
+    if a.dtype == bool:
         x = a.astype(np.float32)
+    elif np.issubdtype(a.dtype, np.integer):   # a fraction of the type's full range
+        if a.min() < 0:
+            raise LfsimError(f"{path}: an integer image must hold values >= 0 (found {int(a.min())}); convert it first")
+        x = a.astype(np.float32) / np.float32(np.iinfo(a.dtype).max)
     elif np.issubdtype(a.dtype, np.floating):   # float images (TIFF 'F', ...): values as stored, checked
         x = a.astype(np.float32)
-        if not np.isfinite(x).all() or x.min() < 0 or x.max() > 1:
-            raise LfsimError(f"{path}: a float image must hold values in [0, 1] (found "
-                             f"[{float(np.nanmin(x)):.3g}, {float(np.nanmax(x)):.3g}]); convert it first")
+        finite = np.isfinite(x)
+        if not finite.all() or x.min() < 0 or x.max() > 1:
+            found = x[~finite][0] if not finite.all() else f"[{float(x.min()):.3g}, {float(x.max()):.3g}]"
+            raise LfsimError(f"{path}: a float image must hold values in [0, 1] (found {found}); convert it first")
     else:
         raise LfsimError(f"{path}: unsupported pixel type {a.dtype}")
     if x.ndim == 2:
@@ -145,23 +155,44 @@ def _grid_layout(files: list[str], where: str = "folder") -> dict[tuple[int, int
     return _views((((v - base, u - base), f) for v, u, f in items), where)
 
 
-def _pattern_regex(pattern: str) -> tuple[re.Pattern, list[str]]:
-    """A regular expression matching the file names of ``pattern``, and its field names in order."""
-    rx, names = "", []
+#: integer format types a pattern field may use: (base, digits, ``#`` prefix)
+_FIELD_TYPES = {"": (10, "0-9", ""), "d": (10, "0-9", ""), "x": (16, "0-9a-f", "0x"), "X": (16, "0-9A-F", "0X"),
+                "o": (8, "0-7", "0o"), "b": (2, "01", "0b")}
+_FIELD_SPEC = re.compile(r"^(#?)(0?)(\d*)([dxXob]?)$")
+
+
+def _pattern_regex(pattern: str) -> tuple[re.Pattern, list[str], list[int]]:
+    """A regular expression matching the file names of ``pattern``, its field names in order, and
+    the base each field is written in (``{k:x}`` hexadecimal, ``{k:03d}`` decimal, ...)."""
+    rx, names, bases = "", [], []
     for lit, field, spec, _ in string.Formatter().parse(pattern):
         rx += re.escape(lit)
-        width = max((int(w) for w in re.findall(r"\d+", spec or "")[:1]), default=0)
-        if width > 32:   # a file name holds at most 255 characters
-            raise ValueError(f"field {{{field}:{spec[:20]}}} is {width} characters wide")
-        if field is not None:
-            name = field.split(".")[0].split("[")[0]
-            names.append(name)
-            rx += r"(\d+)"
-    return re.compile("^" + rx + "$"), names
+        if field is None:
+            continue
+        m = _FIELD_SPEC.match(spec or "")
+        if m is None:
+            raise LfsimError(f"pattern {pattern!r}: cannot read field {{{field}:{spec[:20]}}} back from file names; "
+                             f"use d, x, X, o or b with an optional zero-padded width, e.g. {{{field}:03d}} or "
+                             f"{{{field}:x}}")
+        alt, zero, width, kind = m.groups()
+        if width and int(width) > 32:   # a file name holds at most 255 characters
+            raise LfsimError(f"pattern {pattern!r}: field {{{field}:{spec[:20]}}} is {int(width)} characters wide")
+        base, digits, prefix = _FIELD_TYPES[kind]
+        names.append(field.split(".")[0].split("[")[0])
+        bases.append(base)
+        rx += (" *" if width and not zero else "") + re.escape(prefix if alt else "") + f"([{digits}]+)"
+    return re.compile("^" + rx + "$"), names, bases
 
 
 def _grid_text(g) -> str:
     return f"{g[0]}x{g[1]}"
+
+
+def _check_grid(grid, far: str, where: str) -> None:
+    """Refuse a grid of more than ``MAX_GRID`` views a side; ``far`` names the file that sets it."""
+    if max(grid) > MAX_GRID:
+        raise LfsimError(f"{where}: {far} makes a {_grid_text(grid)} view grid, more than {MAX_GRID} views a side; "
+                         f"remove the files outside the grid")
 
 
 def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None = None, index_base: int | None = None
@@ -180,9 +211,9 @@ def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None = Non
     if odd:  # an index or attribute ({v[0]}, {v.real}) would be read as plain {v}, or fail
         raise LfsimError(f"pattern {pattern!r} must use plain {{k}} or {{v}} and {{u}} fields (a format such as "
                          f"{{v:02d}} is fine), found {{{odd[0]}}}")
+    rx, names, bases = _pattern_regex(pattern)
+    fields = set(names)
     try:
-        rx, names = _pattern_regex(pattern)
-        fields = set(names)
         if fields == {"k"}:
             pattern.format(k=0)
         elif fields == {"v", "u"}:
@@ -195,8 +226,8 @@ def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None = Non
         raise LfsimError(f"--index-base must be 0 or 1, got {index_base}")
     files = set(_files(folder))
     # index tuple (in ``names`` order) -> file name; '{v}' also matches a zero-padded 'TM_01_01.png'
-    found = _views(((tuple(int(g) for g in m.groups()), f) for f in sorted(files) for m in [rx.match(f)] if m),
-                   f"{folder}: pattern {pattern!r}")
+    found = _views(((tuple(int(g, b) for g, b in zip(m.groups(), bases)), f)
+                    for f in sorted(files) for m in [rx.match(f)] if m), f"{folder}: pattern {pattern!r}")
     if not found:
         raise LfsimError(f"{folder}: no file matches pattern {pattern!r} (files: {', '.join(sorted(files)[:3]) or 'none'}"
                          f"{' ...' if len(files) > 3 else ''})")
@@ -208,8 +239,12 @@ def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None = Non
         return found.get(tuple(kw[n] for n in names), pattern.format(**kw))
 
     spans = None
+    far = found[max(found, key=max)]
     if fields == {"k"}:
         n = max(i["k"] for i in idx) - base + 1
+        if n > MAX_GRID ** 2:
+            raise LfsimError(f"{folder}: pattern {pattern!r}: {far} (index {base + n - 1}) makes {n} views, more than "
+                             f"a {MAX_GRID}x{MAX_GRID} grid holds; remove the files outside the grid")
         if grid is None:
             side = _square(n, f"{folder}: pattern {pattern!r} indices {base}..{base + n - 1}")
             grid = (side, side)
@@ -222,6 +257,7 @@ def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None = Non
     else:
         spans = (max(i["v"] for i in idx) - base + 1, max(i["u"] for i in idx) - base + 1)
         if grid is None:
+            _check_grid(spans, far, f"{folder}: pattern {pattern!r}")
             grid = spans
         V, U = grid
         if V < 1 or U < 1:
@@ -231,7 +267,7 @@ def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None = Non
     if missing:
         if lo != base and lo in (0, 1):
             hint = f"; the smallest index in the file names is {lo}: give --index-base {lo}"
-        elif spans is not None and tuple(grid) != spans:
+        elif spans is not None and tuple(grid) != spans and max(spans) <= MAX_GRID:
             hint = f"; the file names span a {_grid_text(spans)} grid: give --grid {_grid_text(spans)} or leave --grid out"
         else:
             hint = ""
@@ -255,6 +291,7 @@ def folder_layout(folder: str, fmt: str | None = None, pattern: str | None = Non
             raise LfsimError(f"{folder}: --grid and --index-base go with --pattern (the {layout} layout states its own)")
     V = max(v for v, _ in mapping) + 1
     U = max(u for _, u in mapping) + 1
+    _check_grid((V, U), mapping[max(mapping, key=max)], folder)
     missing = [(v, u) for v in range(V) for u in range(U) if (v, u) not in mapping]
     if missing:
         raise LfsimError(f"{folder}: {len(missing)} views missing from the {V}x{U} grid (first {missing[0]})")
