@@ -140,6 +140,9 @@ def design_from_args(a):
                 raise LfsimError(f"{a.mask}: holds codes for {len(aps)} shot(s), --shots is {a.shots} "
                                  f"(drop --shots, or give --shots {len(aps)})")
             if tile is None:
+                if a.shear is not None:
+                    raise LfsimError(f"{a.mask}: holds coded-aperture codes only (no mask at an offset), so there is "
+                                     f"no shear to set; drop --shear")
                 return CodedAperture(codes=aps.tolist(), shots=len(aps))
             kw = {} if a.shear is None else {"shear": a.shear}
             return DualLayer(pattern="custom", custom=tile.tolist(), aperture_codes=aps.tolist(), shots=len(aps), **kw)

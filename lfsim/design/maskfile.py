@@ -75,6 +75,16 @@ def load_mask(path: str) -> dict:
         if key in out and (out[key].ndim not in ndim or out[key].dtype.kind not in "fiub"):
             raise LfsimError(f"{path}: '{key}' must be a numeric array of {' or '.join(f'{d}' for d in ndim)} "
                              f"dimensions, got {out[key].dtype} of shape {out[key].shape}")
+    if "tau" in out:   # the transmission the codes were optimised under: each code block meets it
+        tau = out["tau"]
+        if tau.shape != () or tau.dtype.kind not in "fiu" or not 0 < float(tau) <= 1:
+            raise LfsimError(f"{path}: its 'tau' entry must be one number in (0, 1], got {tau!r}")
+        blocks = [out["tile"]] if "tile" in out else []
+        blocks += list(out.get("tiles", [])) + list(out.get("aperture_codes", []))
+        worst = min(float(np.mean(b)) for b in blocks)
+        if worst < float(tau) - 1e-6:
+            raise LfsimError(f"{path}: its codes transmit {worst:.4g} on average, less than the tau {float(tau):.4g} "
+                             "they were optimised for (an edited or damaged file)")
     if "meta" in out:
         try:
             meta = json.loads(str(out["meta"]))

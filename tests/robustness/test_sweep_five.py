@@ -84,3 +84,24 @@ def test_patch_is_refused_where_a_dictionary_file_brings_its_own_and_sets_sheare
     import json
 
     assert json.loads((ws / "r.json").read_text())["prior"]["patch"] == 4
+
+
+@pytest.mark.parametrize("tau, match", [(float("nan"), "'tau' entry must be one number"), (0.9, "less than the tau")])
+def test_a_mask_files_tau_is_checked_against_its_codes(tmp_path, tau, match):
+    p = tmp_path / "m.npz"
+    np.savez(p, tile=np.full((5, 5), 0.5, np.float32), tau=np.float64(tau))
+    with pytest.raises(LfsimError, match=match):
+        load_mask(str(p))
+    np.savez(p, tile=np.full((5, 5), 0.5, np.float32), tau=np.float64(0.5))
+    assert float(load_mask(str(p))["tau"]) == 0.5
+
+
+def test_shear_is_refused_with_a_coded_aperture_mask_file(base, tmp_path, capsys):
+    from .conftest import assert_refused
+
+    ws = tmp_path / "ws"
+    ws.mkdir()
+    np.savez(ws / "ca.npz", aperture_codes=np.full((1, 5, 5), 0.5, np.float32), tau=np.float64(0.5))
+    lf = str(base / "lf.exr")
+    assert_refused(ws, capsys, ["capture", lf, "-o", str(ws / "c"), "--design", "custom", "--mask",
+                                str(ws / "ca.npz"), "--shear", "0.3"], "no shear to set")
