@@ -39,10 +39,15 @@ def random_uniform(T, tau: float, rng: np.random.Generator) -> np.ndarray:
 
 
 def random_binary(T, tau: float, rng: np.random.Generator) -> np.ndarray:
-    """Binary pattern with exactly ``round(tau * Ty * Tx)`` open pixels (at least one)."""
+    """Binary pattern with exactly ``round(tau * Ty * Tx)`` open pixels (at least one); a
+    transmission the whole pixels cannot come within a factor of two of is refused."""
     tau = check_tau(tau)
     Ty, Tx = _tile_shape(T)
-    k = max(1, int(round(tau * Ty * Tx)))
+    N = Ty * Tx
+    k = max(1, int(round(tau * N)))
+    if not 0.5 <= (k / N) / tau <= 2.0:
+        raise LfsimError(f"a binary {Ty}x{Tx} code opens whole pixels: transmission {tau:g} would become {k}/{N} = "
+                         f"{k / N:.3g}; ask for at least {1 / (2 * N):.3g}, or use a larger code")
     flat = np.zeros(Ty * Tx, np.float32)
     flat[rng.permutation(Ty * Tx)[:k]] = 1
     return flat.reshape(Ty, Tx)

@@ -105,3 +105,13 @@ def test_shear_is_refused_with_a_coded_aperture_mask_file(base, tmp_path, capsys
     lf = str(base / "lf.exr")
     assert_refused(ws, capsys, ["capture", lf, "-o", str(ws / "c"), "--design", "custom", "--mask",
                                 str(ws / "ca.npz"), "--shear", "0.3"], "no shear to set")
+
+
+@pytest.mark.parametrize("T, tau", [(1, 0.3), (1, 0.001), (11, 0.001), ((5, 5), 0.001)])
+def test_a_binary_code_refuses_a_transmission_its_whole_pixels_cannot_approach(T, tau):
+    from lfsim.optics.patterns import random_binary
+
+    with pytest.raises(LfsimError, match="opens whole pixels"):
+        random_binary(T, tau, np.random.default_rng(0))
+    code = random_binary(11, 0.01, np.random.default_rng(0))  # 1 of 121: within a factor of two
+    assert code.sum() == 1
