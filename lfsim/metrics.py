@@ -76,7 +76,7 @@ def lf_scores(ref, rec, border: int = 0) -> dict:
     docstring), ``border_px``, the ``scored_range`` [0, 1] (values are clipped to it), the shares
     of the reference and the reconstruction outside it and ``warnings`` (in words) when either
     share exceeds :data:`RANGE_TOLERANCE` -- a score of clipped values says nothing of what
-    was clipped.
+    was clipped -- or when the reference peaks below :data:`DIM_PEAK`.
     """
     a = np.asarray(ref, np.float32)
     b = np.asarray(rec, np.float32)
@@ -100,6 +100,11 @@ def lf_scores(ref, rec, border: int = 0) -> dict:
     if out_rec > RANGE_TOLERANCE:
         warnings.append(f"{100 * out_rec:.2f} % of the reconstruction lies outside the scored range [0, 1] "
                         f"(min {float(b.min()):.3g}, max {float(b.max()):.3g}): the scores compare clipped values")
+    peak = float(np.max(np.abs(a), initial=0.0)) if np.isfinite(a).all() else None
+    if peak is not None and peak < DIM_PEAK:
+        warnings.append(f"the reference peaks at {peak:.3g}, far below the scored range [0, 1]: PSNR is relative to "
+                        f"a peak of 1, so it measures the reference's dimness, not the reconstruction (scale the "
+                        f"light field to [0, 1] first)")
     return {
         "psnr_rgb": psnr(a, b),
         "psnr_y_mean_views": float(finite.mean()) if finite.size else float("inf"),
@@ -117,6 +122,9 @@ def lf_scores(ref, rec, border: int = 0) -> dict:
 
 #: the share of values outside the scored range [0, 1] above which a score warns
 RANGE_TOLERANCE = 1e-3
+#: a reference peaking below this (60 dB under the scored range's peak) is too dim to be scored
+#: relative to a peak of 1: the scores warn
+DIM_PEAK = 1e-3
 
 
 def _outside(x: np.ndarray) -> float:

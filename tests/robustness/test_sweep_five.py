@@ -115,3 +115,14 @@ def test_a_binary_code_refuses_a_transmission_its_whole_pixels_cannot_approach(T
         random_binary(T, tau, np.random.default_rng(0))
     code = random_binary(11, 0.01, np.random.default_rng(0))  # 1 of 121: within a factor of two
     assert code.sum() == 1
+
+
+def test_a_reference_far_too_dim_for_the_scored_range_is_warned_about():
+    from lfsim.metrics import lf_scores
+
+    rng = np.random.default_rng(1)
+    ref = rng.uniform(0, 1, (3, 3, 16, 16, 1)).astype(np.float32)
+    rec = np.clip(ref + 0.01 * rng.standard_normal(ref.shape), 0, 1).astype(np.float32)
+    assert lf_scores(ref, rec)["warnings"] == []
+    dim = lf_scores(ref * 1e-30, rec * 1e-30)
+    assert dim["psnr_y_mean_views"] > 500 and any("far below the scored range" in w for w in dim["warnings"])
