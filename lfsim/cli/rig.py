@@ -126,7 +126,7 @@ def cmd_simulate(a) -> int:
     print(f"prototype: {json.dumps({k: v for k, v in proto.to_dict().items()})}")
     print(f"design {design.label()}: {rig.shape[3]}x{rig.shape[2]} px light field, {rig.views}x{rig.views} views, "
           f"raw {rig.raw_shape[1]}x{rig.raw_shape[0]}, mask {rig.mask_size[1]}x{rig.mask_size[0]} macropixels")
-    rec = rig.write_folder(a.output, caps, train, progress=True, force=a.force, inputs=inputs)
+    rec = rig.write_folder(a.output, caps, train, progress=True, force=a.force, inputs=inputs, checked=True)
     nfiles = len(rec.frames) + len(rec.truths)
     print(f"recorded {len(rec.spec['calibration']['scans'])} calibration scan sets, {len(caps)} capture(s), "
           f"{len(train)} training scan set(s): {nfiles} files in {a.output} ({time.perf_counter() - t0:.1f} s)")
@@ -140,7 +140,7 @@ def cmd_check(a) -> int:
     V, U, H, W = rig.shape
     print(f"{a.folder}: {rig.sensor['width']}x{rig.sensor['height']} raw, binning {rig.binning} -> {W}x{H} px, "
           f"{V}x{U} views, patterns {', '.join(rig.pattern_names())}")
-    cal = rig.calibrate(progress=True)
+    cal, caps, training = rig.check(progress=True)
     for p, st in cal.meta["stats"].items():
         corr = st.get("correlation_with_nominal")
         print(f"  calibration {p}: mean transmission {st['mean_weight_x_views']:.3f}"
@@ -150,12 +150,10 @@ def cmd_check(a) -> int:
             cy, cx = st["flat_centroid_views"]
             print(f"  angular flat field centred {cy:+.2f}, {cx:+.2f} views off the centre view"
                   + ("  <- check mask.origin" if max(abs(cy), abs(cx)) > 0.5 else ""))
-    for n in rig.capture_names():
-        cap = rig.capture(scene=n)
-        truth = rig.truth_of(cap)
+    for n, cap, truth in caps:
         print(f"  capture {n}: {cap.images.shape[0]} shot(s), saturated pixels {cap.meta['saturated_pixels']}"
               + (", ground truth recorded" if truth is not None else ""))
-    for lf, n in zip(rig.training_lightfields(), rig.training_names()):
+    for n, lf in training:
         print(f"  training {n}: {lf}")
     print("ok")
     return 0
@@ -258,7 +256,7 @@ def _add_prototype_args(p) -> None:
     p.add_argument("--bits", type=BITS, help="ADC bits (default: 12)")
     p.add_argument("--file-bits", type=int, choices=[8, 16], help="bit depth of the written files (default: 16)")
     p.add_argument("--black-level", type=NONNEG_REAL, help="linear DN without light (default: the preset's)")
-    p.add_argument("--full-well", type=Number(float, 0, 1e12), help="electrons at the white level, 0: no shot noise (default: the preset's)")
+    p.add_argument("--full-well", type=Number(float, 0, 1e12), help="electrons at the white level, at least 1; 0: no shot noise (default: the preset's)")
     p.add_argument("--read-noise", type=NONNEG_REAL, help="read noise in DN, at most the sensor's range (default: the preset's)")
     p.add_argument("--dsnu", type=NONNEG_REAL, help="fixed per-pixel dark offsets, DN rms, at most the sensor's range (default: the preset's)")
 

@@ -25,7 +25,8 @@ model error elsewhere; it is the calibration of the paper.
 none missing, calibration frames not saturated), every scanned pattern's weights are measured
 and compared with the displayed pattern (a mismatch names the better-matching pattern or a
 mask origin under which the scans match), and a saved :class:`Calibration` is checked against
-the recording's geometry and patterns before it is used.
+the recording's geometry and patterns before it is used.  No calibration, measured or loaded, may
+pass on average more than all the light through a pattern (:data:`MAX_TRANSMISSION`).
 """
 
 from __future__ import annotations
@@ -44,6 +45,10 @@ from .schema import SPEC_FILE
 
 #: minimum correlation between a pattern's calibrated weights and its nominal weights
 MATCH_MIN = 0.3
+
+#: the largest mean transmission of a calibrated pattern: an attenuating mask passes at most all
+#: the light (1), up to the white target's and the scans' uncertainty
+MAX_TRANSMISSION = 1.05
 
 
 def view_offsets(views: int, view_shift: int) -> np.ndarray:
@@ -137,17 +142,27 @@ class Calibration:
     meta : dict
         views, binning, origin, spacing, view_shift, white_radiance, per-pattern statistics
         (channel gains, correlation with the nominal pattern, clipped negatives), source folder.
+    where : str
+        Names the calibration in errors.  A pattern whose mean transmission (mean weight x
+        ``V U``) exceeds :data:`MAX_TRANSMISSION` is refused.
     """
 
-    def __init__(self, weights: dict, meta: dict | None = None):
+    def __init__(self, weights: dict, meta: dict | None = None, where: str = "calibration"):
         if not weights:
-            raise LfsimError("calibration: no calibrated patterns")
+            raise LfsimError(f"{where}: no calibrated patterns")
         shapes = {k: np.asarray(w).shape for k, w in weights.items()}
         first = next(iter(shapes.values()))
         if any(s != first or len(s) != 4 for s in shapes.values()):
-            raise LfsimError(f"calibration: weights must all be (V, U, H, W) of one shape, got {shapes}")
+            raise LfsimError(f"{where}: weights must all be (V, U, H, W) of one shape, got {shapes}")
         self.weights = {k: np.ascontiguousarray(w, np.float32) for k, w in weights.items()}
         self.meta = dict(meta or {})
+        V, U = first[:2]
+        for k, w in self.weights.items():
+            t = float(np.mean(w, dtype=np.float64)) * V * U
+            if not t <= MAX_TRANSMISSION:
+                raise LfsimError(f"{where}: pattern {k!r} has a mean transmission of {t:.4g} (mean weight x views), "
+                                 f"above {MAX_TRANSMISSION:g}: a mask passes at most all the light (weights scaled, "
+                                 f"or calibration.white_radiance too small?)")
 
     @property
     def shape(self) -> tuple[int, int, int, int]:
@@ -198,7 +213,7 @@ class Calibration:
             raise LfsimError(f"{path}: not an lfsim calibration (kind {meta.get('kind') if isinstance(meta, dict) else meta!r})")
         for k, w in weights.items():   # the same checks as any operator read from a file
             check_operator_weights(f"{path} (pattern {k})", np.asarray(w)[None], [-1, -1])
-        cal = cls(weights, meta)
+        cal = cls(weights, meta, path)
         V, U = cal.shape[:2]
         if "views" in meta and (isinstance(meta["views"], bool) or meta["views"] != V):
             raise LfsimError(f"{path}: meta says {meta['views']} views, the weights have {V}x{U}")
@@ -312,7 +327,7 @@ class Calibrator:
             "kind": "lfsim-rig-calibration", "views": s.views, "binning": s.binning,
             "origin": list(s.origin), "spacing": list(s.spacing), "view_shift": s.view_shift,
             "white_radiance": s.white_radiance, "source": source, "stats": stats,
-            "pattern_hashes": {p: pats.digest(p) for p in weights}})
+            "pattern_hashes": {p: pats.digest(p) for p in weights}}, f"{source}: calibration")
 
     def _origin_hint(self, name: str, scans: dict, current: float) -> str:
         """Suggest a mask origin within 2 macropixels under which the scans match ``name``."""

@@ -190,6 +190,18 @@ class Recording:
                              f"its light field {cap.lf_shape}")
         return truth
 
+    # -- the whole recording -------------------------------------------------------------
+    def check(self, progress: bool = False):
+        """Read everything, as ``lfsim rig check`` does: the calibration, every capture with its
+        ground truth, every training light field.  Returns (calibration, [(name, capture, truth or
+        None)], [(name, light field)])."""
+        cal = self.calibrate(progress)
+        caps = []
+        for n in self.capture_names():
+            cap = self.capture(scene=n)
+            caps.append((n, cap, self.truth_of(cap)))
+        return cal, caps, list(zip(self.training_names(), self.training_lightfields()))
+
     # -- training ------------------------------------------------------------------------
     def training_lightfields(self, names: list[str] | None = None) -> list[LightField]:
         """Training light fields: pinhole scans divided by the flat field, or imported ones."""

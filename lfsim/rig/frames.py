@@ -84,7 +84,8 @@ class FrameDecoder:
     """The frames of a recording decoded as its ``rig.json`` (``spec``) describes them.
 
     ``load(rel) -> (codes (H, W, C), bit_depth or None)`` reads the frame at a path of
-    rig.json; ``describe(rel)`` names it in errors.  Dark sets are averaged once.
+    rig.json; ``describe(rel)`` names it in errors.  Dark sets are averaged once, and no frame of
+    a set may be brighter than a signal it is subtracted from.
     """
 
     def __init__(self, spec: RigSpec, load: Callable[[str], tuple[np.ndarray, int | None]],
@@ -132,10 +133,19 @@ class FrameDecoder:
 
     def dark(self, name: str) -> np.ndarray:
         """The mean DN (H, W, C) of dark set ``name``."""
+        return self._dark(name)[0]
+
+    def brightest_dark(self, name: str) -> tuple[str, float]:
+        """The brightest frame of dark set ``name``: (file, mean DN)."""
+        return self._dark(name)[1]
+
+    def _dark(self, name: str):
         if name not in self._dark_cache:
             d = self.spec.data["darks"][name]
             frames = [self.linear_dn(self.codes(f)) for f in d["files"]]
-            self._dark_cache[name] = np.mean(frames, axis=0)
+            means = [float(f.mean()) for f in frames]
+            k = int(np.argmax(means))
+            self._dark_cache[name] = (np.mean(frames, axis=0), (d["files"][k], means[k]))
         return self._dark_cache[name]
 
     def frame_signal(self, frame: dict) -> tuple[np.ndarray, int]:
@@ -154,10 +164,14 @@ class FrameDecoder:
                                      f"{frame['dark']!r} at {dset[key]:g}")
             dark = self.dark(frame["dark"])
             diff = dn - dark
-            if diff.mean() < -(0.5 + 3 * diff.std() / np.sqrt(diff.size)):
-                raise LfsimError(f"dark set {frame['dark']!r} (mean {dark.mean():.1f} DN) is brighter than the signal "
-                                 f"of {self.describe(frame['file'])} (mean {dn.mean():.1f} DN): dark frames taken "
-                                 f"with light, or frames swapped?")
+            tol = 0.5 + 3 * diff.std() / np.sqrt(diff.size)
+            top_file, top = self.brightest_dark(frame["dark"])
+            if dn.mean() - top < -tol:
+                what = (f"dark set {frame['dark']!r} (mean {dark.mean():.1f} DN)" if diff.mean() < -tol
+                        else f"a frame of dark set {frame['dark']!r}")
+                raise LfsimError(f"{what} is brighter than the signal of {self.describe(frame['file'])} (mean "
+                                 f"{dn.mean():.1f} DN; brightest dark frame {self.describe(top_file)}, mean {top:.1f} "
+                                 f"DN): dark frames taken with light, or frames swapped?")
         else:
             dark = s.black_level
             if dn.mean() < s.black_level - 1.0:

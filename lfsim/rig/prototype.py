@@ -79,7 +79,7 @@ class Prototype:
         Fractional losses at the image corner, see the module docstring.
     bits, black_level, dsnu, full_well, read_noise, encoding, gamma, file_bits, seed
         The raw-DN sensor (:data:`SENSOR_FIELDS`), described and validated by
-        :class:`lfsim.sensor.RawSensor` (:attr:`sensor`).
+        :class:`lfsim.sensor.RawSensor` (:attr:`sensor`); ``full_well`` is at least 1 electron.
     """
 
     views: int = 5
@@ -129,6 +129,9 @@ class Prototype:
             object.__setattr__(self, "_sensor", RawSensor(**{k: getattr(self, k) for k in SENSOR_FIELDS}))
         except LfsimError as e:
             raise LfsimError(str(e).replace("sensor:", "prototype:", 1)) from None
+        if self.full_well is not None and self.full_well < 1:
+            raise LfsimError(f"prototype: full_well must be at least 1 electron at the white level (none: no shot "
+                             f"noise), got {self.full_well:g}")
 
     # -- presets -------------------------------------------------------------------------
     @classmethod

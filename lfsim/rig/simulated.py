@@ -12,6 +12,7 @@ disk (:meth:`SimulatedRig.write_folder`).
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import zlib
@@ -72,6 +73,10 @@ def bin_lightfield(data: np.ndarray, b: int) -> np.ndarray:
 #: the largest factor on the calibration exposure (beyond it the frames' own exposures leave the sensor's range)
 MAX_CALIBRATION_EXPOSURE = 1e6
 
+#: the largest square size tried for the smallest one an untiled design's calibration can check
+MAX_SEARCH_SIZE = 64
+
+
 class SimulatedRig:
     """A simulated LCoS prototype behind the :class:`~lfsim.rig.Rig` protocol.
 
@@ -84,7 +89,8 @@ class SimulatedRig:
         Optics and sensor (default: ideal).
     size : (int, int)
         Binned sensor size (H, W), i.e. the light field's spatial resolution; raw frames are
-        ``binning`` times larger.
+        ``binning`` times larger.  Every view must see two mask values at least (the calibration
+        correlates each view with its displayed pattern).
     training : sequence of scenes, optional
         Training sources for :meth:`training_lightfields` (see :meth:`scene_lightfield`).
     white_radiance : float
@@ -138,6 +144,38 @@ class SimulatedRig:
         Hr, Wr = self.raw_shape  # the light field at raw size, its frames and the operator, float32
         check_memory(4.0 * p.views ** 2 * Hr * Wr * 3 * 3, f"a simulated rig of {Wr}x{Hr} raw px and "
                      f"{p.views}x{p.views} views")
+        one = self._single_valued_view()
+        if one is not None:
+            H, W = self.size
+            n, last = self._smallest_checkable_size()
+            smallest = (f"the smallest square size at which every view sees two is {n}x{n}" if n else
+                        f"no square size up to {last} gives every view two")
+            raise LfsimError(f"simulated rig: a {W}x{H} px light field is too small for the calibration it records: "
+                             f"view {one[1]} of pattern {one[0]} sees one mask value over its pixels, and calibration "
+                             f"correlates every view's weights with the displayed pattern, which needs two values; "
+                             f"{smallest}")
+
+    def _smallest_checkable_size(self) -> tuple[int | None, int]:
+        """(the smallest square size at which no view sees a single mask value, or None; the largest
+        size tried): up to the design's tile, which a view of that size sees whole."""
+        d = self.design
+        last = int(max([2] + np.atleast_1d(MAX_SEARCH_SIZE if d.tile is None else d.tile).tolist()))
+        trial = copy.copy(self)
+        for n in range(2, last + 1):
+            trial.size = (n, n)
+            if trial._single_valued_view() is None:
+                return n, last
+        return None, last
+
+    def _single_valued_view(self):
+        """The first (pattern, view) whose nominal weights take one value over the light field, or None."""
+        V, U, H, W = self.shape
+        for name, pat in self.patterns().items():
+            w = C.nominal_weights(pat, V, self.prototype.view_shift, self.origin, H, W).reshape(V, U, -1)
+            one = np.argwhere(w.max(axis=-1) == w.min(axis=-1))
+            if len(one):
+                return name, (int(one[0][0]), int(one[0][1]))
+        return None
 
     @property
     def views(self) -> int:
@@ -381,11 +419,17 @@ class SimulatedRig:
 
     # -- writing a hardware folder -------------------------------------------------------
     def write_folder(self, folder: str, captures: dict | None = None, training: dict | None = None,
-                     progress: bool = False, *, force: bool = False, inputs=()) -> MemoryRecording:
+                     progress: bool = False, *, force: bool = False, inputs=(), checked: bool = False) -> MemoryRecording:
         """Record and write a hardware-format rig folder; an existing rig folder is replaced only
-        with ``force`` (and nothing else ever is)."""
+        with ``force`` (and nothing else ever is).  With ``checked``, nothing is written unless
+        the recording passes what ``lfsim rig check`` reads (:meth:`Recording.check`)."""
         check_output(folder, force=force, inputs=inputs, folder=SPEC_FILE)
         rec = self.record(captures, training, progress=progress)
+        if checked:
+            try:
+                rec.check(progress=progress)
+            except LfsimError as e:
+                raise LfsimError(f"simulated rig: {folder} not written, its recording fails the rig check: {e}") from None
         write_recording(rec, folder, force=force, inputs=inputs)
         return rec
 

@@ -4,6 +4,8 @@ geometry, sensor levels and names read from it."""
 
 from __future__ import annotations
 
+import os
+
 from ..errors import LfsimError
 from . import calibrate as C
 from .schema import SPEC_FILE, validate
@@ -165,6 +167,15 @@ class RigSpec:
             if name not in known:
                 raise LfsimError(f"{w}: calibration.scans has pattern {name!r}, which is not in patterns "
                                  f"({', '.join(sorted(known))})")
+        lists = [(d["files"], f"darks.{n}.files") for n, d in darks.items()]
+        lists += [([f["file"] for f in frames], where) for frames, where in self.frame_lists()]
+        for files, where in lists:
+            seen: dict = {}
+            for i, rel in enumerate(files):
+                j = seen.setdefault(os.path.normpath(rel), i)
+                if j != i:
+                    raise LfsimError(f"{w}: {where}[{j}] and {where}[{i}] name the same file {rel!r}: each entry is a "
+                                     f"frame of its own")
         for frames, where in self.frame_lists():
             for i, f in enumerate(frames):
                 if "dark" in f and f["dark"] not in darks:
