@@ -113,6 +113,19 @@ def check_memory(nbytes: float, what: str, fraction: float = 0.8) -> None:
                          f"{_gib(fraction * avail)} this machine can spare; make it smaller")
 
 
+#: the largest job (GFLOP, estimated before anything is allocated) a reconstruction takes on:
+#: about 20 min at 100 GFLOP/s
+MAX_GFLOP = 1.0e5
+
+
+def check_cost(gflop: float, what: str, advice: str) -> None:
+    """Refuse a job whose arithmetic (an estimate, ``gflop``) exceeds :data:`MAX_GFLOP`, before
+    anything is allocated; the message gives the estimate and ``advice``."""
+    if not np.isfinite(gflop) or gflop > MAX_GFLOP:
+        raise LfsimError(f"{what}: about {gflop / 1e3:.0f} TFLOP, more than the {MAX_GFLOP / 1e3:.0f} TFLOP "
+                         f"(about 20 min) a reconstruction takes on; {advice}")
+
+
 class small_pages(contextlib.ContextDecorator):
     """Within this block numpy's large arrays are not advised onto transparent huge pages.
 

@@ -74,8 +74,10 @@ def score(reference, reconstruction, border: int = 0) -> dict:
                      border=int(border))
 
 
-def baselines(capture, reference, prior: Dictionary | None, border: int, stride: int = 2) -> dict:
-    """Scores of the no-angle and linear-MMSE baselines of ``capture`` against ``reference``.
+def baselines(capture, reference, prior: Dictionary | None, border: int, stride: int = 2,
+              progress: bool = False) -> dict:
+    """Scores of the no-angle and linear-MMSE baselines of ``capture`` against ``reference``
+    (``progress``: say the size of a long linear MMSE before it starts).
 
     Returns ``{'no_angle': scores, 'lmmse': scores or None, 'lmmse_prior': str, 'time_lmmse_s'}``
     (``lmmse`` is None without a ``prior``)."""
@@ -83,7 +85,7 @@ def baselines(capture, reference, prior: Dictionary | None, border: int, stride:
     if prior is None:
         return {**out, "lmmse": None, "lmmse_prior": None, "time_lmmse_s": 0.0}
     t0 = time.perf_counter()
-    rec = lmmse_reconstruct(capture, prior, stride=stride)
+    rec = lmmse_reconstruct(capture, prior, stride=stride, progress=progress)
     return {**out, "lmmse": score(reference, rec, border), "lmmse_prior": prior.moments_source,
             "time_lmmse_s": time.perf_counter() - t0}
 
@@ -209,7 +211,8 @@ def evaluate(lightfield, design="random", dictionary="dct", sensor=0.0, *, seed:
     except LfsimError:
         mu = float("nan")
     b = D.p if border is None else int(border)
-    base = baselines(cap, lf, D if with_lmmse else None, b, stride=max(1, int(stride)))
+    base = baselines(cap, lf, D if with_lmmse else None, b, stride=max(1, int(stride)),
+                     progress=bool(solve.get("progress")))
     atoms = method.startswith("atoms")
     out = {**with_baselines(r.scores, base), "method": method, "time_lmmse_s": base["time_lmmse_s"],
            "time_capture_s": r.time_capture_s, "time_reconstruct_s": r.time_reconstruct_s,

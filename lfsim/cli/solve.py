@@ -130,7 +130,7 @@ def cmd_reconstruct(a) -> int:
     scores = None
     if gt is not None:
         b = D.p if a.border is None else a.border
-        scores = with_baselines(score(gt, lf, b), baselines(cap, gt, D, b, stride=a.stride))
+        scores = with_baselines(score(gt, lf, b), baselines(cap, gt, D, b, stride=a.stride, progress=True))
     write_lightfield(a.output, lf, force=a.force, inputs=[a.capture, a.dictionary])
     if a.method.startswith("atoms"):
         print(f"{rep['patches']} patches ({rep['solved']} solved, {rep['flat']} flat, {rep['dark']} dark) with "
@@ -164,7 +164,7 @@ def cmd_evaluate(a) -> int:
     print(describe_settings(a.method, a.stride, a.solver, a.sparsity, a.merge, _lam(a)), flush=True)
     D = _dictionary(a, (lf.V, lf.U), kw)
     res = evaluate(lf, design=design, dictionary=D, sensor=a.noise, stride=a.stride, seed=a.seed,
-                   border=a.border, method=a.method, **kw)
+                   border=a.border, method=a.method, progress=True, **kw)
     rep, rec = res.report, res.reconstruction
     _print_scores(rep)
     print(f"  tau {rep['tau']:.3f}, mu {rep['mu']:.1f}; reconstruct {rep['time_reconstruct_s']:.1f} s, "

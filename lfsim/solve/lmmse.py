@@ -13,14 +13,15 @@ from __future__ import annotations
 import numpy as np
 
 from ..atoms.patches import PatchGrid, SensorPatches, merge_mean
-from ..errors import LfsimError
+from ..errors import LfsimError, check_cost
+from ..progress import progress_bar
 from ..optics.wiener import ridge_gain
 from ..sensor import MAX_EXPOSURE, MAX_READ_NOISE, MIN_EXPOSURE
 from .baselines import view_mean
 
 
 def ridge_reconstruct_lightfield(op, images: np.ndarray, X_train: np.ndarray | None, p: int, sigma: float = 0.01,
-                                 stride: int = 1, moments: np.ndarray | None = None) -> np.ndarray:
+                                 stride: int = 1, moments: np.ndarray | None = None, progress: bool = False) -> np.ndarray:
     """Patchwise linear MMSE reconstruction of a light field from sensor images.
 
     Each sensor patch (all shots) is mapped by the estimator ``Sigma A_k^T K_k^-1`` of its
@@ -36,6 +37,9 @@ def ridge_reconstruct_lightfield(op, images: np.ndarray, X_train: np.ndarray | N
     moments : ndarray of shape (p*p*V*U, p*p*V*U), optional
         The second moments themselves (instead of ``X_train``).
     p, sigma, stride : patch size, noise standard deviation, patch stride
+    progress : bool
+        Say the size of a long job (over 100 GFLOP) before it starts; a job over
+        :data:`lfsim.errors.MAX_GFLOP` is refused whatever this says.
 
     Returns
     -------
@@ -68,8 +72,17 @@ def ridge_reconstruct_lightfield(op, images: np.ndarray, X_train: np.ndarray | N
     groups: dict = {}
     for i, k in enumerate(keys):
         groups.setdefault(k, []).append(i)
+    m = S * p * p
+    gflop = len(groups) * (2.0 * m * n * n + 4.0 * m * m * n + 2.0 * m ** 3 / 3) / 1e9 \
+        + 2.0 * ny * nx * C * m * n / 1e9
+    check_cost(gflop, f"linear MMSE of {S} shot(s): one {m} x {m} system for each of {len(groups)} patch matrices",
+               "use fewer shots, a smaller patch or a smaller sensor, or method no-angle")
+    if progress and gflop >= 100:
+        print(f"  linear MMSE: {len(groups)} patch matrices of {m} x {n} ({S} shot(s)), about {gflop:.0f} GFLOP",
+              flush=True)
     est = np.empty((ny * nx, n, C), np.float32)
-    for k, idx in groups.items():
+    for k, idx in progress_bar(groups.items(), desc="linear MMSE", unit="patch matrix", leave=False,
+                               disable=gflop < 100):
         i0 = idx[0]
         A = op.patch_matrix(int(YY.flat[i0]), int(XX.flat[i0]), p)
         # the noise, and the default floor relative to the signal in measurement units (so the
@@ -110,7 +123,7 @@ def noise_sigma(capture, floor: float = 1e-3) -> float:
     return float(max(np.sqrt(var) / exp, floor * mean))
 
 
-def lmmse_reconstruct(capture, prior, stride: int = 1, sigma: float | None = None) -> np.ndarray:
+def lmmse_reconstruct(capture, prior, stride: int = 1, sigma: float | None = None, progress: bool = False) -> np.ndarray:
     """The linear-MMSE baseline of a capture: :func:`ridge_reconstruct_lightfield` with the
     second moments of ``prior`` (a :class:`~lfsim.atoms.dictionary.Dictionary`, see
     :meth:`~lfsim.atoms.dictionary.Dictionary.second_moments`) at its patch size and the
@@ -118,7 +131,7 @@ def lmmse_reconstruct(capture, prior, stride: int = 1, sigma: float | None = Non
     S, how = prior.second_moments()
     s = noise_sigma(capture) if sigma is None else float(sigma)
     return ridge_reconstruct_lightfield(capture.operator, capture.images, None, prior.p, sigma=s, stride=stride,
-                                        moments=S * capture_scale(capture, S) ** 2)
+                                        moments=S * capture_scale(capture, S) ** 2, progress=progress)
 
 
 def capture_scale(capture, moments) -> float:

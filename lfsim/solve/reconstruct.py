@@ -343,7 +343,8 @@ class Lmmse(Reconstructor):
     def reconstruct(self, capture):
         t0 = time.perf_counter()
         _check_views(self.dictionary, capture.operator)
-        return _finish(capture, self.name, self.stride, lmmse_reconstruct(capture, self.dictionary, stride=self.stride),
+        return _finish(capture, self.name, self.stride, lmmse_reconstruct(capture, self.dictionary, stride=self.stride,
+                                                                          progress=self.progress),
                        self.clip, t0)
 
 

@@ -52,7 +52,7 @@ from threadpoolctl import threadpool_limits
 from .. import _kernels
 from ..atoms.patches import LightFieldPatches, PatchGrid, SensorPatches, overlap_add
 from ..atoms.sheared import SCALE_UNIT, NoTexture, ShearedPrior, autocovariance, capture_prior, prior_lag, sheared_covariance
-from ..errors import LfsimError, check_memory, cpu_threads, small_pages
+from ..errors import LfsimError, check_cost, check_memory, cpu_threads, small_pages
 from ..optics.pixelwise import PixelwiseOperator
 from . import tasks
 from .baselines import hold_view_mean, no_angle, view_mean, view_mean_weights
@@ -219,9 +219,6 @@ CACHE_BYTES = 256 * 2 ** 20
 #: contributions below this fraction of a product's largest are dropped: they cannot change a
 #: float32 result, and subnormal floats make every product they enter tens of times slower
 _TINY = 1e-12
-#: the largest job (GFLOP of the evidence pass, estimated before anything is allocated) taken
-#: on: about 20 min at 100 GFLOP/s; the demo needs 0.1 TFLOP, 5 shots at 256 px about 6
-MAX_GFLOP = 1.0e5
 #: the residual levels a capture's own prior chooses from by its evidence (:func:`_choose_rho`),
 #: the disparity classes and the number of patch matrices that evidence is taken on
 RHO_GRID = (0.005, 0.01, 0.02, 0.04, 0.08, 0.16)
@@ -844,11 +841,8 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
     threads = cpu_threads()
     cache = nD * K * m * (m + 1) * 8 <= CACHE_BYTES
     est = nD * (2.0 * idx1.size * C * m * (m + nS) + _mats_flop(win, K)) / 1e9
-    if est > MAX_GFLOP:
-        raise LfsimError(f"sheared reconstruction: about {est / 1e3:.0f} TFLOP for the evidence alone ({S} shot(s) make "
-                         f"{m} x {m} matrices for each of {K} patch matrices and {nD} classes), more than the "
-                         f"{MAX_GFLOP / 1e3:.0f} TFLOP this method takes on; use fewer shots or a smaller sensor, "
-                         f"or method lmmse / no-angle")
+    check_cost(est, f"sheared reconstruction: the evidence alone ({S} shot(s) make {m} x {m} matrices for each of "
+                    f"{K} patch matrices and {nD} classes)", "use fewer shots or a smaller sensor, or method no-angle")
     check_memory(idx1.size * C * m * isz + N * C * (nD * (nS * 4 + 8) + m * 8) + nd_dec * N * nD * 8
                  + (nD * K * m * (m + 1) * 8 if cache else 0)
                  + threads * (max(CHUNK_BYTES, _key_bytes(m, n)) + ITEM_CHUNK * C * (3 * m + nS + n) * 8)

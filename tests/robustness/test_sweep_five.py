@@ -126,3 +126,19 @@ def test_a_reference_far_too_dim_for_the_scored_range_is_warned_about():
     assert lf_scores(ref, rec)["warnings"] == []
     dim = lf_scores(ref * 1e-30, rec * 1e-30)
     assert dim["psnr_y_mean_views"] > 500 and any("far below the scored range" in w for w in dim["warnings"])
+
+
+def test_the_linear_mmse_states_and_bounds_its_cost(base, monkeypatch, capsys):
+    """Many shots make the linear MMSE's systems large: its arithmetic is estimated before any
+    work, said when it is long, and refused past the bound every reconstruction shares."""
+    import lfsim.errors as E
+    from lfsim.atoms import Dictionary
+    from lfsim.io import Capture
+    from lfsim.solve.lmmse import lmmse_reconstruct
+
+    cap = Capture.load(str(base / "cap0"))
+    D = Dictionary.load(str(base / "dict.npz"))
+    D = Dictionary(D.atoms, D.patch_shape, D.meta, np.eye(D.n, dtype=np.float32))
+    monkeypatch.setattr(E, "MAX_GFLOP", 1e-4)
+    with pytest.raises(LfsimError, match="linear MMSE of 1 shot.*TFLOP, more than"):
+        lmmse_reconstruct(cap, D)
