@@ -84,9 +84,13 @@ def _gib(n: float) -> str:
     return f"{n / 2**30:.3g} GiB" if n >= 2**30 else f"{n / 2**20:.3g} MiB"
 
 
+#: the most threads ``$LFSIM_THREADS`` may ask for (each thread holds its own working memory)
+MAX_THREADS = 256
+
+
 def cpu_threads() -> int:
-    """Threads lfsim's parallel work uses: ``$LFSIM_THREADS`` when set, else the cores this
-    process may run on."""
+    """Threads lfsim's parallel work uses: ``$LFSIM_THREADS`` when set (1 to
+    :data:`MAX_THREADS`), else the cores this process may run on."""
     import os
 
     env = os.environ.get("LFSIM_THREADS")
@@ -95,8 +99,9 @@ def cpu_threads() -> int:
             n = int(env)
         except ValueError:
             n = 0
-        if n < 1:
-            raise LfsimError(f"LFSIM_THREADS must be a positive integer, got {env!r}")
+        if not 1 <= n <= MAX_THREADS:
+            raise LfsimError(f"LFSIM_THREADS must be an integer from 1 to {MAX_THREADS} (threads, each with its own "
+                             f"working memory), got {env!r}")
         return n
     try:
         return max(1, len(os.sched_getaffinity(0)))

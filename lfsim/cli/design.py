@@ -101,7 +101,8 @@ def register(sub) -> None:
     p.add_argument("--tile", type=Number(int, 1, 1024), help="mask tile period T (mask and dual layer; default: 11)")
     p.add_argument("--binary", action="store_true", help="binarise for a printable mask, reports mu before/after (default: continuous codes)")
     p.add_argument("--seed", type=SEED, default=0, help="seed of the initial codes (default: %(default)s)")
-    p.add_argument("--restarts", type=COUNT, default=3, help="random restarts, the best kept (default: %(default)s)")
+    p.add_argument("--restarts", type=Number(int, 1, 10000), default=3,
+                   help="random restarts, the best kept (default: %(default)s)")
     p.add_argument("--iterations", type=COUNT, default=150, help="maximum iterations per restart (default: %(default)s)")
     p.add_argument("--shots", type=SHOTS, default=1, help="optimise one code per shot (default: %(default)s)")
     p.add_argument("--kind", choices=["mask", "coded-aperture", "dual-layer"], default="mask",
@@ -111,7 +112,8 @@ def register(sub) -> None:
     p.add_argument("--positions", type=COUNT,
                    help="use a seeded subset of the distinct patch positions, for speed (default: all)")
     p.add_argument("--swaps", type=NONNEG, default=200, help="binarisation: maximum swap trials (default: %(default)s)")
-    p.add_argument("--time-limit", type=POSITIVE, help="seconds per restart (default: no limit)")
+    p.add_argument("--time-limit", type=POSITIVE, help="seconds for the whole search: the restart running then stops, no further one starts "
+                        "(default: no limit)")
     p.add_argument("--float32", action="store_true", help="single precision products, about 2x faster (default: double)")
     p.add_argument("--drop-zero", action="store_true",
                    help="leave zero-norm projected atoms out of mu (default: such atoms are an error)")

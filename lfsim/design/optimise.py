@@ -44,13 +44,18 @@ from .objective import CoherenceObjective
 from .projection import check_feasible_tau
 
 
+#: the most restarts a search takes (each one a full search, recorded in the result)
+MAX_RESTARTS = 10000
+
+
 @dataclass(frozen=True)
 class SearchSettings:
     """How :func:`optimise_codes` searches, validated at construction.
 
     ``restarts`` seeded random starts (``numpy.random.default_rng([seed, r])``, the best is
     kept); at most ``max_iter`` iterations per restart, stopped after three in a row whose
-    relative decrease of the objective is below ``rel_tol``, or after ``time_limit`` seconds;
+    relative decrease of the objective is below ``rel_tol``; ``time_limit`` seconds bound the
+    whole search (the restart running then stops there, and no further one starts);
     ``binary``: binarise the result (a printable mask) with up to ``swaps`` greedy swaps.
     ``zero_columns`` and ``dtype`` configure the default objective
     (:class:`~lfsim.design.objective.CoherenceObjective`).
@@ -71,6 +76,9 @@ class SearchSettings:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
                 raise LfsimError(f"{name} must be an integer >= {lo}, got {v!r}")
+        if self.restarts > MAX_RESTARTS:
+            raise LfsimError(f"restarts must be at most {MAX_RESTARTS} (each is a full search; the best is kept), "
+                             f"got {self.restarts}")
         if not (isinstance(self.rel_tol, (int, float)) and math.isfinite(self.rel_tol) and self.rel_tol >= 0):
             raise LfsimError(f"rel_tol must be a finite number >= 0, got {self.rel_tol!r}")
         if self.time_limit is not None and not (math.isfinite(float(self.time_limit)) and self.time_limit > 0):
@@ -308,13 +316,17 @@ def optimise_codes(model: CodeModel, D: np.ndarray, settings: SearchSettings | N
             else model.random_codes(rng)
         J0 = obj.value(x0)
         t0 = time.perf_counter()
-        x, J, hist = _spg(obj, x0, st.max_iter, st.rel_tol, log, st.time_limit, t0)
+        x, J, hist = _spg(obj, x0, st.max_iter, st.rel_tol, log, st.time_limit, t_all)
         runs.append({"restart": r, "value_initial": J0, "value": J, "iterations": len(hist) - 1,
                      "seconds": time.perf_counter() - t0})
         if log:
             log(f"restart {r}: {obj.name} {J0:.5f} -> {J:.5f} in {len(hist) - 1} iterations, {time.perf_counter() - t0:.1f} s")
         if best is None or J < best[1]:
             best = (x, J, hist, J0)
+        if st.time_limit is not None and time.perf_counter() - t_all > st.time_limit:
+            if log and r + 1 < st.restarts:
+                log(f"time limit of {st.time_limit:g} s reached after {r + 1} of {st.restarts} restarts")
+            break
     x, J, hist, J0 = best
     Jc = J
     note = ""

@@ -142,3 +142,28 @@ def test_the_linear_mmse_states_and_bounds_its_cost(base, monkeypatch, capsys):
     monkeypatch.setattr(E, "MAX_GFLOP", 1e-4)
     with pytest.raises(LfsimError, match="linear MMSE of 1 shot.*TFLOP, more than"):
         lmmse_reconstruct(cap, D)
+
+
+def test_the_mask_search_time_limit_bounds_every_restart_together():
+    import time
+
+    from lfsim.design import mask_model, optimise_codes
+    from lfsim.design.optimise import MAX_RESTARTS
+
+    D = np.random.default_rng(0).standard_normal((3 * 3 * 3 * 3, 40))
+    model = mask_model((3, 3, 3, 3), tile=3, tau=0.5)
+    t0 = time.perf_counter()
+    res = optimise_codes(model, D, restarts=MAX_RESTARTS, max_iter=5, time_limit=0.5)
+    assert time.perf_counter() - t0 < 10 and 1 <= len(res.restarts) < MAX_RESTARTS
+    with pytest.raises(LfsimError, match="restarts must be at most"):
+        optimise_codes(model, D, restarts=MAX_RESTARTS + 1)
+
+
+def test_lfsim_threads_is_bounded(monkeypatch):
+    from lfsim.errors import cpu_threads
+
+    monkeypatch.setenv("LFSIM_THREADS", "100000")
+    with pytest.raises(LfsimError, match="LFSIM_THREADS must be an integer from 1 to"):
+        cpu_threads()
+    monkeypatch.setenv("LFSIM_THREADS", "2")
+    assert cpu_threads() == 2
