@@ -6,7 +6,7 @@ import os
 
 from ..errors import LfsimError
 from ..output import write_json
-from . import COUNT, NOISE, NONNEG, Number, PATCH, POSITIVE, SCALE, SEED, VIEWS, add_force
+from . import COUNT, NOISE, NONNEG, Number, PATCH, SCALE, SEED, VIEWS, add_force
 from .core import add_import_args
 from ..sparse.coders import GREEDY, METHODS
 
@@ -35,7 +35,8 @@ def _solver_args(p):
     g.add_argument("--solver", default=DEFAULTS["solver"], choices=METHODS, help="sparse coder (default: %(default)s)")
     g.add_argument("--sparsity", type=COUNT, default=DEFAULTS["sparsity"],
                    help="atoms per patch, greedy solvers (default: %(default)s)")
-    g.add_argument("--lam", type=POSITIVE, help="L1 weight relative to each patch, lasso/fista (default: 0.02)")
+    g.add_argument("--lam", type=Number(float, 0, 1, lo_open=True),
+                   help="L1 weight relative to each patch, lasso/fista; at 1 every code is zero (default: 0.02)")
     g.add_argument("--tol", type=Number(float, 0, 1, hi_open=True), default=_CODING["tol"], help="relative residual at which a greedy solver stops a patch (omp, ormp, spams-omp; default: %(default)s)")
     g.add_argument("--merge", default=DEFAULTS["merge"], choices=["median", "mean"],
                    help="how overlapping patch estimates are merged (default: %(default)s)")

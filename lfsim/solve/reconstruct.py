@@ -247,8 +247,9 @@ def _check_settings(solver, sparsity, lam, tol, stride, merge):
     if solver in GREEDY and (int(sparsity) != sparsity or sparsity < 1):
         raise LfsimError(f"sparsity must be a positive integer, got {sparsity}")
     if solver in L1:
-        if lam is None or not (np.isfinite(lam) and lam >= 0):
-            raise LfsimError(f"solver {solver!r} needs a finite lam >= 0 (relative to each patch), got {lam}")
+        if lam is None or not (np.isfinite(lam) and 0 <= lam <= 1):
+            raise LfsimError(f"solver {solver!r} needs lam in [0, 1] (relative to each patch's norm: from 1 on "
+                             f"every code is zero), got {lam}")
     if not (np.isfinite(tol) and tol >= 0):
         raise LfsimError(f"tol must be finite and >= 0, got {tol}")
     if tol and solver not in RESIDUAL_STOP:
