@@ -25,22 +25,23 @@ import numpy as np
 from ..data import open_npz, read_json, regular_file
 from ..errors import LfsimError
 from ..lightfield import Geometry
-from ..optics.designs import CATALOGUE, design_from_dict
+from ..optics.designs import CATALOGUE, CameraDesign, design_from_dict
 from ..optics.pixelwise import PixelwiseOperator
 from ..output import write_folder
 from ..sensor import SensorModel
-from .exr import read_image, write_image
+from .exr import MAX_RADIANCE, read_image, write_image
 
 
 def _number(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x)
 
 
-def check_manifest(meta: dict, path: str) -> None:
+def check_manifest(meta: dict, path: str) -> CameraDesign | None:
     """``capture.json`` against the rules its writer follows (one line naming the entry at fault):
     ``shots`` and ``lf_shape`` present (every lfsim capture says them), ``tau`` a finite
     transmission, ``design`` settings that build a design (or a catalogue name), ``geometry`` an
-    object the light field geometry reads, ``saturated_fraction`` in [0, 1]."""
+    object the light field geometry reads, ``saturated_fraction`` in [0, 1].  Returns the design
+    (``None`` when the manifest names none), for :func:`check_design` to hold against the operator."""
     missing = [k for k in ("shots", "lf_shape") if k not in meta]
     if missing:
         raise LfsimError(f"{path}: no {' or '.join(repr(k) for k in missing)} entry (every capture lfsim writes "
@@ -57,9 +58,11 @@ def check_manifest(meta: dict, path: str) -> None:
         if sh is not None and not (_number(sh) and 0 <= sh <= 1):
             raise LfsimError(f"{path}: the design's shear must be a number in [0, 1] (s = d_l / d_a), got {sh!r}")
         try:
-            design_from_dict(design)
+            design = design_from_dict(design)
         except (LfsimError, TypeError, ValueError) as e:
             raise LfsimError(f"{path}: its design does not build: {str(e)[:200]}") from None
+    elif design is not None:
+        design = CATALOGUE[design]
     geometry = meta.get("geometry")
     if geometry is not None:
         if not isinstance(geometry, dict):
@@ -71,6 +74,52 @@ def check_manifest(meta: dict, path: str) -> None:
     sat = meta.get("saturated_fraction")
     if sat is not None and not (_number(sat) and 0 <= sat <= 1):
         raise LfsimError(f"{path}: 'saturated_fraction' must be a fraction in [0, 1], got {sat!r}")
+    return design
+
+
+#: the most weights :func:`check_design` rebuilds (2^25, 128 MiB of float32: a 5 x 5 x 1024 x 1024 operator, or
+#: 9 x 9 x 512 x 512 with one shot)
+MAX_DESIGN_CHECK = 2**25
+
+
+def check_design(design: CameraDesign | None, meta: dict, op: PixelwiseOperator, path: str) -> None:
+    """The manifest's design against the operator stored beside it: as many shots and, built for
+    the operator's light field shape, the same weights (within float32 rounding); a catalogue name
+    stands for its catalogue settings with the operator's number of shots.  Skipped for rig
+    captures (``source`` "rig": their operator is calibrated, or made from the rig's patterns, not
+    built from the design) and for operators of more than :data:`MAX_DESIGN_CHECK` weights (the
+    rebuild would double the memory loading them takes)."""
+    if design is None or meta.get("source") == "rig" or op.weights.size > MAX_DESIGN_CHECK:
+        return
+    w = op.weights
+    lie = LfsimError(f"{path}: its design ({design.label()}) does not produce the stored operator "
+                     f"({op.name}, {w.shape[0]} shot(s)); the manifest or the operator was replaced")
+    if isinstance(meta.get("design"), str) and design.shots != w.shape[0]:
+        try:
+            design = design.replace(shots=w.shape[0])
+        except LfsimError:
+            raise lie from None
+    if design.shots != w.shape[0]:
+        raise lie
+    try:
+        built = design.build(op.ishape).weights
+    except (LfsimError, ValueError, TypeError, OverflowError) as e:
+        raise LfsimError(f"{path}: its design ({design.label()}) does not build for the operator's "
+                         f"{'x'.join(map(str, op.ishape))} light field: {str(e)[:160]}") from None
+    if built.shape != w.shape or np.abs(built - w).max() > 1e-5 * max(float(w.max()), 1e-30):
+        raise lie
+
+
+def check_sensor_images(im: np.ndarray, where: str) -> None:
+    """The rule every capture's sensor images obey, in memory and on disk: finite and at most
+    :data:`~lfsim.io.exr.MAX_RADIANCE`, the light fields' bound (radiance units; a real rig's raw
+    counts, up to ~1e6, are far inside it)."""
+    bad = int((~np.isfinite(im)).sum())
+    if bad:
+        raise LfsimError(f"{where}: sensor images contain {bad} NaN/Inf values")
+    if im.size and float(np.abs(im).max()) > MAX_RADIANCE:
+        raise LfsimError(f"{where}: implausibly large sensor values (max {float(np.abs(im).max()):.3g}, more than "
+                         f"{MAX_RADIANCE:g}); scale the capture to a sane range")
 
 
 def check_operator_weights(path: str, w, per) -> np.ndarray:
@@ -130,8 +179,7 @@ class Capture:
             raise LfsimError(f"capture: images must be (S, H, W, C), got shape {im.shape}")
         if im.shape[:3] != self.operator.oshape:
             raise LfsimError(f"capture: images {im.shape[:3]} do not match the operator's output {self.operator.oshape}")
-        if not np.isfinite(im).all():
-            raise LfsimError(f"capture: sensor images contain {int((~np.isfinite(im)).sum())} NaN/Inf values")
+        check_sensor_images(im, "capture")
         self.images = im
 
     @property
@@ -175,7 +223,7 @@ class Capture:
                 raise LfsimError(f"{folder}: not a capture folder (missing {os.path.basename(p)})")
             regular_file(p)
         meta = read_json(jpath)
-        check_manifest(meta, jpath)
+        design = check_manifest(meta, jpath)
         try:
             z = open_npz(opath, "operator", limit=_operator_limit(meta),
                          limit_from=f"as capture.json's shots {meta.get('shots')!r} and lf_shape "
@@ -212,7 +260,9 @@ class Capture:
                                  or (len(said) == 5 and said[4] != im.shape[-1]) or len(said) not in (4, 5)):
             raise LfsimError(f"{jpath}: 'lf_shape' {str(said)[:80]} does not match the operator's light field "
                              f"{list(op.ishape) + [im.shape[-1]]}")
-        if im.size and np.isfinite(im).all() and im.min() < -0.1 * max(float(np.abs(im).max()), 1e-30):
+        check_sensor_images(im, folder)
+        if im.size and im.min() < -0.1 * max(float(np.abs(im).max()), 1e-30):
             raise LfsimError(f"{folder}: sensor images go negative (min {float(im.min()):.4g}, max {float(im.max()):.4g}); "
                              "radiance is >= 0 up to noise")
+        check_design(design, meta, op, jpath)
         return cls(im, op, meta)

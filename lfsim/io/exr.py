@@ -41,22 +41,81 @@ def _write_channels(path: str, channels: dict, meta: dict, force: bool = False, 
     write_file(path, write, force=force, inputs=inputs, kind="exr")
 
 
+#: the name JSON gives each kind of value the ``lfsim`` attribute may decode to
+_JSON_KINDS = {list: "list", str: "string", int: "number", float: "number", bool: "boolean", type(None): "null"}
+
+
+def _library_said(call):
+    """``call()`` with the process's stdout and stderr caught, both the file descriptors (1 and 2)
+    and Python's ``sys.stdout`` and ``sys.stderr``: the OpenEXR library prints its own warnings
+    and errors, from C to the former and from C++ to the latter.  Returns what ``call`` returned,
+    what it raised (each ``None`` when there is none) and what was printed."""
+    import contextlib
+    import ctypes
+    import io
+    import sys
+    import tempfile
+
+    for stream in (sys.stdout, sys.stderr):
+        if stream is not None:
+            stream.flush()
+    saved = {}
+    for fd in (1, 2):
+        try:
+            saved[fd] = os.dup(fd)
+        except OSError:   # a closed descriptor: nothing to keep clean there
+            pass
+    result, raised, printed = None, None, io.StringIO()
+    with tempfile.TemporaryFile() as said:
+        for fd in saved:
+            os.dup2(said.fileno(), fd)
+        try:
+            with contextlib.redirect_stdout(printed), contextlib.redirect_stderr(printed):
+                result = call()
+        except Exception as e:
+            raised = e
+        finally:
+            try:
+                ctypes.CDLL(None).fflush(None)
+            except (OSError, AttributeError):
+                pass
+            for fd, old in saved.items():
+                os.dup2(old, fd)
+                os.close(old)
+        said.seek(0)
+        text = said.read().decode("utf-8", "replace") + printed.getvalue()
+    return result, raised, text
+
+
 def _read_channels(path: str) -> tuple[dict, dict]:
+    """The channels and the decoded ``lfsim`` metadata (a JSON object, ``{}`` when absent) of an
+    EXR file.  The library prints why it could not read a file (on stdout and stderr): that is
+    caught (:func:`_library_said`) and becomes the one error's reason."""
     import OpenEXR
 
     regular_file(path)
-    try:
+
+    def read():
         f = OpenEXR.File(path, separate_channels=True)
-        header = f.header()
-        chans = {k: np.asarray(v.pixels) for k, v in f.channels().items()}
-    except Exception as e:
-        raise LfsimError(f"{path}: not a readable OpenEXR file ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
+        return f.header(), {k: np.asarray(v.pixels) for k, v in f.channels().items()}
+
+    got, e, said = _library_said(read)
+    if e is not None:
+        lines = [line.strip().removeprefix(f"{path}: ") for line in said.splitlines() if line.strip()]
+        lines = [line for line in lines if not line.startswith("Warning:")] or lines
+        why = (f"truncated or damaged: {lines[0][:200]}" if lines
+               else str(e).splitlines()[0] if str(e) else type(e).__name__)
+        raise LfsimError(f"{path}: not a readable OpenEXR file ({why})")
+    header, chans = got
     meta = {}
     if ATTR in header:
         try:
             meta = json.loads(header[ATTR])
         except (TypeError, ValueError, RecursionError):
             raise LfsimError(f"{path}: corrupt '{ATTR}' metadata attribute") from None
+        if not isinstance(meta, dict):
+            raise LfsimError(f"{path}: corrupt '{ATTR}' metadata attribute (a JSON "
+                             f"{_JSON_KINDS.get(type(meta), type(meta).__name__)}, not an object)")
     return chans, meta
 
 

@@ -41,7 +41,7 @@ def test_an_npz_bomb_is_refused_before_it_is_inflated(ws, capsys, pinned_memory)
     assert (ws / "bomb_mask.npz").stat().st_size < 2**20  # small on disk, 128 MiB inflated
     said = "member 'tile.npy', which inflates to 128 MiB"
     assert_refused(ws, capsys, ["capture", "lf.exr", "--design", "custom", "--mask", "bomb_mask.npz", "-o", "o"],
-                   f"bomb_mask.npz: reading {said}")
+                   "bomb_mask.npz: member 'tile.npy' inflates to 128 MiB")  # beyond a mask file's own bound
     assert_refused(ws, capsys, ["info", "bomb_mask.npz"], said)
     assert_refused(ws, capsys, ["reconstruct", "cap0", "bomb_dict.npz", "-o", "r.exr"],
                    "bomb_dict.npz: reading member 'atoms.npy', which inflates to 128 MiB")

@@ -157,7 +157,7 @@ def test_sheared_many_shots_is_refused_up_front_with_its_cost():
     lf = LightField(np.random.default_rng(0).random((5, 5, 24, 24, 1)).astype(np.float32))
     cap = simulate_capture(lf, get_design("random", shear=0.5, shots=64), SensorModel(read_noise=0.002), 0)
     t = time.perf_counter()
-    with pytest.raises(LfsimError, match=r"TFLOP .*64 shot\(s\) make 3136 x 3136"):
+    with pytest.raises(LfsimError, match=r"64 shot\(s\) make 3136 x 3136 .*TFLOP, more than"):
         reconstruct(cap, None, method="sheared-capture", stride=2)
     assert time.perf_counter() - t < 30
 

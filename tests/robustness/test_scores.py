@@ -38,12 +38,13 @@ def test_an_overshooting_reconstruction_is_reported(rng):
     assert s["reconstruction_outside_range"] > 0.1 and any("reconstruction lies outside" in w for w in s["warnings"])
 
 
-@pytest.mark.parametrize("k", [1e4, 1e12, 1e-30, 1e30])
+@pytest.mark.parametrize("k", [1e4, 1e12, 1e-30])
 def test_every_estimator_is_scale_equivariant(rng, k):
     """Real rigs deliver raw counts: the same capture with its images times k reconstructs to
     k times the whole light field, and the same images under an operator times 1/k also to k
     times it, for every reconstruction method (a noiseless capture, so no absolute noise level
-    breaks the symmetry)."""
+    breaks the symmetry).  Beyond the radiance bound the capture is refused instead
+    (:func:`test_a_capture_beyond_the_radiance_bound_is_refused`)."""
     from lfsim.atoms import Dictionary, analytic_dictionary
     from lfsim.atoms.sheared import train_sheared_prior
     from lfsim.capture import simulate_capture
@@ -76,6 +77,20 @@ def test_every_estimator_is_scale_equivariant(rng, k):
             b, _ = reconstruct(other, D, method=method, stride=3, **kw)
             err = float(np.abs(b.data.astype(np.float64) / k - a.data).max()) / peak
             assert err < 1e-3, (method, k, err)
+
+
+def test_a_capture_beyond_the_radiance_bound_is_refused(rng):
+    from lfsim.capture import simulate_capture
+    from lfsim.errors import LfsimError
+    from lfsim.io import Capture
+    from lfsim.io.exr import MAX_RADIANCE
+    from lfsim.lightfield import LightField
+    from lfsim.optics import get_design
+    from lfsim.sensor import SensorModel
+
+    cap = simulate_capture(LightField(_lf(rng)), get_design("random"), SensorModel(), 0)
+    with pytest.raises(LfsimError, match="implausibly large sensor values"):
+        Capture(cap.images * np.float32(10 * MAX_RADIANCE), cap.operator, cap.meta)
 
 
 def test_capture_without_clipping_does_not_report_saturation(tmp_path, capsys, rng):

@@ -2,6 +2,8 @@
 sampler, photon counts that record nothing, settings that named an internal value, prior files
 whose message named the wrong cause."""
 
+import os
+
 import numpy as np
 import pytest
 
@@ -146,6 +148,7 @@ def test_a_shot_image_of_other_channels_is_named(tmp_path, rng):
 
     c = _saved_capture(tmp_path, rng)
     img, meta = read_image(str(c / "shot_00.exr"))
-    write_image(str(c / "shot_00.exr"), img[..., :1], meta, force=True)
+    write_image(str(tmp_path / "one.exr"), img[..., :1], meta)  # a capture folder's files are not replaced one by one
+    os.replace(tmp_path / "one.exr", c / "shot_00.exr")
     with pytest.raises(LfsimError, match="shot images have 1 channel"):
         Capture.load(str(c))
