@@ -81,6 +81,13 @@ def _overlap_matrix(c0: np.ndarray, width: float, size: int, wrap: bool, offset:
     return A
 
 
+#: the most mask pixels one sensor pixel's footprint may span, and one view step may shift it by
+#: (a finer mask is averaged over so many pixels that it is an open one; the model's matrices
+#: grow with both)
+MAX_FOOTPRINT = 64
+MAX_VIEW_SHIFT = 4096
+
+
 @dataclass(frozen=True)
 class CameraDesign:
     """Base of every design: shots and seed, serialisation, tau."""
@@ -90,8 +97,11 @@ class CameraDesign:
     seed: int = 0
 
     def __post_init__(self):
-        if int(self.shots) != self.shots or self.shots < 1:
-            raise LfsimError(f"{self.kind}: shots must be a positive integer, got {self.shots}")
+        if isinstance(self.shots, bool) or not isinstance(self.shots, (int, np.integer)) or self.shots < 1:
+            raise LfsimError(f"{self.kind}: shots must be a positive integer, got {self.shots!r}")
+        if (isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer))
+                or not 0 <= self.seed < 2 ** 63):
+            raise LfsimError(f"{self.kind}: seed must be an integer in [0, 2^63), got {self.seed!r}")
 
     def build(self, shape) -> PixelwiseOperator:
         shape = _check_shape(shape)
@@ -201,6 +211,10 @@ class MaskAtOffset(CameraDesign):
             object.__setattr__(self, "mask_pitch", 1.0)
         if self.aperture_cell is not None and not self.aperture_cell > 0:
             raise LfsimError(f"{self.kind}: aperture_cell must be > 0, got {self.aperture_cell}")
+        if not (self.px_step <= MAX_FOOTPRINT and abs(self.view_shift) <= MAX_VIEW_SHIFT):
+            raise LfsimError(f"{self.kind}: a pixel's footprint spans {self.px_step:.3g} mask pixels and a view step "
+                             f"shifts it by {self.view_shift:.3g} (mask_pitch {self.mask_pitch}, aperture_cell "
+                             f"{self.aperture_cell}); at most {MAX_FOOTPRINT} and {MAX_VIEW_SHIFT} are modelled")
 
     def label(self) -> str:
         base = self.pattern if self.kind == "mask" else self.kind

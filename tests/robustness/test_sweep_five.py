@@ -167,3 +167,12 @@ def test_lfsim_threads_is_bounded(monkeypatch):
         cpu_threads()
     monkeypatch.setenv("LFSIM_THREADS", "2")
     assert cpu_threads() == 2
+
+
+@pytest.mark.parametrize("kw, match", [({"mask_pitch": 1e-6}, "footprint spans"), ({"shots": 1.0}, "shots must be"),
+                                       ({"seed": -1}, "seed must be"), ({"seed": True}, "seed must be")])
+def test_a_mask_design_the_model_cannot_build_is_refused_at_construction(kw, match):
+    from lfsim.optics.designs import MaskAtOffset
+
+    with pytest.raises(LfsimError, match=match):
+        MaskAtOffset(**kw)
