@@ -141,6 +141,20 @@ def _check_settings(lfs, patch, atoms, coreset, n_random, sparsity, epochs) -> i
     return positions
 
 
+def check_texture(lfs, names) -> None:
+    """Refuse training light fields none of which varies (beyond float32 rounding of its level):
+    there is nothing to learn from them, and every epoch would run first."""
+    def textured(a) -> bool:
+        a = np.asarray(getattr(a, "data", a), np.float32)
+        level = float(np.max(np.abs(a), initial=0.0))
+        return level > 0 and float(np.max(a) - np.min(a)) > 1e-6 * level
+
+    flat = [n for lf, n in zip(lfs, names) if not textured(lf)]
+    if flat and len(flat) == len(lfs):
+        raise LfsimError(f"training: {'the light field' if len(lfs) == 1 else 'every light field'} ({flat[0]}"
+                         f"{' ...' if len(flat) > 1 else ''}) is constant: there is nothing to learn atoms from")
+
+
 def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000, coreset_size: int = 50_000,
                      random_count: int | None = None, sparsity: int = 8, epochs: int = 10, seed: int = 0,
                      verbose: int = 0, scale: float | None = None, init: str = "dct",
@@ -165,6 +179,7 @@ def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000
     for lf in lfs:
         if lf.shape[:2] != (V, U):
             raise LfsimError(f"training: light fields have different view grids {lf.shape[:2]} and {(V, U)}")
+    check_texture(lfs, names)
     nr = random_count if random_count is not None else 20 * coreset_size
     positions = _check_settings(lfs, patch, atoms, coreset_size, nr, sparsity, epochs)
     t0 = time.perf_counter()

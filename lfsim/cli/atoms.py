@@ -12,7 +12,7 @@ from .core import add_import_args, load_from_args
 
 def cmd_learn(a) -> int:
     from ..atoms.learn import representation_error
-    from ..atoms.training import learn_dictionary, training_patches
+    from ..atoms.training import check_texture, learn_dictionary, training_patches
 
     import numpy as np
 
@@ -28,6 +28,7 @@ def cmd_learn(a) -> int:
     print(f"learning {a.atoms} atoms of {a.patch}x{a.patch}x{a.views}x{a.views} from {len(a.lightfields)} light field(s)",
           flush=True)
     lfs = [load_from_args(a, s, views=a.views) for s in a.lightfields]
+    check_texture(lfs, a.lightfields)
     held = load_from_args(a, a.holdout, views=a.views) if a.holdout else None  # read (or refused) before training
     if a.scales:
         lfs = [lf.resample(s) if s != 1 else lf for lf in lfs for s in a.scales]

@@ -176,3 +176,17 @@ def test_a_mask_design_the_model_cannot_build_is_refused_at_construction(kw, mat
 
     with pytest.raises(LfsimError, match=match):
         MaskAtOffset(**kw)
+
+
+def test_learning_from_constant_light_fields_is_refused_before_the_epochs(tmp_path, capsys):
+    from lfsim.io import write_lightfield
+    from lfsim.lightfield import LightField
+
+    from .conftest import assert_refused
+
+    ws = tmp_path / "ws"
+    ws.mkdir()
+    write_lightfield(str(ws / "flat.exr"), LightField(np.full((3, 3, 12, 12, 1), 0.4, np.float32)))
+    assert_refused(ws, capsys, ["learn", str(ws / "flat.exr"), "--patch", "3", "--views", "3", "--atoms", "8",
+                                "--coreset", "50", "--epochs", "1", "--sparsity", "2", "-o", str(ws / "d.npz")],
+                   "flat.exr) is constant: there is nothing to learn atoms from")
