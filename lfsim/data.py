@@ -21,6 +21,7 @@ _REPO = Path(__file__).resolve().parent.parent
 #: file layouts (8-bit sRGB PNG views); ``lfsim import`` reads each of them as it is.
 DATASETS = {
     "hci-antinous": {
+        "views": (9, 9),
         "what": "HCI 4D Light Field Benchmark, scene 'antinous' (rendered, 9x9 views of 512x512, "
                 "input_CamXXX.png + gt_disp_lowres.pfm)",
         "source": "https://lightfield-analysis.uni-konstanz.de/ (Honauer et al., ACCV 2016)",
@@ -28,6 +29,7 @@ DATASETS = {
         "used_by": "held-out test light field of the demo's atoms, tests and studies (never trained on)",
     },
     "lytro1-img0001": {
+        "views": (10, 10),
         "what": "first-generation Lytro capture (flowers), 10x10 views of 256x256, IMG_0001_NNN_RR_CC.png "
                 "(decoded with the MATLAB Light Field Toolbox)",
         "source": "Jaramillo Hernandez & Hernandez Baena, Lytro light field sample (CC BY 4.0)",
@@ -35,6 +37,7 @@ DATASETS = {
         "used_by": "training (demo dictionary, studies)",
     },
     "illum-IMG_0288_eslf": {
+        "views": (8, 8),
         "what": "Lytro Illum capture, views extracted from the ESLF, 8x8 views of 541x376, lf_V_U.png",
         "source": "Kalantari et al., SIGGRAPH Asia 2016 data / Stanford Lytro Light Field Archive "
                   "(http://lightfields.stanford.edu/)",
@@ -42,6 +45,7 @@ DATASETS = {
         "used_by": "training (demo dictionary, studies)",
     },
     "illum-bikes_4_eslf": {
+        "views": (8, 8),
         "what": "Lytro Illum capture 'bikes 4', 8x8 views of 541x376, lf_V_U.png",
         "source": "Stanford Lytro Light Field Archive (http://lightfields.stanford.edu/)",
         "licence": "research use",
@@ -102,17 +106,18 @@ def shared_lightfield(name: str) -> Path:
 
 def available(names=None) -> dict[str, bool]:
     """Which of ``names`` (default: every known dataset) are present: a folder of that name
-    holding at least :data:`MIN_VIEWS` PNG views (an empty folder, or a link to some other
-    folder, is not a light field)."""
+    holding at least as many PNG views as the dataset has (its ``views``; an empty folder, a
+    few stray images or a link to some other folder is not that light field)."""
     d = shared_lightfields_dir()
-    return {n: bool(d is not None and _holds_views(d / n)) for n in (names or DATASETS)}
+    return {n: bool(d is not None and _holds_views(d / n, _view_count(n))) for n in (names or DATASETS)}
 
 
-#: the fewest PNG views a dataset folder must hold to count as present (a 2x2 grid)
-MIN_VIEWS = 4
+def _view_count(name: str) -> int:
+    V, U = DATASETS.get(name, {}).get("views", (2, 2))
+    return V * U
 
 
-def _holds_views(folder: Path) -> bool:
+def _holds_views(folder: Path, need: int) -> bool:
     try:
         if not folder.is_dir():
             return False
@@ -120,7 +125,7 @@ def _holds_views(folder: Path) -> bool:
         for e in os.scandir(folder):
             if e.name.lower().endswith(".png") and e.is_file():
                 count += 1
-                if count >= MIN_VIEWS:
+                if count >= need:
                     return True
     except OSError:
         return False

@@ -190,3 +190,20 @@ def test_learning_from_constant_light_fields_is_refused_before_the_epochs(tmp_pa
     assert_refused(ws, capsys, ["learn", str(ws / "flat.exr"), "--patch", "3", "--views", "3", "--atoms", "8",
                                 "--coreset", "50", "--epochs", "1", "--sparsity", "2", "-o", str(ws / "d.npz")],
                    "flat.exr) is constant: there is nothing to learn atoms from")
+
+
+def test_a_dataset_folder_of_a_few_stray_images_is_not_present(tmp_path, monkeypatch):
+    from PIL import Image
+
+    from lfsim.data import DATASETS, available
+
+    for name in DATASETS:
+        (tmp_path / name).mkdir()
+        for k in range(4):
+            Image.fromarray(np.zeros((4, 4), np.uint8)).save(tmp_path / name / f"junk_{k}.png")
+    monkeypatch.setenv("LFSIM_SHARED_LIGHTFIELDS", str(tmp_path))
+    assert not any(available().values())
+    V, U = DATASETS["lytro1-img0001"]["views"]
+    for k in range(V * U):
+        Image.fromarray(np.zeros((4, 4), np.uint8)).save(tmp_path / "lytro1-img0001" / f"v_{k}.png")
+    assert available(["lytro1-img0001"]) == {"lytro1-img0001": True}
