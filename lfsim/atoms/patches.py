@@ -213,17 +213,17 @@ class SensorPatches:
 # ---------------------------------------------------------------------------------------
 # merges: overlapping 4D estimates -> one light field (single channel)
 # ---------------------------------------------------------------------------------------
-RowDecoder = Callable[[int], np.ndarray]
-"""``decode(i)`` returns the estimates of grid row ``i``: array (nx, p*p*V*U)."""
+RowEstimates = Callable[[int], np.ndarray]
+"""``row(i)`` returns the patch estimates of grid row ``i``: array (nx, p*p*V*U)."""
 
 
-def merge_mean(decode: RowDecoder, grid: PatchGrid, V: int, U: int) -> np.ndarray:
+def merge_mean(row: RowEstimates, grid: PatchGrid, V: int, U: int) -> np.ndarray:
     """Average of all estimates of each ray: ``E^T(patches) / E^T(1)``; returns (V, U, H, W)."""
     p = grid.p
     ys, xs = grid.ys, grid.xs
     acc = np.zeros((V, U, grid.H, grid.W), np.float32)
     for i, y in enumerate(ys):
-        P = np.asarray(decode(i), np.float32).reshape(len(xs), p, p, V, U)
+        P = np.asarray(row(i), np.float32).reshape(len(xs), p, p, V, U)
         for dy in range(p):
             for dx in range(p):
                 acc[:, :, y + dy, xs + dx] += P[:, dy, dx].transpose(1, 2, 0)
@@ -239,10 +239,10 @@ def _covering(pos: np.ndarray, p: int, size: int) -> tuple[np.ndarray, np.ndarra
     return lo.astype(np.int64), hi.astype(np.int64)
 
 
-def merge_median(decode: RowDecoder, grid: PatchGrid, V: int, U: int, band: int = 8) -> np.ndarray:
+def merge_median(row: RowEstimates, grid: PatchGrid, V: int, U: int, band: int = 8) -> np.ndarray:
     """Per-ray median of the overlapping estimates (the paper's merge); returns (V, U, H, W).
 
-    Works in bands of ``band`` output rows: each grid row is decoded once, in pixel order,
+    Works in bands of ``band`` output rows: each grid row's estimates are computed once, in pixel order,
     into a ring of the rows that overlap the current band, so memory is about
     ``(band + p - 1) * p * W * (p / stride) * V * U`` floats, independent of the image
     height.  Each pixel's estimates are sorted by a branch-free sorting network applied to
@@ -266,10 +266,10 @@ def merge_median(decode: RowDecoder, grid: PatchGrid, V: int, U: int, band: int 
     maxc = (int((i_hi - i_lo).max()) + 1) * cx
     len_net = 1 << max(0, (maxc - 1).bit_length())
     net = _kernels.sorting_network(len_net)
-    done = -1  # last grid row decoded into the ring
+    done = -1  # last grid row taken into the ring
     for (r0, r1), (a, b) in zip(bands, need):
         for i in range(max(a, done + 1), b + 1):
-            P = np.ascontiguousarray(decode(i), np.float32).reshape(nx, p, p, VU)
+            P = np.ascontiguousarray(row(i), np.float32).reshape(nx, p, p, VU)
             _kernels.scatter_row(P, xs, j_lo, ring[i % nring])
         done = max(done, b)
         h = r1 - r0

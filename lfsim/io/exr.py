@@ -8,6 +8,9 @@ written atomically (a temporary file renamed into place).
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import io
 import json
 import os
 import shutil
@@ -50,9 +53,6 @@ def _library_said(call):
     and Python's ``sys.stdout`` and ``sys.stderr``: the OpenEXR library prints its own warnings
     and errors, from C to the former and from C++ to the latter.  Returns what ``call`` returned,
     what it raised (each ``None`` when there is none) and what was printed."""
-    import contextlib
-    import ctypes
-    import io
     import sys
     import tempfile
 

@@ -93,10 +93,10 @@ def ridge_reconstruct_lightfield(op, images: np.ndarray, X_train: np.ndarray | N
             est[idx, :, c] = (Y[idx, :, c].astype(np.float64) @ Hk).astype(np.float32)
     out = np.empty((V, U, H, W, C), np.float32)
     for c in range(C):
-        def decode(i, c=c):
+        def row(i, c=c):
             return est[i * nx:(i + 1) * nx, :, c]
 
-        out[..., c] = merge_mean(decode, grid, V, U)
+        out[..., c] = merge_mean(row, grid, V, U)
     return out
 
 

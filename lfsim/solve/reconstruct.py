@@ -584,7 +584,7 @@ def _reconstruct_atoms(cfg: Atoms, capture):
         for name, k in (("solved", 0), ("flat", 1), ("dark", 2)):
             counts[name] += int((kind == k).sum())
 
-        def decode(i, codes=codes, flat=flat):
+        def row_patches(i, codes=codes, flat=flat):
             sl = slice(i * nx, (i + 1) * nx)
             P = np.empty((nx, DT.shape[1]), np.float32)
             _kernels.csr_rows_dot(codes.indptr, codes.indices, codes.data, DT, i * nx, P)
@@ -595,9 +595,9 @@ def _reconstruct_atoms(cfg: Atoms, capture):
             return P
 
         if merge == "median":
-            est = merge_median(decode, grid, V, U)
+            est = merge_median(row_patches, grid, V, U)
         else:
-            est = merge_mean(decode, grid, V, U)
+            est = merge_mean(row_patches, grid, V, U)
         data[..., ch] = est
     bad = ~np.isfinite(data)
     if bad.any():  # cannot happen with finite inputs; never let NaN reach an output

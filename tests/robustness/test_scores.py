@@ -114,8 +114,8 @@ def test_an_empty_or_foreign_dataset_folder_is_not_present(tmp_path, monkeypatch
     (tmp_path / "lytro1-img0001").symlink_to("/usr/bin")       # a link to a system folder
     good = tmp_path / "illum-bikes_4_eslf"
     good.mkdir()
-    for k in range(4):
-        Image.fromarray(np.zeros((4, 4, 3), np.uint8)).save(good / f"lf_1_{k + 1}.png")
+    for k in range(64):   # the 8x8 views the dataset has
+        Image.fromarray(np.zeros((4, 4, 3), np.uint8)).save(good / f"lf_{k // 8 + 1}_{k % 8 + 1}.png")
     monkeypatch.setenv("LFSIM_SHARED_LIGHTFIELDS", str(tmp_path))
     have = available(["hci-antinous", "lytro1-img0001", "illum-bikes_4_eslf"])
     assert have == {"hci-antinous": False, "lytro1-img0001": False, "illum-bikes_4_eslf": True}

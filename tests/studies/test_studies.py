@@ -191,10 +191,10 @@ def test_without_real_data_the_findings_say_so_and_cells_are_cached_apart(tmp_pa
 
     from PIL import Image
 
-    data = tmp_path / "data"   # every real light field present (four tiny views each suffice here)
+    data = tmp_path / "data"   # every real light field present (as many tiny views as each has)
     for n in DATASETS:
         (data / n).mkdir(parents=True)
-        for k in range(4):
+        for k in range(int(np.prod(DATASETS[n]["views"]))):
             Image.fromarray(np.zeros((2, 2, 3), np.uint8)).save(data / n / f"v{k}.png")
     monkeypatch.setenv("LFSIM_SHARED_LIGHTFIELDS", str(data))
     run_study("tiny-real", tmp_path / "out", log=logged.append)
