@@ -36,6 +36,12 @@ def check_array(a, what: str, ndim: int | tuple[int, ...] | None = None, *, fini
         if arr.ndim not in nd:
             raise LfsimError(f"{what}: expected {' or '.join(map(str, nd))} dimensions, got shape {arr.shape}")
     if dtype is not None:
+        if (arr.size and np.issubdtype(np.dtype(dtype), np.floating) and arr.dtype.kind in "fiu"
+                and arr.dtype.itemsize > np.dtype(dtype).itemsize):   # the cast must not overflow
+            big = np.abs(arr[np.isfinite(arr)]) if arr.dtype.kind == "f" else np.abs(arr)
+            top = float(big.max()) if big.size else 0.0
+            if top > float(np.finfo(dtype).max):
+                raise LfsimError(f"{what}: values reach {top:.3g}, beyond the range of {np.dtype(dtype).name}")
         arr = arr.astype(dtype, copy=False)
     if finite and arr.size and not np.isfinite(arr).all():
         nan = int(np.isnan(arr).sum())

@@ -128,6 +128,9 @@ class ShearedPrior:
         self.scales = check_array(np.asarray(self.scales, np.float64).ravel(), "sheared prior scales", nonneg=True)
         if self.disparities.size < 1 or self.scales.size < 1 or not (self.scales > 0).all():
             raise LfsimError("sheared prior: needs at least one disparity and positive scales")
+        if self.scales.max() > MAX_CONTRAST_SCALE or self.scales.min() < 1.0 / MAX_CONTRAST_SCALE:
+            raise LfsimError(f"sheared prior: contrast scales must lie in [{1 / MAX_CONTRAST_SCALE:g}, {MAX_CONTRAST_SCALE:g}] of the "
+                             f"no-angle image's power, got {self.scales.min():.3g} to {self.scales.max():.3g}")
         if int(self.patch) != self.patch or self.patch < 2:
             raise LfsimError(f"sheared prior: patch must be an integer >= 2, got {self.patch}")
         self.patch = int(self.patch)
@@ -186,6 +189,8 @@ class ShearedPrior:
                    float(header["rho"]), lp, meta)
 
 
+#: the widest range of contrast scales (relative to the no-angle image's power) a prior may hold
+MAX_CONTRAST_SCALE = 1e12
 #: the widest local-mean removal (px) a texture statistic takes; wider is the same as ``inf``
 #: for any image lfsim reads, and its square would overflow
 MAX_HIGHPASS = 1e6

@@ -128,9 +128,12 @@ def check_operator_weights(path: str, w, per) -> np.ndarray:
     if w.ndim != 5 or not np.issubdtype(w.dtype, np.floating):
         raise LfsimError(f"{path}: operator weights must be a real floating-point (S, V, U, H, W) array (lfsim "
                          f"writes float32), got {w.dtype} {w.shape}")
-    w = w.astype(np.float32, copy=False)
     if not np.isfinite(w).all():
         raise LfsimError(f"{path}: operator weights contain NaN/Inf")
+    if w.size and float(np.abs(w).max()) > float(np.finfo(np.float32).max):
+        raise LfsimError(f"{path}: operator weights reach {float(np.abs(w).max()):.3g}, beyond float32 (lfsim's "
+                         "operators are float32 and transmit at most all the light)")
+    w = w.astype(np.float32, copy=False)
     if w.size and w.min() < 0:
         raise LfsimError(f"{path}: operator weights are negative (min {float(w.min()):.4g}); a mask only attenuates")
     shot_light = w.sum(axis=(1, 2, 3, 4))
@@ -229,6 +232,9 @@ class Capture:
                          limit_from=f"as capture.json's shots {meta.get('shots')!r} and lf_shape "
                                     f"{meta.get('lf_shape')!r} say; if those are wrong, capture.json is at fault")
             w, per, name = z["weights"], z["period"], str(z["name"])
+            if len(name) > 200 or not name.isprintable():
+                raise LfsimError(f"{opath}: the operator's name {name[:40]!r} is not a printable name of at most 200 "
+                                 "characters")
         except LfsimError:
             raise
         except Exception as e:
@@ -251,7 +257,18 @@ class Capture:
         shots = meta.get("shots", w.shape[0])
         if not (isinstance(shots, int) and not isinstance(shots, bool) and shots == w.shape[0]):
             raise LfsimError(f"{jpath}: 'shots' is {shots!r}, the operator has {w.shape[0]} shot(s)")
-        im = np.stack([read_image(os.path.join(folder, f"shot_{s:02d}.exr"))[0] for s in range(shots)])
+        shot_images = []
+        for s in range(shots):
+            path = os.path.join(folder, f"shot_{s:02d}.exr")
+            img = read_image(path)[0]
+            if img.ndim != 3 or img.shape[:2] != tuple(op.oshape[1:]) or (
+                    shot_images and img.shape != shot_images[0].shape):
+                want = f"{op.oshape[2]}x{op.oshape[1]} px" + (
+                    f" with {shot_images[0].shape[-1]} channel(s), as shot_00.exr" if shot_images else "")
+                raise LfsimError(f"{path}: a shot image of shape {img.shape}, where the operator's sensor is {want} "
+                                 "(a shot image replaced?)")
+            shot_images.append(img)
+        im = np.stack(shot_images)
         said = meta.get("lf_shape")
         if isinstance(said, list) and len(said) == 5 and said[:4] == list(op.ishape) and said[4] != im.shape[-1]:
             raise LfsimError(f"{folder}: the shot images have {im.shape[-1]} channel(s), capture.json's lf_shape "

@@ -207,3 +207,35 @@ def test_a_dataset_folder_of_a_few_stray_images_is_not_present(tmp_path, monkeyp
     for k in range(V * U):
         Image.fromarray(np.zeros((4, 4), np.uint8)).save(tmp_path / "lytro1-img0001" / f"v_{k}.png")
     assert available(["lytro1-img0001"]) == {"lytro1-img0001": True}
+
+
+def test_a_value_beyond_float32_is_named_not_cast_to_inf():
+    from lfsim.atoms.sheared import ShearedPrior
+    from lfsim.errors import check_array
+
+    with pytest.raises(LfsimError, match="values reach 1e\\+300, beyond the range of float32"):
+        check_array(np.array([1.0, 1e300]), "scales")
+    R = np.zeros((9, 9))
+    R[4, 4] = 1.0
+    with pytest.raises(LfsimError, match="contrast scales must lie in"):
+        ShearedPrior(R, 3, [0.0], [1e20], 0.01)
+
+
+def test_shot_images_of_other_shapes_are_named(base, tmp_path):
+    import os
+    import shutil
+
+    from lfsim.capture import simulate_capture
+    from lfsim.io import Capture, read_image, read_lightfield, write_image
+    from lfsim.optics import get_design
+    from lfsim.sensor import SensorModel
+
+    lf = read_lightfield(str(base / "lf.exr"))
+    c = tmp_path / "c2"
+    simulate_capture(lf, get_design("random", shots=2), SensorModel(), 0).save(str(c))
+    img, meta = read_image(str(c / "shot_01.exr"))
+    write_image(str(tmp_path / "half.exr"), np.ascontiguousarray(img[: img.shape[0] // 2]), meta)
+    os.replace(tmp_path / "half.exr", c / "shot_01.exr")
+    with pytest.raises(LfsimError, match="shot_01.exr: a shot image of shape"):
+        Capture.load(str(c))
+    shutil.rmtree(c)
