@@ -193,6 +193,10 @@ class Dictionary:
             _check_member_sizes(path, header)
             atoms = z["atoms"]
             moments = z["moments"] if "moments" in z.files else None
+            for what, arr in (("atoms", atoms), ("moments", moments)):
+                if arr is not None and arr.dtype.kind != "f":
+                    raise LfsimError(f"its {what} are {arr.dtype} values; a dictionary's are floating point "
+                                     "(lfsim writes float32)")
             sheared = ShearedPrior.from_arrays(z, header["sheared_prior"]) if "sheared_prior" in header else None
         except LfsimError as e:
             raise LfsimError(str(e) if str(e).startswith(f"{path}: ") else f"{path}: {e}") from None

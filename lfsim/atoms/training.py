@@ -141,9 +141,10 @@ def _check_settings(lfs, patch, atoms, coreset, n_random, sparsity, epochs) -> i
     return positions
 
 
-def check_texture(lfs, names) -> None:
-    """Refuse training light fields none of which varies (beyond float32 rounding of its level):
-    there is nothing to learn from them, and every epoch would run first."""
+def check_texture(lfs, names, purpose: str = "to learn atoms from") -> None:
+    """Refuse light fields none of which varies (beyond float32 rounding of its level): there is
+    nothing ``purpose`` (training: every epoch would run first; a held-out error: relative to
+    nothing)."""
     def textured(a) -> bool:
         a = np.asarray(getattr(a, "data", a), np.float32)
         level = float(np.max(np.abs(a), initial=0.0))
@@ -151,8 +152,8 @@ def check_texture(lfs, names) -> None:
 
     flat = [n for lf, n in zip(lfs, names) if not textured(lf)]
     if flat and len(flat) == len(lfs):
-        raise LfsimError(f"training: {'the light field' if len(lfs) == 1 else 'every light field'} ({flat[0]}"
-                         f"{' ...' if len(flat) > 1 else ''}) is constant: there is nothing to learn atoms from")
+        raise LfsimError(f"{'the light field' if len(lfs) == 1 else 'every light field'} ({flat[0]}"
+                         f"{' ...' if len(flat) > 1 else ''}) is constant: there is nothing {purpose}")
 
 
 def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000, coreset_size: int = 50_000,

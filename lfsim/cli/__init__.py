@@ -183,6 +183,9 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     name = " ".join([args.command] + ([args.rig_command] if getattr(args, "rig_command", None) else []))
     try:
+        from ..errors import cpu_threads
+
+        cpu_threads()  # $LFSIM_THREADS is checked once, before any work, whichever path would read it
         rc = args.func(args)
         if sys.stdout is not None:
             sys.stdout.flush()

@@ -30,6 +30,10 @@ def cmd_learn(a) -> int:
     lfs = [load_from_args(a, s, views=a.views) for s in a.lightfields]
     check_texture(lfs, a.lightfields)
     held = load_from_args(a, a.holdout, views=a.views) if a.holdout else None  # read (or refused) before training
+    if held is not None:
+        check_texture([held], [a.holdout], "to measure a held-out error on")
+        if a.patch > min(held.H, held.W):
+            raise LfsimError(f"--holdout {a.holdout}: {a.patch} px patches do not fit its {held.W}x{held.H} px views")
     if a.scales:
         lfs = [lf.resample(s) if s != 1 else lf for lf in lfs for s in a.scales]
         print(f"training at pixel scales {', '.join(f'{s:g}' for s in a.scales)}: {len(lfs)} light fields", flush=True)

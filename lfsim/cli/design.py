@@ -54,6 +54,8 @@ def cmd_optimise_mask(a) -> int:
         if getattr(a, opt) is not None and opt not in uses[a.kind]:
             raise LfsimError(f"--{opt.replace('_', '-')} does not apply to --kind {a.kind} (it would be "
                              f"ignored); drop it")
+    if a.swaps is not None and not a.binary:
+        raise LfsimError("--swaps sets the binarisation's swap trials; it goes with --binary (it would be ignored)")
     a.tile = 11 if a.tile is None else a.tile
     a.aperture_tau = 0.5 if a.aperture_tau is None else a.aperture_tau
     check(a.output, force=a.force, inputs=[a.dictionary], kind="npz")
@@ -75,7 +77,7 @@ def cmd_optimise_mask(a) -> int:
           f"tau >= {tau:g}, {a.restarts} restart(s), seed {a.seed}")
     log = print if a.verbose else None
     res = O.optimise_codes(model, D, restarts=a.restarts, seed=a.seed, max_iter=a.iterations, binary=a.binary,
-                           swaps=a.swaps, zero_columns="drop" if a.drop_zero else "error",
+                           swaps=200 if a.swaps is None else a.swaps, zero_columns="drop" if a.drop_zero else "error",
                            dtype=np.float32 if a.float32 else np.float64, time_limit=a.time_limit,
                            provenance={"dictionary": prov, "command": "optimise-mask",
                                        "settings": {k: v for k, v in vars(a).items() if k != "func"}}, log=log)
@@ -111,7 +113,7 @@ def register(sub) -> None:
     p.add_argument("--aperture-tau", type=TRANSMISSION, help="dual layer: aperture code transmission (default: 0.5)")
     p.add_argument("--positions", type=COUNT,
                    help="use a seeded subset of the distinct patch positions, for speed (default: all)")
-    p.add_argument("--swaps", type=NONNEG, default=200, help="binarisation: maximum swap trials (default: %(default)s)")
+    p.add_argument("--swaps", type=NONNEG, help="with --binary: maximum swap trials (default: 200)")
     p.add_argument("--time-limit", type=POSITIVE, help="seconds for the whole search: the restart running then stops, no further one starts "
                         "(default: no limit)")
     p.add_argument("--float32", action="store_true", help="single precision products, about 2x faster (default: double)")

@@ -101,6 +101,13 @@ def _dictionary(a, views, kw: dict):
     return D
 
 
+def _check_border(border: int, H: int, W: int) -> None:
+    """The scores' border must leave some of each view: checked before the work, not after."""
+    if 2 * border >= min(H, W):
+        raise LfsimError(f"--border {border} leaves nothing of a {W}x{H} view (the default border is the patch "
+                         "size); give a smaller --border")
+
+
 def cmd_reconstruct(a) -> int:
     from ..io import Capture, write_lightfield
     from ..pipeline import baselines, score, with_baselines
@@ -124,6 +131,7 @@ def cmd_reconstruct(a) -> int:
         gt = load_from_args(a, a.truth)
         if gt.shape != cap.lf_shape:
             raise LfsimError(f"{a.truth}: ground truth has shape {gt.shape}, the capture's light field {cap.lf_shape}")
+        _check_border(D.p if a.border is None else a.border, gt.H, gt.W)
     print(f"capture {a.capture}: {cap.images.shape[0]} shot(s) of {cap.images.shape[2]}x{cap.images.shape[1]} px, "
           f"{cap.images.shape[3]} channel(s); dictionary {D}", flush=True)
     print(describe_settings(a.method, a.stride, a.solver, a.sparsity, a.merge, _lam(a)), flush=True)
@@ -164,6 +172,7 @@ def cmd_evaluate(a) -> int:
           f"read noise {a.noise:g}; dictionary {a.dictionary}", flush=True)
     print(describe_settings(a.method, a.stride, a.solver, a.sparsity, a.merge, _lam(a)), flush=True)
     D = _dictionary(a, (lf.V, lf.U), kw)
+    _check_border(D.p if a.border is None else a.border, lf.H, lf.W)
     res = evaluate(lf, design=design, dictionary=D, sensor=a.noise, stride=a.stride, seed=a.seed,
                    border=a.border, method=a.method, progress=True, **kw)
     rep, rec = res.report, res.reconstruction

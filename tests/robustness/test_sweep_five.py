@@ -239,3 +239,34 @@ def test_shot_images_of_other_shapes_are_named(base, tmp_path):
     with pytest.raises(LfsimError, match="shot_01.exr: a shot image of shape"):
         Capture.load(str(c))
     shutil.rmtree(c)
+
+
+def test_checks_that_needed_the_work_first_now_come_before_it(base, tmp_path, capsys, monkeypatch):
+    """Second pass: a border that leaves nothing, a constant or too small held-out light field,
+    --swaps without --binary, a bad LFSIM_THREADS on a path that never reads it, and
+    dictionary atoms of an integer type are refused before any work."""
+    from lfsim.atoms import Dictionary
+    from lfsim.io import write_lightfield
+    from lfsim.lightfield import LightField
+
+    from .conftest import assert_refused
+
+    ws = tmp_path / "ws"
+    ws.mkdir()
+    cap, lf, d = str(base / "cap0"), str(base / "lf.exr"), str(base / "dict.npz")
+    assert_refused(ws, capsys, ["evaluate", lf, "--method", "no-angle", "--border", "6"], "leaves nothing of a 12x12")
+    assert_refused(ws, capsys, ["reconstruct", cap, d, "--method", "no-angle", "--truth", lf, "--border", "6",
+                                "-o", str(ws / "r.exr")], "leaves nothing of a 12x12")
+    write_lightfield(str(ws / "zero.exr"), LightField(np.zeros((5, 5, 12, 12, 1), np.float32)))
+    learn = ["learn", lf, "--patch", "3", "--atoms", "8", "--coreset", "50", "--epochs", "1", "--sparsity", "2",
+             "-o", str(ws / "d.npz")]
+    assert_refused(ws, capsys, learn + ["--holdout", str(ws / "zero.exr")], "to measure a held-out error on")
+    assert_refused(ws, capsys, ["optimise-mask", d, "-o", str(ws / "m.npz"), "--swaps", "5"], "goes with --binary")
+    monkeypatch.setenv("LFSIM_THREADS", "abc")
+    assert_refused(ws, capsys, ["reconstruct", cap, d, "--method", "no-angle", "-o", str(ws / "r.exr")],
+                   "LFSIM_THREADS must be an integer")
+    monkeypatch.delenv("LFSIM_THREADS")
+    D = Dictionary.load(d)
+    np.savez(ws / "int8.npz", **{**dict(np.load(d)), "atoms": (D.atoms * 100).astype(np.int8)})
+    assert_refused(ws, capsys, ["reconstruct", cap, str(ws / "int8.npz"), "--method", "atoms", "-o",
+                                str(ws / "r.exr")], "its atoms are int8 values")
