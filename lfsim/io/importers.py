@@ -38,7 +38,7 @@ import numpy as np
 from ..progress import progress_bar
 from ..colour import linear_to_srgb, srgb_to_linear  # noqa: F401  (re-exported)
 from ..data import regular_file
-from ..errors import LfsimError
+from ..errors import LfsimError, check_memory
 from ..lightfield import MAX_SCALE, Geometry, LightField, check_resample, resize_image
 
 IMAGE_EXT = (".png", ".tif", ".tiff", ".jpg", ".jpeg")
@@ -301,6 +301,24 @@ def folder_layout(folder: str, fmt: str | None = None, pattern: str | None = Non
 _resize = resize_image  # one resampling for imports and LightField.resample
 
 
+def _check_import_memory(folder: str, first: str, count: int, scale: float | None) -> None:
+    """Refuse an import whose decoded views would not fit in memory, from the first view's
+    header alone (a small PNG can decode to gigabytes): the views as float32, twice (read and
+    stacked), plus one decoded view."""
+    from PIL import Image
+
+    path = os.path.join(folder, first)
+    try:
+        with Image.open(path) as im:
+            W, H = im.size
+            C = len(im.getbands())
+    except Exception:
+        return   # unreadable: read_png names the problem
+    f = 1.0 if scale is None else min(float(scale), 1.0) ** 2
+    view = 4.0 * H * W * max(C, 1)
+    check_memory(2 * count * view * f + 2 * view, f"importing {count} views of {W}x{H} px from {folder}")
+
+
 def import_lightfield(folder: str, views: int | None = None, scale: float | None = None, *,
                       fmt: str | None = None, pattern: str | None = None, grid: tuple[int, int] | None = None,
                       index_base: int | None = None, srgb: bool = True, progress: bool = False) -> LightField:
@@ -332,6 +350,7 @@ def import_lightfield(folder: str, views: int | None = None, scale: float | None
     if scale is not None and not (0 < scale <= MAX_SCALE):
         raise LfsimError(f"--scale must lie in (0, {MAX_SCALE:g}], got {scale}")
     keys = [(v, u) for v in range(v0, v0 + nv) for u in range(u0, u0 + nu)]
+    _check_import_memory(folder, mapping[keys[0]], len(keys), scale)
     it = keys
     if progress:
         it = progress_bar(keys, desc="import", unit="view", leave=False)

@@ -105,3 +105,19 @@ def test_a_float_view_out_of_range_gets_one_line_and_no_warning(tmp_path, capsys
         with pytest.raises(LfsimError, match=re.escape(f"a float image must hold values in [0, 1] ({found})")):
             import_lightfield(d)
     _refused(capsys, ["import", d, "-o", str(tmp_path / "x.exr")], found)
+
+
+def test_an_import_is_refused_from_its_first_views_header_when_it_cannot_fit(tmp_path, monkeypatch):
+    """A small PNG can decode to gigabytes: the decoded views are estimated from one header
+    before any is decoded."""
+    import lfsim.errors as E
+
+    d = tmp_path / "big"
+    d.mkdir()
+    for v in range(2):
+        for u in range(2):
+            Image.fromarray(np.zeros((64, 64, 3), np.uint8)).save(d / f"img_{v}_{u}.png")
+    assert import_lightfield(str(d)).shape == (2, 2, 64, 64, 3)
+    monkeypatch.setattr(E, "available_memory", lambda: 100_000)
+    with pytest.raises(LfsimError, match="importing 4 views of 64x64 px .* needs about"):
+        import_lightfield(str(d))
