@@ -14,11 +14,15 @@ from .io import Capture
 
 
 def simulate_capture(lf, design, sensor, seed: int = 0, source: dict | None = None):
-    """Discrete capture: ``sensor(Phi l)`` with the design's operator."""
+    """Discrete capture: ``sensor(Phi l)`` with the design's operator.  Radiance below zero (the
+    noise a light field file may carry, down to the readers' -0.1 of its peak) reaches no
+    sensor: it is taken as 0, and the share of such rays is recorded (``negative_fraction``)."""
     op = design.build(lf.shape)
-    clean = op.forward(lf.data)
+    data = np.asarray(lf.data)
+    neg = float((data < 0).mean()) if data.size else 0.0
+    clean = op.forward(np.maximum(data, 0) if neg else data)
     images = sensor.apply(clean, np.random.default_rng(seed))
     meta = {"design": design.to_dict(), "sensor": sensor.to_dict(), "seed": seed, "path": "discrete",
             "source": source or lf.geometry.source, "geometry": lf.geometry.to_dict(),
-            "saturated_fraction": sensor.saturated_fraction(clean)}
+            "saturated_fraction": sensor.saturated_fraction(clean), **({"negative_fraction": neg} if neg else {})}
     return Capture(images, op, meta)

@@ -270,3 +270,21 @@ def test_checks_that_needed_the_work_first_now_come_before_it(base, tmp_path, ca
     np.savez(ws / "int8.npz", **{**dict(np.load(d)), "atoms": (D.atoms * 100).astype(np.int8)})
     assert_refused(ws, capsys, ["reconstruct", cap, str(ws / "int8.npz"), "--method", "atoms", "-o",
                                 str(ws / "r.exr")], "its atoms are int8 values")
+
+
+def test_radiance_the_reader_admits_below_zero_reaches_no_sensor(base):
+    """One rule for slightly negative light fields (file noise down to -0.1 of the peak): the
+    reader admits them, and the capture takes them as 0 and records their share."""
+    from lfsim.capture import simulate_capture
+    from lfsim.io import read_lightfield
+    from lfsim.lightfield import LightField
+    from lfsim.optics import get_design
+    from lfsim.sensor import SensorModel
+
+    lf = read_lightfield(str(base / "lf.exr"))
+    d = lf.data.copy()
+    d[0, 0, 0, :3] = -0.02
+    cap = simulate_capture(LightField(d, check=False), get_design("random"), SensorModel(), 0)  # as the reader gives it
+    ref = simulate_capture(LightField(np.maximum(d, 0)), get_design("random"), SensorModel(), 0)
+    assert np.array_equal(cap.images, ref.images) and cap.meta["negative_fraction"] > 0
+    assert "negative_fraction" not in ref.meta
