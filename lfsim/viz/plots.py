@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import LfsimError
 from ..output import write_file
 from ..colour import linear_to_srgb
-from ..lightfield import LightField
+from ..lightfield import LightField, centre_views
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -101,7 +101,7 @@ def epis(path, lfs: Sequence, titles: Sequence[str], row: int | None = None, whi
     arrs = [np.asarray(getattr(x, "data", x)) for x in lfs]
     V, U, H, W = arrs[0].shape[:4]
     row = H // 2 if row is None else row
-    cv = (V - 1) // 2
+    cv = centre_views(V, U)[0][0]  # the (first) centre view row
     w = white or white_level(arrs[0])
     fig, axes = plt.subplots(len(arrs), 1, figsize=(5, 0.55 * len(arrs) * max(U, 3) / 3 + 0.3), dpi=80, squeeze=False)
     for ax, a, t in zip(axes[:, 0], arrs, titles):
