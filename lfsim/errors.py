@@ -38,8 +38,8 @@ def check_array(a, what: str, ndim: int | tuple[int, ...] | None = None, *, fini
     if dtype is not None:
         if (arr.size and np.issubdtype(np.dtype(dtype), np.floating) and arr.dtype.kind in "fiu"
                 and arr.dtype.itemsize > np.dtype(dtype).itemsize):   # the cast must not overflow
-            big = np.abs(arr[np.isfinite(arr)]) if arr.dtype.kind == "f" else np.abs(arr)
-            top = float(big.max()) if big.size else 0.0
+            top = float(np.max(np.abs(arr), where=np.isfinite(arr), initial=0.0)) if arr.dtype.kind == "f" \
+                else float(max(abs(int(arr.max())), abs(int(arr.min()))))
             if top > float(np.finfo(dtype).max):
                 raise LfsimError(f"{what}: values reach {top:.3g}, beyond the range of {np.dtype(dtype).name}")
         arr = arr.astype(dtype, copy=False)
