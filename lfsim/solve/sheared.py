@@ -539,19 +539,22 @@ def _choose_rho(win, prior: ShearedPrior, sc: np.ndarray, noise_var: float) -> t
     keys = np.unique(np.linspace(0, win.K - 1, min(win.K, RHO_KEYS)).round().astype(int))
     pos = _padded(win.key_of, win.K)[keys]  # the observed windows of those keys, (k, G)
     k, G = pos.shape
-    Y = win.gather(pos, keys).reshape(k, G * C, m).astype(np.float64)
+    Y = win.gather(pos, keys).reshape(k, G * C, m)  # in the products' precision, like the evidence pass
     AI = win.cov_mats(np.eye(n, dtype=win.dtype), keys)[1]  # Phi Phi^T
+    skip, nocond = np.full((k, G * C), -1), np.zeros((1, len(sc)), np.float32)  # no scale posteriors are kept
 
     def one_class(j, d):  # (levels, k, G): the evidence of every level under disparity d
         out = np.zeros((len(RHO_GRID), k, G))
         Sd = sheared_covariance(prior.R, p, V, U, float(d), deblur=blurred)
         A0 = win.stationary_A(Sd, keys) if win.codes is not None else win.cov_mats(Sd.astype(win.dtype), keys)[1]
+        e = np.empty((k, G * C), Y.dtype)
         for i, r in enumerate(RHO_GRID):
             lam, PU = win.eig(A0 + r * AI, keys)
-            z2 = np.square(np.matmul(Y, PU))  # (k, G C, m)
+            Z = np.matmul(Y, PU.astype(Y.dtype))  # (k, G C, m)
             v = sc[None, :, None] * lam[:, None, :] + noise_var  # (k, nS, m)
-            ld = -0.5 * np.matmul(z2, (1.0 / v).transpose(0, 2, 1)) - 0.5 * np.log(v).sum(-1)[:, None, :]
-            out[i] = np.logaddexp.reduce(ld, axis=-1).reshape(k, G, C).sum(-1)  # scales out, channels summed
+            qf = np.matmul(np.square(Z, out=Z), (1.0 / v).transpose(0, 2, 1).astype(Y.dtype))
+            _kernels.scale_evidence(qf, (0.5 * np.log(v).sum(-1)).astype(Y.dtype), e, nocond, skip)
+            out[i] = e.reshape(k, G, C).sum(-1)  # scales out, channels summed
         return out
 
     ev = np.zeros((len(RHO_GRID), len(dsub), k, G))
