@@ -2,7 +2,8 @@
 
 ``LFSIM_SHARED_LIGHTFIELDS`` names the folder; otherwise ``../shared/data/lightfields`` beside
 a checkout of the repository is used.  :func:`shared_lightfields_dir` returns ``None`` when
-neither exists, and everything that needs real data then says so (or renders instead).
+neither exists, and everything that needs real data then says so (or renders instead); a
+variable naming a file is refused, not taken as no data.
 """
 
 from __future__ import annotations
@@ -90,9 +91,20 @@ DATASET_TITLES = {"hci-antinous": "HCI antinous", "illum-bikes_4_eslf": "Illum b
 
 def shared_lightfields_dir() -> Path | None:
     """The data folder: ``$LFSIM_SHARED_LIGHTFIELDS`` when set (authoritative: a set variable
-    naming no folder means no data), else ``../shared/data/lightfields`` beside the checkout."""
+    naming nothing that exists means no data; one naming a file, or anything else that is not a
+    folder, is a mistake and refused), else ``../shared/data/lightfields`` beside the checkout."""
     env = os.environ.get("LFSIM_SHARED_LIGHTFIELDS")
     c = Path(env).expanduser() if env else _REPO.parent / "shared" / "data" / "lightfields"
+    if env:
+        try:
+            there = c.exists() and not c.is_dir()
+        except OSError:
+            there = False
+        if there:
+            kind = "a file" if c.is_file() else "something that is not a folder"
+            raise LfsimError(f"LFSIM_SHARED_LIGHTFIELDS={env} names {kind}, not a folder; point it at the folder "
+                             "holding the light fields (or unset it to use ../shared/data/lightfields beside the "
+                             "checkout)")
     return c if c.is_dir() else None
 
 

@@ -326,19 +326,24 @@ def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, ki
     """Refuse ``dest`` unless writing it obeys the output rule; return it as an absolute path.
 
     ``folder`` is the manifest file name that marks a folder output (``"capture.json"``);
-    ``kind`` the type of a file output.  ``reuse`` accepts an existing folder with the manifest
-    without ``force`` (a command whose folder is its own workspace: the demo, a study); a folder
+    ``kind`` the type of a file output (whose path must not end in a separator: that names a
+    folder).  ``reuse`` accepts an existing folder with the manifest without ``force`` (a command
+    whose folder is its own workspace: the demo, a study); a folder
     holding nothing but the names in ``own`` (and temporaries) counts as written by lfsim too.
     A file output never replaces a file of a capture or rig folder (:data:`DATA_MANIFESTS`), nor
     a workspace's manifest (:data:`WORKSPACE_MANIFESTS`) unless ``manifest`` (its own writer).
     """
     if dest is None or os.fspath(dest) == "":
         raise LfsimError("empty output path")
+    raw = os.fspath(dest)
+    if not folder and (raw.endswith(os.sep) or raw.endswith(os.sep + ".")):
+        raise LfsimError(f"{raw}: a trailing {os.sep!r} names a folder, but {_what(kind) if kind else 'a file'} is "
+                         f"written here; drop the trailing {os.sep!r}")
     try:
         os.getcwd()
     except FileNotFoundError:
         raise LfsimError("the working directory no longer exists; change to an existing folder") from None
-    dest = os.path.abspath(os.fspath(dest))
+    dest = os.path.abspath(raw)
     _not_temporary(dest)
     real = _real(dest)
     if _protected(real):

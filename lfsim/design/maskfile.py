@@ -58,7 +58,8 @@ MASK_LIMITS = {"tile": 4 << 24, "tiles": 64 << 24, "aperture_codes": 8 << 18, "h
 
 def load_mask(path: str) -> dict:
     """Read a ``mask.npz``: arrays plus the decoded ``meta`` dict (each member bounded by
-    :data:`MASK_LIMITS` before anything is inflated)."""
+    :data:`MASK_LIMITS` before anything is inflated; a file that says its codes are binary holds
+    only 0 and 1)."""
     if not os.path.exists(path):
         raise LfsimError(f"{path}: no such mask file")
     regular_file(path)
@@ -95,4 +96,31 @@ def load_mask(path: str) -> dict:
         out["meta"] = meta
     else:
         out["meta"] = {}
+    _check_binary(out, path)
     return out
+
+
+def _check_binary(z: dict, path: str) -> None:
+    """A mask file that says its codes are binary (its ``binary`` entry, or its meta's) holds
+    only 0 and 1: the claim is what a printed mask relies on, so continuous codes under it are
+    refused with their count."""
+    said = []
+    if "binary" in z:
+        b = z["binary"]
+        if b.shape != () or b.dtype.kind not in "bi" or int(b) not in (0, 1):
+            raise LfsimError(f"{path}: its 'binary' entry must be one boolean, got {b.dtype} of shape {b.shape}")
+        if bool(b):
+            said.append("its 'binary' entry")
+    flag = z["meta"].get("binary")
+    if flag is not None and not isinstance(flag, bool):
+        raise LfsimError(f"{path}: its meta's 'binary' must be true or false, got {str(flag)[:40]!r}")
+    if flag:
+        said.append("its meta")
+    if not said:
+        return
+    blocks = [np.asarray(z[k]) for k in ("tile", "tiles", "aperture_codes") if k in z]
+    bad = sum(int(np.count_nonzero((b != 0) & (b != 1))) for b in blocks)
+    if bad:
+        total = sum(b.size for b in blocks)
+        raise LfsimError(f"{path}: {' and '.join(said)} {'say' if len(said) > 1 else 'says'} the codes are binary, "
+                         f"but {bad} of {total} code values are neither 0 nor 1 (an edited or damaged file)")

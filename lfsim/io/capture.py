@@ -26,6 +26,7 @@ from ..data import open_npz, read_json, regular_file
 from ..errors import LfsimError
 from ..lightfield import Geometry
 from ..optics.designs import CATALOGUE, CameraDesign, design_from_dict
+from ..optics.match import MATCH_MIN, MAX_TRANSMISSION, correlations, matches_nominal
 from ..optics.pixelwise import PixelwiseOperator
 from ..output import write_folder
 from ..sensor import SensorModel
@@ -85,11 +86,16 @@ MAX_DESIGN_CHECK = 2**25
 def check_design(design: CameraDesign | None, meta: dict, op: PixelwiseOperator, path: str) -> None:
     """The manifest's design against the operator stored beside it: as many shots and, built for
     the operator's light field shape, the same weights (within float32 rounding); a catalogue name
-    stands for its catalogue settings with the operator's number of shots.  Skipped for rig
-    captures (``source`` "rig": their operator is calibrated, or made from the rig's patterns, not
-    built from the design) and for operators of more than :data:`MAX_DESIGN_CHECK` weights (the
-    rebuild would double the memory loading them takes)."""
-    if design is None or meta.get("source") == "rig" or op.weights.size > MAX_DESIGN_CHECK:
+    stands for its catalogue settings with the operator's number of shots.
+
+    A rig capture (``source`` "rig") is held to the rule its calibration was accepted by instead
+    (:func:`lfsim.optics.match.matches_nominal`): its operator is calibrated, or made from the
+    rig's displayed patterns, so each shot must correlate with the design's ideal weights of that
+    shot by at least :data:`~lfsim.optics.match.MATCH_MIN` overall and in every view, fit no other
+    shot of the design clearly better, and pass on average at most all the light
+    (:data:`~lfsim.optics.match.MAX_TRANSMISSION`).  Skipped for operators of more than
+    :data:`MAX_DESIGN_CHECK` weights (the rebuild would double the memory loading them takes)."""
+    if design is None or op.weights.size > MAX_DESIGN_CHECK:
         return
     w = op.weights
     lie = LfsimError(f"{path}: its design ({design.label()}) does not produce the stored operator "
@@ -106,8 +112,37 @@ def check_design(design: CameraDesign | None, meta: dict, op: PixelwiseOperator,
     except (LfsimError, ValueError, TypeError, OverflowError) as e:
         raise LfsimError(f"{path}: its design ({design.label()}) does not build for the operator's "
                          f"{'x'.join(map(str, op.ishape))} light field: {str(e)[:160]}") from None
-    if built.shape != w.shape or np.abs(built - w).max() > 1e-5 * max(float(w.max()), 1e-30):
+    if built.shape != w.shape:
         raise lie
+    if meta.get("source") == "rig":
+        _check_rig_design(design, built, op, path)
+    elif np.abs(built - w).max() > 1e-5 * max(float(w.max()), 1e-30):
+        raise lie
+
+
+def _check_rig_design(design: CameraDesign, built: np.ndarray, op: PixelwiseOperator, path: str) -> None:
+    """A rig capture's operator against its design's ideal weights ``built``, by the rule a rig
+    calibration is accepted by (:func:`check_design`)."""
+    w = op.weights
+    S, V, U = w.shape[:3]
+    for k in range(S):
+        t = float(np.mean(w[k], dtype=np.float64)) * V * U
+        if not t <= MAX_TRANSMISSION:
+            raise LfsimError(f"{path}: shot {k} of the stored rig operator ({op.name}) has a mean transmission of "
+                             f"{t:.4g} (mean weight x views), above {MAX_TRANSMISSION:g}: a mask passes at most all "
+                             "the light; the operator was scaled or replaced")
+    corrs, per = correlations(w, built)
+    for k in range(S):
+        ok, better = matches_nominal(float(corrs[k, k]), per[k, k],
+                                     {j: float(corrs[k, j]) for j in range(S) if j != k})
+        if not ok:
+            worst = np.unravel_index(int(np.argmin(per[k, k])), per[k, k].shape)
+            hint = (f"; it fits the design's shot {max(better, key=better.get)} better ({max(better.values()):.2f})"
+                    if better else "")
+            raise LfsimError(f"{path}: its design ({design.label()}) does not match the stored rig operator "
+                             f"({op.name}): shot {k} correlates {corrs[k, k]:.2f} with the design's ideal weights "
+                             f"(worst view {tuple(int(i) for i in worst)} {per[k, k].min():.2f}), where a rig "
+                             f"calibration needs >= {MATCH_MIN}{hint}; the manifest or the operator was replaced")
 
 
 def check_sensor_images(im: np.ndarray, where: str) -> None:

@@ -45,6 +45,16 @@ IMAGE_EXT = (".png", ".tif", ".tiff", ".jpg", ".jpeg")
 MAX_GRID = 64   # views a side of an imported grid, as for --grid
 
 
+def single_frame(im, path: str) -> None:
+    """Refuse an opened PIL image that holds several frames (a multi-page TIFF, an animated PNG, a
+    multi-picture JPEG): an image file is one view or one sensor frame, and reading only its
+    first frame would drop the others unseen."""
+    n = getattr(im, "n_frames", 1)
+    if isinstance(n, int) and n > 1:
+        raise LfsimError(f"{path}: holds {n} frames (a multi-frame {im.format or 'image'}); an image file is one view "
+                         "or one sensor frame: save each frame as a file of its own")
+
+
 def read_png(path: str, srgb: bool = True) -> np.ndarray:
     """An image file as float32 (H, W, 3) or (H, W, 1) in [0, 1], linear when ``srgb``; integer
     values are fractions of their type's full range (see the module docstring)."""
@@ -53,11 +63,14 @@ def read_png(path: str, srgb: bool = True) -> np.ndarray:
     regular_file(path)  # a FIFO or device is refused before it is opened
     try:
         with Image.open(path) as im:
+            single_frame(im, path)
             if im.mode in ("P", "PA", "CMYK", "YCbCr", "LAB", "HSV"):   # decode to colour values, not indices
                 im = im.convert("RGBA" if im.mode == "PA" or "transparency" in im.info else "RGB")
             a = np.asarray(im)
     except FileNotFoundError:
         raise LfsimError(f"{path}: no such file") from None
+    except LfsimError:
+        raise
     except Exception as e:
         raise LfsimError(f"{path}: unreadable image ({e})") from None
     if a.dtype == bool:
@@ -203,6 +216,9 @@ def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None = Non
     smallest index when it is 0 or 1, the grid spans the indices found (``max - base + 1``).
     """
 
+    if not isinstance(pattern, str) or not pattern.strip():
+        raise LfsimError(f"pattern {pattern!r} is empty; give the views' file names with their index fields, e.g. "
+                         f"'view-{{k:02d}}.png' or 'img_{{v}}_{{u}}.png' (or leave --pattern out for a known layout)")
     try:
         parsed = [f for _, f, _, _ in string.Formatter().parse(pattern) if f is not None]
     except ValueError as e:
@@ -281,7 +297,7 @@ def folder_layout(folder: str, fmt: str | None = None, pattern: str | None = Non
                   ) -> tuple[str, dict[tuple[int, int], str], tuple[int, int]]:
     """``(layout name, {(v, u): filename}, (V, U))`` of a folder of views: a known layout
     (checked against ``fmt`` when given) or ``pattern``; every view of the grid present."""
-    if pattern:
+    if pattern is not None:   # an empty pattern is refused by pattern_layout, not taken as none given
         layout, mapping = "pattern", pattern_layout(folder, pattern, grid, index_base)
     else:
         layout, mapping = detect_layout(folder)

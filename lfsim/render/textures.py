@@ -132,7 +132,9 @@ def real_centre_view(name: str, max_size: int | None = 512) -> np.ndarray:
 
 
 def real_or_noise(name: str, rng: np.random.Generator, shape=(256, 256)) -> tuple[np.ndarray, str]:
-    """A real centre view when the shared folder exists, else seeded noise; and its licence."""
+    """A real centre view when the shared folder exists, else seeded noise; and its licence (a
+    ``LFSIM_SHARED_LIGHTFIELDS`` naming a file is refused, not taken as no folder)."""
+    shared_lightfields_dir()
     try:
         return real_centre_view(name), REAL[name][1]
     except LfsimError:

@@ -22,11 +22,13 @@ view of each macropixel.  This is exact for Lambertian content on the focal plan
 model error elsewhere; it is the calibration of the paper.
 
 :class:`Calibrator` runs it on a recording: every scan set is checked (each pinhole offset once,
-none missing, calibration frames not saturated), every scanned pattern's weights are measured
-and compared with the displayed pattern (a mismatch names the better-matching pattern or a
-mask origin under which the scans match), and a saved :class:`Calibration` is checked against
-the recording's geometry and patterns before it is used.  No calibration, measured or loaded, may
-pass on average more than all the light through a pattern (:data:`MAX_TRANSMISSION`).
+none missing, calibration frames not saturated, no two scans holding each other's offsets'
+content), every scanned pattern's weights are measured and compared with the displayed pattern
+(a mismatch names the better-matching pattern or a mask origin under which the scans match;
+:func:`matches_nominal` is the rule, which a rig capture's operator is held to as well), and a
+saved :class:`Calibration` is checked against the recording's geometry and patterns before it is
+used.  No calibration, measured or loaded, may pass on average more than all the light through a
+pattern (:data:`MAX_TRANSMISSION`).
 """
 
 from __future__ import annotations
@@ -36,19 +38,13 @@ import json
 import numpy as np
 
 from ..errors import LfsimError
+from ..optics.match import MATCH_MIN, MAX_TRANSMISSION, correlations, matches_nominal
 from ..optics.pixelwise import PixelwiseOperator
 from ..data import open_npz, regular_file
 from ..io.capture import check_operator_weights
 from ..output import write_npz
 from ..progress import progress_bar
 from .schema import SPEC_FILE
-
-#: minimum correlation between a pattern's calibrated weights and its nominal weights
-MATCH_MIN = 0.3
-
-#: the largest mean transmission of a calibrated pattern: an attenuating mask passes at most all
-#: the light (1), up to the white target's and the scans' uncertainty
-MAX_TRANSMISSION = 1.05
 
 
 def view_offsets(views: int, view_shift: int) -> np.ndarray:
@@ -105,6 +101,20 @@ def assemble(scans: dict, views: int, view_shift: int, origin, spacing) -> np.nd
     return out
 
 
+def nominal_scans(weights: np.ndarray, views: int, view_shift: int, origin, spacing) -> dict:
+    """What each pinhole offset's scan shows, from per-ray weights (V, U, H, W): the inverse of
+    :func:`assemble`, ``{(a, b): (H, W)}`` with 0 where the offset lights no view of a pixel."""
+    V, U, H, W = weights.shape
+    a, b = phases(views, view_shift, origin, spacing, H, W)
+    stack = np.zeros((int(spacing[0]), int(spacing[1]), H, W), np.float32)
+    Y = np.arange(H)[:, None]
+    X = np.arange(W)[None, :]
+    for v in range(V):
+        for u in range(U):
+            stack[a[v][:, None], b[u][None, :], Y, X] += weights[v, u]
+    return {(int(i), int(j)): stack[i, j] for i in np.unique(a) for j in np.unique(b)}
+
+
 def nominal_weights(pattern: np.ndarray, views: int, view_shift: int, origin, H: int, W: int) -> np.ndarray:
     """The ideal operator's weights (V, U, H, W) for a displayed pattern (Hm, Wm) of codes:
     ``pattern[O_y + Y + d (v - cv), O_x + X + d (u - cu)] / (V U)``."""
@@ -129,6 +139,52 @@ def correlation(a: np.ndarray, b: np.ndarray) -> float:
     b = b - b.mean()
     den = float(np.sqrt((a * a).sum() * (b * b).sum()))
     return float((a * b).sum() / den) if den > 0 else 0.0
+
+
+#: how much better two scans must fit each other's offsets than their own before they are taken
+#: as exchanged: sound recordings gain at most 0.05 (typical optics) to 0.24 (an LCoS blur of two
+#: macropixels), exchanged scans 0.25 to 1.5 (19 in 20 of them; the rest fit alike either way)
+EXCHANGE_BY = 0.25
+
+#: the most multiply-adds :func:`exchanged_scans` spends comparing a set's scans pairwise (the
+#: pixels compared are thinned beyond it: thousands of scans, a large sensor)
+MAX_EXCHANGE_WORK = 2**31
+
+
+def exchanged_scans(scans: dict, nominal: dict) -> tuple[float, tuple, tuple, float, float]:
+    """The exchange of two scans that fits their nominal scans best.
+
+    ``scans`` and ``nominal`` map pinhole offsets to a scan's image (H, W) and to what it
+    shows nominally (:func:`nominal_scans`).  For every pair of offsets the two
+    scans' correlation with their nominal scans is taken as labelled and exchanged.  Returns
+    (gain in correlation, offset, other offset, correlation exchanged, as labelled) of the pair
+    whose exchange gains most (:data:`EXCHANGE_BY` says how much sound and exchanged scans
+    gain, where each scan spans a pinhole period).  A pair is judged, not a scan's fit to each
+    offset alone: at a small sensor or with a smooth pattern that often favours a neighbouring
+    offset in a sound recording."""
+    keys = list(scans)
+    K = len(keys)
+    if K < 2:
+        return 0.0, None, None, 0.0, 0.0
+    P = int(np.asarray(scans[keys[0]]).size)
+    step = max(1, -(-K * K * P // MAX_EXCHANGE_WORK))
+    S = np.stack([np.asarray(scans[k], np.float64).ravel()[::step] for k in keys])
+    N = np.stack([np.asarray(nominal[k], np.float64).ravel()[::step] for k in keys])
+    n = 2 * S.shape[1]
+    G = S @ N.T                          # G[i, j]: scan i against offset j's nominal scan
+    s1, s2, n1, n2 = S.sum(axis=1), (S * S).sum(axis=1), N.sum(axis=1), (N * N).sum(axis=1)
+    ms, mn = (s1[:, None] + s1[None, :]) / n, (n1[:, None] + n1[None, :]) / n
+    vs = (s2[:, None] + s2[None, :]) / n - ms * ms
+    vn = (n2[:, None] + n2[None, :]) / n - mn * mn
+    vn[vn <= 1e-9 * float(n2.max()) / n] = 0    # two offsets that show one value (up to rounding) tell nothing
+    den = np.sqrt(np.maximum(vs, 0) * vn)
+    d = np.diag(G)
+    labelled = np.divide((d[:, None] + d[None, :]) / n - ms * mn, den, out=np.zeros((K, K)), where=den > 0)
+    swapped = np.divide((G + G.T) / n - ms * mn, den, out=np.zeros((K, K)), where=den > 0)
+    gain = swapped - labelled
+    np.fill_diagonal(gain, -np.inf)
+    i, j = np.unravel_index(int(np.argmax(gain)), gain.shape)
+    return float(gain[i, j]), keys[i], keys[j], float(swapped[i, j]), float(labelled[i, j])
 
 
 class Calibration:
@@ -305,20 +361,23 @@ class Calibrator:
                 cx = float((pv.sum(axis=0) * np.arange(U)).sum() / pv.sum() - (U - 1) / 2)
                 st["flat_per_view"] = np.round(pv, 4).tolist()
                 st["flat_centroid_views"] = [cy, cx]
+                self._check_exchanges(what, frames, sc, pats.ideal_weights("open"))
             else:
-                corr = correlation(w, nominal[name])
-                per_view = np.array([[correlation(w[v, u], nominal[name][v, u]) for u in range(U)]
-                                     for v in range(V)])
+                names = list(nominal)
+                corrs, per = correlations(w[None], np.stack([nominal[p] for p in names]))
+                own = names.index(name)
+                corr, per_view = float(corrs[0, own]), per[0, own]
                 worst = np.unravel_index(int(np.argmin(per_view)), per_view.shape)
-                others = {p: correlation(w, n) for p, n in nominal.items() if p != name}
-                better = {p: c for p, c in others.items() if c > corr + 0.1}
-                if corr < MATCH_MIN or per_view.min() < MATCH_MIN or better:
+                ok, better = matches_nominal(corr, per_view, {p: float(corrs[0, i]) for i, p in enumerate(names)
+                                                              if p != name})
+                if not ok:
                     hint = (f"; pattern {max(better, key=better.get)!r} matches better "
                             f"({max(better.values()):.2f})") if better else self._origin_hint(name, sc, per_view.min())
                     raise LfsimError(f"{what} do not match the displayed pattern {s.data['patterns'][name]} "
                                      f"(correlation {corr:.2f} with its nominal weights, worst view "
                                      f"{tuple(int(i) for i in worst)} {per_view.min():.2f}, needs >= {MATCH_MIN}{hint}): "
                                      f"wrong pattern file, scans or mask.origin?")
+                self._check_exchanges(what, frames, sc, nominal[name])
                 st["correlation_with_nominal"] = corr
                 st["worst_view_correlation"] = float(per_view.min())
             weights[name] = w
@@ -328,6 +387,27 @@ class Calibrator:
             "origin": list(s.origin), "spacing": list(s.spacing), "view_shift": s.view_shift,
             "white_radiance": s.white_radiance, "source": source, "stats": stats,
             "pattern_hashes": {p: pats.digest(p) for p in weights}}, f"{source}: calibration")
+
+    def _check_exchanges(self, what: str, frames: list, scans: dict, nominal: np.ndarray) -> None:
+        """Refuse a scan set in which two scans hold each other's offsets' content: exchanged,
+        they fit what their offsets show nominally by :data:`EXCHANGE_BY` better than as
+        labelled (:func:`exchanged_scans`).  Some sets cannot tell: those whose offsets all
+        show the same (plain pinholes lighting every pixel), and those of a sensor smaller than
+        a pinhole period (a scan then shows too little of its pattern; the optics' fall-off
+        decides)."""
+        s = self.spec
+        H, W = next(iter(scans.values())).shape[:2]
+        if H < s.spacing[0] or W < s.spacing[1]:
+            return
+        gain, k, j, swapped, labelled = exchanged_scans(
+            {key: img.mean(axis=-1) for key, img in scans.items()},
+            nominal_scans(nominal, s.views, s.view_shift, s.origin, s.spacing))
+        if gain > EXCHANGE_BY:
+            files = {(int(f["offset"][0]), int(f["offset"][1])): f["file"] for f in frames}
+            raise LfsimError(f"{what}: {self.decoder.describe(files[k])} (pinhole offset {list(k)}) fits offset "
+                             f"{list(j)}, and {self.decoder.describe(files[j])} (offset {list(j)}) fits offset "
+                             f"{list(k)}: exchanged, the two correlate {swapped:.2f} with what their offsets show, as "
+                             f"labelled {labelled:.2f}; scan files swapped, or their offsets in {SPEC_FILE}?")
 
     def _origin_hint(self, name: str, scans: dict, current: float) -> str:
         """Suggest a mask origin within 2 macropixels under which the scans match ``name``."""

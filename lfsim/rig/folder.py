@@ -50,6 +50,13 @@ class Recording:
         self.patterns = Patterns(self.rig_spec, self._load, self._describe, self.where)
         self.calibrator = C.Calibrator(self.rig_spec, self.decoder, self.patterns)
         self._calibration: C.Calibration | None = None
+        self._declared = None
+        if spec.get("design") is not None:  # an lfsim design description must be one lfsim can build
+            try:
+                self._declared = design_from_dict(spec["design"])
+            except (LfsimError, TypeError, ValueError) as e:
+                raise LfsimError(f"{where}: design: {e}") from None
+        self._design_patterns: list[str] | None = None
 
     # -- what rig.json says --------------------------------------------------------------
     @property
@@ -78,6 +85,14 @@ class Recording:
 
     def pattern_names(self) -> list[str]:
         return self.rig_spec.pattern_names()
+
+    def design_patterns(self) -> list[str] | None:
+        """The displayed patterns that realise the design ``rig.json`` declares, shot by shot
+        (None when it declares none); a declared design that the displayed patterns do not
+        realise is refused, naming the design and the closest pattern (:meth:`Patterns.realising`)."""
+        if self._declared is not None and self._design_patterns is None:
+            self._design_patterns = self.patterns.realising(self._declared, f"{SPEC_FILE}'s design")
+        return self._design_patterns
 
     # -- storage -------------------------------------------------------------------------
     def _load(self, rel: str) -> tuple[np.ndarray, int | None]:  # pragma: no cover - abstract
@@ -168,9 +183,12 @@ class Recording:
             op = self.ideal_operator(patterns)
         else:
             raise LfsimError(f"operator must be 'calibrated' or 'ideal', got {operator!r}")
+        # the declared design goes with a capture only where its shots are that design's: the
+        # capture folder's design is held against its operator (lfsim.io.capture.check_design)
+        realised = self.design_patterns() == patterns
         meta = {"source": "rig", "rig": self.where, "capture": name, "patterns": patterns, "forward_model": operator,
                 "exposure": [float(sh["exposure"]) for sh in shots], "saturated_pixels": sats,
-                "binning": self.binning, "design": self.spec.get("design")}
+                "binning": self.binning, "design": self.spec["design"] if realised else None}
         return Capture(np.stack(imgs), op, meta)
 
     def truth(self, name: str) -> LightField | None:
@@ -195,6 +213,7 @@ class Recording:
         """Read everything, as ``lfsim rig check`` does: the calibration, every capture with its
         ground truth, every training light field.  Returns (calibration, [(name, capture, truth or
         None)], [(name, light field)])."""
+        self.design_patterns()
         cal = self.calibrate(progress)
         caps = []
         for n in self.capture_names():
@@ -260,11 +279,6 @@ class FolderRig(Recording):
         for kind in ("captures", "training"):
             for n in self.spec.get(kind, {}):
                 plain_name(n, f"{path}: {kind} name")
-        if self.spec.get("design") is not None:  # an lfsim design description must be one lfsim can build
-            try:
-                design_from_dict(self.spec["design"])
-            except (LfsimError, TypeError, ValueError) as e:
-                raise LfsimError(f"{path}: design: {e}") from None
         rels = self.rig_spec.referenced_files()
         rels += [t["lightfield"] for t in self.spec.get("training", {}).values() if "lightfield" in t]
         for r in rels:

@@ -17,6 +17,7 @@ import numpy as np
 from ..data import regular_file
 from ..errors import LfsimError
 from ..io.exr import read_image
+from ..io.importers import single_frame
 from ..sensor import FileCoding
 from .spec import SPEC_FILE, RigSpec
 
@@ -58,8 +59,11 @@ def read_frame_file(path: str) -> tuple[np.ndarray, int | None]:
 
     try:
         with Image.open(path) as im:
+            single_frame(im, path)
             mode = im.mode
             a = np.asarray(im)
+    except LfsimError:
+        raise
     except Exception as e:
         raise LfsimError(f"{path}: unreadable image ({e})") from None
     if mode in ("L", "LA", "RGB", "RGBA", "P"):

@@ -82,15 +82,29 @@ class Patterns:
         w = np.stack([self.ideal_weights(p) for p in patterns])
         return PixelwiseOperator(w, None, "ideal " + "+".join(patterns))
 
-    def realising(self, design) -> list[str]:
-        """The patterns that realise ``design``'s shots (its nominal operator must match)."""
+    def realising(self, design, what: str = "design") -> list[str]:
+        """The patterns that realise ``design``'s shots (its nominal operator must match, within
+        1e-3 of a weight); a shot no displayed pattern realises is refused, naming the design
+        (``what`` says whose) and the displayed pattern closest to it."""
         if isinstance(design, str):
             design = get_design(design)
-        ideal = design.build(self.spec.shape).weights
+        V, U = self.spec.shape[:2]
+        try:
+            ideal = design.build(self.spec.shape).weights
+        except (LfsimError, ValueError, TypeError, OverflowError) as e:
+            raise LfsimError(f"{self.where}: {what} {design.label()!r} does not build for the rig's "
+                             f"{'x'.join(map(str, self.spec.shape))} light field: {str(e)[:160]}") from None
         out = []
         for k in range(ideal.shape[0]):
-            hit = [p for p in self.names() if np.allclose(self.ideal_weights(p), ideal[k], atol=1e-3)]
+            diff = {p: float(np.abs(self.ideal_weights(p) - ideal[k]).max()) for p in self.names()}
+            hit = [p for p, d in diff.items() if d <= 1e-3]
             if not hit:
-                raise LfsimError(f"{self.where}: no displayed pattern realises shot {k} of design {design.label()!r}")
+                near = min(diff, key=diff.get) if diff else None
+                closest = "" if near is None else (
+                    f"; the closest, pattern {near!r} ({self.describe(self.spec.data['patterns'][near])}), differs "
+                    f"from it by up to {diff[near] * V * U:.3g} in code values")
+                raise LfsimError(f"{self.where}: no displayed pattern realises shot {k} of {what} "
+                                 f"{design.label()!r}{closest}; the design or the pattern files are not what the rig "
+                                 "displays")
             out.append(hit[0])
         return out

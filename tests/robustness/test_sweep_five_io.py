@@ -140,12 +140,9 @@ def test_a_custom_mask_capture_still_loads(ws, capsys):
     assert main(["info", "c"]) == 0 and "design" in capsys.readouterr().out
 
 
-def test_rig_captures_and_huge_operators_are_not_rebuilt(ws, capsys, monkeypatch):
-    """A rig's operator is measured, not built from its design; an operator beyond
-    MAX_DESIGN_CHECK weights is not rebuilt (the documented limit)."""
-    assert main(["rig", "capture", "rig0", "-o", "rc"]) == 0
-    _manifest("rc", design={"kind": "lenslet"})
-    assert Capture.load("rc").meta["source"] == "rig"
+def test_huge_operators_are_not_rebuilt(ws, capsys, monkeypatch):
+    """An operator beyond MAX_DESIGN_CHECK weights is not rebuilt (the documented limit); a rig
+    capture's operator is held to its design by the calibration's rule (test_sweep_six)."""
     _manifest("cap0", design={"kind": "lenslet"})
     monkeypatch.setattr("lfsim.io.capture.MAX_DESIGN_CHECK", 5 * 5 * 12 * 12 - 1)
     assert Capture.load("cap0").meta["design"] == {"kind": "lenslet"}
