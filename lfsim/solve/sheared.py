@@ -171,7 +171,7 @@ def _parallax_odds(ev, evd, logp0, still: float, alpha: float, shape, region: in
     ``s`` the image-wide robust spread of the decoys about each other.  The same statistic of
     each decoy against the others is a sample of ``z`` without parallax, texture and code as
     they are; parallax is believed where ``z`` exceeds that null's ``1 - alpha / regions``
-    quantile (``alpha`` the chance of a false alarm in the image), with a logistic ramp of about
+    quantile (``alpha`` the nominal chance of a false alarm in the image; see ShearedSettings), with a logistic ramp of about
     one unit of ``z`` and prior odds ``(1 - still) / still``.  (Normalising by each window's own
     decoy spread finds more parallax -- +2.8 against +1.8 dB on HCI at 128 px -- but its null is
     too noisy with the few codes a tile offers: one false alarm cost 2.5 dB on a Lytro Illum
@@ -650,7 +650,11 @@ class ShearedSettings:
         test, the raw evidence decides.  A grid or mask period too small for independent
         decoy codes keeps the photo's hypothesis.
     alpha : float
-        False-alarm rate of the parallax test per image.
+        Nominal false-alarm rate of the parallax test per image.  The threshold is an extreme
+        quantile of the decoys' null, so with 16 decoys it sits near their largest value: held
+        out, one decoy exceeds the others' threshold somewhere in 1 to 4 of 16 cases on the real
+        light fields (64 and 128 px), so the rate a decoy meets is about 1 / (decoys + 1), not
+        ``alpha``, once ``alpha`` is below it.
     region : int
         The test pools the parallax log Bayes factor over ``(2 region + 1)^2`` patches.
     precision : 'single' or 'double'
