@@ -92,7 +92,7 @@ def no_angle(op, images, rel_floor: float = REL_FLOOR) -> np.ndarray:
     """The no-angle baseline (V, U, H, W, C): :func:`view_mean` copied to every view."""
     V, U = op.ishape[:2]
     m = view_mean(op, images, rel_floor)
-    return np.ascontiguousarray(np.broadcast_to(m, (V, U) + m.shape), np.float32)
+    return np.broadcast_to(m, (V, U) + m.shape).astype(np.float32)  # a copy: writable even for one view
 
 
 def hold_view_mean(op, images, lf, rel_floor: float = REL_FLOOR, strength: float = 1.0) -> np.ndarray:

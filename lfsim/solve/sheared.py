@@ -526,6 +526,15 @@ def _mats_flop(win: "_Windows", k: int) -> float:
     return 2.0 * k * (win.S * win.P * win.J * win.n + win.m * win.m * win.J) + 10.0 * k * win.m ** 3
 
 
+def _rho_flop(win: "_Windows", nS: int) -> float:
+    """Arithmetic of :func:`_choose_rho`: per level and class, the eigen-decompositions of its
+    patch matrices and the projection of their windows."""
+    k = min(win.K, RHO_KEYS)
+    items = win.N * k / max(win.K, 1)
+    per = 10.0 * k * win.m ** 3 + 2.0 * items * win.C * win.m * (win.m + nS)
+    return len(RHO_GRID) * len(RHO_CLASSES) * per + len(RHO_CLASSES) * _mats_flop(win, k)
+
+
 def _choose_rho(win, prior: ShearedPrior, sc: np.ndarray, noise_var: float) -> tuple[float, np.ndarray]:
     """The residual level ``rho`` of :data:`RHO_GRID` under which the capture's windows are most
     probable: the exact log evidence, scales and disparity marginalised, of the observed windows
@@ -847,7 +856,8 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
     isz = np.dtype(dtype).itemsize
     threads = cpu_threads()
     cache = nD * K * m * (m + 1) * 8 <= CACHE_BYTES
-    est = nD * (2.0 * idx1.size * C * m * (m + nS) + _mats_flop(win, K)) / 1e9
+    choose = own_prior and st.rho is None  # the residual level from the capture's evidence: its cost counts too
+    est = (nD * (2.0 * idx1.size * C * m * (m + nS) + _mats_flop(win, K)) + (_rho_flop(win, nS) if choose else 0.0)) / 1e9
     check_cost(est, f"sheared reconstruction: the evidence alone ({S} shot(s) make {m} x {m} matrices for each of "
                     f"{K} patch matrices and {nD} classes)", "use fewer shots or a smaller sensor, or method no-angle")
     check_memory(idx1.size * C * m * isz + N * C * (nD * (nS * 4 + 8) + m * 8) + nd_dec * N * nD * 8
@@ -857,9 +867,15 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
                  f"{S} shot(s), {nD} classes")
     # the capture's own prior: its residual level from its own evidence (a small fraction of the
     # evidence pass, so after the job's cost and memory are known to be affordable), or as stated
+    if progress:
+        print(f"  {N} windows x {C} channel(s), {S} shot(s), {K} patch matrices of {m} x {n}, {nD} classes, "
+              f"{nd_dec} decoys: about {est:.0f} GFLOP for the evidence"
+              + (" and the residual level's" if choose else ""), flush=True)
     rho_evidence, t_rho = None, time.perf_counter()
     if own_prior:
-        rho, rho_evidence = (st.rho, None) if st.rho is not None else _choose_rho(win, prior, sc, noise_var)
+        rho, rho_evidence = (st.rho, None) if not choose else _choose_rho(win, prior, sc, noise_var)
+        if progress and choose:
+            print(f"  residual level {rho:g} from the capture's evidence, {time.perf_counter() - t0:.1f} s", flush=True)
         prior = ShearedPrior(prior.R, prior.patch, prior.disparities, prior.scales, float(rho), prior.log_prior,
                              {**prior.meta, "rho_from": "stated" if st.rho is not None else "evidence"})
         disp, rhos, logp0, nd0 = _hypotheses(prior, still, Strained is not None)
@@ -875,9 +891,6 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
     cond = np.zeros((nD, N * C, nS), np.float32)  # log p(s | delta, y_i), rows (window, channel)
     evdec = np.zeros((nd_dec * N, nD))
     flop = t_cov = 0.0
-    if progress:
-        print(f"  {N} windows x {C} channel(s), {S} shot(s), {K} patch matrices of {m} x {n}, {nD} classes, "
-              f"{nd_dec} decoys: about {est:.0f} GFLOP for the evidence", flush=True)
     # one BLAS thread per task, set once here: per-task limits of concurrent threads would undo
     # each other (the setting is process-wide)
     with threadpool_limits(1):
