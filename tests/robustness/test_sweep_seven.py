@@ -1,0 +1,37 @@
+"""Cases from a seventh pass over hostile input: a one-view capture, and a many-shot capture whose
+residual-level selection alone is beyond the cost bound."""
+
+import numpy as np
+
+from lfsim.capture import simulate_capture
+from lfsim.lightfield import LightField
+from lfsim.optics import get_design
+from lfsim.sensor import SensorModel
+from lfsim.solve import reconstruct
+
+from .conftest import assert_refused
+
+
+def test_a_one_view_capture_reconstructs_to_its_photo(tmp_path, capsys):
+    """One view has no parallax: every method gives a writable light field (the no-angle
+    baseline was a read-only broadcast for one view, and clipping it raised)."""
+    rng = np.random.default_rng(3)
+    lf = LightField(rng.uniform(0.1, 0.9, (1, 1, 16, 16, 1)).astype(np.float32))
+    cap = simulate_capture(lf, get_design("random"), SensorModel(read_noise=0.0), 0)
+    for method in ("no-angle", "sheared-capture"):
+        rec, _ = reconstruct(cap, None, method=method)
+        assert rec.data.shape == (1, 1, 16, 16, 1) and rec.data.flags.writeable and np.isfinite(rec.data).all()
+    w = cap.operator.weights[0, 0, 0]
+    ok = w > 0.2 * w.max()  # where the mask passes enough light (not filled in), the photo is the light field
+    photo, _ = reconstruct(cap, None, method="no-angle")
+    assert np.allclose(photo.data[0, 0, ..., 0][ok], lf.data[0, 0, ..., 0][ok], rtol=1e-4, atol=1e-5)
+
+
+def test_the_residual_levels_selection_counts_in_the_cost_bound(tmp_path, capsys):
+    """64 shots of a 12 x 12 sensor: the residual level's selection alone (3136 x 3136
+    eigen-decompositions) is beyond the bound, refused up front with its cost."""
+    rng = np.random.default_rng(4)
+    lf = LightField(rng.uniform(0.1, 0.9, (5, 5, 12, 12, 1)).astype(np.float32))
+    simulate_capture(lf, get_design("random", shots=64), SensorModel(read_noise=0.002), 0).save(str(tmp_path / "c64"))
+    assert_refused(tmp_path, capsys, ["reconstruct", str(tmp_path / "c64"), "dct", "-o", str(tmp_path / "r.exr")],
+                   "TFLOP")
