@@ -115,6 +115,24 @@ def cpu_threads() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def check_environment() -> None:
+    """The environment variables lfsim's work reads, checked once before any work: ``$LFSIM_THREADS``
+    (:func:`cpu_threads`) and ``$NUMBA_NUM_THREADS``, which the compiled kernels' library reads when
+    it loads (a value there that is not a positive integer would fail inside that import)."""
+    import os
+
+    cpu_threads()
+    env = os.environ.get("NUMBA_NUM_THREADS")
+    if env is not None:
+        try:
+            n = int(env)
+        except ValueError:
+            n = 0
+        if not 1 <= n <= MAX_THREADS:
+            raise LfsimError(f"NUMBA_NUM_THREADS must be an integer from 1 to {MAX_THREADS} (the compiled kernels' "
+                             f"threads), got {env!r}; unset it to use every core")
+
+
 def check_memory(nbytes: float, what: str, fraction: float = 0.8) -> None:
     """Refuse a request whose working memory (an estimate, ``nbytes``) exceeds ``fraction`` of the
     memory available, before anything is allocated; the message gives the estimate."""

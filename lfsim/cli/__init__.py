@@ -169,6 +169,13 @@ def main(argv: list[str] | None = None) -> int:
     if argv is None:   # the console script (tests call main with a list and keep Python's warnings)
         _one_line_warnings()
     argv = sys.argv[1:] if argv is None else list(argv)
+    from ..errors import check_environment
+
+    try:  # $LFSIM_THREADS and the like, once, before any module that reads them loads
+        check_environment()
+    except LfsimError as e:
+        print(f"lfsim: error: {e}", file=sys.stderr)
+        return 2
     try:
         parser = build_parser(argv)  # imports the command's modules: Ctrl-C here is the same one line
         args = parser.parse_args(argv)
@@ -183,9 +190,6 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     name = " ".join([args.command] + ([args.rig_command] if getattr(args, "rig_command", None) else []))
     try:
-        from ..errors import cpu_threads
-
-        cpu_threads()  # $LFSIM_THREADS is checked once, before any work, whichever path would read it
         rc = args.func(args)
         if sys.stdout is not None:
             sys.stdout.flush()

@@ -73,8 +73,8 @@ def load_mask(path: str) -> dict:
     if "tile" not in out and "aperture_codes" not in out:
         raise LfsimError(f"{path}: not a mask file (no 'tile' or 'aperture_codes')")
     for key, ndim in (("tile", (2,)), ("tiles", (3,)), ("aperture_codes", (2, 3))):
-        if key in out and (out[key].ndim not in ndim or out[key].dtype.kind not in "fiub"):
-            raise LfsimError(f"{path}: '{key}' must be a numeric array of {' or '.join(f'{d}' for d in ndim)} "
+        if key in out and (out[key].ndim not in ndim or out[key].dtype.kind not in "fiub" or out[key].size == 0):
+            raise LfsimError(f"{path}: '{key}' must be a non-empty numeric array of {' or '.join(f'{d}' for d in ndim)} "
                              f"dimensions, got {out[key].dtype} of shape {out[key].shape}")
     if "tau" in out:   # the transmission the codes were optimised under: each code block meets it
         tau = out["tau"]

@@ -133,6 +133,12 @@ def choose_variant(mono: bool = False) -> tuple[str, str, str]:
     if user:
         if user not in have:
             raise LfsimError(f"LFSIM_VARIANT={user!r} is not a Mitsuba variant here; known: {', '.join(sorted(have))}")
+        parts = user.split("_")
+        if not ({"rgb", "mono"} & set(parts)) or {"spectral", "polarized"} & set(parts):
+            usable = sorted(v for v in have if {"rgb", "mono"} & set(v.split("_"))
+                            and not {"spectral", "polarized"} & set(v.split("_")))
+            raise LfsimError(f"LFSIM_VARIANT={user!r}: lfsim's scenes hold linear RGB radiance and textures, so they "
+                             f"render in an RGB or mono variant; usable here: {', '.join(usable) or 'none'}")
         backend = "cuda" if user.startswith("cuda") else "llvm" if user.startswith("llvm") else "scalar"
         return user, backend, "chosen by LFSIM_VARIANT"
 

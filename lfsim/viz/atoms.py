@@ -6,6 +6,7 @@ import numpy as np
 
 from ..atoms.dictionary import Dictionary
 from ..output import write_file
+from .plots import _plt
 
 
 def atom_mosaic(dictionary: Dictionary, n: int = 36, order: str = "variance", gap: int = 4,
@@ -39,9 +40,7 @@ def atom_mosaic(dictionary: Dictionary, n: int = 36, order: str = "variance", ga
 
 def plot_atoms(dictionary: Dictionary, path: str, n: int = 36, title: str | None = None, force: bool = False) -> str:
     """Write the atom mosaic to ``path`` (PNG) with matplotlib; returns the path."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _plt()
 
     img = atom_mosaic(dictionary, n)
     fig, ax = plt.subplots(figsize=(8, 8 * img.shape[0] / img.shape[1] + 0.4))

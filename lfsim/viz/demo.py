@@ -8,15 +8,12 @@ import numpy as np
 from ..colour import linear_to_srgb
 from ..lightfield import centre_views
 from ..output import write_file
-from .plots import white_level
+from .plots import _plt, white_level
 
 
 def demo_figure(path: str, gt, coded, recs: dict, scores: dict, default: str, force: bool = False) -> None:
     """``recs`` and ``scores`` hold ``default``, ``atoms`` and ``no-angle`` (V, U, H, W, C)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _plt()
 
     V, U, H, W = gt.shape[:4]
     c, cu = (v[0] for v in centre_views(V, U))  # the (first) centre view

@@ -19,10 +19,10 @@ from ..output import write_file
 from ..colour import linear_to_srgb
 from ..lightfield import LightField, centre_views
 
-os.environ.setdefault("MPLBACKEND", "Agg")
-
-
 def _plt():
+    """matplotlib's pyplot, drawing off screen: lfsim only writes figure files, so the backend is
+    Agg whatever ``$MPLBACKEND`` says (an unknown name there would fail inside matplotlib's import)."""
+    os.environ["MPLBACKEND"] = "Agg"
     import matplotlib
 
     matplotlib.use("Agg", force=True)

@@ -91,8 +91,8 @@ def test_info_on_an_npz_with_an_object_array_is_one_line(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("arrays,message", [
-    ({"tile": np.array(0.5)}, "'tile' must be a numeric array of 2 dimensions"),
-    ({"tile": np.ones((11, 11), np.float32), "tiles": np.ones(3)}, "'tiles' must be a numeric array of 3"),
+    ({"tile": np.array(0.5)}, "'tile' must be a non-empty numeric array of 2 dimensions"),
+    ({"tile": np.ones((11, 11), np.float32), "tiles": np.ones(3)}, "'tiles' must be a non-empty numeric array of 3"),
     ({"tile": np.ones((11, 11), np.float32), "meta": np.array("not json{")}, "'meta' entry is not JSON"),
     ({"tile": np.ones((11, 11), np.float32), "meta": np.array("[1, 2]")}, "'meta' entry is a JSON list"),
 ])

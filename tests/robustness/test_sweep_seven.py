@@ -35,3 +35,46 @@ def test_the_residual_levels_selection_counts_in_the_cost_bound(tmp_path, capsys
     simulate_capture(lf, get_design("random", shots=64), SensorModel(read_noise=0.002), 0).save(str(tmp_path / "c64"))
     assert_refused(tmp_path, capsys, ["reconstruct", str(tmp_path / "c64"), "dct", "-o", str(tmp_path / "r.exr")],
                    "TFLOP")
+
+
+def test_library_environment_variables_are_checked_before_their_libraries_load(base, tmp_path, capsys, monkeypatch):
+    """NUMBA_NUM_THREADS=0 failed inside numba's import (a traceback); now one line before any
+    module loads.  An unknown MPLBACKEND no longer matters: lfsim writes figure files with Agg."""
+    for bad in ("0", "-3", "many"):
+        monkeypatch.setenv("NUMBA_NUM_THREADS", bad)
+        assert_refused(tmp_path, capsys, ["info", str(base / "cap0")], "NUMBA_NUM_THREADS must be an integer")
+    monkeypatch.delenv("NUMBA_NUM_THREADS")
+    monkeypatch.setenv("MPLBACKEND", "bogus")
+    from lfsim.cli import main
+
+    out = tmp_path / "atoms.png"
+    assert main(["learn", str(base / "lf.exr"), "-o", str(tmp_path / "d.npz"), "--patch", "3", "--atoms", "20",
+                 "--coreset", "100", "--epochs", "1", "--figure", str(out)]) == 0
+    assert out.stat().st_size > 0
+
+
+def test_a_spectral_render_variant_is_refused_by_name(monkeypatch):
+    """lfsim's scenes are RGB (their textures are linear RGB data): a spectral or polarised
+    variant failed deep inside Mitsuba; it is refused naming the usable ones."""
+    import mitsuba as mi
+
+    from lfsim.errors import LfsimError
+    from lfsim.render.setup import choose_variant
+
+    spectral = [v for v in mi.variants() if "spectral" in v.split("_")]
+    if not spectral:
+        import pytest
+
+        pytest.skip("this Mitsuba has no spectral variant")
+    monkeypatch.setenv("LFSIM_VARIANT", spectral[0])
+    import pytest
+
+    with pytest.raises(LfsimError, match="RGB or mono variant; usable here"):
+        choose_variant()
+
+
+def test_an_empty_mask_tile_is_refused_in_one_line(base, tmp_path, capsys):
+    """A (0, 0) tile printed numpy's empty-mean warnings before its error; refused on load."""
+    np.savez(tmp_path / "empty.npz", tile=np.zeros((0, 0), np.float32), tau=np.float64(0.5))
+    assert_refused(tmp_path, capsys, ["capture", str(base / "lf.exr"), "-o", str(tmp_path / "c"), "--design", "custom",
+                                      "--mask", str(tmp_path / "empty.npz")], "non-empty numeric array")
