@@ -138,8 +138,14 @@ def choose_variant(mono: bool = False) -> tuple[str, str, str]:
             usable = sorted(v for v in have if {"rgb", "mono"} & set(v.split("_"))
                             and not {"spectral", "polarized"} & set(v.split("_")))
             raise LfsimError(f"LFSIM_VARIANT={user!r}: lfsim's scenes hold linear RGB radiance and textures, so they "
-                             f"render in an RGB or mono variant; usable here: {', '.join(usable) or 'none'}")
+                             f"render in an RGB or mono variant; built here: {', '.join(usable) or 'none'}")
         backend = "cuda" if user.startswith("cuda") else "llvm" if user.startswith("llvm") else "scalar"
+        if backend != "scalar":  # a JIT variant needs its backend on this machine (a GPU, a libLLVM >= 17)
+            pr = probe_backends()
+            if not pr.get(backend) or (backend == "llvm" and _llvm.STATUS is None):
+                why = pr.get(f"{backend}_error") or ("no CUDA device" if backend == "cuda" else "no usable libLLVM >= 17")
+                raise LfsimError(f"LFSIM_VARIANT={user!r}: its {backend} backend does not run here ({why}); "
+                                 f"unset it, or choose scalar_rgb")
         return user, backend, "chosen by LFSIM_VARIANT"
 
     pr = probe_backends()

@@ -69,7 +69,7 @@ def test_a_spectral_render_variant_is_refused_by_name(monkeypatch):
     monkeypatch.setenv("LFSIM_VARIANT", spectral[0])
     import pytest
 
-    with pytest.raises(LfsimError, match="RGB or mono variant; usable here"):
+    with pytest.raises(LfsimError, match="RGB or mono variant; built here"):
         choose_variant()
 
 
@@ -78,3 +78,19 @@ def test_an_empty_mask_tile_is_refused_in_one_line(base, tmp_path, capsys):
     np.savez(tmp_path / "empty.npz", tile=np.zeros((0, 0), np.float32), tau=np.float64(0.5))
     assert_refused(tmp_path, capsys, ["capture", str(base / "lf.exr"), "-o", str(tmp_path / "c"), "--design", "custom",
                                       "--mask", str(tmp_path / "empty.npz")], "non-empty numeric array")
+
+
+def test_a_render_variant_whose_backend_does_not_run_here_is_refused(monkeypatch):
+    """LFSIM_VARIANT=cuda_ad_rgb without a GPU failed inside Mitsuba; refused naming the backend."""
+    import mitsuba as mi
+    import pytest
+
+    from lfsim.errors import LfsimError
+    from lfsim.render import setup
+
+    if "cuda_ad_rgb" not in mi.variants():
+        pytest.skip("this Mitsuba has no CUDA variant")
+    monkeypatch.setattr(setup, "probe_backends", lambda **kw: {"cuda": False, "llvm": False})
+    monkeypatch.setenv("LFSIM_VARIANT", "cuda_ad_rgb")
+    with pytest.raises(LfsimError, match="its cuda backend does not run here"):
+        setup.choose_variant()
