@@ -98,14 +98,35 @@ def _files_in(folder: str) -> set[str]:
     return out
 
 
-def _foreign(folder: str) -> list[str]:
-    """What ``folder`` holds beyond the files its stamp records lfsim wrote (everything, when the
-    stamp records none): the user's additions, which a replacement must never delete."""
+def _recorded(folder: str) -> list[str] | None:
+    """The files ``folder``'s stamp records lfsim wrote, or None when the stamp records a path
+    that is not a plain relative path inside the folder (absolute, with ``..``, through a link
+    that leaves it, or the stamp itself): lfsim writes none such, so such a stamp is forged or
+    damaged and the folder is not taken for lfsim's."""
     try:
         with open(os.path.join(folder, STAMP)) as f:
-            recorded = {ln[5:].rstrip("\n") for ln in f if ln.startswith("file ")}
+            recorded = [ln[5:].rstrip("\n") for ln in f if ln.startswith("file ")]
     except OSError:
-        recorded = set()
+        return []
+    root = os.path.realpath(folder)
+    for rel in recorded:
+        if (not rel or os.path.isabs(rel) or os.path.normpath(rel) != rel or ".." in rel.split(os.sep)
+                or rel == STAMP or "\0" in rel):
+            return None
+        parent = os.path.realpath(os.path.dirname(os.path.join(folder, rel)))
+        if parent != root and not parent.startswith(root + os.sep):
+            return None
+    return recorded
+
+
+def _foreign(folder: str) -> list[str]:
+    """What ``folder`` holds beyond the files its stamp records lfsim wrote (everything, when the
+    stamp records none, or records a path outside the folder): the user's additions, which a
+    replacement must never delete."""
+    listed = _recorded(folder)
+    if listed is None:
+        return sorted(_files_in(folder)) or [STAMP]
+    recorded = set(listed)
     parents = {os.path.dirname(r) for r in recorded}
     while "" in parents:
         parents.discard("")
@@ -125,10 +146,9 @@ def _remove_recorded(folder: str) -> bool:
     """Remove an output folder lfsim replaced by deleting exactly the files its stamp records,
     then the emptied folders bottom-up with ``rmdir`` -- which fails on anything else, so a file
     the user added (even after the last check) is never deleted.  True when the folder is gone."""
-    if not _ours(folder):
+    recorded = _recorded(folder)
+    if recorded is None or not _ours(folder):
         return False
-    with open(os.path.join(folder, STAMP)) as f:
-        recorded = [ln[5:].rstrip("\n") for ln in f if ln.startswith("file ")]
     dirs = {folder}
     for rel in recorded:
         p = os.path.join(folder, rel)
@@ -382,6 +402,9 @@ def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, ki
             return _writable(dest)
         if ours and force:
             extra = _foreign(dest)
+            if extra and _recorded(dest) is None:
+                raise LfsimError(f"{dest}: its {STAMP} records paths outside the folder, which lfsim never writes "
+                                 "(a forged or damaged stamp); not replacing it even with --force")
             if extra:
                 raise LfsimError(f"{dest}: holds files lfsim did not write ({extra[0]}"
                                  f"{' ...' if len(extra) > 1 else ''}); not replacing it even with --force")

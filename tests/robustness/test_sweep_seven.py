@@ -1,7 +1,10 @@
 """Cases from a seventh pass over hostile input: a one-view capture, and a many-shot capture whose
 residual-level selection alone is beyond the cost bound."""
 
+import os
+
 import numpy as np
+import pytest
 
 from lfsim.capture import simulate_capture
 from lfsim.lightfield import LightField
@@ -94,3 +97,25 @@ def test_a_render_variant_whose_backend_does_not_run_here_is_refused(monkeypatch
     monkeypatch.setenv("LFSIM_VARIANT", "cuda_ad_rgb")
     with pytest.raises(LfsimError, match="its cuda backend does not run here"):
         setup.choose_variant()
+
+
+@pytest.mark.parametrize("entry", ["../victim.txt", "{victim}", "link/f.txt", "sub/../../victim.txt"])
+def test_a_stamp_recording_paths_outside_its_folder_deletes_nothing(base, tmp_path, capsys, entry):
+    """A forged stamp listed ``../victim.txt`` (or an absolute path: an endless loop) as a file
+    lfsim wrote, and ``--force`` deleted it outside the folder; now such a stamp makes the folder
+    not lfsim's: refused, nothing anywhere removed."""
+    from lfsim.cli import main
+
+    assert main(["capture", str(base / "lf.exr"), "-o", str(tmp_path / "evil"), "--design", "random"]) == 0
+    capsys.readouterr()
+    victim = tmp_path / "victim.txt"
+    victim.write_text("data\n")
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "f.txt").write_text("x\n")
+    os.symlink("../out", tmp_path / "evil" / "link")
+    (tmp_path / "evil" / ".lfsim-folder").write_text(
+        "written by lfsim; manifest capture.json\nfile capture.json\nfile operator.npz\nfile shot_00.exr\n"
+        f"file {entry.format(victim=victim)}\n")
+    assert_refused(tmp_path, capsys, ["capture", str(base / "lf.exr"), "-o", str(tmp_path / "evil"), "--design",
+                                      "random", "--force"], "records paths outside the folder")
+    assert victim.read_text() == "data\n" and (tmp_path / "out" / "f.txt").exists()
