@@ -50,7 +50,8 @@ def _dictionary(verbose=True):
         return D
 
 
-#: what the demo writes; a folder holding report.json or nothing but these is the demo's own
+#: what the demo writes; a folder with lfsim's stamp holding report.json, or nothing but these, is the
+#: demo's own (an unstamped folder is the user's, whatever its files are called)
 DEMO_FILES = ("groundtruth.exr", "capture", "reconstruction.exr", "demo.png", "report.json")
 
 

@@ -396,8 +396,8 @@ def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, ki
             return _writable(dest)
         ours = _stamped(dest) and os.path.isfile(os.path.join(dest, folder)) \
             and not os.path.islink(os.path.join(dest, folder))
-        if not ours and own:
-            ours = all(n in own or n.startswith(PREFIX) or n == STAMP for n in os.listdir(dest))
+        if not ours and own:  # a stamped folder its writer left before its manifest (interrupted): only its names
+            ours = _stamped(dest) and all(n in own or n.startswith(PREFIX) or n == STAMP for n in os.listdir(dest))
         if ours and reuse:   # a workspace, re-written in place: nothing in it is removed
             return _writable(dest)
         if ours and force:

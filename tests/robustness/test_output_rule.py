@@ -196,9 +196,19 @@ def test_demo_and_study_folders_are_their_own_workspace(ws):
     from lfsim.errors import LfsimError
     from lfsim.output import check
 
+    from lfsim.output import claim_folder
+
     (ws / "demo-out").mkdir()
-    (ws / "demo-out" / "groundtruth.exr").write_bytes(b"")          # an interrupted demo: its own files only
-    assert check("demo-out", folder="report.json", reuse=True, own=("groundtruth.exr", "capture"))
+    (ws / "demo-out" / "groundtruth.exr").write_bytes(b"")          # a user's file of the demo's name: not the demo's
+    with pytest.raises(LfsimError, match="not a folder lfsim wrote"):
+        check("demo-out", folder="report.json", reuse=True, own=("groundtruth.exr", "capture"))
+    (ws / "demo3").mkdir()
+    claim_folder("demo3", "report.json")                             # an interrupted demo: stamped, its own files only
+    (ws / "demo3" / "groundtruth.exr").write_bytes(b"")
+    assert check("demo3", folder="report.json", reuse=True, own=("groundtruth.exr", "capture"))
+    (ws / "demo3" / "mine.txt").write_text("x")
+    with pytest.raises(LfsimError, match="not a folder lfsim wrote"):
+        check("demo3", folder="report.json", reuse=True, own=("groundtruth.exr", "capture"))
     (ws / "demo-out" / "mine.txt").write_text("x")
     with pytest.raises(LfsimError, match="not a folder lfsim wrote"):
         check("demo-out", folder="report.json", reuse=True, own=("groundtruth.exr", "capture"))
@@ -206,8 +216,6 @@ def test_demo_and_study_folders_are_their_own_workspace(ws):
     # a manifest's name alone does not make a folder lfsim's: the stamp lfsim writes does
     with pytest.raises(LfsimError, match="not a folder lfsim wrote"):
         check("demo-out", folder="report.json", reuse=True)
-    from lfsim.output import claim_folder
-
     (ws / "demo2").mkdir()
     claim_folder("demo2", "report.json")
     (ws / "demo2" / "report.json").write_text("{}")

@@ -119,3 +119,13 @@ def test_a_stamp_recording_paths_outside_its_folder_deletes_nothing(base, tmp_pa
     assert_refused(tmp_path, capsys, ["capture", str(base / "lf.exr"), "-o", str(tmp_path / "evil"), "--design",
                                       "random", "--force"], "records paths outside the folder")
     assert victim.read_text() == "data\n" and (tmp_path / "out" / "f.txt").exists()
+
+
+def test_the_demo_never_takes_an_unstamped_folder_of_its_file_names(tmp_path, capsys):
+    """A user's folder holding a file named like the demo's (groundtruth.exr) was taken for the
+    demo's and overwritten without --force; a folder is the demo's only with lfsim's stamp."""
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "groundtruth.exr").write_bytes(b"the user's own file")
+    assert_refused(tmp_path, capsys, ["demo", "--quick", "-o", str(mine)], "not a folder lfsim wrote")
+    assert (mine / "groundtruth.exr").read_bytes() == b"the user's own file"
