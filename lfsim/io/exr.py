@@ -26,8 +26,20 @@ ATTR = "lfsim"
 _CH = {1: ("Y",), 3: ("R", "G", "B")}
 
 
+def _openexr():
+    """The OpenEXR module.  Ctrl-C while its extension initialises surfaces as an ImportError
+    ("initialization failed") with the interrupt as its context: that is the interrupt."""
+    try:
+        import OpenEXR
+    except ImportError as e:
+        if isinstance(e.__context__, KeyboardInterrupt) or isinstance(e.__cause__, KeyboardInterrupt):
+            raise KeyboardInterrupt from None
+        raise
+    return OpenEXR
+
+
 def _write_channels(path: str, channels: dict, meta: dict, force: bool = False, inputs=()) -> None:
-    import OpenEXR
+    OpenEXR = _openexr()
 
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
               ATTR: json.dumps(meta)}
@@ -91,7 +103,7 @@ def _read_channels(path: str) -> tuple[dict, dict]:
     """The channels and the decoded ``lfsim`` metadata (a JSON object, ``{}`` when absent) of an
     EXR file.  The library prints why it could not read a file (on stdout and stderr): that is
     caught (:func:`_library_said`) and becomes the one error's reason."""
-    import OpenEXR
+    OpenEXR = _openexr()
 
     regular_file(path)
 
