@@ -250,6 +250,10 @@ def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None = Non
     idx = [dict(zip(names, t)) for t in found]
     lo = min(min(i.values()) for i in idx)
     base = index_base if index_base is not None else (lo if lo in (0, 1) else 1)
+    if lo < base:  # files below the index base would be left out without a word
+        below = found[min(found, key=min)]
+        raise LfsimError(f"{folder}: pattern {pattern!r}: {below} has index {lo}, below --index-base {base}; "
+                         f"leave --index-base out (the names say {lo}) or remove the files below it")
 
     def name(**kw):
         return found.get(tuple(kw[n] for n in names), pattern.format(**kw))
@@ -276,6 +280,11 @@ def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None = Non
             _check_grid(spans, far, f"{folder}: pattern {pattern!r}")
             grid = spans
         V, U = grid
+        if (V < spans[0] or U < spans[1]) and lo == base:  # a smaller grid would keep one corner of the views
+            # (names that start above the base are the missing views' case, with its own advice)
+            raise LfsimError(f"{folder}: pattern {pattern!r} finds {spans[0]}x{spans[1]} views but --grid "
+                             f"{_grid_text(grid)} holds {V}x{U}; leave --grid out, or import every view and crop "
+                             f"with --views")
         if V < 1 or U < 1:
             raise LfsimError(f"{folder}: pattern {pattern!r} from index {base} finds no views")
         out = {(v, u): name(v=v + base, u=u + base) for v in range(V) for u in range(U)}

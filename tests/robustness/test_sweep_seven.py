@@ -129,3 +129,21 @@ def test_the_demo_never_takes_an_unstamped_folder_of_its_file_names(tmp_path, ca
     (mine / "groundtruth.exr").write_bytes(b"the user's own file")
     assert_refused(tmp_path, capsys, ["demo", "--quick", "-o", str(mine)], "not a folder lfsim wrote")
     assert (mine / "groundtruth.exr").read_bytes() == b"the user's own file"
+
+
+def test_an_import_grid_or_index_base_that_would_drop_views_is_refused(tmp_path, capsys):
+    """--grid 2x2 over a 3x3 {v}/{u} set kept the top-left corner, --index-base 1 over 0-based
+    names dropped row and column 0, both without a word (a {k} pattern already refused)."""
+    from PIL import Image
+
+    (tmp_path / "v").mkdir()
+    rng = np.random.default_rng(0)
+    for a in range(3):
+        for b in range(3):
+            Image.fromarray(rng.integers(20, 230, (8, 8, 3), dtype=np.uint8)).save(tmp_path / "v" / f"lf_{a}_{b}.png")
+    args = ["import", str(tmp_path / "v"), "-o", str(tmp_path / "o.exr"), "--pattern", "lf_{v}_{u}.png"]
+    assert_refused(tmp_path, capsys, args + ["--grid", "2x2"], "finds 3x3 views but --grid 2x2")
+    assert_refused(tmp_path, capsys, args + ["--index-base", "1"], "below --index-base 1")
+    from lfsim.cli import main
+
+    assert main(args) == 0
