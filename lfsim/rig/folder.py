@@ -286,8 +286,14 @@ class FolderRig(Recording):
         missing = [r for r in rels if not os.path.exists(os.path.join(self.folder, r))]
         if missing:
             raise LfsimError(f"{folder}: {len(missing)} file(s) named in {SPEC_FILE} do not exist (first: {missing[0]})")
+        seen: dict = {}
         for r in self.rig_spec.referenced_files():
             regular_file(os.path.join(self.folder, r), os.path.join(self.where, r))
+            st = os.stat(os.path.join(self.folder, r))  # a link or hard link to another entry's file is that file
+            other = seen.setdefault((st.st_dev, st.st_ino), r)
+            if other != r and os.path.normpath(other) != os.path.normpath(r):
+                raise LfsimError(f"{folder}: {r} is the same file as {other} (a link): each frame named in "
+                                 f"{SPEC_FILE} must be a recording of its own")
         if calibration is not None:
             self.use_calibration(calibration if isinstance(calibration, C.Calibration) else C.Calibration.load(calibration))
 

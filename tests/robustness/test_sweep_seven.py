@@ -147,3 +147,20 @@ def test_an_import_grid_or_index_base_that_would_drop_views_is_refused(tmp_path,
     from lfsim.cli import main
 
     assert main(args) == 0
+
+
+@pytest.mark.parametrize("link", [os.symlink, os.link])
+def test_a_scan_linked_to_another_offsets_scan_is_refused(base, tmp_path, capsys, link):
+    """A calibration scan replaced by a (hard or symbolic) link to another offset's scan passed
+    rig check: two offsets were calibrated from one frame.  Names that are one file are refused."""
+    import json as _json
+    import shutil
+
+    rig = tmp_path / "rig"
+    shutil.copytree(base / "rig0", rig, symlinks=True)
+    spec = _json.loads((rig / "rig.json").read_text())
+    frames = next(iter(spec["calibration"]["scans"].values()))
+    a, b = frames[0]["file"], frames[1]["file"]
+    os.unlink(rig / a)
+    link(os.path.relpath(rig / b, (rig / a).parent) if link is os.symlink else rig / b, rig / a)
+    assert_refused(tmp_path, capsys, ["rig", "check", str(rig)], "is the same file as")
