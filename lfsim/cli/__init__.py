@@ -165,6 +165,18 @@ def _one_line_warnings() -> None:
     warnings.showwarning = show
 
 
+def _option_name(dest: str) -> str:
+    """An argument's name as the user typed it: ``output`` is ``-o``, other options ``--name``,
+    positional arguments their name in capitals."""
+    if dest == "output":
+        return "-o/--output"
+    return dest.upper() if dest in POSITIONALS else "--" + dest.replace("_", "-")
+
+
+#: the positional arguments' destinations (named in capitals in messages)
+POSITIONALS = frozenset({"lightfield", "capture", "dictionary", "folder", "name", "scene", "path", "rig", "study"})
+
+
 def main(argv: list[str] | None = None) -> int:
     if argv is None:   # the console script (tests call main with a list and keep Python's warnings)
         _one_line_warnings()
@@ -188,6 +200,11 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 1
+    empty = sorted(k for k, v in vars(args).items() if isinstance(v, str) and v == "" and k not in ("func", "pattern"))
+    if empty:  # an empty path or name is never "absent": '-o ""' would otherwise be ignored
+        print(f"lfsim {args.command}: error: {_option_name(empty[0])} is empty; give a path or name, or leave it out",
+              file=sys.stderr)
+        return 2
     name = " ".join([args.command] + ([args.rig_command] if getattr(args, "rig_command", None) else []))
     try:
         rc = args.func(args)

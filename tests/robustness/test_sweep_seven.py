@@ -164,3 +164,14 @@ def test_a_scan_linked_to_another_offsets_scan_is_refused(base, tmp_path, capsys
     os.unlink(rig / a)
     link(os.path.relpath(rig / b, (rig / a).parent) if link is os.symlink else rig / b, rig / a)
     assert_refused(tmp_path, capsys, ["rig", "check", str(rig)], "is the same file as")
+
+
+@pytest.mark.parametrize("argv", [["evaluate", "{lf}", "--json", "", "--method", "no-angle"],
+                                  ["evaluate", "{lf}", "-o", "", "--method", "no-angle"],
+                                  ["designs", "--json", ""], ["study", ""], ["study", "compression", "-o", ""],
+                                  ["reconstruct", "{cap}", "", "-o", "{tmp}/r.exr"]])
+def test_an_empty_path_or_name_is_refused_not_taken_as_absent(base, tmp_path, capsys, argv):
+    """'--json ""', '-o ""' and an empty study or dictionary name were taken as absent (the
+    option ignored, the study list printed, the output written to a default place)."""
+    argv = [a.format(lf=base / "lf.exr", cap=base / "cap0", tmp=tmp_path) for a in argv]
+    assert_refused(tmp_path, capsys, argv, "is empty; give a path or name")
