@@ -52,11 +52,13 @@ def _solve_kw(a) -> dict:
     """The sparse coder's settings of the atoms methods; an option the chosen method or solver
     would ignore (differing from its default) is refused."""
     if not a.method.startswith("atoms"):
-        given = [k for k, v in _coding_defaults().items() if getattr(a, k) != v]
+        sheared = a.method in ("sheared", "sheared-capture")  # its classes run on Dask too
+        given = [k for k, v in _coding_defaults().items() if getattr(a, k) != v and not (sheared and k == "scheduler")]
         if given:
-            raise LfsimError(f"--{given[0].replace('_', '-')} sets the sparse coder of the atoms methods; "
-                             f"method {a.method!r} does not use it")
-        return {}
+            what = ("runs the atoms and sheared methods on Dask" if given[0] == "scheduler"
+                    else "sets the sparse coder of the atoms methods")
+            raise LfsimError(f"--{given[0].replace('_', '-')} {what}; method {a.method!r} does not use it")
+        return {"scheduler": a.scheduler} if sheared and a.scheduler is not None else {}
     if a.solver in GREEDY and (a.lam is not None or a.max_iter != _CODING["max_iter"]):
         raise LfsimError(f"--lam and --max-iter go with the L1 solvers; {a.solver} takes --sparsity")
     return {"solver": a.solver, "sparsity": a.sparsity, "lam": _lam(a), "tol": a.tol, "merge": a.merge,

@@ -175,3 +175,17 @@ def test_an_empty_path_or_name_is_refused_not_taken_as_absent(base, tmp_path, ca
     option ignored, the study list printed, the output written to a default place)."""
     argv = [a.format(lf=base / "lf.exr", cap=base / "cap0", tmp=tmp_path) for a in argv]
     assert_refused(tmp_path, capsys, argv, "is empty; give a path or name")
+
+
+def test_scheduler_runs_the_sheared_default_and_is_refused_where_unused(base, tmp_path, capsys):
+    """--scheduler was refused for sheared-capture as "the sparse coder", though its classes run
+    on Dask (same bits as in-process); it is passed on, and refused by its own name elsewhere."""
+    from lfsim.cli import main
+    from lfsim.io import read_lightfield
+
+    a, b = tmp_path / "a.exr", tmp_path / "b.exr"
+    assert main(["reconstruct", str(base / "cap0"), "dct", "-o", str(a)]) == 0
+    assert main(["reconstruct", str(base / "cap0"), "dct", "-o", str(b), "--scheduler", "threads"]) == 0
+    assert np.array_equal(read_lightfield(str(a)).data, read_lightfield(str(b)).data)
+    assert_refused(tmp_path, capsys, ["reconstruct", str(base / "cap0"), "dct", "-o", str(tmp_path / "c.exr"),
+                                      "--method", "lmmse", "--scheduler", "threads"], "runs the atoms and sheared methods")
