@@ -94,20 +94,30 @@ def _gib(n: float) -> str:
 MAX_THREADS = 256
 
 
+def _thread_count(name: str, what: str, hint: str = ""):
+    """``$name`` as a thread count from 1 to :data:`MAX_THREADS`, None when unset (or empty); anything
+    else is a one-line error naming the variable."""
+    import os
+
+    env = os.environ.get(name)
+    if not env:
+        return None
+    try:
+        n = int(env)
+    except ValueError:
+        n = 0
+    if not 1 <= n <= MAX_THREADS:
+        raise LfsimError(f"{name} must be an integer from 1 to {MAX_THREADS} ({what}), got {env!r}{hint}")
+    return n
+
+
 def cpu_threads() -> int:
     """Threads lfsim's parallel work uses: ``$LFSIM_THREADS`` when set (1 to
     :data:`MAX_THREADS`), else the cores this process may run on."""
     import os
 
-    env = os.environ.get("LFSIM_THREADS")
-    if env:
-        try:
-            n = int(env)
-        except ValueError:
-            n = 0
-        if not 1 <= n <= MAX_THREADS:
-            raise LfsimError(f"LFSIM_THREADS must be an integer from 1 to {MAX_THREADS} (threads, each with its own "
-                             f"working memory), got {env!r}")
+    n = _thread_count("LFSIM_THREADS", "threads, each with its own working memory")
+    if n is not None:
         return n
     try:
         return max(1, len(os.sched_getaffinity(0)))
@@ -119,18 +129,8 @@ def check_environment() -> None:
     """The environment variables lfsim's work reads, checked once before any work: ``$LFSIM_THREADS``
     (:func:`cpu_threads`) and ``$NUMBA_NUM_THREADS``, which the compiled kernels' library reads when
     it loads (a value there that is not a positive integer would fail inside that import)."""
-    import os
-
     cpu_threads()
-    env = os.environ.get("NUMBA_NUM_THREADS")
-    if env is not None:
-        try:
-            n = int(env)
-        except ValueError:
-            n = 0
-        if not 1 <= n <= MAX_THREADS:
-            raise LfsimError(f"NUMBA_NUM_THREADS must be an integer from 1 to {MAX_THREADS} (the compiled kernels' "
-                             f"threads), got {env!r}; unset it to use every core")
+    _thread_count("NUMBA_NUM_THREADS", "the compiled kernels' threads", "; unset it to use every core")
 
 
 def check_memory(nbytes: float, what: str, fraction: float = 0.8) -> None:

@@ -17,15 +17,7 @@ from lfsim.io import Capture, read_lightfield
 from lfsim.rig import FolderRig, Prototype, SimulatedRig
 
 from .conftest import assert_refused, one_line_error
-
-
-def _manifest(folder, **entries):
-    path = os.path.join(folder, "capture.json")
-    with open(path) as f:
-        meta = json.load(f)
-    meta.update(entries)
-    with open(path, "w") as f:
-        json.dump(meta, f)
+from .test_sweep_five_io import _manifest
 
 
 def _operator(folder, weights, **entries):
