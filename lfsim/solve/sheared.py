@@ -247,7 +247,8 @@ class _Windows:
 
     ``Y`` (N, C, m) the windows (all shots), ``Wk`` (K, S, P, J) the per-key ray weights
     (:meth:`patch_weights`), ``q`` (K, m) the normalised ``Phi_k 1`` that the patch mean is
-    projected on, and -- optionally -- decoy items that re-code the no-angle image."""
+    projected on, and -- optionally -- the decoys' windows of the no-angle image (a decoy is one
+    re-coded by another key's ``Phi_k 1``: :meth:`decoy_windows`, :meth:`decoy_basis`)."""
 
     def __init__(self, op, im: np.ndarray, grid: PatchGrid, dtype):
         self.grid, self.dtype = grid, dtype
@@ -326,8 +327,8 @@ class _Windows:
         return np.einsum("saj,tlaj->stla", self.codes, X)  # (S, S, L^2, positions)
 
     def add_decoys(self, photo: np.ndarray, plan: list):
-        """Decoy items ``N + d N + i``: window ``i`` of the no-angle image, turned/mirrored by the
-        plan's transform ``t``, under the plan's key map (:func:`_decoy_plan`)."""
+        """Decoys ``d N + i``: window ``i`` of the no-angle image, turned/mirrored by the plan's
+        transform ``t``, under the plan's key map (:func:`_decoy_plan`)."""
         p = self.grid.p
         wins = sliding_window_view(photo.astype(np.float64), (p, p), axis=(0, 1))[self.YY, self.XX]  # (N, C, p, p)
         wins = wins.reshape(self.N, self.C, self.P)
@@ -338,26 +339,33 @@ class _Windows:
         self.dec_t = np.array([slot[t] for _, t in plan], int)
         self.dec_key = np.concatenate([k for k, _ in plan]).astype(int)
 
+    def decoy_windows(self, jdx: np.ndarray) -> np.ndarray:
+        """The no-angle windows of decoys ``jdx`` (k, G) -- turned/mirrored by their transform --
+        as (k, G, C, P) in the products' precision (zeros where ``jdx`` is -1): a decoy item is
+        ``Pi Phi_k 1 * w``, so its projection on ``Pi U`` is ``w`` times :meth:`decoy_basis`."""
+        k, G = jdx.shape
+        j = np.maximum(jdx, 0)
+        rows = self.dec_t[j // self.N] * self.N + j % self.N
+        out = self.cwin[rows].reshape(k, G, self.C, self.P).astype(self.dtype)
+        out[jdx < 0] = 0.0
+        return out
+
+    def decoy_basis(self, PU: np.ndarray, kidx: np.ndarray) -> np.ndarray:
+        """``B = E^T diag(Phi_k 1) Pi U`` (k, P, m): ``z = B^T w`` for a decoy window ``w`` (its
+        pixels seen in every shot, ``E`` the S-fold copy) -- P rather than m = S P products per
+        coefficient, and no m-long decoy items kept."""
+        k = len(kidx)
+        return (self.Mk[kidx].reshape(k, self.S, self.P, 1) * PU.reshape(k, self.S, self.P, self.m)).sum(1)
+
     def gather(self, idx: np.ndarray, kidx: np.ndarray) -> np.ndarray:
-        """The items ``idx`` (k, G) of keys ``kidx`` -- windows ``< N``, decoys above -- as (k, G, C, m) in the
-        products' precision, the patch mean projected out (``Pi y``, in float64; zeros where
-        ``idx`` is -1)."""
+        """The windows ``idx`` (k, G) of keys ``kidx`` as (k, G, C, m) in the products' precision,
+        the patch mean projected out (``Pi y``, in float64; zeros where ``idx`` is -1)."""
         k, G = idx.shape
-        C, S, P, m = self.C, self.S, self.P, self.m
-        out = np.zeros((k, G, C, S, P))
-        dec = idx >= self.N
-        if dec.any():  # a decoy is a no-angle window re-coded by its key's Phi_k 1
-            j = np.where(dec, idx - self.N, 0)
-            rows = self.dec_t[j // self.N] * self.N + j % self.N
-            np.multiply(self.cwin[rows].reshape(k, G, C, 1, P), self.Mk[kidx].reshape(k, 1, 1, S, P), out=out)
-        real = (idx >= 0) & ~dec
-        out = out.reshape(k, G, C, m)
-        out[real] = self.Y[idx[real]]
-        out[idx < 0] = 0.0
+        out = np.where((idx >= 0)[..., None, None], self.Y[np.maximum(idx, 0)], 0.0)  # (k, G, C, m)
         qk = self.q[kidx]
-        out = out.reshape(k, G * C, m)
+        out = out.reshape(k, G * self.C, self.m)
         out -= np.matmul(out, qk[:, :, None]) * qk[:, None, :]
-        return out.reshape(k, G, C, m).astype(self.dtype)
+        return out.reshape(k, G, self.C, self.m).astype(self.dtype)
 
     def cov_mats(self, Sd: np.ndarray, kidx: np.ndarray):
         """For keys ``kidx``: ``T = Phi_k Sigma`` (P, k S, n: per pixel, :meth:`rows` orders it) and ``A = Phi_k Sigma Phi_k^T``
@@ -388,11 +396,12 @@ class _Windows:
         return np.maximum(lam, 0.0), PU
 
 
-def _key_chunks(idx: np.ndarray, key_chunk: int, m: int, n: int):
+def _key_chunks(idx: np.ndarray, key_chunk: int, m: int, n: int, extra: int = 0):
     """Slices of the rows of a padded index (keys) with at most ``key_chunk`` keys, about
-    :data:`ITEM_CHUNK` items and :data:`CHUNK_BYTES` of per-key matrices (``T``, ``A`` and its
-    eigen-decomposition) each."""
+    :data:`ITEM_CHUNK` items (``extra`` more per key: decoys) and :data:`CHUNK_BYTES` of per-key
+    matrices (``T``, ``A`` and its eigen-decomposition) each."""
     K, G = idx.shape
+    G += int(extra)
     step = max(1, min(int(key_chunk), ITEM_CHUNK // max(G, 1), CHUNK_BYTES // _key_bytes(m, n)))
     for k0 in range(0, K, step):
         yield slice(k0, min(k0 + step, K))
@@ -422,8 +431,8 @@ class _ClassPasses:
     """The two passes for one class at a time -- the unit of parallel work (threads here, or Dask
     tasks: everything a pass needs travels with this object, results come back as values)."""
 
-    def __init__(self, win, Yp, idx1, classes: _Classes, noise_var, key_chunk, cache):
-        self.win, self.Yp, self.idx1 = win, Yp, idx1
+    def __init__(self, win, Yp, idx1, idxd, classes: _Classes, noise_var, key_chunk, cache):
+        self.win, self.Yp, self.idx1, self.idxd = win, Yp, idx1, idxd
         self.R, self.disp, self.rhos, self.blurred = classes.R, classes.disp, classes.rhos, classes.blurred
         self.sc, self.trained = classes.scales, classes.trained
         self.noise_var, self.key_chunk, self.cache = noise_var, key_chunk, cache
@@ -454,27 +463,39 @@ class _ClassPasses:
             out["flop"] += 2.0 * w.S * L2 * Na * w.J * (w.J + w.S)
         if self.cache:
             out["lam"], out["PU"] = np.zeros((w.K, m)), np.zeros((w.K, m, m))
+        idx, jdx = self.idx1, self.idxd
         with threadpool_limits(1):  # many small products: one BLAS thread each, classes in parallel
-            for ks in _key_chunks(self.idx1, self.key_chunk, w.m, w.n):
+            for ks in _key_chunks(idx, self.key_chunk, w.m, w.n, jdx.shape[1]):
                 kidx = np.arange(ks.start, ks.stop)
                 A = w.stationary_A(None, kidx, Q) if stationary else w.cov_mats(Sd, kidx)[1]
                 lam, PU = w.eig(A, kidx)
                 if self.cache:
                     out["lam"][ks], out["PU"][ks] = lam, PU
-                ix = self.idx1[ks]
+                v = sc[None, :, None] * lam[:, None, :] + noise_var  # (k, nS, m)
+                iv = (1.0 / v).transpose(0, 2, 1).astype(dtype)
+                hld = (0.5 * np.log(v).sum(-1)).astype(dtype)
+                ix = idx[ks]
                 kk, G = ix.shape
                 Z = np.matmul(self.Yp[ks].reshape(kk, G * C, m), PU.astype(dtype))  # z = U^T Pi y
-                v = sc[None, :, None] * lam[:, None, :] + noise_var  # (k, nS, m)
-                qf = np.matmul(np.square(Z, out=Z), (1.0 / v).transpose(0, 2, 1).astype(dtype))  # (k, G C, nS)
+                qf = np.matmul(np.square(Z, out=Z), iv)  # (k, G C, nS)
                 e = np.empty((kk, G * C), dtype)
-                real = (ix >= 0) & (ix < N)
+                real = ix >= 0
                 rows = np.where(real[..., None], ix[..., None] * C + np.arange(C), -1).reshape(kk, G * C)
-                _kernels.scale_evidence(qf, (0.5 * np.log(v).sum(-1)).astype(dtype), e, out["cond"], rows)
-                e = e.reshape(kk, G, C)
-                out["ev"][ix[real]] = e[real]
-                dec = ix >= N
-                out["evdec"][ix[dec] - N] = e[dec].sum(-1)
+                _kernels.scale_evidence(qf, hld, e, out["cond"], rows)
+                out["ev"][ix[real]] = e.reshape(kk, G, C)[real]
                 out["flop"] += 2.0 * ix.size * C * m * (m + nS) + (10.0 * kk * m ** 3 if stationary else _mats_flop(w, kk))
+                jx = jdx[ks]
+                Gd = jx.shape[1]
+                if not (jx >= 0).any():
+                    continue
+                B = w.decoy_basis(PU, kidx).astype(dtype)  # (k, P, m)
+                Z = np.matmul(w.decoy_windows(jx).reshape(kk, Gd * C, w.P), B)  # the decoys' z, from P pixels
+                qf = np.matmul(np.square(Z, out=Z), iv)
+                e = np.empty((kk, Gd * C), dtype)
+                _kernels.scale_evidence(qf, hld, e, out["cond"], np.full((kk, Gd * C), -1))
+                dec = jx >= 0
+                out["evdec"][jx[dec]] = e.reshape(kk, Gd, C)[dec].sum(-1)
+                out["flop"] += 2.0 * jx.size * C * m * (w.P + nS)
         return out
 
     def estimate(self, di, sel, pd, cond, lam=None, PU=None):
@@ -851,16 +872,18 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
         nd_dec = len(plan)
         if nd_dec:
             win.add_decoys(photo, plan)
-    items = np.concatenate([win.key_of, win.dec_key])
-    idx1 = _padded(items, K)
+    idx1 = _padded(win.key_of, K)  # the windows, grouped by patch matrix
+    idxd = _padded(win.dec_key, K) if win.dec_key.size else np.full((K, 0), -1)  # the decoys, likewise
     isz = np.dtype(dtype).itemsize
     threads = cpu_threads()
     cache = nD * K * m * (m + 1) * 8 <= CACHE_BYTES
     choose = own_prior and st.rho is None  # the residual level from the capture's evidence: its cost counts too
-    est = (nD * (2.0 * idx1.size * C * m * (m + nS) + _mats_flop(win, K)) + (_rho_flop(win, nS) if choose else 0.0)) / 1e9
+    est = (nD * (2.0 * C * (idx1.size * m * (m + nS) + idxd.size * m * (win.P + nS)) + _mats_flop(win, K))
+           + (_rho_flop(win, nS) if choose else 0.0)) / 1e9
     check_cost(est, f"sheared reconstruction: the evidence alone ({S} shot(s) make {m} x {m} matrices for each of "
                     f"{K} patch matrices and {nD} classes)", "use fewer shots or a smaller sensor, or method no-angle")
     check_memory(idx1.size * C * m * isz + N * C * (nD * (nS * 4 + 8) + m * 8) + nd_dec * N * nD * 8
+                 + (8 * N * C * win.P * 8 if nd_dec else 0)  # the decoys' windows, up to 8 transforms
                  + (nD * K * m * (m + 1) * 8 if cache else 0)
                  + threads * (max(CHUNK_BYTES, _key_bytes(m, n)) + ITEM_CHUNK * C * (3 * m + nS + n) * 8)
                  + (16.0 + 4 * threads) * V * U * H * W * C, f"the sheared reconstruction of {W}x{H} px x {C} channels, "
@@ -880,10 +903,10 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
                              {**prior.meta, "rho_from": "stated" if st.rho is not None else "evidence"})
         disp, rhos, logp0, nd0 = _hypotheses(prior, still, Strained is not None)
     t_rho = time.perf_counter() - t_rho
-    Yp = np.empty(idx1.shape + (C, m), dtype)  # every window and decoy, grouped by key: built in chunks
+    Yp = np.empty(idx1.shape + (C, m), dtype)  # every window, grouped by key: built in chunks
     for ks in _key_chunks(idx1, key_chunk, m, n):
         Yp[ks] = win.gather(idx1[ks], np.arange(ks.start, ks.stop))
-    job = _ClassPasses(win, Yp, idx1, _Classes(prior.R, disp, rhos, bool(prior.meta.get("blurred")), sc, Strained),
+    job = _ClassPasses(win, Yp, idx1, idxd, _Classes(prior.R, disp, rhos, bool(prior.meta.get("blurred")), sc, Strained),
                        noise_var, key_chunk, cache)
     lamc = np.zeros((nD, K, m)) if cache else None
     PUc = np.zeros((nD, K, m, m)) if cache else None
