@@ -353,6 +353,36 @@ def test_stationary_patch_products_equal_the_general_ones(shots, rng):
     assert np.abs(w.stationary_A(Sd, k) - A).max() < 1e-12 * np.abs(A).max()
 
 
+@pytest.mark.parametrize("shots", [1, 3])
+def test_a_decoys_projection_from_its_pixels_equals_the_recoded_item(shots, rng):
+    """A decoy is a no-angle window w re-coded by a key's Phi_k 1; its coefficients on Pi U
+    through the P x m basis E^T diag(Phi_k 1) Pi U equal those of the m-long item Pi (Phi_k 1 w)."""
+    from lfsim.atoms.patches import PatchGrid
+    from lfsim.solve.sheared import _decoy_keys, _decoy_plan, _Windows
+
+    lf = LightField(rng.random((5, 5, 30, 30, 3)).astype(np.float32))
+    cap = simulate_capture(lf, get_design("random", shear=0.5, shots=shots), SensorModel(read_noise=0.002), 0)
+    im = np.asarray(cap.images, np.float32)
+    w = _Windows(cap.operator, im, PatchGrid(30, 30, 7, 2), np.float64)
+    plan = _decoy_plan(4, _decoy_keys(4, w.grid, w.key_of, w.ukeys, cap.operator.period), w.key_of)
+    w.add_decoys(view_mean(cap.operator, im), plan)
+    pr = capture_prior(view_mean(cap.operator, cap.images)[..., 0], views=5)
+    kidx = np.arange(w.K)
+    lam, PU = w.eig(w.cov_mats(sheared_covariance(pr.R, 7, 5, 5, 0.5, True), kidx)[1], kidx)
+    jdx = np.full((w.K, 2), -1)
+    for k in range(w.K):  # two decoys of each key
+        j = np.flatnonzero(w.dec_key == k)[:2]
+        jdx[k, :j.size] = j
+    got = np.matmul(w.decoy_windows(jdx).reshape(w.K, -1, w.P), w.decoy_basis(PU, kidx))
+    item = w.decoy_windows(jdx)[:, :, :, None, :] * w.Mk.reshape(w.K, 1, 1, w.S, w.P)  # Phi_k 1 w, (K, 2, C, S, P)
+    item = item.reshape(w.K, -1, w.m)
+    q = w.q[:, None, :]
+    item = item - (item * q).sum(-1, keepdims=True) * q  # Pi y
+    want = np.matmul(item, PU)
+    assert (jdx >= 0).sum() > w.K  # decoys were planted
+    assert np.abs(got - want).max() < 1e-10 * np.abs(want).max()
+
+
 def test_the_residual_level_follows_the_captures_evidence():
     """A Lambertian plane is explained with the least per-ray residual of the grid; the same
     plane with independent per-ray variation needs more (the evidence, not a fixed rho)."""
