@@ -101,7 +101,7 @@ def shared_lightfields_dir() -> Path | None:
         except OSError:
             there = False
         if there:
-            kind = "a file" if c.is_file() else "something that is not a folder"
+            kind = "a file" if c.is_file() else "a special file (a device, pipe or socket)"
             raise LfsimError(f"LFSIM_SHARED_LIGHTFIELDS={env} names {kind}, not a folder; point it at the folder "
                              "holding the light fields (or unset it to use ../shared/data/lightfields beside the "
                              "checkout)")

@@ -7,6 +7,8 @@ Every public entry point validates its input with these helpers, so a user sees
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import io
 
 import numpy as np
 
@@ -127,10 +129,43 @@ def cpu_threads() -> int:
 
 def check_environment() -> None:
     """The environment variables lfsim's work reads, checked once before any work: ``$LFSIM_THREADS``
-    (:func:`cpu_threads`) and ``$NUMBA_NUM_THREADS``, which the compiled kernels' library reads when
-    it loads (a value there that is not a positive integer would fail inside that import)."""
+    (:func:`cpu_threads`), ``$NUMBA_NUM_THREADS``, which the compiled kernels' library reads when
+    it loads (a value there that is not a positive integer would fail inside that import), and the
+    OpenMP runtime's (:func:`check_openmp_environment`)."""
     cpu_threads()
     _thread_count("NUMBA_NUM_THREADS", "the compiled kernels' threads", "; unset it to use every core")
+    check_openmp_environment()
+
+
+_OPENMP_OK: set = set()   # OpenMP settings found good in this process (asked once each)
+
+
+def check_openmp_environment() -> None:
+    """Refuse an ``OMP_*`` / ``GOMP_*`` variable the OpenMP runtime (libgomp, which scikit-learn and
+    SciPy load) rejects: it would print ``libgomp: Invalid value for environment variable ...``
+    on stderr in the middle of a command, each time a copy of it loads, and ignore the value.
+    The runtime itself judges (its rules are many: lists, places, schedules, sizes): it is loaded
+    in a subprocess, only when such a variable is set, and what it says becomes one line."""
+    import os
+    import re
+    import subprocess
+    import sys
+
+    said = tuple(sorted((k, v) for k, v in os.environ.items() if k.startswith(("OMP_", "GOMP_"))))
+    if not said or said in _OPENMP_OK:
+        return
+    code = ("import ctypes, sys\nfor n in ('libgomp.so.1', 'libgomp.so'):\n    try:\n        ctypes.CDLL(n)\n"
+            "        break\n    except OSError:\n        pass\n")
+    try:
+        r = subprocess.run([sys.executable, "-S", "-c", code], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):   # pragma: no cover - no interpreter to ask: nothing to say
+        return
+    bad = re.findall(r"libgomp: Invalid value for environment variable (\w+)", r.stderr)
+    if not bad:
+        _OPENMP_OK.add(said)
+    else:
+        raise LfsimError(f"{bad[0]}={os.environ.get(bad[0], '')!r}: the OpenMP runtime rejects this value (it would "
+                         f"say 'Invalid value for environment variable {bad[0]}' and ignore it); correct it or unset it")
 
 
 def check_memory(nbytes: float, what: str, fraction: float = 0.8) -> None:
@@ -184,3 +219,44 @@ class small_pages(contextlib.ContextDecorator):
         if self._set is not None:
             self._set(self._prev)
         return False
+
+
+def library_said(call):
+    """``call()`` with the process's stdout and stderr caught, both the file descriptors (1 and 2)
+    and Python's ``sys.stdout`` and ``sys.stderr``: C libraries print their own warnings and
+    errors there (OpenEXR from C and C++, drjit while it loads, the OpenMP runtime about its
+    environment), which lfsim turns into its one line.  Returns what ``call`` returned, what it
+    raised (each ``None`` when there is none) and what was printed."""
+    import os
+    import sys
+    import tempfile
+
+    for stream in (sys.stdout, sys.stderr):
+        if stream is not None:
+            stream.flush()
+    saved = {}
+    for fd in (1, 2):
+        try:
+            saved[fd] = os.dup(fd)
+        except OSError:   # a closed descriptor: nothing to keep clean there
+            pass
+    result, raised, printed = None, None, io.StringIO()
+    with tempfile.TemporaryFile() as said:
+        for fd in saved:
+            os.dup2(said.fileno(), fd)
+        try:
+            with contextlib.redirect_stdout(printed), contextlib.redirect_stderr(printed):
+                result = call()
+        except Exception as e:
+            raised = e
+        finally:
+            try:
+                ctypes.CDLL(None).fflush(None)
+            except (OSError, AttributeError):
+                pass
+            for fd, old in saved.items():
+                os.dup2(old, fd)
+                os.close(old)
+        said.seek(0)
+        text = said.read().decode("utf-8", "replace") + printed.getvalue()
+    return result, raised, text

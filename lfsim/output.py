@@ -8,7 +8,11 @@
   Never an arbitrary folder, a symbolic link, the working directory, one of its parents, or
   the home folder; never a single file of a capture or rig folder (those are written whole),
   nor a study's or the demo's manifest (only their own writer re-writes it).
-* No output lies inside (or replaces) one of the command's inputs.
+* No output lies inside (or replaces) one of the command's inputs.  No new output lies inside a
+  capture folder (written whole), nor inside a rig folder unless it is an image or light field
+  its rig.json can name (:func:`_not_in_data_folder`); a folder output never replaces, and
+  files are never written into, an lfsim folder of another kind (a rig folder where a capture
+  folder is written, a capture or study folder as ``rig training``'s output).
 * Writes go to a temporary sibling ``.tmp-lfsim-<pid>-<nonce>-<seal>-<name>`` (same suffix as
   the output, so numpy appends nothing), created with ``O_EXCL | O_NOFOLLOW`` (a planted
   symbolic link is never followed), then renamed into place; without ``force`` the rename
@@ -322,19 +326,56 @@ DATA_MANIFESTS = ("capture.json", "rig.json")
 WORKSPACE_MANIFESTS = ("study.json", "report.json")
 
 
+#: what each manifest makes a folder, in messages
+_KINDS = {"capture.json": "capture folder", "rig.json": "rig folder", "study.json": "study folder",
+          "report.json": "demo folder"}
+
+
 def _data_folder(path: str) -> str | None:
-    """The capture or rig folder (up to three levels up: a rig's frames are nested) that the
-    file ``path`` belongs to, if any."""
+    """The manifest of the capture or rig folder that ``path`` lies in (any level up: a rig's
+    frames are nested), if any (:func:`_not_in_data_folder` says what may be added to one)."""
     d = os.path.dirname(path)
-    for _ in range(3):
+    while True:
         for m in DATA_MANIFESTS:
             if os.path.isfile(os.path.join(d, m)):
                 return os.path.join(d, m)
         up = os.path.dirname(d)
         if up == d:
-            break
+            return None
         d = up
+
+
+def _other_kind(dest: str, folder: str | None) -> str | None:
+    """The manifest of another kind of lfsim folder than ``folder`` that the existing folder
+    ``dest`` holds (a rig folder where a capture folder is written, a capture folder where a
+    folder of files is made), if any."""
+    for m in DATA_MANIFESTS + WORKSPACE_MANIFESTS:
+        if m != folder and os.path.isfile(os.path.join(dest, m)):
+            return m
     return None
+
+
+#: what a new file inside a rig folder may be: the images and light fields its rig.json can name
+#: (frames, patterns, training and truth light fields; FORMAT.md), written there to be named
+RIG_CONTENT = ("exr", "png")
+
+
+def _not_in_data_folder(dest: str, folder: bool, kind: str | None) -> None:
+    """The output rule for lfsim's data folders (:data:`DATA_MANIFESTS`): a new output lies
+    inside one only as what its manifest can name.  A capture folder is its shots, operator and
+    manifest, written whole: nothing is added to it.  A rig folder may gain the images and light
+    fields its rig.json names (:data:`RIG_CONTENT`), never a folder output (a capture, a rig, a
+    folder of training files) nor another kind of file (a calibration, a dictionary, a report)."""
+    owner = _data_folder(dest)
+    if owner is None:
+        return
+    m = os.path.basename(owner)
+    if m == "rig.json" and not folder and kind in RIG_CONTENT:
+        return
+    why = ("lfsim writes a capture folder whole and adds nothing to it" if m == "capture.json" else
+           "a rig folder holds only the frames, patterns and light fields its rig.json names")
+    raise LfsimError(f"{dest}: lies inside the {_KINDS[m]} {os.path.dirname(owner)} (it holds {m}); {why}: write "
+                     f"the {'output folder' if folder else 'output'} elsewhere")
 
 
 def _what(kind: str | None) -> str:
@@ -377,6 +418,8 @@ def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, ki
             raise LfsimError(f"{dest}: lies inside the input {os.fspath(inp)}; write the output elsewhere")
         if folder and _within(ri, real):
             raise LfsimError(f"{dest}: would replace the folder holding the input {os.fspath(inp)}")
+    if not (os.path.isfile(dest) and not os.path.islink(dest)):  # an existing file: the replacement rule below
+        _not_in_data_folder(dest, bool(folder), kind)
     try:
         st = os.lstat(dest)
     except FileNotFoundError:
@@ -409,6 +452,11 @@ def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, ki
                 raise LfsimError(f"{dest}: holds files lfsim did not write ({extra[0]}"
                                  f"{' ...' if len(extra) > 1 else ''}); not replacing it even with --force")
             return _writable(dest)
+        other = _other_kind(dest, folder)
+        if not ours and other:
+            raise LfsimError(f"{dest}: is {'an lfsim' if _stamped(dest) else 'a'} {_KINDS[other]} (it holds {other}), "
+                             f"not a {_KINDS.get(folder, 'folder')} (no {folder}); an output replaces only a folder of "
+                             "its own kind: not replacing it" + (" even with --force" if force else ""))
         if not ours:
             raise LfsimError(f"{dest}: exists and is not a folder lfsim wrote (no {folder} with lfsim's {STAMP}); "
                              "not replacing it" + (" even with --force" if force else ""))
@@ -421,7 +469,7 @@ def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, ki
         raise LfsimError(f"{dest}: exists; not replacing it (pass --force to replace it)")
     owner = _data_folder(dest)
     if owner is not None:
-        raise LfsimError(f"{dest}: belongs to the {os.path.basename(owner)[:-5]} folder {os.path.dirname(owner)}; "
+        raise LfsimError(f"{dest}: belongs to the {_KINDS[os.path.basename(owner)]} {os.path.dirname(owner)}; "
                          "not replacing it even with --force (write the output elsewhere)")
     if os.path.basename(dest) in WORKSPACE_MANIFESTS and _stamped(os.path.dirname(dest)) and not manifest:
         raise LfsimError(f"{dest}: is the manifest of the lfsim folder {os.path.dirname(dest)}; not replacing it "
@@ -704,8 +752,13 @@ def make_folder(dest, *, force: bool = False, inputs=(), own=()) -> str:
         ri = _real(os.fspath(inp))
         if real == ri or (os.path.isdir(ri) and _within(real, ri)):
             raise LfsimError(f"{dest}: lies inside the input {os.fspath(inp)}; write the output elsewhere")
+    _not_in_data_folder(dest, True, None)
     if os.path.exists(dest) and not os.path.isdir(dest):
         raise LfsimError(f"{dest}: exists and is not a folder")
+    other = _other_kind(dest, None) if os.path.isdir(dest) else None
+    if other:
+        raise LfsimError(f"{dest}: is {'an lfsim' if _stamped(dest) else 'a'} {_KINDS[other]} (it holds {other}); "
+                         "files are written only into a folder of their own: choose a new or empty folder")
     if os.path.isdir(dest) and not _stamped(dest):
         other = [n for n in os.listdir(dest) if n not in own and not n.startswith(PREFIX)]
         if other:

@@ -103,9 +103,14 @@ class SensorModel:
         return self.photons is None and self.read_noise == 0 and self.bits is None and not self.saturate
 
     def apply(self, image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Noisy, clipped, quantised version of ``image`` (any shape), in radiance units."""
+        """Noisy, clipped, quantised version of ``image`` (any shape), in radiance units.
+
+        A sensor that would record no signal is refused (:meth:`check_signal`), rather than
+        producing a capture of zeros or of noise alone."""
         x = check_array(image, "sensor input", nonneg=True)
-        s = x.astype(np.float64) * self.exposure
+        clean = x.astype(np.float64) * self.exposure
+        self.check_signal(clean)
+        s = clean
         if self.photons is not None:
             s = shot_noise(rng, s * self.photons) / self.photons
         if self.read_noise > 0:
@@ -115,7 +120,44 @@ class SensorModel:
         if self.bits is not None:
             levels = 2 ** int(self.bits) - 1
             s = np.round(np.clip(s, 0.0, 1.0) * levels) / levels
+        self.check_signal(clean, s)
         return (s / self.exposure).astype(np.float32)
+
+    def check_signal(self, clean: np.ndarray, recorded: np.ndarray | None = None) -> None:
+        """The one rule for a sensor that records nothing of its image: ``clean`` is the exposed
+        image (units of the white level), ``recorded`` what the sensor made of it.  Refused:
+
+        * a read noise that buries the whole image: its energy ``||clean||`` (every pixel
+          together, the most any estimator could use) below one pixel's noise -- no method can
+          tell the signal from zero (a dim scene at unit exposure with ``--noise``);
+        * a recording that is one value everywhere (every pixel rounded to the same ADC level,
+          or clipped at the white level) where the image varied: the bits are too few for the
+          signal's range (``--bits 1`` below half a step), or the exposure too high.
+
+        An image that is itself constant (a black or uniform scene) records as such."""
+        peak = float(np.max(clean, initial=0.0))
+        spread = float(np.ptp(clean)) if clean.size else 0.0
+        if recorded is None:
+            energy = float(np.sqrt(np.sum(np.square(clean))))
+            if self.read_noise > 0 and 0 < energy < self.read_noise:
+                raise LfsimError(f"sensor: the read noise ({self.read_noise:g} of the white level) buries the signal: "
+                                 f"the exposed image peaks at {peak:.3g} of the white level (exposure "
+                                 f"{self.exposure:g}), all its pixels together carry less than one pixel's noise, so "
+                                 f"the capture would hold noise alone; raise the exposure or lower the noise")
+            return
+        if not (spread > 1e-6 * peak and recorded.size and float(np.ptp(recorded)) == 0):
+            return
+        value = float(recorded.flat[0])
+        lo = float(np.min(clean))
+        span = f"the exposed image spans [{lo:.3g}, {peak:.3g}] of the white level at exposure {self.exposure:g}"
+        if lo >= 1.0:
+            raise LfsimError(f"sensor: every pixel saturates ({span}), so the capture would record nothing; lower "
+                             f"the exposure")
+        if self.bits is not None:
+            raise LfsimError(f"sensor: {self.bits}-bit quantisation leaves no signal: every pixel reads {value:g} of "
+                             f"the white level ({span}; one ADC step is {1 / (2 ** int(self.bits) - 1):.3g}); give "
+                             f"more bits or change the exposure")
+        raise LfsimError(f"sensor: every pixel records {value:g} ({span}): the capture would hold no signal")
 
     def saturated_fraction(self, image: np.ndarray) -> float:
         return float((np.asarray(image) * self.exposure >= 1.0).mean())
@@ -130,6 +172,14 @@ class SensorModel:
 
 #: a noiseless sensor that still clips at the white level
 IDEAL = SensorModel(saturate=False)
+
+
+#: the exponent range of a ``gamma`` file encoding (a display-like curve; beyond it the decoded
+#: DN underflow or saturate and a recording looks like a wrong pattern or a black flat field)
+MIN_GAMMA, MAX_GAMMA = 0.1, 10.0
+#: the widest ADC: its white level is 2^bits - 1 DN
+MAX_ADC_BITS = 32
+MAX_WHITE_LEVEL = 2 ** MAX_ADC_BITS - 1
 
 
 @dataclass(frozen=True)
@@ -147,9 +197,19 @@ class FileCoding:
     def __post_init__(self):
         if self.encoding not in ENCODINGS:
             raise LfsimError(f"sensor: unknown encoding {self.encoding!r}; known: {', '.join(ENCODINGS)}")
-        if not (np.isfinite(self.white_level) and 0 <= self.black_level < self.white_level):
+        if not (np.isfinite(self.white_level) and 0 < self.white_level <= MAX_WHITE_LEVEL):
+            raise LfsimError(f"sensor: white level must lie in (0, {MAX_WHITE_LEVEL}] DN (a {MAX_ADC_BITS}-bit ADC at "
+                             f"most), got {self.white_level:g}")
+        if not (np.isfinite(self.black_level) and 0 <= self.black_level < self.white_level):
             raise LfsimError(f"sensor: black level {self.black_level:g} must lie below the white level "
                              f"{self.white_level:g}")
+        g = self.gamma
+        if isinstance(g, bool) or not isinstance(g, (int, float, np.integer, np.floating)) \
+                or not (np.isfinite(g) and MIN_GAMMA <= g <= MAX_GAMMA):
+            raise LfsimError(f"sensor: gamma must lie in [{MIN_GAMMA:g}, {MAX_GAMMA:g}] (the exponent of a display-like "
+                             f"encoding), got {g!r}")
+        if self.file_bits not in (8, 16):
+            raise LfsimError(f"sensor: file_bits must be 8 or 16, got {self.file_bits}")
 
     @property
     def code_max(self) -> int:
@@ -227,10 +287,9 @@ class RawSensor:
             v = getattr(self, name)
             if int(v) != v or v < 1:
                 raise LfsimError(f"sensor: {name} must be a positive integer, got {v}")
-        if self.file_bits not in (8, 16):
-            raise LfsimError(f"sensor: file_bits must be 8 or 16, got {self.file_bits}")
-        if self.encoding not in ENCODINGS:
-            raise LfsimError(f"sensor: unknown encoding {self.encoding!r}; known: {', '.join(ENCODINGS)}")
+        if self.bits > MAX_ADC_BITS:
+            raise LfsimError(f"sensor: bits must be at most {MAX_ADC_BITS}, got {self.bits}")
+        self.coding   # the file side's own rules (encoding, gamma, file bits): FileCoding's, the one place
         if self.encoding == "linear" and self.bits > self.file_bits:
             raise LfsimError(f"sensor: {self.bits}-bit linear data do not fit {self.file_bits}-bit files")
         for name in ("black_level", "dsnu", "read_noise"):
@@ -239,8 +298,6 @@ class RawSensor:
                 raise LfsimError(f"sensor: {name} must be >= 0, got {v}")
         if self.full_well is not None and not (np.isfinite(self.full_well) and 0 < self.full_well <= 1e12):
             raise LfsimError(f"sensor: full_well must lie in (0, 1e12] electrons, got {self.full_well}")
-        if self.encoding == "gamma" and not (np.isfinite(self.gamma) and self.gamma > 0):
-            raise LfsimError(f"sensor: gamma must be > 0, got {self.gamma}")
         if self.black_level >= self.white_level / 2:
             raise LfsimError(f"sensor: black level {self.black_level} leaves too little range below {self.white_level}")
         for name in ("dsnu", "read_noise"):  # beyond the whole range a sensor records nothing but noise
@@ -248,8 +305,6 @@ class RawSensor:
             if v > self.white_level:
                 raise LfsimError(f"sensor: {name} {v:g} DN exceeds the {self.bits}-bit sensor's whole range "
                                  f"({self.white_level} DN): it would record only noise")
-        if self.encoding == "gamma" and not 0.1 <= self.gamma <= 10:
-            raise LfsimError(f"sensor: gamma must lie in [0.1, 10] (a display-like encoding), got {self.gamma}")
 
     @property
     def white_level(self) -> int:

@@ -156,6 +156,25 @@ def check_texture(lfs, names, purpose: str = "to learn atoms from") -> None:
                          f"{' ...' if len(flat) > 1 else ''}) is constant: there is nothing {purpose}")
 
 
+def training_level(lightfields) -> float:
+    """The training light fields' peak radiance rounded to a power of two: :func:`learn_dictionary`
+    divides them by it, so that it learns the same dictionary from radiance in any units.
+
+    Everything a dictionary file holds is used relative to the capture it serves: the atoms are
+    unit vectors, the linear MMSE scales the second moments to the capture's level
+    (:func:`lfsim.solve.lmmse.capture_scale`) and the sheared reconstruction its prior.  Only
+    the fits' own constants are absolute (the stored moments must exceed 1e-12 per ray, the
+    sheared prior's per-window fits skip windows of variance below 1e-5), so a light field of
+    raw counts, or one of values x 1e-6, would otherwise fail (or lose its disparity prior)
+    after every epoch had run.  A power of two scales exactly: light fields whose peak is
+    already about 1 (in [2^-0.5, 2^0.5)) are learned from as they are, bit for bit."""
+    peak = max(float(np.max(np.abs(np.asarray(getattr(lf, "data", lf), np.float32)), initial=0.0))
+               for lf in lightfields)
+    if not (np.isfinite(peak) and peak > 0):
+        return 1.0
+    return float(2.0 ** round(np.log2(peak)))
+
+
 def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000, coreset_size: int = 50_000,
                      random_count: int | None = None, sparsity: int = 8, epochs: int = 10, seed: int = 0,
                      verbose: int = 0, scale: float | None = None, init: str = "dct",
@@ -183,6 +202,9 @@ def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000
     check_texture(lfs, names)
     nr = random_count if random_count is not None else 20 * coreset_size
     positions = _check_settings(lfs, patch, atoms, coreset_size, nr, sparsity, epochs)
+    level = training_level(lfs)
+    if level != 1.0:  # learn on light fields of unit peak (exact: a power of two), see training_level
+        lfs = [np.asarray(getattr(lf, "data", lf), np.float32) * np.float32(1.0 / level) for lf in lfs]
     t0 = time.perf_counter()
     if coreset_size >= positions:
         # random draws (with replacement) could only repeat patches: the coreset is every patch, once each
@@ -206,7 +228,7 @@ def learn_dictionary(sources, patch: int = 11, views: int = 5, atoms: int = 5000
             "learner": {"algorithm": "approximate K-SVD + batched OMP", "init": init, "sparsity": sparsity, "epochs": epochs,
                         "random_patches": nr if coreset_size < positions else 0, "coreset": len(X), "seed": seed},
             "train_error": est.error_[-1] if est.error_ else None, "learn_time_s": time.perf_counter() - t0,
-            "scales": [scale if scale is not None else 1.0], "moments": "random patches"}
+            "scales": [scale if scale is not None else 1.0], "moments": "random patches", "training_level": level}
     sh = None
     if sheared and min(min(lf.shape[2:4]) for lf in lfs) < 2 * (patch + 1) + 1:
         if verbose:

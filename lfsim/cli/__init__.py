@@ -16,6 +16,7 @@ import sys
 
 from ..errors import LfsimError
 from ..optics.patterns import MAX_TILE
+from ..optics.pixelwise import MAX_SHOTS
 
 #: every command: name -> (the module that registers it, its one-line help).  ``lfsim --help``
 #: and a command's own parsing read this table and import only the module of the command
@@ -39,12 +40,45 @@ COMMANDS = {
 }
 
 
+class _Once:
+    """Mixed into argparse's single-valued actions (``store``, ``store_true``, ...): an option
+    given twice is refused by name.  Left to argparse, the last value silently wins
+    (``--train A --train B`` kept B only); an option that gathers values says so with
+    ``action="append"`` or ``"extend"``, which this leaves alone."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        given = parser.__dict__.setdefault("_given", set())   # this parse's options (Parser resets it)
+        if option_string is not None:
+            if id(self) in given:
+                raise argparse.ArgumentError(self, "given more than once; it holds one setting, which a second "
+                                                   "one would silently replace: give it once")
+            given.add(id(self))
+        super().__call__(parser, namespace, values, option_string)
+
+
+def _once(base):
+    return type(f"Once{base.__name__}", (_Once, base), {})
+
+
 class Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line, like every other lfsim error."""
+    """An argument parser whose errors are one line, like every other lfsim error, and which
+    refuses a single-valued option given twice (:class:`_Once`): every command's parser and
+    sub-parser is one (argparse makes sub-parsers of the parent's class)."""
 
     #: the command named on the command line (set by :func:`build_parser`), so that the
     #: top-level parser's errors (``unrecognized arguments``) name it too
     command: str | None = None
+
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        for name, base in (("store", argparse._StoreAction), ("store_const", argparse._StoreConstAction),
+                           ("store_true", argparse._StoreTrueAction), ("store_false", argparse._StoreFalseAction)):
+            self.register("action", name, _once(base))
+        self.register("action", None, self._registry_get("action", "store"))
+
+    def parse_known_args(self, args=None, namespace=None):
+        self._given = set()
+        return super().parse_known_args(args, namespace)
 
     def error(self, message):  # noqa: D401 - argparse's hook
         prog = f"lfsim {self.command}" if self.command else self.prog
@@ -95,9 +129,13 @@ VIEWS = Number(int, 1, 64)          # views per side of a light field
 PIXELS = Number(int, 1, 16384)      # an image side in pixels
 PATCH = Number(int, 1, 64)          # a patch side in pixels
 SEED = Number(int, 0, 2**32 - 1)
-COUNT = Number(int, 1, 2**31 - 1)   # a positive count (iterations, atoms, epochs, ...): what a C int carries
+COUNT = Number(int, 1, 2**31 - 1)   # a positive count (atoms, patches, ...): what a C int carries
 NONNEG = Number(int, 0, 2**31 - 1)
-SHOTS = Number(int, 1, 64)
+#: iteration counts: each iteration is a pass over the whole problem, so a count beyond these is
+#: hours of work that a typo asked for (the defaults are 10 epochs, 150-300 iterations)
+EPOCHS = Number(int, 1, 1000)       # learning sweeps over the training patches
+ITERATIONS = Number(int, 1, 10**4)  # solver / optimiser iterations
+SHOTS = Number(int, 1, MAX_SHOTS)   # lfsim.optics.pixelwise.MAX_SHOTS: every source of shots obeys it
 TILE = Number(int, 1, MAX_TILE)     # a mask tile side in mask pixels
 POSITIVE = Number(float, 0, lo_open=True)
 NONNEG_REAL = Number(float, 0)

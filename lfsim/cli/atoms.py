@@ -6,7 +6,10 @@ import os
 import time
 
 from ..errors import LfsimError
-from . import COMMANDS, COUNT, Number, PATCH, SCALE, SEED, VIEWS, add_force
+from . import COMMANDS, COUNT, EPOCHS, Number, PATCH, SCALE, SEED, VIEWS, add_force
+
+#: random patches drawn before the coreset: each is read and ranked, so beyond this it is hours of drawing
+RANDOM = Number(int, 1, 10**7)
 from .core import add_import_args, load_from_args
 
 
@@ -62,16 +65,18 @@ def register(sub) -> None:
     p.add_argument("lightfields", nargs="+", metavar="LF", help="EXR light fields or importable folders")
     p.add_argument("-o", "--output", required=True, help="dictionary file (.npz)")
     p.add_argument("--patch", type=PATCH, default=11, help="patch side in pixels (default: %(default)s)")
-    p.add_argument("--scales", type=SCALE, nargs="+", metavar="S",
+    p.add_argument("--scales", type=SCALE, nargs="+", action="extend", metavar="S",
                    help="train over several pixel scales: each light field resampled by each S (recorded in the "
-                        "dictionary; default: as loaded)")
+                        "dictionary; repeatable, the scales add up; default: as loaded)")
     p.add_argument("--views", type=VIEWS, default=5, help="central N x N views used (default: %(default)s)")
     p.add_argument("--atoms", type=Number(int, 1, 10**6), default=5000, help="dictionary atoms (default: %(default)s)")
-    p.add_argument("--coreset", type=COUNT, default=50000,
-                   help="training patches kept, the highest-variance ones (default: %(default)s)")
-    p.add_argument("--random", type=COUNT, help="random patches drawn before the coreset (default: 20 x coreset)")
+    p.add_argument("--coreset", type=Number(int, 1, RANDOM.hi // 20), default=50000,
+                   help="training patches kept, the highest-variance ones, at most 500000 (default: %(default)s)")
+    p.add_argument("--random", type=RANDOM, help="random patches drawn before the coreset, at most 1e7 "
+                                                 "(default: 20 x coreset)")
     p.add_argument("--sparsity", type=COUNT, default=8, help="atoms per training patch (default: %(default)s)")
-    p.add_argument("--epochs", type=COUNT, default=10, help="learning epochs (default: %(default)s)")
+    p.add_argument("--epochs", type=EPOCHS, default=10, help="learning epochs, sweeps over the training patches: "
+                                                            "at most 1000 (default: %(default)s)")
     p.add_argument("--seed", type=SEED, default=0, help="seed of patch sampling and learning (default: %(default)s)")
     p.add_argument("--holdout", metavar="LF",
                    help="a light field to report the held-out representation error on (default: none)")

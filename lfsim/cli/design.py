@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from ..errors import LfsimError
-from . import COUNT, NONNEG, Number, POSITIVE, SEED, SHOTS, TRANSMISSION, add_force
+from . import COUNT, ITERATIONS, Number, POSITIVE, SEED, SHOTS, TRANSMISSION, add_force
 
 
 def load_dictionary(path: str):
@@ -105,7 +105,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=SEED, default=0, help="seed of the initial codes (default: %(default)s)")
     p.add_argument("--restarts", type=Number(int, 1, 10000), default=3,
                    help="random restarts, the best kept (default: %(default)s)")
-    p.add_argument("--iterations", type=COUNT, default=150, help="maximum iterations per restart (default: %(default)s)")
+    p.add_argument("--iterations", type=ITERATIONS, default=150,
+                   help="maximum iterations per restart, at most 10000 (default: %(default)s)")
     p.add_argument("--shots", type=SHOTS, default=1, help="optimise one code per shot (default: %(default)s)")
     p.add_argument("--kind", choices=["mask", "coded-aperture", "dual-layer"], default="mask",
                    help="the kind of camera whose codes are optimised: a mask tile per shot, aperture codes, or "
@@ -113,7 +114,8 @@ def register(sub) -> None:
     p.add_argument("--aperture-tau", type=TRANSMISSION, help="dual layer: aperture code transmission (default: 0.5)")
     p.add_argument("--positions", type=COUNT,
                    help="use a seeded subset of the distinct patch positions, for speed (default: all)")
-    p.add_argument("--swaps", type=NONNEG, help="with --binary: maximum swap trials (default: 200)")
+    p.add_argument("--swaps", type=Number(int, 0, 10**5), help="with --binary: maximum swap trials, at most 100000 "
+                                                                "(default: 200)")
     p.add_argument("--time-limit", type=POSITIVE, help="seconds for the whole search: the restart running then stops, no further one starts "
                         "(default: no limit)")
     p.add_argument("--float32", action="store_true", help="single precision products, about 2x faster (default: double)")

@@ -321,7 +321,8 @@ def register(sub) -> None:
     p.add_argument("--dark-frames", type=Number(int, 0, 1000), default=4, help="dark frames per set (default: %(default)s)")
     p.add_argument("--calibration-exposure", type=Number(float, 0, 1e6, lo_open=True), default=1.0,
                    help="factor on the calibration exposure, at most 1e6 (default: %(default)s)")
-    p.add_argument("--train", nargs="*", help="training sources to record as pinhole scans (default: none)")
+    p.add_argument("--train", nargs="*", action="extend", help="training sources to record as pinhole scans; "
+                                                               "repeatable, the sources add up (default: none)")
     p.add_argument("--spp", type=Number(int, 1, 2**20), help="samples per pixel for rendered scenes (default: the renderer's)")
     p.add_argument("--seed", type=SEED, default=0, help="seed of the simulated noise (default: %(default)s)")
     add_force(p, "replace an existing rig folder (one holding rig.json; nothing else)")

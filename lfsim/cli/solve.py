@@ -6,7 +6,7 @@ import os
 
 from ..errors import LfsimError
 from ..output import write_json
-from . import COUNT, NOISE, NONNEG, Number, PATCH, SCALE, SEED, VIEWS, add_force
+from . import COUNT, ITERATIONS, NOISE, NONNEG, Number, PATCH, SCALE, SEED, VIEWS, add_force
 from .core import add_import_args
 from ..sparse.coders import GREEDY, METHODS
 
@@ -40,7 +40,8 @@ def _solver_args(p):
     g.add_argument("--tol", type=Number(float, 0, 1, hi_open=True), default=_CODING["tol"], help="relative residual at which a greedy solver stops a patch (omp, ormp, spams-omp; default: %(default)s)")
     g.add_argument("--merge", default=DEFAULTS["merge"], choices=["median", "mean"],
                    help="how overlapping patch estimates are merged (default: %(default)s)")
-    g.add_argument("--max-iter", type=COUNT, default=_CODING["max_iter"], help="FISTA iterations (default: %(default)s)")
+    g.add_argument("--max-iter", type=ITERATIONS, default=_CODING["max_iter"],
+                   help="FISTA iterations, at most 10000 (default: %(default)s)")
     g.add_argument("--scheduler", help="Dask: 'threads', 'processes' or a dask.distributed address (default: in-process)")
 
 
@@ -48,9 +49,21 @@ def _lam(a):
     return a.lam if a.lam is not None else (None if a.solver in GREEDY else 0.02)
 
 
-def _solve_kw(a) -> dict:
+def _solve_kw(a, scored: bool = True) -> dict:
     """The sparse coder's settings of the atoms methods; an option the chosen method or solver
-    would ignore (differing from its default) is refused."""
+    would ignore (differing from its default) is refused.  ``scored``: the linear-MMSE baseline
+    is computed (``evaluate``, ``reconstruct --truth``), so the patch options reach it even
+    when the method itself has no patches."""
+    from ..solve.reconstruct import DEFAULTS
+
+    if a.method == "no-angle" and not scored:   # the photo divides the mask out pixel by pixel: no patches
+        given = [o for o, v in (("--stride", a.stride != DEFAULTS["stride"]), ("--patch", a.patch is not None)) if v]
+        if given:
+            one = len(given) == 1
+            it, s_ = ("it", "s") if one else ("them", "")
+            raise LfsimError(f"{' and '.join(given)} set{s_} the patches of a reconstruction; method 'no-angle' has "
+                             f"none (it divides the mask out pixel by pixel), so it would ignore {it}: drop {it} "
+                             f"(with --truth {it} set{s_} the linear-MMSE baseline's)")
     if not a.method.startswith("atoms"):
         sheared = a.method in ("sheared", "sheared-capture")  # its classes run on Dask too
         given = [k for k, v in _coding_defaults().items() if getattr(a, k) != v and not (sheared and k == "scheduler")]
@@ -123,7 +136,7 @@ def cmd_reconstruct(a) -> int:
             raise LfsimError(f"{', '.join(given)} go(es) with --truth (scoring the result against a ground truth); "
                              f"drop it or give --truth")
     _check_outputs(a, [a.capture, a.dictionary] + ([a.truth] if a.truth else []))
-    kw = _solve_kw(a)
+    kw = _solve_kw(a, scored=bool(a.truth))
     cap = Capture.load(a.capture)
     D = _dictionary(a, cap.operator.ishape[:2], kw)
     gt = None

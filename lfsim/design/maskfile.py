@@ -16,6 +16,7 @@ import numpy as np
 
 from ..data import json_default as _json_default, open_npz, regular_file
 from ..errors import LfsimError
+from ..optics.pixelwise import check_shots
 from ..output import write_npz
 
 
@@ -76,6 +77,9 @@ def load_mask(path: str) -> dict:
         if key in out and (out[key].ndim not in ndim or out[key].dtype.kind not in "fiub" or out[key].size == 0):
             raise LfsimError(f"{path}: '{key}' must be a non-empty numeric array of {' or '.join(f'{d}' for d in ndim)} "
                              f"dimensions, got {out[key].dtype} of shape {out[key].shape}")
+    for key in ("tiles", "aperture_codes"):   # one code per shot: the shot bound holds for a file's codes too
+        if key in out and out[key].ndim == 3:
+            check_shots(len(out[key]), f"{path}: its '{key}' (one per shot)")
     if "tau" in out:   # the transmission the codes were optimised under: each code block meets it
         tau = out["tau"]
         if tau.shape != () or tau.dtype.kind not in "fiu" or not 0 < float(tau) <= 1:

@@ -275,7 +275,10 @@ class Capture:
         except Exception as e:
             raise LfsimError(f"{opath}: unreadable operator ({e})") from None
         w = check_operator_weights(opath, w, per)
-        op = PixelwiseOperator(w, None if per[0] < 0 else tuple(int(p) for p in per), name)
+        try:   # the operator's own rules (the shot bound among them), naming the file
+            op = PixelwiseOperator(w, None if per[0] < 0 else tuple(int(p) for p in per), name)
+        except LfsimError as e:
+            raise LfsimError(f"{opath}: {e}") from None
         tau = meta.get("tau")
         if tau is not None and abs(float(tau) - op.tau()) > 1e-4 * max(abs(op.tau()), 1e-30):
             raise LfsimError(f"{folder}: capture.json's tau {float(tau):.6g} does not match the operator's mean "

@@ -8,9 +8,6 @@ written atomically (a temporary file renamed into place).
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
-import io
 import json
 import os
 import shutil
@@ -18,7 +15,7 @@ import shutil
 import numpy as np
 
 from ..data import regular_file
-from ..errors import LfsimError
+from ..errors import LfsimError, library_said as _library_said
 from ..lightfield import Geometry, LightField
 from ..output import write_file
 
@@ -60,43 +57,29 @@ def _write_channels(path: str, channels: dict, meta: dict, force: bool = False, 
 _JSON_KINDS = {list: "list", str: "string", int: "number", float: "number", bool: "boolean", type(None): "null"}
 
 
-def _library_said(call):
-    """``call()`` with the process's stdout and stderr caught, both the file descriptors (1 and 2)
-    and Python's ``sys.stdout`` and ``sys.stderr``: the OpenEXR library prints its own warnings
-    and errors, from C to the former and from C++ to the latter.  Returns what ``call`` returned,
-    what it raised (each ``None`` when there is none) and what was printed."""
-    import sys
-    import tempfile
+#: the first bytes of files that are images of another kind (named when one is given as an EXR)
+_OTHER_IMAGES = ((b"GIF87a", "a GIF image"), (b"GIF89a", "a GIF image"), (b"\x89PNG", "a PNG image"),
+                 (b"\xff\xd8\xff", "a JPEG image"), (b"II*\x00", "a TIFF image"), (b"MM\x00*", "a TIFF image"),
+                 (b"BM", "a BMP image"), (b"PK\x03\x04", "a zip archive (an npz file?)"))
+EXR_MAGIC = b"\x76\x2f\x31\x01"
 
-    for stream in (sys.stdout, sys.stderr):
-        if stream is not None:
-            stream.flush()
-    saved = {}
-    for fd in (1, 2):
-        try:
-            saved[fd] = os.dup(fd)
-        except OSError:   # a closed descriptor: nothing to keep clean there
-            pass
-    result, raised, printed = None, None, io.StringIO()
-    with tempfile.TemporaryFile() as said:
-        for fd in saved:
-            os.dup2(said.fileno(), fd)
-        try:
-            with contextlib.redirect_stdout(printed), contextlib.redirect_stderr(printed):
-                result = call()
-        except Exception as e:
-            raised = e
-        finally:
-            try:
-                ctypes.CDLL(None).fflush(None)
-            except (OSError, AttributeError):
-                pass
-            for fd, old in saved.items():
-                os.dup2(old, fd)
-                os.close(old)
-        said.seek(0)
-        text = said.read().decode("utf-8", "replace") + printed.getvalue()
-    return result, raised, text
+
+def _not_exr(path: str) -> None:
+    """Refuse a file that is evidently another format, naming it ("a GIF image"), before the
+    OpenEXR library fails on it with "Unable to open"."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(12)
+    except OSError:
+        return
+    if head.startswith(EXR_MAGIC):
+        return
+    kind = next((k for m, k in _OTHER_IMAGES if head.startswith(m)), None)
+    if kind is None and head[:4] == b"RIFF" and head[8:12] == b"WEBP":
+        kind = "a WebP image"
+    if kind is not None:
+        raise LfsimError(f"{path}: {kind}, not an OpenEXR file (lfsim reads light fields and sensor images as EXR; "
+                         f"a folder of PNG, TIFF or JPEG views imports with lfsim import)")
 
 
 def _read_channels(path: str) -> tuple[dict, dict]:
@@ -106,6 +89,7 @@ def _read_channels(path: str) -> tuple[dict, dict]:
     OpenEXR = _openexr()
 
     regular_file(path)
+    _not_exr(path)
 
     def read():
         f = OpenEXR.File(path, separate_channels=True)

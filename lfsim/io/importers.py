@@ -102,6 +102,28 @@ def _files(folder: str) -> list[str]:
     return sorted(f for f in os.listdir(folder) if f.lower().endswith(IMAGE_EXT))
 
 
+def _readable_types() -> str:
+    return "PNG, TIFF or JPEG files (" + ", ".join(IMAGE_EXT) + ")"
+
+
+def no_image_files(folder: str) -> LfsimError:
+    """The error for a folder holding no view image lfsim reads, naming what it holds instead: a
+    folder of GIF (or BMP, WebP, ...) views is a format lfsim does not read, not an empty folder."""
+    names = sorted(f for f in os.listdir(folder) if not f.startswith("."))
+    exts: dict = {}
+    for f in names:
+        e = os.path.splitext(f)[1].lower()
+        if e:
+            exts.setdefault(e, []).append(f)
+    if not exts:
+        held = "it holds no files" if not names else f"it holds {len(names)} file(s) without a type suffix ({names[0]} ...)"
+        return LfsimError(f"{folder}: no view images: {held}; lfsim reads {_readable_types()}")
+    e, fs = max(exts.items(), key=lambda kv: len(kv[1]))
+    return LfsimError(f"{folder}: no view images lfsim reads: it holds {len(fs)} {e} file(s) ({fs[0]}"
+                      f"{' ...' if len(fs) > 1 else ''}), a format lfsim does not read as views; convert them to "
+                      f"{_readable_types()}")
+
+
 _HCI = re.compile(r"^input_Cam(\d{3})\.png$")
 _GRID = re.compile(r"^(.*?[^\d_-]|)[_-]?(\d+)[_-](\d+)\.(png|tiff?|jpe?g)$", re.IGNORECASE)
 _LYTRO = re.compile(r"^.*_(\d{3})_(\d{2})_(\d{2})\.png$")
@@ -130,7 +152,7 @@ def detect_layout(folder: str) -> tuple[str, dict[tuple[int, int], str]]:
     """Return (format name, {(v, u): filename}) for a known layout, 0-based views."""
     files = _files(folder)
     if not files:
-        raise LfsimError(f"{folder}: no image files")
+        raise no_image_files(folder)
     hci = [f for f in files if _HCI.match(f)]
     if hci:
         ks = sorted(int(_HCI.match(f).group(1)) for f in hci)
@@ -240,6 +262,10 @@ def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None = Non
         raise LfsimError(f"pattern {pattern!r} must use {{k}} or both {{v}} and {{u}}, found {sorted(fields) or 'none'}")
     if index_base not in (None, 0, 1):
         raise LfsimError(f"--index-base must be 0 or 1, got {index_base}")
+    ext = os.path.splitext(pattern)[1].lower()
+    if ext and ext not in IMAGE_EXT:
+        raise LfsimError(f"pattern {pattern!r}: {ext} files are not a format lfsim reads as views; use "
+                         f"{_readable_types()}")
     files = set(_files(folder))
     # index tuple (in ``names`` order) -> file name; '{v}' also matches a zero-padded 'TM_01_01.png'
     found = _views(((tuple(int(g, b) for g, b in zip(m.groups(), bases)), f)

@@ -41,7 +41,7 @@ import numpy as np
 
 from ..errors import LfsimError, check_memory
 from . import patterns as P
-from .pixelwise import PixelwiseOperator, stack_shots
+from .pixelwise import PixelwiseOperator, check_shots, stack_shots
 
 #: the patterns whose transmission is a free parameter (the others have a fixed one)
 RANDOM_PATTERNS = ("random", "random-binary")
@@ -99,6 +99,7 @@ class CameraDesign:
     def __post_init__(self):
         if isinstance(self.shots, bool) or not isinstance(self.shots, (int, np.integer)) or self.shots < 1:
             raise LfsimError(f"{self.kind}: shots must be a positive integer, got {self.shots!r}")
+        check_shots(int(self.shots), f"design {self.kind}")  # before any weights are built
         if (isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer))
                 or not 0 <= self.seed < 2 ** 63):
             raise LfsimError(f"{self.kind}: seed must be an integer in [0, 2^63), got {self.seed!r}")

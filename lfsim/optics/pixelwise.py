@@ -15,6 +15,21 @@ from ..errors import LfsimError
 from .base import LinearOperator, check_stackable, stack_name
 
 
+#: the most shots a camera takes, whatever says how many: a design's ``shots``, a mask file's
+#: tiles or aperture codes, a capture folder's operator, a rig's capture (every one is a
+#: :class:`PixelwiseOperator`, whose constructor holds this); the command line's ``--shots``
+#: bound.  A reconstruction's cost grows with the shots (the linear MMSE and sheared methods
+#: solve an (S p^2)-square system per patch matrix).
+MAX_SHOTS = 64
+
+
+def check_shots(shots: int, what: str) -> None:
+    """Refuse more than :data:`MAX_SHOTS` shots, naming ``what`` has them."""
+    if shots > MAX_SHOTS:
+        raise LfsimError(f"{what}: {shots} shots, more than the {MAX_SHOTS} a camera takes in lfsim "
+                         f"(a reconstruction's cost grows with the shots); use at most {MAX_SHOTS}")
+
+
 class PixelwiseOperator(LinearOperator):
     """``i_s = sum_j w_{s,j} * l_j`` with weights of shape (S, V, U, H, W).
 
@@ -38,6 +53,7 @@ class PixelwiseOperator(LinearOperator):
         if w.size and w.min() < 0:
             raise LfsimError(f"{name}: weights must be >= 0 (an attenuator cannot add light), min {w.min():.3g}")
         S, V, U, H, W = w.shape
+        check_shots(S, name)
         super().__init__((V, U, H, W), (S, H, W), name)
         self.weights = np.ascontiguousarray(w)
         per = None if period is None else (int(period[0]), int(period[1]))

@@ -29,12 +29,33 @@ import warnings
 from dataclasses import dataclass
 
 from ..data import cache_dir
-from ..errors import LfsimError, cpu_threads
+from ..errors import LfsimError, cpu_threads, library_said
 from .. import _llvm
 from . import sensors
 
-# before drjit is loaded (every drjit/mitsuba import in lfsim.render is inside a function)
+# before drjit is loaded (every other drjit/mitsuba import in lfsim.render is inside a function)
 _llvm.ensure()
+
+
+def _load_jit() -> None:
+    """Import drjit once, here, with what it prints while it loads caught: with an unusable
+    libLLVM (``DRJIT_LIBLLVM_PATH`` naming a folder or an old LLVM) it prints
+    ``jit_find_library(): Unable to load ...`` and ``jitc_llvm_init(): LLVM API initialization
+    failed`` on stderr, which the backend probe (a subprocess) records and :func:`choose_variant`'s
+    one warning names.  Anything else it prints still goes to stderr."""
+    if "drjit" in sys.modules:
+        return
+    import importlib
+
+    _, raised, said = library_said(lambda: importlib.import_module("drjit"))
+    if raised is not None:
+        raise raised
+    rest = [ln for ln in said.splitlines() if ln.strip() and not ln.startswith(("jit_find_library()", "jitc_llvm_init()"))]
+    if rest:
+        print("\n".join(rest), file=sys.stderr)
+
+
+_load_jit()
 
 _PROBE = r"""
 import json, drjit as dr

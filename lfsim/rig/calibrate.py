@@ -145,6 +145,9 @@ def correlation(a: np.ndarray, b: np.ndarray) -> float:
 #: as exchanged: sound recordings gain at most 0.05 (typical optics) to 0.24 (an LCoS blur of two
 #: macropixels), exchanged scans 0.25 to 1.5 (19 in 20 of them; the rest fit alike either way)
 EXCHANGE_BY = 0.25
+#: a scanned pattern passing less than this fraction of its nominal light is refused (its scans'
+#: frames or exposure are wrong: :meth:`Calibrator._check_light`)
+NEARLY_BLACK = 0.02
 
 #: the most multiply-adds :func:`exchanged_scans` spends comparing a set's scans pairwise (the
 #: pixels compared are thinned beyond it: thousands of scans, a large sensor)
@@ -334,7 +337,9 @@ class Calibrator:
         scans = s.data["calibration"]["scans"]
         V, U, H, W = s.shape
         weights, stats = {}, {}
-        items = list(scans.items())
+        # the flat field first: a white target too dim for every scan set is named as such (the
+        # results keep rig.json's order)
+        items = sorted(scans.items(), key=lambda kv: kv[0] != "open")
         if progress:
             items = progress_bar(items, desc="calibrate", unit="pattern", leave=False)
         nominal = {p: pats.ideal_weights(p) for p in pats.names()}
@@ -348,12 +353,9 @@ class Calibrator:
             w = np.clip(w, 0, None)
             st = {"channel_means": [float(g) for g in gains], "clipped_negative": neg,
                   "mean_weight_x_views": float(w.mean() * V * U)}
+            self._check_light(what, name, frames, float(w.mean() * V * U),
+                              float(np.mean(nominal[name] if name in nominal else pats.ideal_weights("open")) * V * U))
             if name == "open":
-                if w.mean() * V * U < 0.02:
-                    raise LfsimError(f"{what}: the flat field is nearly black (mean transmission "
-                                     f"{w.mean() * V * U:.3g} of calibration.white_radiance "
-                                     f"{s.white_radiance:g}); white_radiance too large, pinholes closed or "
-                                     "lens capped?")
                 # the angular flat field: how much light each view brings; its centroid should sit
                 # on the centre view (a whole-macropixel error in mask.origin moves it by a view)
                 pv = w.mean(axis=(2, 3)) * V * U
@@ -382,11 +384,35 @@ class Calibrator:
                 st["worst_view_correlation"] = float(per_view.min())
             weights[name] = w
             stats[name] = st
+        weights, stats = {k: weights[k] for k in scans}, {k: stats[k] for k in scans}
         return Calibration(weights, {
             "kind": "lfsim-rig-calibration", "views": s.views, "binning": s.binning,
             "origin": list(s.origin), "spacing": list(s.spacing), "view_shift": s.view_shift,
             "white_radiance": s.white_radiance, "source": source, "stats": stats,
             "pattern_hashes": {p: pats.digest(p) for p in weights}}, f"{source}: calibration")
+
+    def _check_light(self, what: str, name: str, frames: list, measured: float, nominal: float) -> None:
+        """Refuse a scan set that brings almost none of the light its pattern passes: a mean
+        transmission below :data:`NEARLY_BLACK` of the displayed pattern's nominal one (the same
+        rule for the plain pinholes' flat field and for every mask pattern).  The scans' frames
+        and their stated exposure are what such a set gets wrong (a frame darkened, an exposure
+        written too long), so the message names them; the flat field names the white target's
+        radiance too.  Left alone, the calibrated operator passed 1e-20 of the light and the
+        reconstruction came out 1e20 too bright, blamed on the light field."""
+        if not nominal > 0 or measured >= NEARLY_BLACK * nominal:
+            return
+        exps = sorted({float(f["exposure"]) for f in frames})
+        exp = f"{exps[0]:g}" if len(exps) == 1 else f"{exps[0]:g} to {exps[-1]:g}"
+        files = f"{self.decoder.describe(frames[0]['file'])}" + (f" and {len(frames) - 1} more" if len(frames) > 1 else "")
+        scans = (f"the scans' exposure (calibration.scans.{name}[*].exposure in {SPEC_FILE}: {exp}) or the scan "
+                 f"files ({files})")
+        if name == "open":
+            raise LfsimError(f"{what}: the flat field is nearly black (mean transmission {measured:.3g} of "
+                             f"calibration.white_radiance {self.spec.white_radiance:g}); white_radiance too large, "
+                             f"pinholes closed or lens capped, or {scans} wrong by that factor?")
+        raise LfsimError(f"{what} are nearly black (mean transmission {measured:.3g}, {measured / nominal:.3g} of the "
+                         f"displayed pattern's nominal {nominal:.3g}, where the flat field passes its own): {scans} "
+                         f"are wrong by that factor")
 
     def _check_exchanges(self, what: str, frames: list, scans: dict, nominal: np.ndarray) -> None:
         """Refuse a scan set in which two scans hold each other's offsets' content: exchanged,

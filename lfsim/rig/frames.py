@@ -125,9 +125,7 @@ class FrameDecoder:
     def coding(self) -> FileCoding:
         """How this rig's files hold DN (:class:`lfsim.sensor.FileCoding`, the one place the
         simulated rig's forward model and this inverse share)."""
-        s = self.spec
-        return FileCoding(s.white_level, s.black_level, s.encoding, float(s.sensor.get("gamma", 2.2)),
-                          int(s.sensor["bit_depth"]))
+        return self.spec.coding
 
     def linear_dn(self, codes: np.ndarray) -> np.ndarray:
         return self.coding.decode(codes)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 
 from ..errors import LfsimError
+from ..sensor import FileCoding
 from . import calibrate as C
 from .schema import SPEC_FILE, validate
 
@@ -89,6 +90,15 @@ class RigSpec:
         return 2 ** int(self.sensor["bit_depth"]) - 1
 
     @property
+    def coding(self) -> FileCoding:
+        """How the files hold DN (:class:`lfsim.sensor.FileCoding`: the one place the simulated
+        rig's forward model and the frames' decoding share, and whose rules bound the sensor
+        fields -- white level, black level, encoding, gamma, bit depth)."""
+        s = self.sensor
+        return FileCoding(self.white_level, self.black_level, self.encoding, float(s.get("gamma", 2.2)),
+                          int(s["bit_depth"]))
+
+    @property
     def white_radiance(self) -> float:
         return float(self.data["calibration"].get("white_radiance", 1.0))
 
@@ -138,6 +148,10 @@ class RigSpec:
             raise LfsimError(f"{w}: white level {self.white_level:g} does not fit {self.sensor['bit_depth']}-bit files")
         if self.black_level >= self.white_level:
             raise LfsimError(f"{w}: black level {self.black_level:g} is not below the white level {self.white_level:g}")
+        try:
+            self.coding
+        except LfsimError as e:   # "sensor: gamma must lie in [0.1, 10] ...": the field by name
+            raise LfsimError(f"{w}: {e}") from None
         wr = s["calibration"].get("white_radiance", 1.0)
         if isinstance(wr, bool) or not isinstance(wr, (int, float)) or not (MIN_WHITE <= wr <= MAX_WHITE):
             raise LfsimError(f"{w}: calibration.white_radiance (the radiance of the flat field's source, in the "

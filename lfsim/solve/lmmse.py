@@ -100,10 +100,22 @@ def ridge_reconstruct_lightfield(op, images: np.ndarray, X_train: np.ndarray | N
     return out
 
 
+#: a capture's images hold their sensor's noise, so their RMS is at least about 0.7 of its
+#: standard deviation (noise clipped at zero); a stated noise this many times the images' RMS
+#: cannot be in them: the sensor metadata does not describe the images' units
+NOISE_OVER_IMAGES = 100.0
+
+
 def noise_sigma(capture, floor: float = 1e-3) -> float:
     """Standard deviation of the sensor noise in the capture's radiance units, from its
     sensor metadata (read noise, shot noise at the mean signal, quantisation), at least
-    ``floor`` times the mean image (a model-error allowance)."""
+    ``floor`` times the mean image (a model-error allowance).
+
+    The stated noise is absolute (units of the white level, divided by the exposure): it
+    scales with the images only when the metadata does (images ``x a`` with exposure ``/ a``
+    reconstruct to ``x a``).  Images far below the noise their metadata states (more than
+    :data:`NOISE_OVER_IMAGES` times their RMS: rescaled without their exposure) are refused,
+    naming the read noise, rather than reconstructed to zero."""
     sens = (capture.meta or {}).get("sensor") or {}
     try:
         exp = float(sens.get("exposure") or 1.0)
@@ -120,6 +132,14 @@ def noise_sigma(capture, floor: float = 1e-3) -> float:
     mean = float(np.mean(capture.images))
     if sens.get("photons"):
         var += mean * exp / float(sens["photons"])
+    rms = float(np.sqrt(np.mean(np.square(capture.images, dtype=np.float64))))
+    stated = rn / exp   # the read noise alone, in the images' units
+    if rms > 0 and stated > NOISE_OVER_IMAGES * rms:
+        raise LfsimError(f"capture: its sensor metadata states a read noise of {rn:g} of the white level at exposure "
+                         f"{exp:g} ({stated:.3g} in the images' units), {stated / rms:.3g} times the images' RMS "
+                         f"({rms:.3g}): images holding that noise cannot be so faint, so they are not in the units the "
+                         f"metadata says (rescaled without their exposure?); give the sensor's exposure for these "
+                         f"images (capture.json sensor.exposure), or a read noise of 0")
     return float(max(np.sqrt(var) / exp, floor * mean))
 
 

@@ -83,10 +83,10 @@ def test_every_numeric_option_is_bounded(name, action):
 @pytest.mark.parametrize("argv,message", [
     (["capture", "x", "-o", "y", "--design", "random", "--tile", "100000"], "--tile: must be an integer in [1, 8192]"),
     (["capture", "x", "-o", "y", "--design", "random", "--seed", "-1"], "--seed: must be an integer in [0, "),
-    (["learn", "x", "-o", "d.npz", "--epochs", "0"], "--epochs: must be an integer >= 1"),
+    (["learn", "x", "-o", "d.npz", "--epochs", "0"], "--epochs: must be an integer in [1, 1000]"),
     (["reconstruct", "c", "dct", "-o", "r.exr", "--patch", "1e3"], "--patch: expected an integer"),
     (["evaluate", "x", "--border", "-5"], "--border: must be an integer >= 0"),
-    (["optimise-mask", "d", "-o", "m.npz", "--iterations", "-5"], "--iterations: must be an integer >= 1"),
+    (["optimise-mask", "d", "-o", "m.npz", "--iterations", "-5"], "--iterations: must be an integer in [1, 10000]"),
     (["evaluate", "x", "--scale", "nan"], "--scale: must be a number in (0, 16]"),
     (["show-setup", "cards", "-o", "s.png", "--window", "100000", "100000"], "--window: must be an integer in [16, 8192]"),
     (["rig", "simulate", "cards", "-o", "r", "--gamma", "0"], "--gamma: must be a number in [0.1, 10]"),

@@ -27,7 +27,7 @@ CASES = [
     (["capture", *LF, "-o", "o", "--shots", "1000"], "--shots: must be an integer in [1, 64]"),
     (["capture", *LF, "-o", "o", "--noise", "nan"], "--noise: must be"),
     (["capture", "--physical", "cards", "--design", "random", "--views", "0", "-o", "o"], "--views: must be"),
-    (["learn", "big.exr", "-o", "d.npz", "--epochs", "0"], "--epochs: must be an integer >= 1"),
+    (["learn", "big.exr", "-o", "d.npz", "--epochs", "0"], "--epochs: must be an integer in [1, 1000]"),
     (["learn", "big.exr", "-o", "d.npz", "--random", "0"], "--random: must be"),
     (["learn", "big.exr", "-o", "d.npz", "--atoms", "10000000"], "--atoms: must be an integer in [1, 1000000]"),
     # refused before the training epochs, naming the real cause
@@ -44,7 +44,7 @@ CASES = [
     (["optimise-mask", "dict.npz", "-o", "m.npz", "--kind", "coded-aperture", "--tile", "3"],
      "--tile does not apply to --kind coded-aperture"),
     (["optimise-mask", "dict.npz", "-o", "m.npz", "--aperture-tau", "0.3"], "--aperture-tau does not apply to --kind mask"),
-    (["optimise-mask", "dict.npz", "-o", "m.npz", "--iterations", "-5"], "--iterations: must be an integer >= 1"),
+    (["optimise-mask", "dict.npz", "-o", "m.npz", "--iterations", "-5"], "--iterations: must be an integer in [1, 10000]"),
     (["optimise-mask", "dict.npz", "-o", "m.npz", "--tau", "0"], "--tau: must be a number in [0.001, 1]"),
     (["render", "cards", "--size", "100000", "100000", "-o", "r.exr"], "--size: must be an integer in [1, 16384]"),
     (["render", "cards", "--views", "1000", "-o", "r.exr"], "--views: must be an integer in [1, 64]"),
@@ -122,7 +122,7 @@ CASES = [
     (["capture", *LF, "-o", "o", "--bogus"], "lfsim capture: error: unrecognized arguments: --bogus"),
     # found by the second hostile sweep
     (["reconstruct", "cap0", "dct", "--method", "atoms", "--solver", "fista", "--max-iter", "99999999999999999999",
-      "-o", "r.exr"], "--max-iter: must be an integer >= 1"),
+      "-o", "r.exr"], "--max-iter: must be an integer in [1, 10000]"),
     (["capture", *LF, "--exposure", "5e-324", "-o", "o"], "--exposure: must be a number in [1e-12"),
     (["reconstruct", "cap0", "dct", "--method", "atoms", "--sparsity", "100000", "-o", "r.exr"],
      "is more than a patch carries"),

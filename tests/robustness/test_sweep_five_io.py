@@ -104,14 +104,21 @@ def test_raw_counts_of_a_real_rig_are_not_refused(ws):
 # -- a design that does not produce the stored operator --------------------------------
 @pytest.mark.parametrize("design,label", [({"kind": "lenslet"}, "lenslet"), ("open", "open"),
                                           ({"kind": "mask", "pattern": "random", "tile": 11, "seed": 1}, "random"),
-                                          ({"kind": "mask", "pattern": "random", "tile": 11, "shots": 2}, "random x2"),
-                                          ({"kind": "mask", "pattern": "random", "shots": 2 ** 40}, "random x")])
+                                          ({"kind": "mask", "pattern": "random", "tile": 11, "shots": 2}, "random x2")])
 def test_a_design_that_does_not_produce_the_operator_is_refused(ws, capsys, design, label):
     _manifest("cap0", design=design)
     said = f"cap0/capture.json: its design ({label}"
     assert_refused(ws, capsys, ["info", "cap0"], said)
     assert_refused(ws, capsys, ["reconstruct", "cap0", "dict.npz", "-o", "r.exr", "--method", "lmmse"],
                    "does not produce the stored operator (random, 1 shot(s))")
+
+
+def test_a_design_of_more_shots_than_a_camera_takes_is_refused_unbuilt(ws, capsys):
+    """2^40 shots: refused by the shot bound (lfsim.optics.pixelwise.MAX_SHOTS) before anything is built."""
+    _manifest("cap0", design={"kind": "mask", "pattern": "random", "shots": 2 ** 40})
+    for argv in (["info", "cap0"], ["reconstruct", "cap0", "dict.npz", "-o", "r.exr", "--method", "lmmse"]):
+        assert_refused(ws, capsys, argv, "cap0/capture.json: its design does not build: design mask: 1099511627776 "
+                                         "shots, more than the 64")
 
 
 def test_a_design_that_does_not_build_for_the_operator_is_refused(ws, capsys):

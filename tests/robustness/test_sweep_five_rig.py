@@ -189,7 +189,8 @@ def test_simulate_refuses_a_size_too_small_for_its_calibration_and_states_the_sm
     (["--views", "5", "--size", "2", "1"], "do not match the displayed pattern"),
 ])
 def test_simulate_writes_no_folder_its_own_check_refuses(base, tmp_path, capsys, args, match):
-    rc, err, out = _simulate(base, tmp_path, capsys, "--views", "3", "--size", "6", *args)
+    sizes = [] if "--views" in args else ["--views", "3", "--size", "6"]   # each option once (a repeat is refused)
+    rc, err, out = _simulate(base, tmp_path, capsys, *sizes, *args)
     assert rc == 2 and one_line_error(err), err
     assert "not written, its recording fails the rig check: " in err and match in err, err
     assert not out.exists()
