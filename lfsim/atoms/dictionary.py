@@ -21,24 +21,9 @@ import numpy as np
 from ..errors import LfsimError, check_array
 from ..data import check_npz_sizes, open_npz
 from ..output import write_npz
-from .sheared import SCALE_UNIT, ShearedPrior
+from .sheared import ShearedPrior
 
 FORMAT = "lfsim-dictionary/1"
-#: the units a sheared prior's contrast scales may be in: relative to the capture's no-angle image
-#: power (what lfsim learn writes), or absolute (an earlier lfsim's; the reconstruction refuses
-#: them, asking for the prior to be learned again)
-SCALE_UNITS = {SCALE_UNIT: "relative to the capture's no-angle image power, as lfsim learn writes",
-               "absolute": "an earlier lfsim's absolute scales, which need the prior learned again"}
-
-
-def check_scale_unit(prior: ShearedPrior) -> None:
-    """A sheared prior's ``scale_unit`` (its header's) is one of :data:`SCALE_UNITS`, else the
-    field is named with the values it may take (an unknown one was reported as 'absolute' scales
-    learned by an earlier lfsim)."""
-    u = (prior.meta or {}).get("scale_unit", SCALE_UNIT)   # a prior made in Python states none: the current unit
-    if not isinstance(u, str) or u not in SCALE_UNITS:
-        known = "; ".join(f"{k!r} ({v})" for k, v in SCALE_UNITS.items())
-        raise LfsimError(f"sheared prior: its scale_unit is {str(u)[:60]!r}, not one lfsim knows: {known}")
 GENERIC_PRIOR = "generic (exponential correlation, disparity -1..1 px)"
 
 
@@ -140,8 +125,6 @@ class Dictionary:
                 raise LfsimError(f"dictionary: the stored second moments are degenerate (mean {power:.3g} per ray; "
                                  f"a prior of radiance needs more than {MIN_MOMENT:g})")
             self.moments = np.ascontiguousarray(F, np.float32)
-        if self.sheared is not None:
-            check_scale_unit(self.sheared)
 
     @property
     def moments_source(self) -> str:
@@ -215,8 +198,6 @@ class Dictionary:
                     raise LfsimError(f"its {what} are {arr.dtype} values; a dictionary's are floating point "
                                      "(lfsim writes float32)")
             sheared = ShearedPrior.from_arrays(z, header["sheared_prior"]) if "sheared_prior" in header else None
-            if sheared is not None:
-                check_scale_unit(sheared)
         except LfsimError as e:
             raise LfsimError(str(e) if str(e).startswith(f"{path}: ") else f"{path}: {e}") from None
         except Exception as e:

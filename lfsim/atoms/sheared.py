@@ -51,6 +51,11 @@ class NoTexture(LfsimError):
 
 #: what a prior's contrast scales are relative to (recorded in its header)
 SCALE_UNIT = "no-angle image power"
+#: the units a prior's contrast scales may be in: relative to the capture's no-angle image power
+#: (what lfsim learn writes), or absolute (an earlier lfsim's; the reconstruction refuses them,
+#: asking for the prior to be learned again)
+SCALE_UNITS = {SCALE_UNIT: "relative to the capture's no-angle image power, as lfsim learn writes",
+               "absolute": "an earlier lfsim's absolute scales, which need the prior learned again"}
 
 
 def default_scales(count: int = 21) -> np.ndarray:
@@ -140,6 +145,10 @@ class ShearedPrior:
                              f"of a {w}x{w} window built from it has eigenvalue {lam:.4g} < 0)")
         if not (np.isfinite(self.rho) and self.rho >= 0):
             raise LfsimError(f"sheared prior: rho must be finite and >= 0, got {self.rho}")
+        u = (self.meta or {}).get("scale_unit", SCALE_UNIT)  # a prior made in Python states none: the current unit
+        if not isinstance(u, str) or u not in SCALE_UNITS:
+            known = "; ".join(f"{k!r} ({v})" for k, v in SCALE_UNITS.items())
+            raise LfsimError(f"sheared prior: its scale_unit is {str(u)[:60]!r}, not one lfsim knows: {known}")
         hp = self.meta.get("highpass")
         if hp is not None and not _valid_highpass(hp):
             raise LfsimError(f"sheared prior: highpass must be a width in pixels in (0, {MAX_HIGHPASS:g}] or inf "
