@@ -131,7 +131,12 @@ def check_environment() -> None:
     """The environment variables lfsim's work reads, checked once before any work: ``$LFSIM_THREADS``
     (:func:`cpu_threads`), ``$NUMBA_NUM_THREADS``, which the compiled kernels' library reads when
     it loads (a value there that is not a positive integer would fail inside that import), and the
-    OpenMP runtime's (:func:`check_openmp_environment`)."""
+    OpenMP runtime's (:func:`check_openmp_environment`).  lfsim only writes figure files, so
+    matplotlib (which pyvista imports too) draws with Agg whatever ``$MPLBACKEND`` says: an
+    unknown name there would fail inside that import."""
+    import os
+
+    os.environ["MPLBACKEND"] = "Agg"
     cpu_threads()
     _thread_count("NUMBA_NUM_THREADS", "the compiled kernels' threads", "; unset it to use every core")
     check_openmp_environment()

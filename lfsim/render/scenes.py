@@ -90,6 +90,8 @@ def _coerce(scene, key, value, default):
         elif isinstance(default, (int, float)) and not isinstance(default, bool):
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ValueError
+            if not math.isfinite(value):  # json reads 1e400 as inf
+                raise LfsimError(f"scene {scene!r}: parameter {key} must be finite, got {value!r}")
             if isinstance(default, int) and value != int(value):   # 1.5 frames is not an integer
                 raise ValueError
             value = float(value) if isinstance(default, float) else int(value)

@@ -197,7 +197,15 @@ def load_studies() -> dict[str, type[Study]]:
             spec = importlib.util.spec_from_file_location(modname, f)
             mod = importlib.util.module_from_spec(spec)
             sys.modules[modname] = mod
-            spec.loader.exec_module(mod)
+            try:
+                spec.loader.exec_module(mod)
+            except KeyboardInterrupt:
+                raise
+            except BaseException as e:  # a script that fails on import (or exits) is named, not a traceback
+                sys.modules.pop(modname, None)
+                what = f"exited with {e.code!r}" if isinstance(e, SystemExit) else f"{type(e).__name__}: {e}"
+                raise LfsimError(f"{f}: this study script failed to load ({str(what)[:200]}); fix it, or point "
+                                 f"LFSIM_STUDIES at a folder holding only study scripts") from None
     return STUDIES
 
 
