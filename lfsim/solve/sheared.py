@@ -93,10 +93,14 @@ def adapt_prior(prior: ShearedPrior, op, images, weight: float = 1.0, noise_var:
 DECOY_SEPARATION = 3
 
 
-def _decoy_keys(count, grid, key_of, ukeys, period) -> list[np.ndarray]:
+def _decoy_keys(count, grid, key_of, ukeys, period, region: int = 0) -> list[np.ndarray]:
     """Up to ``count`` decoy key maps (one patch-matrix index per patch): the operator's code
     at an offset of the patch grid -- modulo the period for a tiled operator (the offset must
-    then land on codes the grid has), or the grid rolled for an untiled one."""
+    then land on codes the grid has), or the grid rolled for an untiled one.  A rolled grid
+    re-uses the grid's own codes, so its decoys are independent of each other (and of the
+    capture's code) in the test's ``(2 region + 1)^2``-window regions only when the rolls lie a
+    region apart, modulo the grid: nearer rolls made near-copies whose spread was no null (a
+    16 px calibrated capture false-alarmed 5 dB below the photo)."""
     ny, nx = grid.shape
     YY, XX = np.meshgrid(grid.ys, grid.xs, indexing="ij")
     lookup = {tuple(k): i for i, k in enumerate(np.asarray(ukeys))} if period else None
@@ -116,9 +120,13 @@ def _decoy_keys(count, grid, key_of, ukeys, period) -> list[np.ndarray]:
         else:
             if a >= ny or abs(b) >= nx:
                 continue
+            dy, dx = a, b % nx  # in windows, modulo the grid
+            kk = max(2 * int(region) + 1, -(-sep // grid.stride))
 
             def far(o):
-                return max(abs(dy - o[0]), abs(dx - o[1])) >= sep
+                cy = min((dy - o[0]) % ny, (o[0] - dy) % ny)
+                cx = min((dx - o[1]) % nx, (o[1] - dx) % nx)
+                return max(cy, cx) >= kk
         if not all(far(o) for o in chosen):
             continue
         if period:
@@ -678,7 +686,8 @@ class ShearedSettings:
     decoys : int
         Decoy captures that calibrate the parallax test (module docstring, step 4); 0 = no
         test, the raw evidence decides.  A grid or mask period too small for independent
-        decoy codes keeps the photo's hypothesis.
+        decoy codes, or a patch grid smaller than one ``region`` in either axis, keeps the
+        photo's hypothesis.
     alpha : float
         Nominal false-alarm rate of the parallax test per image.  The threshold is an extreme
         quantile of the decoys' null, so with 16 decoys it sits near their largest value: held
@@ -830,7 +839,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
     photo = view_mean(op, im)  # the no-angle image: the capture prior's texture, and the decoys'
     try:
         if prior is None:
-            prior = capture_prior(photo[..., 0], patch=int(st.patch), views=V, noise_var=nvar)
+            prior = capture_prior(photo[..., 0], patch=int(st.patch), views=max(V, U), noise_var=nvar)
         elif adapt > 0:
             prior = adapt_prior(prior, op, im, adapt, nvar)
     except NoTexture:  # a flat capture (a white wall, a flat field): the photo is all there is
@@ -866,8 +875,11 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
     nd_dec = int(decoys) if still > 0 else 0
     untestable = False
     if nd_dec:
-        dmaps = _decoy_keys(nd_dec, grid, win.key_of, win.ukeys, getattr(op, "period", None))
-        untestable = len(dmaps) < MIN_CODES  # too small a grid or period: keep the photo's hypothesis
+        dmaps = _decoy_keys(nd_dec, grid, win.key_of, win.ukeys, getattr(op, "period", None), int(region))
+        # too small a grid or period for independent codes, or a grid smaller than one of the
+        # test's regions (each decoy is then one number, and the null's spread is no estimate):
+        # keep the photo's hypothesis
+        untestable = len(dmaps) < MIN_CODES or min(ny, nx) < 2 * int(region) + 1
         plan = [] if untestable else _decoy_plan(nd_dec, dmaps, win.key_of)
         nd_dec = len(plan)
         if nd_dec:

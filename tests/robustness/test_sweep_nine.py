@@ -1,0 +1,88 @@
+"""Cases from a ninth pass over hostile input, in the reconstruction and the commands' start:
+view grids wider than tall, a parallax test on a grid smaller than its own region, a folder of
+study scripts holding one that fails, scene parameters read as infinite, a bad MPLBACKEND for
+every command."""
+
+import numpy as np
+import pytest
+
+from lfsim.capture import simulate_capture
+from lfsim.cli import main
+from lfsim.io import Capture
+from lfsim.lightfield import LightField
+from lfsim.metrics import lf_scores
+from lfsim.optics import get_design
+from lfsim.optics.pixelwise import PixelwiseOperator
+from lfsim.sensor import SensorModel
+from lfsim.solve import no_angle, reconstruct
+
+from .conftest import one_line_error
+
+
+def _texture_lf(V, U, n, seed=0):
+    r = np.random.default_rng(seed)
+    from scipy.ndimage import gaussian_filter
+
+    t = gaussian_filter(r.standard_normal((n, n)), 1.5)
+    t = 0.5 + 0.1 * t / t.std()
+    return np.broadcast_to(t[None, None, :, :, None], (V, U, n, n, 1)).astype(np.float32)
+
+
+@pytest.mark.parametrize("views", [(3, 5), (1, 5), (5, 3)])
+def test_the_default_reconstructs_view_grids_wider_than_tall(views):
+    """The capture's own prior covered lags for V views, the check asked for max(V, U): a 3x5 or
+    1x5 grid was refused as a prior too small for its own windows."""
+    lf = LightField(_texture_lf(*views, 30))
+    cap = simulate_capture(lf, get_design("random", shear=0.5), SensorModel(read_noise=0.002), 0)
+    rec, info = reconstruct(cap, None, method="sheared-capture")
+    assert rec.data.shape == lf.data.shape
+    photo = lf_scores(lf.data, no_angle(cap.operator, cap.images), 7)["psnr_y_mean_views"]
+    assert lf_scores(lf.data, rec.data, 7)["psnr_y_mean_views"] >= photo - 0.1
+
+
+def test_a_grid_smaller_than_one_test_region_keeps_the_photo():
+    """On an untiled (calibrated) operator of a 16 px sensor the decoys were rolls of a 5x5 patch
+    grid, smaller than one of the test's 9x9 regions: each decoy was one number, and the test
+    found parallax in a scene without any (5.8 dB below the photo).  Such a grid is untestable."""
+    lf = LightField(_texture_lf(5, 5, 16, seed=0))
+    cap = simulate_capture(lf, get_design("random", shear=0.5), SensorModel(read_noise=0.002), 0)
+    op = cap.operator
+    untiled = Capture(cap.images, PixelwiseOperator(op.weights, None, op.name), cap.meta)
+    rec, info = reconstruct(untiled, None, method="sheared-capture")
+    assert info.get("parallax_test") is None
+    photo = no_angle(untiled.operator, untiled.images)
+    assert np.abs(rec.data - photo).max() < 1e-3 * photo.max()
+
+
+def test_a_study_script_that_fails_to_load_is_named(tmp_path, monkeypatch, capsys):
+    (tmp_path / "helper.py").write_text("import sys\nx = int(sys.argv[1])\n")
+    monkeypatch.setenv("LFSIM_STUDIES", str(tmp_path))
+    assert main(["study", "--list"]) == 2
+    err = capsys.readouterr().err
+    assert one_line_error(err) and "helper.py: this study script failed to load (ValueError" in err
+    (tmp_path / "helper.py").write_text("raise SystemExit(3)\n")
+    import sys
+
+    sys.modules.pop("lfsim_studies.helper", None)
+    assert main(["study", "--list"]) == 2
+    assert "exited with 3" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("value", ["seed=1e400", "planes=-1e400", "seed=NaN"])
+def test_a_scene_parameter_read_as_infinite_is_refused(tmp_path, capsys, value):
+    argv = ["render", "training", "--set", value, "--size", "16", "9", "--views", "3", "--spp", "4", "--no-cache",
+            "-o", str(tmp_path / "a.exr")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert one_line_error(err) and value.split("=")[0] in err and not (tmp_path / "a.exr").exists()
+
+
+def test_matplotlib_draws_with_agg_whatever_mplbackend_says(monkeypatch):
+    """pyvista imports matplotlib: an unknown MPLBACKEND failed inside that import in show-setup."""
+    from lfsim.errors import check_environment
+
+    monkeypatch.setenv("MPLBACKEND", "bogus")
+    check_environment()
+    import os
+
+    assert os.environ["MPLBACKEND"] == "Agg"
