@@ -205,6 +205,7 @@ def cmd_reconstruct(a) -> int:
     from ..atoms import Dictionary
     from ..io import write_lightfield
     from ..solve import reconstruct
+    from ..solve.reconstruct import solver_lam
     from ..rig.folder import FolderRig
 
     _refuse_idle_options(a)
@@ -215,7 +216,8 @@ def cmd_reconstruct(a) -> int:
     d = Dictionary.load(a.dictionary)
     truth = rig.truth_of(cap)   # before any work: nothing is written on a mismatch
     t0 = time.perf_counter()
-    lf, report = reconstruct(cap, d, method="atoms", solver=a.solver, sparsity=a.sparsity, lam=a.lam, stride=a.stride,
+    lf, report = reconstruct(cap, d, method="atoms", solver=a.solver, sparsity=a.sparsity, lam=solver_lam(a.solver, a.lam),
+                             stride=a.stride,
                              merge=a.merge, progress=True)
     write_lightfield(a.output, lf, {"rig": os.path.abspath(a.folder), "capture": cap.meta["capture"],
                                     "forward_model": cap.meta["forward_model"]}, force=a.force,
@@ -231,22 +233,29 @@ def cmd_reconstruct(a) -> int:
 
 
 def _rig_solver_args(p) -> None:
+    from ..solve.reconstruct import LAM
     from ..sparse.coders import METHODS
 
     p.add_argument("--solver", default="omp", choices=METHODS, help="sparse coder (default: %(default)s)")
     p.add_argument("--sparsity", type=COUNT, default=16, help="atoms per patch, greedy solvers (default: %(default)s)")
-    p.add_argument("--lam", type=POSITIVE, help="L1 weight relative to each patch, lasso/fista (default: the solver's own)")
+    p.add_argument("--lam", type=POSITIVE, help=f"L1 weight relative to each patch, lasso/fista (default: {LAM:g}, as lfsim reconstruct)")
     p.add_argument("--stride", type=Number(int, 1, 64), default=1, help="patch stride in pixels (default: %(default)s)")
     p.add_argument("--merge", default="median", choices=["median", "mean"],
                    help="how overlapping patch estimates are merged (default: %(default)s)")
 
 
 def _add_prototype_args(p) -> None:
+    from ..rig.simulated import MAX_DRIFT
+
     p.add_argument("--views", type=VIEWS, default=5, help="views per side (default: %(default)s)")
     p.add_argument("--binning", type=Number(int, 1, 64), default=4, help="LCoS pixels per macropixel, 4 in the paper (default: %(default)s)")
     p.add_argument("--preset", choices=["typical", "ideal"], default="typical",
                    help="starting non-idealities, typical: lfsim.rig.Prototype.typical (default: %(default)s)")
-    p.add_argument("--misalign", help="mask misalignment DY,DX[,ROT_DEG[,SCALE]] in macropixels and degrees (default: the preset's)")
+    p.add_argument("--misalign", help="mask misalignment DY,DX[,ROT_DEG[,SCALE]] in macropixels and degrees; the "
+                   "rotation and scale may move the mask at most "
+                   f"{MAX_DRIFT:g} macropixels where the outer views cross it at the sensor's corners (the most its "
+                   "pinhole calibration takes; whole macropixels of shift are the recorded mask.origin) "
+                   "(default: the preset's)")
     p.add_argument("--blur", type=Number(float, 0, 50), help="LCoS image blur sigma in LCoS pixels (default: the preset's)")
     p.add_argument("--vignetting", type=FRACTION, help="radial fall-off at the corner, 0..1 (default: the preset's)")
     p.add_argument("--angular-falloff", type=FRACTION, help="angle-dependent attenuation of outer views, 0..1 (default: the preset's)")
@@ -282,12 +291,14 @@ def cmd_capture(a) -> int:
 def cmd_compare(a) -> int:
     from ..atoms import Dictionary
     from ..rig.compare import compare, solver_reconstructor
+    from ..solve.reconstruct import solver_lam
 
     _refuse_idle_options(a, [a.scene])
     if a.json:
         _refuse_existing(a.json, a.force, [a.dictionary, a.scene], "json")
     d = Dictionary.load(a.dictionary)
-    rec = solver_reconstructor(d, method="atoms", solver=a.solver, sparsity=a.sparsity, lam=a.lam, stride=a.stride, merge=a.merge)
+    rec = solver_reconstructor(d, method="atoms", solver=a.solver, sparsity=a.sparsity, lam=solver_lam(a.solver, a.lam),
+                               stride=a.stride, merge=a.merge)
     proto = _prototype(a)
     report = compare(a.scene, rec, design=a.design, prototype=proto, size=_size(a.size), seed=a.seed,
                      border=a.border, render_options={"spp": a.spp} if a.spp else None)
@@ -308,6 +319,8 @@ def register(sub) -> None:
     rs = rig.add_subparsers(dest="rig_command", metavar="RIG_COMMAND")
     rig.set_defaults(func=lambda a: (rig.print_help(), 1)[1])
 
+    from ..rig.simulated import MAX_CALIBRATION_EXPOSURE, MIN_CALIBRATION_EXPOSURE
+
     p = rs.add_parser("simulate", help="record a hardware-format folder with a simulated, non-ideal prototype")
     p.add_argument("scene", nargs="+", help="scene name (rendered), light field EXR or importable folder")
     p.add_argument("-o", "--output", required=True, help="rig folder to create (must not exist or be empty)")
@@ -319,8 +332,10 @@ def register(sub) -> None:
                    help="light field size W H after binning (default: 48 48)")
     _add_prototype_args(p)
     p.add_argument("--dark-frames", type=Number(int, 0, 1000), default=4, help="dark frames per set (default: %(default)s)")
-    p.add_argument("--calibration-exposure", type=Number(float, 0, 1e6, lo_open=True), default=1.0,
-                   help="factor on the calibration exposure, at most 1e6 (default: %(default)s)")
+    p.add_argument("--calibration-exposure", type=Number(float, MIN_CALIBRATION_EXPOSURE, MAX_CALIBRATION_EXPOSURE),
+                   default=1.0, help=f"factor on the calibration scans' automatic exposure, {MIN_CALIBRATION_EXPOSURE:g} "
+                   f"to {MAX_CALIBRATION_EXPOSURE:g} (below, noise buries the scans; above 1.25 they saturate) "
+                   "(default: %(default)s)")
     p.add_argument("--train", nargs="*", action="extend", help="training sources to record as pinhole scans; "
                                                                "repeatable, the sources add up (default: none)")
     p.add_argument("--spp", type=Number(int, 1, 2**20), help="samples per pixel for rendered scenes (default: the renderer's)")

@@ -46,7 +46,9 @@ def _solver_args(p):
 
 
 def _lam(a):
-    return a.lam if a.lam is not None else (None if a.solver in GREEDY else 0.02)
+    from ..solve.reconstruct import solver_lam
+
+    return solver_lam(a.solver, a.lam)
 
 
 def _solve_kw(a, scored: bool = True) -> dict:

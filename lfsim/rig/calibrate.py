@@ -149,6 +149,12 @@ EXCHANGE_BY = 0.25
 #: frames or exposure are wrong: :meth:`Calibrator._check_light`)
 NEARLY_BLACK = 0.02
 
+#: relative agreement required between a saved calibration's weights and the statistics it
+#: records of them (and absolute, for its correlations): float32 weights reproduce their
+#: statistics to about 1e-6; a rescaling within the white target's uncertainty (a percent) is let
+#: through, weights scaled by a factor, exchanged or flipped are not
+STATS_TOL = 0.02
+
 #: the most multiply-adds :func:`exchanged_scans` spends comparing a set's scans pairwise (the
 #: pixels compared are thinned beyond it: thousands of scans, a large sensor)
 MAX_EXCHANGE_WORK = 2**31
@@ -215,13 +221,49 @@ class Calibration:
             raise LfsimError(f"{where}: weights must all be (V, U, H, W) of one shape, got {shapes}")
         self.weights = {k: np.ascontiguousarray(w, np.float32) for k, w in weights.items()}
         self.meta = dict(meta or {})
+        self.where = where
         V, U = first[:2]
+        stats = self.meta.get("stats")
+        if stats is not None and not isinstance(stats, dict):
+            raise LfsimError(f"{where}: meta.stats must be a mapping of pattern -> statistics, got {type(stats).__name__}")
         for k, w in self.weights.items():
             t = float(np.mean(w, dtype=np.float64)) * V * U
             if not t <= MAX_TRANSMISSION:
                 raise LfsimError(f"{where}: pattern {k!r} has a mean transmission of {t:.4g} (mean weight x views), "
                                  f"above {MAX_TRANSMISSION:g}: a mask passes at most all the light (weights scaled, "
                                  f"or calibration.white_radiance too small?)")
+            if stats is not None:
+                self._check_stats(k, t, stats.get(k))
+
+    def _check_stats(self, name: str, transmission: float, st) -> None:
+        """The weights of pattern ``name`` must be those its statistics (``meta.stats``, recorded
+        when it was calibrated) describe: the same mean transmission and, for the flat field, the
+        same light per view.  Weights scaled, flipped or exchanged with another pattern's after
+        calibration are refused here, naming the file, before any capture is written with them."""
+        where = self.where
+        said = st.get("mean_weight_x_views") if isinstance(st, dict) else None
+        if isinstance(said, bool) or not isinstance(said, (int, float)) or not np.isfinite(said):
+            raise LfsimError(f"{where}: meta.stats has no mean transmission (mean_weight_x_views) for pattern {name!r}; "
+                             f"not a calibration lfsim wrote, or its meta was altered")
+        if not abs(transmission - said) <= STATS_TOL * max(abs(said), 1e-12):
+            raise LfsimError(f"{where}: the weights of pattern {name!r} have a mean transmission of {transmission:.4g}, its "
+                             f"meta.stats say {said:.4g}: the weights were altered (scaled, or exchanged with another "
+                             f"pattern's) after calibration; calibrate again")
+        flat = st.get("flat_per_view")
+        if flat is not None:
+            w = self.weights[name]
+            V, U = w.shape[:2]
+            pv = w.mean(axis=(2, 3), dtype=np.float64) * V * U
+            try:
+                flat = np.asarray(flat, np.float64)
+            except (TypeError, ValueError):
+                flat = None
+            # the share of the light each view brings (its scale is judged above), to the 4 decimals recorded
+            if flat is None or flat.shape != pv.shape or not flat.mean() > 0 or \
+                    not np.all(np.abs(pv / pv.mean() - flat / flat.mean()) <= 1e-3):
+                raise LfsimError(f"{where}: the weights of pattern {name!r} bring other light per view than its "
+                                 f"meta.stats flat_per_view says: the weights were altered (flipped or rearranged) "
+                                 f"after calibration; calibrate again")
 
     @property
     def shape(self) -> tuple[int, int, int, int]:
@@ -298,8 +340,10 @@ class Calibrator:
         self.decoder = decoder
         self.patterns = patterns
 
-    def scans(self, frames: list, what: str, check_saturation: bool) -> dict:
-        """Binned scans {(a, b): (H, W, C)} of a list of pinhole frames, checked."""
+    def scans(self, frames: list, what: str, check_saturation: bool, pattern: str = "open") -> dict:
+        """Binned scans {(a, b): (H, W, C)} of a list of pinhole frames through the displayed
+        ``pattern`` (training scans: ``'open'``), checked: every offset once, none unlit
+        (:meth:`_check_lit`), and with ``check_saturation`` none saturated."""
         s = self.spec
         V, U, H, W = s.shape
         need = required_offsets(s.views, s.view_shift, s.origin, s.spacing, H, W)
@@ -329,7 +373,33 @@ class Calibrator:
                 raise LfsimError(f"{what}: {len(bad)} of {len(sats)} frames saturated (more than {tol:.2%} of pixels "
                                  f"at the white level; worst {self.decoder.describe(worst[1])} with {worst[0]} "
                                  f"pixels): recapture them with a shorter exposure")
+        self._check_lit(what, {k: frames[seen[k]]["file"] for k in need}, out, pattern)
         return out
+
+    def _check_lit(self, what: str, files: dict, scans: dict, pattern: str) -> None:
+        """Refuse a scan of a set that brings almost no light: less than :data:`NEARLY_BLACK` of
+        what the set's scans typically bring (their median), each taken relative to the light
+        its pinhole offset passes nominally through ``pattern``.  An unlit frame among sound ones
+        (the light off, the pinholes closed, the wrong file) left a set's mean transmission
+        nearly whole, and its rays were calibrated (or recovered) as black."""
+        s = self.spec
+        nom = nominal_scans(self.patterns.ideal_weights(pattern), s.views, s.view_shift, s.origin, s.spacing)
+        ratio = {k: float(np.mean(img, dtype=np.float64)) / float(nom[k].mean())
+                 for k, img in scans.items() if nom[k].mean() > 0}
+        if len(ratio) < 2:
+            return
+        r = np.array(list(ratio.values()))
+        typical = float(np.median(r))
+        if not typical > 0 or float(np.median(np.abs(r - typical))) > 0.5 * typical:
+            return   # the set as a whole brings no clear light: its own check (_check_light) says so
+        k = min(ratio, key=ratio.get)
+        if ratio[k] < NEARLY_BLACK * typical:
+            dark = sorted(j for j, r in ratio.items() if r < NEARLY_BLACK * typical)
+            more = f" (and {len(dark) - 1} more scan(s) of the set)" if len(dark) > 1 else ""
+            raise LfsimError(f"{what}: {self.decoder.describe(files[k])} (pinhole offset {list(k)}){more} is unlit: "
+                             f"it brings {max(ratio[k], 0.0) / typical:.3g} of the light the set's scans typically "
+                             f"bring through their pinholes; recapture it (light off, pinholes not displayed, or the "
+                             f"wrong file?)")
 
     def calibrate(self, source: str, progress: bool = False) -> Calibration:
         """Calibrate every scanned pattern; ``source`` names the recording in the result's meta."""
@@ -345,7 +415,7 @@ class Calibrator:
         nominal = {p: pats.ideal_weights(p) for p in pats.names()}
         for name, frames in items:
             what = f"calibration scans of pattern {name!r}"
-            sc = self.scans(frames, what, check_saturation=True)
+            sc = self.scans(frames, what, check_saturation=True, pattern=name if name in nominal else "open")
             ray = assemble(sc, s.views, s.view_shift, s.origin, s.spacing) / s.white_radiance
             gains = ray.mean(axis=(0, 1, 2, 3))
             w = ray.mean(axis=-1)
@@ -470,3 +540,28 @@ class Calibrator:
         for p, h in cal.meta.get("pattern_hashes", {}).items():
             if p in s.pattern_names() + ["open"] and self.patterns.digest(p) != h:
                 raise LfsimError(f"calibration was made with a different pattern {p!r} than {SPEC_FILE} shows")
+        # the weights must follow the patterns they calibrate by the rule a calibration is made by
+        # (matches_nominal), and correlate with them as the calibration's own statistics say
+        names = self.patterns.names()
+        stats = cal.meta.get("stats") or {}
+        mine = [p for p in cal.patterns if p in names]
+        if not mine:
+            return
+        nominal = np.stack([self.patterns.ideal_weights(p) for p in names])
+        corrs, per = correlations(np.stack([cal.weights[p] for p in mine]), nominal)
+        for i, p in enumerate(mine):
+            own = names.index(p)
+            corr, per_view = float(corrs[i, own]), per[i, own]
+            ok, better = matches_nominal(corr, per_view, {q: float(corrs[i, j]) for j, q in enumerate(names) if q != p})
+            if not ok:
+                hint = (f"; pattern {max(better, key=better.get)!r} matches them better ({max(better.values()):.2f})"
+                        if better else "")
+                raise LfsimError(f"{cal.where}: the weights of pattern {p!r} do not match the pattern {SPEC_FILE} "
+                                 f"displays (correlation {corr:.2f} with its nominal weights, worst view "
+                                 f"{float(per_view.min()):.2f}, needs >= {MATCH_MIN}{hint}): weights altered or "
+                                 f"exchanged, or a calibration of another rig?")
+            said = stats.get(p, {}).get("correlation_with_nominal") if isinstance(stats.get(p), dict) else None
+            if said is not None and not (isinstance(said, (int, float)) and abs(corr - said) <= STATS_TOL):
+                raise LfsimError(f"{cal.where}: the weights of pattern {p!r} correlate {corr:.4f} with its nominal "
+                                 f"weights, its meta.stats say {said!r}: the weights were altered after calibration; "
+                                 f"calibrate again")

@@ -195,6 +195,13 @@ class Prototype:
     def cv(self) -> float:
         return (self.views - 1) / 2
 
+    def drift(self, H: int, W: int) -> float:
+        """How far (macropixels, at most) the rotation and scale move the mask where the outermost
+        views cross it at the corners of an ``H x W`` macropixel footprint: what no whole-macropixel
+        origin takes up."""
+        reach = math.sqrt(2) * self.view_shift * self.cv
+        return (0.5 * math.hypot(H, W) + reach) * (abs(math.radians(self.rotation)) + abs(self.scale - 1))
+
     def margin(self, H: int, W: int) -> int:
         """Macropixels of LCoS needed around the sensor footprint (views, misalignment, blur)."""
         reach = self.view_shift * self.cv

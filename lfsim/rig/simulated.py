@@ -31,7 +31,7 @@ from .prototype import Prototype
 from ..io.exr import write_image
 from ..io import write_lightfield
 from ..optics import get_design
-from ..io import import_lightfield, read_lightfield
+from ..io import load_lightfield
 from ..render import render_lightfield
 from ..output import check as check_output, write_folder
 
@@ -72,6 +72,14 @@ def bin_lightfield(data: np.ndarray, b: int) -> np.ndarray:
 
 #: the largest factor on the calibration exposure (beyond it the frames' own exposures leave the sensor's range)
 MAX_CALIBRATION_EXPOSURE = 1e6
+#: the smallest: the scans' brightest pixels then reach 0.8 of this of full scale, a few percent
+#: (below, a 12-bit sensor's noise and quantisation bury the weights of the darker rays)
+MIN_CALIBRATION_EXPOSURE = 0.05
+
+#: the most a misaligned mask's rotation and scale may move it where the outer views cross it at
+#: the corners of the sensor footprint, in macropixels (:meth:`Prototype.drift`), for its pinhole calibration to match the
+#: displayed pattern (whole macropixels of shift are the mask's origin, :attr:`SimulatedRig.origin`)
+MAX_DRIFT = 2.5
 
 #: the largest square size tried for the smallest one an untiled design's calibration can check
 MAX_SEARCH_SIZE = 64
@@ -136,9 +144,19 @@ class SimulatedRig:
             raise LfsimError(f"simulated rig: size must be positive, got {self.size}")
         if not self.white_radiance > 0:
             raise LfsimError("simulated rig: white_radiance must be > 0")
-        if not (np.isfinite(self.calibration_exposure) and 0 < self.calibration_exposure <= MAX_CALIBRATION_EXPOSURE):
-            raise LfsimError(f"simulated rig: calibration_exposure (a factor on the calibration frames' exposure) must "
-                             f"lie in (0, {MAX_CALIBRATION_EXPOSURE:g}], got {self.calibration_exposure:g}")
+        if not (np.isfinite(self.calibration_exposure)
+                and MIN_CALIBRATION_EXPOSURE <= self.calibration_exposure <= MAX_CALIBRATION_EXPOSURE):
+            raise LfsimError(f"simulated rig: calibration_exposure (a factor on the calibration frames' automatic "
+                             f"exposure) must lie in [{MIN_CALIBRATION_EXPOSURE:g}, {MAX_CALIBRATION_EXPOSURE:g}], got "
+                             f"{self.calibration_exposure:g} (below, the scans' signal is lost in the sensor's noise "
+                             f"and quantisation)")
+        drift = p.drift(*self.size)
+        if drift > MAX_DRIFT:
+            raise LfsimError(f"simulated rig: the mask's rotation ({p.rotation:g} deg) and scale ({p.scale:g}) move it by "
+                             f"up to {drift:.2f} macropixels where the outer views cross it at the corners of a "
+                             f"{self.size[1]}x{self.size[0]} px light field, more than the {MAX_DRIFT:g} its pinhole "
+                             f"calibration can take (the scans credit each pinhole's light to the view nominally under it); a smaller rotation, scale nearer 1 or a "
+                             f"smaller size")
         self.spacing = (p.view_shift * (p.views - 1) + 1,) * 2
         C.check_spacing(p.views, p.view_shift, self.spacing)
         Hr, Wr = self.raw_shape  # the light field at raw size, its frames and the operator, float32
@@ -195,8 +213,18 @@ class SimulatedRig:
         return max(self.prototype.margin(*self.size), self.spacing[0])
 
     @property
-    def origin(self) -> tuple[int, int]:
+    def lcos_origin(self) -> tuple[int, int]:
+        """Where the optics place the displayed mask before its misalignment: macropixel
+        ``(margin, margin)`` (:meth:`Prototype.optical_image`)."""
         return self.margin, self.margin
+
+    @property
+    def origin(self) -> tuple[int, int]:
+        """The ``mask.origin`` the rig records: the macropixel the centre view of binned pixel (0, 0)
+        crosses, with the prototype's shift to the nearest whole macropixel (as a rig's operator
+        finds it from its scans: whole macropixels of shift are the mask's origin, the rest is what
+        calibration measures).  The patterns are displayed about it, so the sensor sees the design."""
+        return tuple(m + int(np.floor(sh + 0.5)) for m, sh in zip(self.lcos_origin, self.prototype.shift))
 
     @property
     def mask_size(self) -> tuple[int, int]:
@@ -260,8 +288,10 @@ class SimulatedRig:
         Hr, Wr = self.raw_shape
         if isinstance(scene, LightField):
             lf = scene
-        elif isinstance(scene, str) and (os.path.isdir(scene) or os.path.isfile(scene)):
-            lf = import_lightfield(scene, views=self.views) if os.path.isdir(scene) else read_lightfield(scene)
+        elif isinstance(scene, str) and (os.path.exists(scene) or os.sep in scene or os.path.splitext(scene)[1]):
+            # a path (what exists, or has a folder or an extension; scene names have neither): a
+            # missing one is named as such, not as an unknown scene
+            lf = load_lightfield(scene, views=self.views if os.path.isdir(scene) else None)
         elif isinstance(scene, str):
             lf = self._render(scene)
         else:
@@ -311,7 +341,7 @@ class SimulatedRig:
         """Pinhole scans of ``lf_raw`` through ``pattern`` -> (frame entries, frames, exposure)."""
         V, U, H, W = self.shape
         offsets = C.required_offsets(self.views, self.prototype.view_shift, self.origin, self.spacing, H, W)
-        irr = {k: self.prototype.optical_image(lf_raw, pattern * self._pinholes(*k), self.origin) for k in offsets}
+        irr = {k: self.prototype.optical_image(lf_raw, pattern * self._pinholes(*k), self.lcos_origin) for k in offsets}
         t = self._exposure(list(irr.values())) * factor
         entries, frames = [], {}
         for (a, b), im in irr.items():
@@ -383,7 +413,7 @@ class SimulatedRig:
             truths[truth_rel] = LightField(bin_lightfield(lf.data, p.binning), lf.geometry, check=False)
             if kind == "c":
                 rng = self._rng("capture", name)
-                irr = [p.optical_image(lf.data, pats[n], self.origin) for n in self.pattern_names()]
+                irr = [p.optical_image(lf.data, pats[n], self.lcos_origin) for n in self.pattern_names()]
                 t = self._exposure(irr)
                 shots = []
                 for k, (n, im) in enumerate(zip(self.pattern_names(), irr)):

@@ -237,6 +237,15 @@ def _solve_tile(pb: _Problem, images: np.ndarray, r0: int, r1: int) -> TileResul
     return TileResult(r0, r1, out, time.perf_counter() - t0)
 
 
+#: the L1 weight of the lasso solvers, relative to each patch's norm, when none is given
+LAM = 0.02
+
+
+def solver_lam(solver: str, lam: float | None) -> float | None:
+    """``lam`` when given, else the solver's own: :data:`LAM` for the L1 solvers, None for the greedy ones."""
+    return lam if lam is not None or solver in GREEDY else LAM
+
+
 def _check_settings(solver, sparsity, lam, tol, stride, merge):
     if solver not in METHODS:
         raise LfsimError(f"unknown solver {solver!r}; known: {', '.join(METHODS)}")
