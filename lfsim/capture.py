@@ -21,8 +21,8 @@ def simulate_capture(lf, design, sensor, seed: int = 0, source: dict | None = No
     data = np.asarray(lf.data)
     neg = float((data < 0).mean()) if data.size else 0.0
     clean = op.forward(np.maximum(data, 0) if neg else data)
-    images = sensor.apply(clean, np.random.default_rng(seed))
+    images, clipped = sensor.record(clean, np.random.default_rng(seed))
     meta = {"design": design.to_dict(), "sensor": sensor.to_dict(), "seed": seed, "path": "discrete",
             "source": source or lf.geometry.source, "geometry": lf.geometry.to_dict(),
-            "saturated_fraction": sensor.saturated_fraction(clean), **({"negative_fraction": neg} if neg else {})}
+            **clipped, **({"negative_fraction": neg} if neg else {})}
     return Capture(images, op, meta)

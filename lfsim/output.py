@@ -102,25 +102,62 @@ def _files_in(folder: str) -> set[str]:
     return out
 
 
-def _recorded(folder: str) -> list[str] | None:
-    """The files ``folder``'s stamp records lfsim wrote, or None when the stamp records a path
-    that is not a plain relative path inside the folder (absolute, with ``..``, through a link
-    that leaves it, or the stamp itself): lfsim writes none such, so such a stamp is forged or
-    damaged and the folder is not taken for lfsim's."""
+#: the largest stamp lfsim reads: its own record one entry a line (~40 bytes), and its largest
+#: folders, rig folders, hold one entry per frame (a 5x5-view rig of 4 shots ~200 entries, 7 KB;
+#: a 16x16-view rig of 64 shots ~17 000, 700 KB); a larger stamp is not lfsim's
+MAX_STAMP = 4 * 2**20
+
+
+#: a recorded path lfsim never writes: empty, absolute, not normal (``a//b``, ``./a``, ``a/``), with
+#: ``.`` or ``..`` in it, a NUL, or the stamp itself
+_BAD_RECORD = re.compile(r"^file (?:|/.*|.*//.*|(?:.*/)?\.\.?(?:/.*)?|.*/|.*\x00.*|" + re.escape(STAMP) + ")$",
+                         re.MULTILINE)
+_STAMPS: dict = {}   # (stamp file identity, size, times) -> _stamp_record's answer (a folder is checked often)
+
+
+def _stamp_record(folder: str) -> tuple[list[str] | None, str]:
+    """The files ``folder``'s stamp records lfsim wrote, or None and why the stamp cannot be
+    lfsim's: larger than :data:`MAX_STAMP`, not UTF-8 text, or recording a path that is not a plain
+    relative path inside the folder (absolute, with ``..``, through a link that leaves it, or the
+    stamp itself).  lfsim writes none such, so such a stamp is forged or damaged and the folder is
+    not taken for lfsim's."""
     try:
-        with open(os.path.join(folder, STAMP)) as f:
-            recorded = [ln[5:].rstrip("\n") for ln in f if ln.startswith("file ")]
+        with open(os.path.join(folder, STAMP), "rb") as f:
+            st = os.fstat(f.fileno())
+            key = (os.path.realpath(folder), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+            if key in _STAMPS:
+                return _STAMPS[key]
+            raw = f.read(MAX_STAMP + 1)
     except OSError:
-        return []
+        return [], ""
+    _STAMPS.clear()
+    _STAMPS[key] = _judge_stamp(folder, raw)
+    return _STAMPS[key]
+
+
+def _judge_stamp(folder: str, raw: bytes) -> tuple[list[str] | None, str]:
+    if len(raw) > MAX_STAMP:
+        return None, f"is larger than the {MAX_STAMP // 2**20} MiB lfsim's own stamps stay within"
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        return None, "is not UTF-8 text, which lfsim always writes"
+    outside = "records paths outside the folder, which lfsim never writes"
+    if _BAD_RECORD.search(text):
+        return None, outside
+    recorded = [ln[5:] for ln in text.split("\n") if ln.startswith("file ")]
     root = os.path.realpath(folder)
-    for rel in recorded:
-        if (not rel or os.path.isabs(rel) or os.path.normpath(rel) != rel or ".." in rel.split(os.sep)
-                or rel == STAMP or "\0" in rel):
-            return None
-        parent = os.path.realpath(os.path.dirname(os.path.join(folder, rel)))
+    for d in {rel.rpartition("/")[0] for rel in recorded}:   # each folder resolved once: no link leaves it
+        parent = os.path.realpath(os.path.join(folder, d))
         if parent != root and not parent.startswith(root + os.sep):
-            return None
-    return recorded
+            return None, outside
+    return recorded, ""
+
+
+def _recorded(folder: str) -> list[str] | None:
+    """The files ``folder``'s stamp records lfsim wrote, or None when the stamp cannot be lfsim's
+    (:func:`_stamp_record` says why)."""
+    return _stamp_record(folder)[0]
 
 
 def _foreign(folder: str) -> list[str]:
@@ -345,6 +382,18 @@ def _data_folder(path: str) -> str | None:
         d = up
 
 
+def manifest_kind(name: str) -> str | None:
+    """What a folder holding the manifest ``name`` (``"capture.json"``) is, in messages
+    (``"capture folder"``); None for a name that is no lfsim manifest."""
+    return _KINDS.get(name)
+
+
+def lfsim_folder(folder: str) -> str | None:
+    """The manifest of the lfsim folder ``folder`` is (a capture's, a rig's, a study's, the
+    demo's), if any."""
+    return _other_kind(folder, None) if os.path.isdir(folder) else None
+
+
 def _other_kind(dest: str, folder: str | None) -> str | None:
     """The manifest of another kind of lfsim folder than ``folder`` that the existing folder
     ``dest`` holds (a rig folder where a capture folder is written, a capture folder where a
@@ -383,7 +432,7 @@ def _what(kind: str | None) -> str:
 
 
 def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, kind: str | None = None,
-          reuse: bool = False, own=(), manifest: bool = False) -> str:
+          reuse: bool = False, own=(), manifest: bool = False, content: str | None = None) -> str:
     """Refuse ``dest`` unless writing it obeys the output rule; return it as an absolute path.
 
     ``folder`` is the manifest file name that marks a folder output (``"capture.json"``);
@@ -392,7 +441,10 @@ def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, ki
     whose folder is its own workspace: the demo, a study); a folder
     holding nothing but the names in ``own`` (and temporaries) counts as written by lfsim too.
     A file output never replaces a file of a capture or rig folder (:data:`DATA_MANIFESTS`), nor
-    a workspace's manifest (:data:`WORKSPACE_MANIFESTS`) unless ``manifest`` (its own writer).
+    a workspace's manifest (:data:`WORKSPACE_MANIFESTS`) unless ``manifest`` (its own writer);
+    ``content``, for an npz, is which of lfsim's npz files is written (:func:`npz_content`): an
+    existing one of another content is never replaced (a mask never replaces a dictionary), and
+    this is known before the work that makes the output, so commands check it first.
     """
     if dest is None or os.fspath(dest) == "":
         raise LfsimError("empty output path")
@@ -445,9 +497,10 @@ def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, ki
             return _writable(dest)
         if ours and force:
             extra = _foreign(dest)
-            if extra and _recorded(dest) is None:
-                raise LfsimError(f"{dest}: its {STAMP} records paths outside the folder, which lfsim never writes "
-                                 "(a forged or damaged stamp); not replacing it even with --force")
+            recorded, why = _stamp_record(dest)
+            if extra and recorded is None:
+                raise LfsimError(f"{dest}: its {STAMP} {why} (a forged or damaged stamp): not a folder lfsim "
+                                 "wrote; not replacing it even with --force")
             if extra:
                 raise LfsimError(f"{dest}: holds files lfsim did not write ({extra[0]}"
                                  f"{' ...' if len(extra) > 1 else ''}); not replacing it even with --force")
@@ -476,6 +529,14 @@ def check(dest, *, force: bool = False, inputs=(), folder: str | None = None, ki
                          "even with --force (write the output elsewhere)")
     if not _sniff(dest, kind):
         raise LfsimError(f"{dest}: exists and is not {_what(kind)} lfsim would write; not replacing it even with --force")
+    if kind == "npz" and content:
+        try:
+            with zipfile.ZipFile(dest) as z:
+                theirs = npz_content(z.namelist())
+        except (zipfile.BadZipFile, OSError, ValueError):
+            theirs = None
+        if theirs and theirs != content:
+            raise LfsimError(f"{dest}: holds an lfsim {theirs} file, not a {content}; not replacing it even with --force")
     return _suffixed(dest, kind)
 
 
@@ -545,14 +606,14 @@ def _commit_file(tmp: str, dest: str, force: bool) -> None:
 
 
 def write_file(dest, write, *, force: bool = False, inputs=(), kind: str | None = None, fileobj: bool = False,
-               text: bool = False, manifest: bool = False) -> str:
+               text: bool = False, manifest: bool = False, content: str | None = None) -> str:
     """Write one file atomically under the output rule.
 
     ``write(tmp_path)`` (a path with the final suffix) or, with ``fileobj``, ``write(f)`` on an
     open file (binary, or text with ``text``); ``manifest``: the file is its folder's own manifest
-    (:func:`check`).  Returns the absolute path written.
+    (:func:`check`), ``content`` which npz it is (:func:`check`).  Returns the absolute path written.
     """
-    dest = check(dest, force=force, inputs=inputs, kind=kind, manifest=manifest)
+    dest = check(dest, force=force, inputs=inputs, kind=kind, manifest=manifest, content=content)
     d = os.path.dirname(dest)
     tmp = _prepare(dest)
     try:
@@ -635,21 +696,13 @@ def npz_content(names) -> str | None:
 
 def write_npz(dest, arrays: dict, *, compressed: bool = True, **kw) -> str:
     """``np.savez[_compressed]`` through an open file (numpy appends no suffix).  With ``force``
-    an existing npz is replaced only by one of the same content (:func:`npz_content`): a mask
-    never replaces a dictionary, a calibration never a mask."""
+    an existing npz is replaced only by one of the same content (:func:`npz_content`, checked by
+    :func:`check`): a mask never replaces a dictionary, a calibration never a mask."""
     import numpy as np
 
-    ours = npz_content(arrays)
-    if kw.get("force") and ours and os.path.isfile(dest) and not os.path.islink(dest):
-        try:
-            with zipfile.ZipFile(dest) as z:
-                theirs = npz_content(z.namelist())
-        except (zipfile.BadZipFile, OSError, ValueError):
-            theirs = None
-        if theirs and theirs != ours:
-            raise LfsimError(f"{dest}: holds an lfsim {theirs} file, not a {ours}; not replacing it even with --force")
     save = np.savez_compressed if compressed else np.savez
-    return write_file(dest, lambda f: save(f, **arrays), fileobj=True, **{"kind": "npz", **kw})
+    return write_file(dest, lambda f: save(f, **arrays), fileobj=True,
+                      **{"kind": "npz", "content": npz_content(arrays), **kw})
 
 
 # -- folders -----------------------------------------------------------------------------

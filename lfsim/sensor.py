@@ -103,7 +103,17 @@ class SensorModel:
         return self.photons is None and self.read_noise == 0 and self.bits is None and not self.saturate
 
     def apply(self, image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Noisy, clipped, quantised version of ``image`` (any shape), in radiance units.
+        """Noisy, clipped, quantised version of ``image`` (any shape), in radiance units
+        (:meth:`record` without its clipping counts)."""
+        return self.record(image, rng)[0]
+
+    def record(self, image: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, dict]:
+        """What the sensor records of ``image`` (any shape): the noisy, clipped, quantised image in
+        radiance units, and the shares of its pixels the sensor clipped, counted on the noisy
+        signal (noise takes pixels of a scene below the white level over it, and dark ones below
+        0): ``saturated_fraction`` at or above the white level (clipped there unless
+        ``saturate`` is off and there are no ``bits``), ``clipped_black_fraction`` below 0
+        (clipped to 0 by ``saturate`` or the ADC).
 
         A sensor that would record no signal is refused (:meth:`check_signal`), rather than
         producing a capture of zeros or of noise alone."""
@@ -115,13 +125,16 @@ class SensorModel:
             s = shot_noise(rng, s * self.photons) / self.photons
         if self.read_noise > 0:
             s = s + rng.normal(0.0, self.read_noise, s.shape)
+        clipped = {"saturated_fraction": float((s >= 1.0).mean()) if s.size else 0.0,
+                   "clipped_black_fraction": float((s < 0.0).mean()) if s.size and (self.saturate or self.bits)
+                   else 0.0}
         if self.saturate:
             s = np.clip(s, 0.0, 1.0)
         if self.bits is not None:
             levels = 2 ** int(self.bits) - 1
             s = np.round(np.clip(s, 0.0, 1.0) * levels) / levels
         self.check_signal(clean, s)
-        return (s / self.exposure).astype(np.float32)
+        return (s / self.exposure).astype(np.float32), clipped
 
     def check_signal(self, clean: np.ndarray, recorded: np.ndarray | None = None) -> None:
         """The one rule for a sensor that records nothing of its image: ``clean`` is the exposed
@@ -160,6 +173,8 @@ class SensorModel:
         raise LfsimError(f"sensor: every pixel records {value:g} ({span}): the capture would hold no signal")
 
     def saturated_fraction(self, image: np.ndarray) -> float:
+        """The share of a noise-free ``image``'s pixels the exposure takes to the white level;
+        what a noisy sensor clipped is :meth:`record`'s to count."""
         return float((np.asarray(image) * self.exposure >= 1.0).mean())
 
     def to_dict(self) -> dict:

@@ -24,7 +24,7 @@ def cmd_learn(a) -> int:
     if a.scales and len(set(a.scales)) != len(a.scales):
         raise LfsimError(f"--scales repeats a scale ({' '.join(f'{s:g}' for s in a.scales)}); give each once")
     inputs = list(a.lightfields) + [a.holdout]
-    check(a.output, force=a.force, inputs=inputs, kind="npz")
+    check(a.output, force=a.force, inputs=inputs, kind="npz", content="dictionary")
     if a.figure:
         check(a.figure, force=a.force, inputs=inputs, kind="png")
     t0 = time.perf_counter()

@@ -193,8 +193,10 @@ def cmd_capture(a) -> int:
     print(f"design {design.label()}: tau = {st['tau']:.3f}, {st['shots']} shot(s) of {st['size'][0]}x{st['size'][1]} px")
     sat = 100 * cap.meta.get("saturated_fraction", 0)
     clips = (cap.meta.get("sensor") or {}).get("saturate", True)
+    black = 100 * cap.meta.get("clipped_black_fraction", 0)
     print(f"sensor values [{st['min']:.4g}, {st['max']:.4g}], mean {st['mean']:.4g}; "
-          + (f"saturated {sat:.2f} %" if clips else f"at or above the white level {sat:.2f} % (not clipped: --no-saturate)"))
+          + (f"saturated {sat:.2f} %" if clips else f"at or above the white level {sat:.2f} % (not clipped: --no-saturate)")
+          + (f", clipped at black {black:.2f} %" if black else ""))
     print(f"wrote {a.output}/ in {time.perf_counter() - t0:.1f} s")
     return 0
 

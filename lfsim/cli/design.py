@@ -58,7 +58,7 @@ def cmd_optimise_mask(a) -> int:
         raise LfsimError("--swaps sets the binarisation's swap trials; it goes with --binary (it would be ignored)")
     a.tile = 11 if a.tile is None else a.tile
     a.aperture_tau = 0.5 if a.aperture_tau is None else a.aperture_tau
-    check(a.output, force=a.force, inputs=[a.dictionary], kind="npz")
+    check(a.output, force=a.force, inputs=[a.dictionary], kind="npz", content="mask")
     t0 = time.perf_counter()
     D, ps, prov = load_dictionary(a.dictionary)
     p, _, V, U = ps

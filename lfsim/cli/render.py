@@ -8,6 +8,10 @@ import time
 from ..errors import LfsimError
 from . import NONNEG, Number, PIXELS, SEED, VIEWS, add_force
 
+#: the widest field of view the renderer takes, open bound (:func:`lfsim.render.core` refuses fov >= 179
+#: degrees: beyond it the pinhole footprint tan(fov / 2) explodes); the parser states the same range
+MAX_FOV = 179
+
 
 def _params(pairs) -> dict:
     out = {}
@@ -94,7 +98,7 @@ def register(sub) -> None:
     p.add_argument("--spp", type=Number(int, 1, 2**20), default=64, help="samples per pixel and view (default: %(default)s)")
     p.add_argument("--focus", type=Number(float, 0.01, 1e4), help="focal plane distance in metres (default: the scene's)")
     p.add_argument("--aperture", type=Number(float, 0, 10, lo_open=True), help="aperture side in metres (default: the scene's)")
-    p.add_argument("--fov", type=Number(float, 0, 180, lo_open=True, hi_open=True), help="horizontal field of view in degrees (default: the scene's)")
+    p.add_argument("--fov", type=Number(float, 0, MAX_FOV, lo_open=True, hi_open=True), help="horizontal field of view in degrees (default: the scene's)")
     p.add_argument("--frame", type=NONNEG, default=0, help="frame of an animated scene (default: %(default)s)")
     p.add_argument("--all-frames", action="store_true", help="render every frame to OUTPUT_fNNN.exr")
     p.add_argument("--view-model", choices=("pinhole", "box"), default="pinhole",

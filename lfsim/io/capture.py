@@ -41,7 +41,7 @@ def check_manifest(meta: dict, path: str) -> CameraDesign | None:
     """``capture.json`` against the rules its writer follows (one line naming the entry at fault):
     ``shots`` and ``lf_shape`` present (every lfsim capture says them), ``tau`` a finite
     transmission, ``design`` settings that build a design (or a catalogue name), ``geometry`` an
-    object the light field geometry reads, ``saturated_fraction`` in [0, 1].  Returns the design
+    object the light field geometry reads, ``saturated_fraction`` and ``clipped_black_fraction`` in [0, 1].  Returns the design
     (``None`` when the manifest names none), for :func:`check_design` to hold against the operator."""
     missing = [k for k in ("shots", "lf_shape") if k not in meta]
     if missing:
@@ -72,9 +72,10 @@ def check_manifest(meta: dict, path: str) -> CameraDesign | None:
             Geometry.from_dict(geometry)
         except (LfsimError, TypeError, ValueError) as e:
             raise LfsimError(f"{path}: its geometry does not read: {str(e)[:200]}") from None
-    sat = meta.get("saturated_fraction")
-    if sat is not None and not (_number(sat) and 0 <= sat <= 1):
-        raise LfsimError(f"{path}: 'saturated_fraction' must be a fraction in [0, 1], got {sat!r}")
+    for key in ("saturated_fraction", "clipped_black_fraction"):
+        sat = meta.get(key)
+        if sat is not None and not (_number(sat) and 0 <= sat <= 1):
+            raise LfsimError(f"{path}: '{key}' must be a fraction in [0, 1], got {sat!r}")
     return design
 
 
@@ -298,7 +299,7 @@ class Capture:
         shot_images = []
         for s in range(shots):
             path = os.path.join(folder, f"shot_{s:02d}.exr")
-            img = read_image(path)[0]
+            img = read_image(path, size=tuple(op.oshape[1:]), what=("a shot image", "the operator's sensor"))[0]
             if img.ndim != 3 or img.shape[:2] != tuple(op.oshape[1:]) or (
                     shot_images and img.shape != shot_images[0].shape):
                 want = f"{op.oshape[2]}x{op.oshape[1]} px" + (

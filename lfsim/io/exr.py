@@ -15,9 +15,9 @@ import shutil
 import numpy as np
 
 from ..data import regular_file
-from ..errors import LfsimError, library_said as _library_said
+from ..errors import LfsimError, check_memory, library_said as _library_said
 from ..lightfield import Geometry, LightField
-from ..output import write_file
+from ..output import manifest_kind, write_file
 
 ATTR = "lfsim"
 _CH = {1: ("Y",), 3: ("R", "G", "B")}
@@ -77,24 +77,20 @@ def _not_exr(path: str) -> None:
     kind = next((k for m, k in _OTHER_IMAGES if head.startswith(m)), None)
     if kind is None and head[:4] == b"RIFF" and head[8:12] == b"WEBP":
         kind = "a WebP image"
+    if kind is None and head.lstrip()[:1] in (b"{", b"["):
+        name, folder = os.path.basename(path), os.path.dirname(path) or "."
+        if manifest_kind(name) and os.path.isdir(folder):
+            raise LfsimError(f"{path}: a JSON file, the manifest of the {manifest_kind(name)} {folder}, not an "
+                             f"OpenEXR file; give the folder itself (lfsim info {folder})")
+        raise LfsimError(f"{path}: a JSON file, not an OpenEXR file (lfsim reads light fields and sensor images as EXR)")
     if kind is not None:
         raise LfsimError(f"{path}: {kind}, not an OpenEXR file (lfsim reads light fields and sensor images as EXR; "
                          f"a folder of PNG, TIFF or JPEG views imports with lfsim import)")
 
 
-def _read_channels(path: str) -> tuple[dict, dict]:
-    """The channels and the decoded ``lfsim`` metadata (a JSON object, ``{}`` when absent) of an
-    EXR file.  The library prints why it could not read a file (on stdout and stderr): that is
-    caught (:func:`_library_said`) and becomes the one error's reason."""
-    OpenEXR = _openexr()
-
-    regular_file(path)
-    _not_exr(path)
-
-    def read():
-        f = OpenEXR.File(path, separate_channels=True)
-        return f.header(), {k: np.asarray(v.pixels) for k, v in f.channels().items()}
-
+def _library_read(path: str, read):
+    """``read()`` (an OpenEXR call on ``path``) with what the library prints caught: a file it
+    cannot read is one error naming its reason (:func:`_library_said`)."""
     got, e, said = _library_said(read)
     if e is not None:
         lines = [line.strip().removeprefix(f"{path}: ") for line in said.splitlines() if line.strip()]
@@ -102,7 +98,25 @@ def _read_channels(path: str) -> tuple[dict, dict]:
         why = (f"truncated or damaged: {lines[0][:200]}" if lines
                else str(e).splitlines()[0] if str(e) else type(e).__name__)
         raise LfsimError(f"{path}: not a readable OpenEXR file ({why})")
-    header, chans = got
+    return got
+
+
+def read_header(path: str) -> tuple[dict, tuple[int, int], int]:
+    """The decoded ``lfsim`` metadata (a JSON object, ``{}`` when absent), the size ``(H, W)`` and
+    the channel count of an EXR file, from its header alone: no pixel is decoded (a small ZIP
+    file can decode to gigabytes), so every reader checks the size before the pixels."""
+    OpenEXR = _openexr()
+
+    regular_file(path)
+    _not_exr(path)
+    header = _library_read(path, lambda: OpenEXR.File(path, separate_channels=True, header_only=True).header())
+    try:
+        (x0, y0), (x1, y1) = (tuple(int(v) for v in c) for c in header["dataWindow"])
+        size, nch = (y1 - y0 + 1, x1 - x0 + 1), len(header.get("channels", ()))
+    except (KeyError, TypeError, ValueError):
+        raise LfsimError(f"{path}: not a readable OpenEXR file (no data window in its header)") from None
+    if min(size) < 1:
+        raise LfsimError(f"{path}: not a readable OpenEXR file (an empty data window, {size[1]}x{size[0]} px)")
     meta = {}
     if ATTR in header:
         try:
@@ -112,7 +126,37 @@ def _read_channels(path: str) -> tuple[dict, dict]:
         if not isinstance(meta, dict):
             raise LfsimError(f"{path}: corrupt '{ATTR}' metadata attribute (a JSON "
                              f"{_JSON_KINDS.get(type(meta), type(meta).__name__)}, not an object)")
-    return chans, meta
+    return meta, size, nch
+
+
+def check_size(path: str, size: tuple[int, int], want: tuple[int, int] | None,
+               what: tuple[str, str] = ("an image", "the size expected")) -> None:
+    """The one size rule of the image readers, applied to a header before any pixel is decoded:
+    ``size`` (H, W) must be ``want`` when the caller knows it; ``what`` names the image and whose
+    size it must have (``("a shot image", "the operator's sensor")``)."""
+    if want is not None and tuple(size) != tuple(want):
+        raise LfsimError(f"{path}: {what[0]} of shape {tuple(size)} ({size[1]}x{size[0]} px), where {what[1]} is "
+                         f"{want[1]}x{want[0]} px (an image replaced?)")
+
+
+def _read_channels(path: str, check=None) -> tuple[dict, dict]:
+    """The channels and the decoded ``lfsim`` metadata (a JSON object, ``{}`` when absent) of an
+    EXR file.  The header is read first (:func:`read_header`): ``check(meta, (H, W), channels)``,
+    when given, judges it, and the pixels are decoded only when they fit in memory.  The library
+    prints why it could not read a file (on stdout and stderr): that is caught and becomes the one
+    error's reason."""
+    OpenEXR = _openexr()
+
+    meta, (H, W), nch = read_header(path)
+    if check is not None:
+        check(meta, (H, W), nch)
+    check_memory(2.0 * 4 * H * W * max(nch, 1), f"{path}: reading {nch} channel(s) of {W}x{H} px")
+
+    def read():
+        f = OpenEXR.File(path, separate_channels=True)
+        return {k: np.asarray(v.pixels) for k, v in f.channels().items()}
+
+    return _library_read(path, read), meta
 
 
 #: the largest radiance a light field file may hold: float32 carries 3e38, but sums and means overflow
@@ -148,9 +192,10 @@ def write_lightfield(path: str, lf: LightField, extra: dict | None = None, *, fo
     _write_channels(path, chans, meta, force, inputs)
 
 
-def read_lightfield(path: str) -> LightField:
-    """Read a light field written by :func:`write_lightfield`."""
-    chans, meta = _read_channels(path)
+def _lightfield_shape(path: str, meta: dict, size: tuple[int, int] | None = None, nch: int | None = None
+                      ) -> tuple[int, int, int, int, int]:
+    """The (V, U, H, W, C) a light field file's metadata states, checked against its header's
+    size and channel count (before any pixel is decoded)."""
     if meta.get("kind") != "lightfield" or "shape" not in meta:
         raise LfsimError(f"{path}: not an lfsim light field (no '{ATTR}' metadata with kind=lightfield)")
     shape = meta["shape"]
@@ -160,11 +205,21 @@ def read_lightfield(path: str) -> LightField:
     V, U, H, W, C = shape
     if C not in _CH:
         raise LfsimError(f"{path}: metadata says {C} channels, expected 1 or 3")
-    if V * U * C != len(chans):   # before allocating what the metadata claims
-        raise LfsimError(f"{path}: metadata says {V}x{U} views of {C} channel(s), the file has {len(chans)} channels")
+    if nch is not None and V * U * C != nch:   # before allocating what the metadata claims
+        raise LfsimError(f"{path}: metadata says {V}x{U} views of {C} channel(s), the file has {nch} channels")
     geometry = meta.get("geometry")
     if geometry is not None and not isinstance(geometry, dict):
         raise LfsimError(f"{path}: metadata geometry must be an object, got {type(geometry).__name__}")
+    if size is not None and tuple(size) != (H, W):  # before decoding what the header holds
+        raise LfsimError(f"{path}: metadata says {W}x{H} px views, the file's channels are {size[1]}x{size[0]} px")
+    return V, U, H, W, C
+
+
+def read_lightfield(path: str) -> LightField:
+    """Read a light field written by :func:`write_lightfield`."""
+    chans, meta = _read_channels(path, check=lambda m, size, nch: _lightfield_shape(path, m, size, nch))
+    V, U, H, W, C = _lightfield_shape(path, meta)
+    geometry = meta.get("geometry")
     sizes = {np.shape(a) for a in chans.values()}
     if sizes != {(H, W)}:  # before allocating what the metadata claims
         raise LfsimError(f"{path}: metadata says {W}x{H} px views, the file's channels are "
@@ -200,9 +255,12 @@ def write_image(path: str, img: np.ndarray, meta: dict | None = None, *, force: 
                     {"kind": "image", **(meta or {})}, force)
 
 
-def read_image(path: str) -> tuple[np.ndarray, dict]:
-    """Read an EXR image as (H, W, C) float32 and its lfsim metadata (may be empty)."""
-    chans, meta = _read_channels(path)
+def read_image(path: str, size: tuple[int, int] | None = None, what: tuple[str, str] = ("an image", "the size expected")
+               ) -> tuple[np.ndarray, dict]:
+    """Read an EXR image as (H, W, C) float32 and its lfsim metadata (may be empty); ``size``
+    (H, W), when the caller knows it (``what``: which image, whose size), is checked from the header
+    before any pixel is decoded (:func:`check_size`)."""
+    chans, meta = _read_channels(path, check=lambda m, hw, nch: check_size(path, hw, size, what))
     for names in (("R", "G", "B"), ("Y",)):
         if all(n in chans for n in names):
             return np.stack([chans[n].astype(np.float32) for n in names], axis=-1), meta

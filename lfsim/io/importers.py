@@ -40,6 +40,7 @@ from ..colour import linear_to_srgb, srgb_to_linear  # noqa: F401  (re-exported)
 from ..data import regular_file
 from ..errors import LfsimError, check_memory
 from ..lightfield import MAX_SCALE, Geometry, LightField, check_resample, resize_image
+from ..output import lfsim_folder, manifest_kind
 
 IMAGE_EXT = (".png", ".tif", ".tiff", ".jpg", ".jpeg")
 MAX_GRID = 64   # views a side of an imported grid, as for --grid
@@ -99,7 +100,8 @@ def read_png(path: str, srgb: bool = True) -> np.ndarray:
 def _files(folder: str) -> list[str]:
     if not os.path.isdir(folder):
         raise LfsimError(f"{folder}: no such folder")
-    return sorted(f for f in os.listdir(folder) if f.lower().endswith(IMAGE_EXT))
+    # hidden files are never views (macOS writes ``._img_0_0.png`` beside ``img_0_0.png``)
+    return sorted(f for f in os.listdir(folder) if f.lower().endswith(IMAGE_EXT) and not f.startswith("."))
 
 
 def _readable_types() -> str:
@@ -108,7 +110,12 @@ def _readable_types() -> str:
 
 def no_image_files(folder: str) -> LfsimError:
     """The error for a folder holding no view image lfsim reads, naming what it holds instead: a
-    folder of GIF (or BMP, WebP, ...) views is a format lfsim does not read, not an empty folder."""
+    folder of GIF (or BMP, WebP, ...) views is a format lfsim does not read, not an empty folder, and
+    an lfsim capture or rig folder is what it is, not a light field."""
+    manifest = lfsim_folder(folder)
+    if manifest is not None:
+        return LfsimError(f"{folder}: is an lfsim {manifest_kind(manifest)} (it holds {manifest}), not a light field "
+                          "(an EXR light field or a folder of view images)")
     names = sorted(f for f in os.listdir(folder) if not f.startswith("."))
     exts: dict = {}
     for f in names:
@@ -184,6 +191,15 @@ def _grid_layout(files: list[str], where: str = "folder") -> dict[tuple[int, int
     if not fam:
         return None
     items = max(fam.values(), key=len)
+    tied = sorted(k for k, v in fam.items() if len(v) == len(items))
+    if len(tied) > 1:   # two complete view sets: which one is meant is the user's to say
+        def template(f):   # the family's file names as a --pattern
+            m = _GRID.match(f)
+            return f"{f[:m.start(2)]}{{v}}{f[m.end(2):m.start(3)]}{{u}}{f[m.end(3):]}"
+
+        named = [template(fam[k][0][2]) for k in tied]
+        raise LfsimError(f"{where}: {len(tied)} complete sets of {len(items)} views ({', '.join(named)}); give "
+                         f"--pattern with the one to import, e.g. --pattern '{named[0]}'")
     base = min(min(v for v, _, _ in items), min(u for _, u, _ in items))
     if base not in (0, 1):
         return None
@@ -352,22 +368,40 @@ def folder_layout(folder: str, fmt: str | None = None, pattern: str | None = Non
 _resize = resize_image  # one resampling for imports and LightField.resample
 
 
-def _check_import_memory(folder: str, first: str, count: int, scale: float | None) -> None:
-    """Refuse an import whose decoded views would not fit in memory, from the first view's
-    header alone (a small PNG can decode to gigabytes): the views as float32, twice (read and
-    stacked), plus one decoded view."""
+def view_shape(path: str) -> tuple[int, int, int] | None:
+    """The (H, W, C) :func:`read_png` would return for an image file, from its header alone (no
+    pixel decoded: a small PNG can decode to gigabytes); ``None`` when the header does not read
+    (then :func:`read_png` names the problem)."""
     from PIL import Image
 
-    path = os.path.join(folder, first)
+    regular_file(path)
     try:
         with Image.open(path) as im:
             W, H = im.size
-            C = len(im.getbands())
+            mode, bands = im.mode, len(im.getbands())
     except Exception:
-        return   # unreadable: read_png names the problem
+        return None
+    if mode in ("P", "PA", "CMYK", "YCbCr", "LAB", "HSV"):   # decoded to colour values
+        return H, W, 3
+    return H, W, bands - 1 if bands in (2, 4) else bands   # alpha dropped
+
+
+def _check_view_headers(folder: str, names: list[str], scale: float | None) -> None:
+    """Every view's header before any view's pixels: one size and channel count for all (the
+    error names the view that differs), and the views decoded as float32 must fit in memory,
+    twice (read and stacked), plus one decoded view."""
+    shapes = [(n, view_shape(os.path.join(folder, n))) for n in names]
+    known = [(n, s) for n, s in shapes if s is not None]
+    if not known:
+        return
+    first = known[0][1]
+    for n, s in known:
+        if s != first:
+            raise LfsimError(f"{folder}: view {n} is {s}, others are {first}")
+    H, W, C = max(s for _, s in known)
     f = 1.0 if scale is None else min(float(scale), 1.0) ** 2
     view = 4.0 * H * W * max(C, 1)
-    check_memory(2 * count * view * f + 2 * view, f"importing {count} views of {W}x{H} px from {folder}")
+    check_memory(2 * len(names) * view * f + 2 * view, f"importing {len(names)} views of {W}x{H} px from {folder}")
 
 
 def import_lightfield(folder: str, views: int | None = None, scale: float | None = None, *,
@@ -401,7 +435,7 @@ def import_lightfield(folder: str, views: int | None = None, scale: float | None
     if scale is not None and not (0 < scale <= MAX_SCALE):
         raise LfsimError(f"--scale must lie in (0, {MAX_SCALE:g}], got {scale}")
     keys = [(v, u) for v in range(v0, v0 + nv) for u in range(u0, u0 + nu)]
-    _check_import_memory(folder, mapping[keys[0]], len(keys), scale)
+    _check_view_headers(folder, [mapping[k] for k in keys], scale)
     it = keys
     if progress:
         it = progress_bar(keys, desc="import", unit="view", leave=False)
