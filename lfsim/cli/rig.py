@@ -25,10 +25,10 @@ from ..errors import LfsimError
 from . import BITS, COUNT, FRACTION, NONNEG, NONNEG_REAL, Number, PIXELS, POSITIVE, SEED, SHOTS, TILE, VIEWS, add_force
 
 
-def _refuse_existing(path: str, force: bool, inputs=(), kind: str | None = None) -> None:
+def _refuse_existing(path: str, force: bool, inputs=(), kind: str | None = None, content: str | None = None) -> None:
     from ..output import check
 
-    check(path, force=force, inputs=[i for i in inputs if i], kind=kind)
+    check(path, force=force, inputs=[i for i in inputs if i], kind=kind, content=content)
 
 
 def _size(vals) -> tuple[int, int]:
@@ -162,7 +162,7 @@ def cmd_check(a) -> int:
 def cmd_calibrate(a) -> int:
     from ..rig.folder import FolderRig
 
-    _refuse_existing(a.output, a.force, [a.folder], "npz")
+    _refuse_existing(a.output, a.force, [a.folder], "npz", "calibration")
     t0 = time.perf_counter()
     rig = FolderRig(a.folder)
     cal = rig.calibrate(progress=True)

@@ -41,6 +41,9 @@ from ..errors import check_array, check_memory
 from ..optics.designs import CameraDesign, get_design
 from ..io.capture import Capture
 
+#: the widest horizontal field of view a camera may have (degrees, exclusive)
+MAX_FOV = 179
+
 def _pass_samples() -> int:
     """Samples (pixels x spp) rendered per pass, ``$LFSIM_PASS_SAMPLES`` or 2^26: bounds the
     memory of one Mitsuba launch."""
@@ -98,8 +101,8 @@ def camera(scene: Scene, *, views=None, size=None, focus=None, aperture=None, fo
     F = _posfloat("focus", cam["focus"], " (the focal plane must lie in front of the lens)")
     A = _posfloat("aperture", cam["aperture"])
     fv = _posfloat("fov", cam["fov"])
-    if fv >= 179:
-        raise LfsimError(f"fov must lie in (0, 179) degrees, got {fv}")
+    if fv >= MAX_FOV:
+        raise LfsimError(f"fov must lie in (0, {MAX_FOV}) degrees, got {fv}")
     pf = 2 * F * math.tan(math.radians(fv) / 2) / W
     rays = V * V * W * H   # one wavefront of one sample per ray at least, and the film
     if rays > 2**31 - 1:
@@ -415,7 +418,7 @@ def render_capture(scene, design, *, views=None, size=None, spp: int = 64, seed:
 
 
 def _finish(images, op, meta, sensor, seed):
-    if sensor is not None:
-        meta = {**meta, "sensor": sensor.to_dict(), "saturated_fraction": sensor.saturated_fraction(images)}
-        images = sensor.apply(images, np.random.default_rng(seed))
+    if sensor is not None:  # what the sensor clipped, counted on the recorded (noisy) signal
+        images, clipped = sensor.record(images, np.random.default_rng(seed))
+        meta = {**meta, "sensor": sensor.to_dict(), **clipped}
     return Capture(images, op, meta)

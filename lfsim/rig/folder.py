@@ -37,7 +37,8 @@ class Recording:
     """One recording: its ``rig.json`` (``spec``, checked as ``rig_spec``), frame ``decoder``,
     ``patterns`` and ``calibrator``, and the captures, truth and training read through them.
 
-    Subclasses provide the storage: ``_load(rel) -> (codes (H, W, C), bit_depth or None)``,
+    Subclasses provide the storage: ``_load(rel, size=None) -> (codes (H, W, C), bit_depth or None)``
+    (``size`` (H, W), when known, checked from the file's header before its pixels are decoded),
     ``_truth(rel)``, and optionally ``_describe``, ``_import`` and ``_base_dir``.
     """
 
@@ -95,7 +96,7 @@ class Recording:
         return self._design_patterns
 
     # -- storage -------------------------------------------------------------------------
-    def _load(self, rel: str) -> tuple[np.ndarray, int | None]:  # pragma: no cover - abstract
+    def _load(self, rel: str, size=None) -> tuple[np.ndarray, int | None]:  # pragma: no cover - abstract
         raise NotImplementedError
 
     def _describe(self, rel: str) -> str:
@@ -314,8 +315,8 @@ class FolderRig(Recording):
     def _describe(self, rel: str) -> str:
         return os.path.join(self.where, rel)
 
-    def _load(self, rel: str):
-        return read_frame_file(self._inside(rel))
+    def _load(self, rel: str, size=None):
+        return read_frame_file(self._inside(rel), size)
 
     def _truth(self, rel: str) -> LightField:
         return read_lightfield(self._inside(rel))
@@ -342,7 +343,7 @@ class MemoryRecording(Recording):
         self.where = where
         super().__init__(spec, where)
 
-    def _load(self, rel: str):
+    def _load(self, rel: str, size=None):  # in memory: nothing to decode, the shape is checked by the caller
         if rel not in self.frames:
             raise LfsimError(f"{self.where}: no frame {rel}")
         a = np.asarray(self.frames[rel])

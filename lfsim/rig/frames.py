@@ -16,8 +16,8 @@ import numpy as np
 
 from ..data import regular_file
 from ..errors import LfsimError
-from ..io.exr import read_image
-from ..io.importers import single_frame
+from ..io.exr import check_size, read_image
+from ..io.importers import single_frame, view_shape
 from ..sensor import FileCoding
 from .spec import SPEC_FILE, RigSpec
 
@@ -42,15 +42,21 @@ def _png_header(path: str) -> tuple[int, int] | None:
     return head[24], head[25]
 
 
-def read_frame_file(path: str) -> tuple[np.ndarray, int | None]:
-    """An image file as (H, W, C) code values and its bit depth (None for EXR floats)."""
+def read_frame_file(path: str, size: tuple[int, int] | None = None) -> tuple[np.ndarray, int | None]:
+    """An image file as (H, W, C) code values and its bit depth (None for EXR floats); ``size``
+    (H, W), the sensor's when known, is checked from the file's header before any pixel is
+    decoded (a small compressed file can decode to gigabytes)."""
     regular_file(path)
     ext = os.path.splitext(path)[1].lower()
     if ext not in IMAGE_EXT:
         raise LfsimError(f"{path}: unsupported image type {ext!r}; use PNG, TIFF or EXR")
+    what = ("a sensor frame", f"{SPEC_FILE}'s sensor")
     if ext == ".exr":
-        img, _ = read_image(path)
+        img, _ = read_image(path, size=size, what=what)
         return img.astype(np.float64), None
+    shape = view_shape(path)
+    if shape is not None:
+        check_size(path, shape[:2], size, what)
     hdr = _png_header(path)
     if hdr is not None and hdr[0] == 16 and hdr[1] in (2, 6):
         raise LfsimError(f"{path}: 16-bit colour PNG cannot be read without loss here; store colour raw frames "
@@ -92,7 +98,7 @@ class FrameDecoder:
     a set may be brighter than a signal it is subtracted from.
     """
 
-    def __init__(self, spec: RigSpec, load: Callable[[str], tuple[np.ndarray, int | None]],
+    def __init__(self, spec: RigSpec, load: Callable[..., tuple[np.ndarray, int | None]],
                  describe: Callable[[str], str]):
         self.spec = spec
         self.load = load
@@ -102,7 +108,7 @@ class FrameDecoder:
     def codes(self, rel: str) -> np.ndarray:
         """A sensor frame's code values (H, W, C), checked against the sensor description."""
         s = self.spec
-        a, bits = self.load(rel)
+        a, bits = self.load(rel, tuple(s.raw_shape))
         H, W = s.raw_shape
         if a.shape[:2] != (H, W):
             raise LfsimError(f"{self.describe(rel)}: {a.shape[1]}x{a.shape[0]} pixels, {SPEC_FILE} says the sensor is "

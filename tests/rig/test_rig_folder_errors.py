@@ -100,7 +100,7 @@ def test_wrong_image_size(copy):
     path = os.path.join(copy, "captures", "s", "shot_00.png")
     a = np.asarray(Image.open(path))
     Image.fromarray(np.ascontiguousarray(a[:40])).save(path)
-    with pytest.raises(LfsimError, match=r"shot_00.png: 48x40 pixels, rig.json says the sensor is 48x48"):
+    with pytest.raises(LfsimError, match=r"shot_00.png: a sensor frame of shape \(40, 48\) \(48x40 px\), where rig.json's sensor is 48x48 px"):
         FolderRig(copy).capture(scene="s")
 
 

@@ -86,3 +86,32 @@ def test_matplotlib_draws_with_agg_whatever_mplbackend_says(monkeypatch):
     import os
 
     assert os.environ["MPLBACKEND"] == "Agg"
+
+
+def test_a_huge_rig_frame_is_refused_from_its_header(base, tmp_path, capsys):
+    """A 9000 x 9000 frame (a few hundred KB compressed) was decoded -- gigabytes -- before its
+    size was compared with rig.json's sensor."""
+    import resource
+    import shutil
+
+    from PIL import Image
+
+    rig = tmp_path / "rig"
+    shutil.copytree(base / "rig0", rig)
+    frame = next(p for p in sorted((rig / "captures" / "s").iterdir()) if p.suffix == ".png")
+    Image.new("L", (9000, 9000)).save(frame)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    assert main(["rig", "check", str(rig)]) == 2
+    err = capsys.readouterr().err
+    assert one_line_error(err) and f"{frame.name}: a sensor frame of shape (9000, 9000)" in err
+    grew = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 2 ** 10  # MiB
+    assert grew < 50, f"{grew:.0f} MiB decoded"
+
+
+def test_rig_calibrate_refuses_an_npz_of_another_kind_before_the_work(base, tmp_path, capsys):
+    out = tmp_path / "d.npz"
+    shutil_copy = __import__("shutil").copy
+    shutil_copy(base / "dict.npz", out)
+    assert main(["rig", "calibrate", str(base / "rig0"), "-o", str(out), "--force"]) == 2
+    cap = capsys.readouterr()
+    assert one_line_error(cap.err) and "dictionary" in cap.err and "calibrated" not in cap.out
