@@ -312,6 +312,10 @@ class Calibration:
             raise LfsimError(f"{path}: not an lfsim calibration ({e})") from None
         if not isinstance(meta, dict) or meta.get("kind") != "lfsim-rig-calibration":
             raise LfsimError(f"{path}: not an lfsim calibration (kind {meta.get('kind') if isinstance(meta, dict) else meta!r})")
+        if not isinstance(meta.get("stats"), dict) or set(meta["stats"]) != set(weights):
+            raise LfsimError(f"{path}: meta.stats (the statistics lfsim rig calibrate records for every pattern, "
+                             f"which its weights are checked against) is missing or does not list every pattern: "
+                             f"the file was altered; calibrate again (lfsim rig calibrate)")
         for k, w in weights.items():   # the same checks as any operator read from a file
             check_operator_weights(f"{path} (pattern {k})", np.asarray(w)[None], [-1, -1])
         cal = cls(weights, meta, path)

@@ -44,7 +44,7 @@ from pathlib import Path
 
 from ..progress import progress_bar
 from ..data import DATASETS, available, cache_dir  # noqa: F401  (studies import cache_dir from here)
-from ..data import json_default as _json_default
+from ..data import json_default as _json_default, regular_file
 from ..errors import LfsimError
 from ..output import check as check_output, claim_folder, write_json, write_text
 
@@ -63,6 +63,11 @@ def studies_dir() -> Path:
 
 
 def register(cls: type["Study"]) -> type["Study"]:
+    """Register a study under its name; a second study of the same name (another script) is refused."""
+    old = STUDIES.get(cls.name)
+    if old is not None and (old.__module__, old.__qualname__) != (cls.__module__, cls.__qualname__):
+        raise LfsimError(f"study {cls.name!r} is defined twice ({old.__module__} and {cls.__module__}); "
+                         f"rename one of the scripts' studies")
     STUDIES[cls.name] = cls
     return cls
 
@@ -194,6 +199,7 @@ def load_studies() -> dict[str, type[Study]]:
             modname = f"lfsim_studies.{f.stem}"
             if modname in sys.modules:
                 continue
+            regular_file(f)  # a FIFO named x.py would block the import forever
             spec = importlib.util.spec_from_file_location(modname, f)
             mod = importlib.util.module_from_spec(spec)
             sys.modules[modname] = mod

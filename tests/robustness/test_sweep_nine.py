@@ -115,3 +115,26 @@ def test_rig_calibrate_refuses_an_npz_of_another_kind_before_the_work(base, tmp_
     assert main(["rig", "calibrate", str(base / "rig0"), "-o", str(out), "--force"]) == 2
     cap = capsys.readouterr()
     assert one_line_error(cap.err) and "dictionary" in cap.err and "calibrated" not in cap.out
+
+
+def test_a_fifo_or_a_second_study_of_one_name_in_the_studies_folder_is_refused(tmp_path, monkeypatch, capsys):
+    import os
+    import sys
+
+    monkeypatch.setenv("LFSIM_STUDIES", str(tmp_path))
+    os.mkfifo(tmp_path / "a.py")  # opening it to import would block forever
+    assert main(["study", "--list"]) == 2
+    assert "a.py: is not a regular file" in capsys.readouterr().err
+    os.remove(tmp_path / "a.py")
+    body = ("from lfsim.study import Study, register\n@register\nclass S(Study):\n    name = 'twin'\n"
+            "    def grid(self, full):\n        return []\n")
+    (tmp_path / "one.py").write_text(body)
+    (tmp_path / "two.py").write_text(body)
+    for m in ("lfsim_studies.one", "lfsim_studies.two"):
+        sys.modules.pop(m, None)
+    assert main(["study", "--list"]) == 2
+    err = capsys.readouterr().err
+    assert one_line_error(err) and "study 'twin' is defined twice" in err
+    from lfsim.study.runner import STUDIES
+
+    STUDIES.pop("twin", None)

@@ -171,3 +171,23 @@ def test_a_missing_scene_file_is_named(base, tmp_path, capsys, where):
     scenes = [missing] if where == "scene" else [str(base / "lf.exr"), "--train", missing]
     argv = ["rig", "simulate", *scenes, "-o", str(tmp_path / "r"), "--size", "16", "16", "--views", "3"]
     assert_refused(tmp_path, capsys, argv, f"{missing}: no such light field")
+
+
+@pytest.mark.parametrize("stats", ["missing", "null", "partial"])
+def test_a_calibration_without_its_stats_is_refused(world, tmp_path, capsys, stats):
+    """The stats check ran only where meta.stats was present: doubled weights with the stats
+    removed passed, and the capture reconstructed at half the radiance (20.7 against 49.0 dB)."""
+    z = dict(np.load(world / "cal.npz"))
+    meta = json.loads(str(z["meta"]))
+    if stats == "missing":
+        meta.pop("stats")
+    elif stats == "null":
+        meta["stats"] = None
+    else:
+        meta["stats"].pop("mask_00")
+    z["meta"] = np.array(json.dumps(meta))
+    z["w__mask_00"] = z["w__mask_00"] * 2
+    cal = tmp_path / "cal_x.npz"
+    np.savez(cal, **z)
+    argv = ["rig", "capture", str(world / "rig"), "--calibration", str(cal), "-o", str(tmp_path / "out")]
+    assert_refused(tmp_path, capsys, argv, f"{cal}: meta.stats")
