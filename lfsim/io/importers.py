@@ -180,6 +180,12 @@ def detect_layout(folder: str) -> tuple[str, dict[tuple[int, int], str]]:
                      f"'img_{{v}}_{{u}}.png' (the grid and index base are then read from the file names)")
 
 
+def _complete_grid(items) -> bool:
+    """``(v, u, name)`` items that fill a rectangle of views of at least 2x2, each once."""
+    vs, us = {v for v, _, _ in items}, {u for _, u, _ in items}
+    return len(vs) >= 2 and len(us) >= 2 and len({(v, u) for v, u, _ in items}) == len(items) == len(vs) * len(us)
+
+
 def _grid_layout(files: list[str], where: str = "folder") -> dict[tuple[int, int], str] | None:
     """``PREFIX{v}_{u}.EXT`` files sharing one prefix and extension, 0- or 1-based: the largest
     such family in ``files`` mapped to 0-based views, or ``None``."""
@@ -191,15 +197,17 @@ def _grid_layout(files: list[str], where: str = "folder") -> dict[tuple[int, int
     if not fam:
         return None
     items = max(fam.values(), key=len)
-    tied = sorted(k for k, v in fam.items() if len(v) == len(items))
-    if len(tied) > 1:   # two complete view sets: which one is meant is the user's to say
+    # two view sets of the same size, or two complete grids (every view of a rectangle of at least
+    # 2x2, whatever their sizes): which one is meant is the user's to say
+    tied = sorted(k for k, v in fam.items() if len(v) == len(items) or _complete_grid(v))
+    if len(tied) > 1:
         def template(f):   # the family's file names as a --pattern
             m = _GRID.match(f)
             return f"{f[:m.start(2)]}{{v}}{f[m.end(2):m.start(3)]}{{u}}{f[m.end(3):]}"
 
-        named = [template(fam[k][0][2]) for k in tied]
-        raise LfsimError(f"{where}: {len(tied)} complete sets of {len(items)} views ({', '.join(named)}); give "
-                         f"--pattern with the one to import, e.g. --pattern '{named[0]}'")
+        named = [f"{template(fam[k][0][2])} ({len(fam[k])})" for k in tied]
+        raise LfsimError(f"{where}: {len(tied)} sets of views ({', '.join(named)}); give "
+                         f"--pattern with the one to import, e.g. --pattern '{named[0].rsplit(' (', 1)[0]}'")
     base = min(min(v for v, _, _ in items), min(u for _, u, _ in items))
     if base not in (0, 1):
         return None

@@ -138,18 +138,22 @@ def test_a_large_stamp_below_the_bound_is_judged_quickly(base, tmp_path):
 
 # -- 12. two complete view sets; hidden files are no views -------------------------------------
 
-@pytest.mark.parametrize("names", [("left_{v}_{u}.png", "right_{v}_{u}.png"), ("img_{v}_{u}.png", "img_{v}_{u}.tif")])
-def test_two_complete_view_sets_are_an_error_naming_both(tmp_path, capsys, names):
+@pytest.mark.parametrize("names, grids", [(("left_{v}_{u}.png", "right_{v}_{u}.png"), (3, 3)),
+                                          (("img_{v}_{u}.png", "img_{v}_{u}.tif"), (3, 3)),
+                                          (("img_{v}_{u}.png", "view_{v}_{u}.png"), (3, 5))])
+def test_two_complete_view_sets_are_an_error_naming_both(tmp_path, capsys, names, grids):
+    """Two complete sets -- of one size (picked alphabetically) or of two (the larger taken) --
+    are the user's to choose between."""
     d = tmp_path / "views"
     d.mkdir()
-    for n in names:
-        for v in range(3):
-            for u in range(3):
+    for n, g in zip(names, grids):
+        for v in range(g):
+            for u in range(g):
                 _png(d / n.format(v=v, u=u), (4, 4, 3), 10 * v + u)
     assert_refused(tmp_path, capsys, ["import", str(d), "-o", str(tmp_path / "o.exr")],
-                   f"2 complete sets of 9 views ({names[0]}, {names[1]}); give --pattern")
+                   f"2 sets of views ({names[0]} ({grids[0] ** 2}), {names[1]} ({grids[1] ** 2})); give --pattern")
     lf = import_lightfield(str(d), pattern=names[1])
-    assert lf.shape[:2] == (3, 3)
+    assert lf.shape[:2] == (grids[1], grids[1])
 
 
 def test_macos_appledouble_files_are_not_views(tmp_path):
