@@ -19,6 +19,8 @@ def _params(pairs) -> dict:
         if "=" not in item:
             raise LfsimError(f"--set expects KEY=VALUE, got {item!r}")
         k, v = item.split("=", 1)
+        if k.strip() in out:  # like a repeated option: which value was meant is not ours to guess
+            raise LfsimError(f"--set {k.strip()} given more than once ({out[k.strip()]!r} and {v.strip()!r}); give it once")
         out[k.strip()] = v.strip()
     return out
 

@@ -138,3 +138,11 @@ def test_a_fifo_or_a_second_study_of_one_name_in_the_studies_folder_is_refused(t
     from lfsim.study.runner import STUDIES
 
     STUDIES.pop("twin", None)
+
+
+def test_a_scene_parameter_set_twice_is_refused(tmp_path, capsys):
+    argv = ["render", "training", "--set", "seed=1", "--set", "seed=2", "--size", "16", "9", "--views", "3",
+            "--spp", "4", "--no-cache", "-o", str(tmp_path / "a.exr")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert one_line_error(err) and "--set seed given more than once ('1' and '2')" in err
