@@ -112,7 +112,8 @@ class SensorModel:
         radiance units, and the shares of its pixels the sensor clipped, counted on the noisy
         signal (noise takes pixels of a scene below the white level over it, and dark ones below
         0): ``saturated_fraction`` at or above the white level (clipped there unless
-        ``saturate`` is off and there are no ``bits``), ``clipped_black_fraction`` below 0
+        ``saturate`` is off and there are no ``bits``; with ``bits``, every pixel read at the top
+        code, which is full scale as read), ``clipped_black_fraction`` below 0
         (clipped to 0 by ``saturate`` or the ADC).
 
         A sensor that would record no signal is refused (:meth:`check_signal`), rather than
@@ -133,6 +134,8 @@ class SensorModel:
         if self.bits is not None:
             levels = 2 ** int(self.bits) - 1
             s = np.round(np.clip(s, 0.0, 1.0) * levels) / levels
+            if s.size:  # a pixel the ADC rounds to its top code reads full scale: saturated, as read
+                clipped["saturated_fraction"] = float((s >= 1.0).mean())
         self.check_signal(clean, s)
         return (s / self.exposure).astype(np.float32), clipped
 

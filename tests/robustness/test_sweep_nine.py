@@ -146,3 +146,16 @@ def test_a_scene_parameter_set_twice_is_refused(tmp_path, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert one_line_error(err) and "--set seed given more than once ('1' and '2')" in err
+
+
+def test_pixels_at_the_top_adc_code_count_as_saturated():
+    """With --bits 2 --exposure 4 the report said 1.30 % saturated where 2.47 % read the top
+    code: a pixel rounded to full scale reads as saturated as one clipped there."""
+    from lfsim.sensor import SensorModel
+
+    x = np.linspace(0.0, 1.0, 1000, dtype=np.float32)  # 0.84 and up round to the top of 2 bits (level 3 of 3)
+    img, clipped = SensorModel(bits=2).record(x, np.random.default_rng(0))
+    top = float((img >= img.max()).mean())
+    assert clipped["saturated_fraction"] == pytest.approx(top) and top > 0.15
+    img, clipped = SensorModel().record(x, np.random.default_rng(0))  # no ADC: only the white level itself
+    assert clipped["saturated_fraction"] == pytest.approx(1 / 1000)
