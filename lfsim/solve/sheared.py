@@ -108,6 +108,7 @@ def _decoy_keys(count, grid, key_of, ukeys, period, region: int = 0) -> list[np.
     cands = sorted(((a, b) for a in range(0, 16) for b in range(-15, 16) if a > 0 or b > 0),
                    key=lambda ab: (max(abs(ab[0]), abs(ab[1])), ab))
     chosen, maps = [(0, 0)], []
+    kk = max(2 * int(region) + 1, -(-sep // grid.stride))  # an untiled grid's rolls: a region apart, in windows
     for a, b in cands:
         dy, dx = a * grid.stride, b * grid.stride
         if period:
@@ -121,7 +122,6 @@ def _decoy_keys(count, grid, key_of, ukeys, period, region: int = 0) -> list[np.
             if a >= ny or abs(b) >= nx:
                 continue
             dy, dx = a, b % nx  # in windows, modulo the grid
-            kk = max(2 * int(region) + 1, -(-sep // grid.stride))
 
             def far(o):
                 cy = min((dy - o[0]) % ny, (o[0] - dy) % ny)

@@ -159,3 +159,11 @@ def test_pixels_at_the_top_adc_code_count_as_saturated():
     assert clipped["saturated_fraction"] == pytest.approx(top) and top > 0.15
     img, clipped = SensorModel().record(x, np.random.default_rng(0))  # no ADC: only the white level itself
     assert clipped["saturated_fraction"] == pytest.approx(1 / 1000)
+
+
+def test_the_parsers_fov_bound_is_the_renderers():
+    """The CLI keeps its own copy (importing the renderer would load Mitsuba to parse options)."""
+    from lfsim.cli import render as cli_render
+    from lfsim.render import core
+
+    assert cli_render.MAX_FOV == core.MAX_FOV
