@@ -342,7 +342,9 @@ class _Windows:
         wins = wins.reshape(self.N, self.C, self.P)
         ts = sorted({t for _, t in plan})
         perm = _square_symmetries(np.arange(self.P).reshape(p, p)).reshape(8, self.P)  # each symmetry as a pixel permutation
-        self.cwin = np.concatenate([np.take(wins, perm[t], axis=2) for t in ts]).reshape(len(ts) * self.N, self.C * self.P)
+        # kept in the products' precision: every class gathers from it
+        self.cwin = np.concatenate([np.take(wins, perm[t], axis=2) for t in ts]).reshape(
+            len(ts) * self.N, self.C * self.P).astype(self.dtype)
         slot = {t: i for i, t in enumerate(ts)}
         self.dec_t = np.array([slot[t] for _, t in plan], int)
         self.dec_key = np.concatenate([k for k, _ in plan]).astype(int)
@@ -354,7 +356,7 @@ class _Windows:
         k, G = jdx.shape
         j = np.maximum(jdx, 0)
         rows = self.dec_t[j // self.N] * self.N + j % self.N
-        out = self.cwin[rows].reshape(k, G, self.C, self.P).astype(self.dtype)
+        out = self.cwin[rows].reshape(k, G, self.C, self.P)
         out[jdx < 0] = 0.0
         return out
 
