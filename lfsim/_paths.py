@@ -21,8 +21,11 @@ def cache_root() -> Path | None:
     """The root of every lfsim cache (renders, dictionaries, probes, compiled kernels); None
     when no folder can be made (:func:`lfsim.data.cache_dir` says so in its error)."""
     env = os.environ.get("LFSIM_CACHE")
-    first = Path(env or Path.home() / ".cache" / "lfsim").expanduser().resolve()
-    if _usable(first):
+    try:
+        first = Path(env or Path.home() / ".cache" / "lfsim").expanduser().resolve()
+    except (RuntimeError, OSError):   # a ~user of no such user, no home folder at all, a resolve that fails
+        first = None
+    if first is not None and _usable(first):
         return first
     if env:   # a folder the user named is not silently replaced by another
         return None

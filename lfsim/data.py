@@ -94,7 +94,11 @@ def shared_lightfields_dir() -> Path | None:
     naming nothing that exists means no data; one naming a file, or anything else that is not a
     folder, is a mistake and refused), else ``../shared/data/lightfields`` beside the checkout."""
     env = os.environ.get("LFSIM_SHARED_LIGHTFIELDS")
-    c = Path(env).expanduser() if env else _REPO.parent / "shared" / "data" / "lightfields"
+    try:
+        c = Path(env).expanduser() if env else _REPO.parent / "shared" / "data" / "lightfields"
+    except RuntimeError:   # ~user of no such user, or no home folder to expand ~ to
+        raise LfsimError(f"LFSIM_SHARED_LIGHTFIELDS={env}: its ~ names no home folder here; give the folder holding "
+                         "the light fields as a full path") from None
     if env:
         try:
             there = c.exists() and not c.is_dir()
@@ -109,11 +113,25 @@ def shared_lightfields_dir() -> Path | None:
 
 
 def shared_lightfield(name: str) -> Path:
+    """The folder of the real light field ``name``; when it is not there, the error says where it
+    was looked for: the folder ``LFSIM_SHARED_LIGHTFIELDS`` names (or that it names none), or the
+    default beside the checkout."""
     d = shared_lightfields_dir()
-    if d is None or not (d / name).is_dir():
-        raise LfsimError(f"real light field {name!r} not found (set LFSIM_SHARED_LIGHTFIELDS to the folder holding "
-                         f"it; `lfsim data` lists the datasets and where they come from)")
-    return d / name
+    if d is not None and (d / name).is_dir():
+        return d / name
+    env = os.environ.get("LFSIM_SHARED_LIGHTFIELDS")
+    if env:
+        where = (f"LFSIM_SHARED_LIGHTFIELDS={env} names no folder (nothing is there)" if d is None
+                 else f"the folder LFSIM_SHARED_LIGHTFIELDS={env} names has no {name}/")
+        fix = "point LFSIM_SHARED_LIGHTFIELDS at the folder holding it"
+    else:
+        default = _REPO.parent / "shared" / "data" / "lightfields"
+        unset = "LFSIM_SHARED_LIGHTFIELDS is not set" if env is None else "LFSIM_SHARED_LIGHTFIELDS is empty (not set)"
+        where = (f"{unset} and {default} does not exist" if d is None
+                 else f"{d} (the default; {unset}) has no {name}/")
+        fix = "set LFSIM_SHARED_LIGHTFIELDS to the folder holding it"
+    raise LfsimError(f"real light field {name!r} not found: {where}; {fix} (`lfsim data` lists the datasets and "
+                     "where they come from)")
 
 
 def available(names=None) -> dict[str, bool]:
@@ -196,13 +214,40 @@ def open_npz(path, what: str = "npz", limit: int | None = None, limit_from: str 
     art = "an" if what[:1].lower() in "aeiou" else "a"
     if head[:4] != b"PK\x03\x04":
         found = ("a single .npy array" if head == b"\x93NUMPY" else "an empty file" if not head
+                 else "an empty zip archive (no arrays)" if head[:4] == b"PK\x05\x06"
                  else "text" if all(32 <= c < 127 or c in (9, 10, 13) for c in head) else "not a zip archive")
         raise LfsimError(f"{p}: not {art} {what} file (an .npz zip archive); found {found}")
     check_npz_sizes(p, what, limit, limit_from)
     try:
-        return np.load(p, allow_pickle=False)
+        z = np.load(p, allow_pickle=False)
     except Exception as e:
         raise LfsimError(f"{p}: not {art} {what} file (a damaged archive: {type(e).__name__}: {e})") from None
+    for name in FINITE_MEMBERS.get(what, ()):
+        if name in z.files:
+            _check_finite(p, z, name)
+    return z
+
+
+#: the members of lfsim's own kinds of ``.npz`` file whose every value is a finite number (a
+#: mask file's codes are transmissions): :func:`open_npz` names NaN or Inf in them before the
+#: kind's reader judges their range or meaning (a mean transmission, a binary claim)
+FINITE_MEMBERS = {"mask": ("tile", "tiles", "aperture_codes")}
+
+
+def _check_finite(p: str, z, name: str) -> None:
+    import numpy as np
+
+    try:
+        a = z[name]
+    except Exception:   # an entry that does not read (one that would need pickle): the kind's reader names it
+        return
+    if a.dtype.kind not in "fc" or not a.size:
+        return
+    nan, inf = int(np.isnan(a).sum()), int(np.isinf(a).sum())
+    if nan or inf:
+        what = " and ".join(t for t in (f"{nan} NaN" if nan else "", f"{inf} Inf" if inf else "") if t)
+        raise LfsimError(f"{p}: its {name!r} holds {what} among its {a.size} values; every value must be a "
+                         "finite number (an edited or damaged file)")
 
 
 def check_npz_sizes(p: str, what: str = "npz", limit: int | dict | None = None, limit_from: str = "") -> None:

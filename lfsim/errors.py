@@ -37,6 +37,8 @@ def check_array(a, what: str, ndim: int | tuple[int, ...] | None = None, *, fini
         nd = (ndim,) if isinstance(ndim, int) else tuple(ndim)
         if arr.ndim not in nd:
             raise LfsimError(f"{what}: expected {' or '.join(map(str, nd))} dimensions, got shape {arr.shape}")
+    if finite and arr.size and arr.dtype.kind == "f" and not np.isfinite(arr).all():   # before any range check
+        raise LfsimError(f"{what}: contains {int(np.isnan(arr).sum())} NaN and {int(np.isinf(arr).sum())} Inf values")
     if dtype is not None:
         if (arr.size and np.issubdtype(np.dtype(dtype), np.floating) and arr.dtype.kind in "fiu"
                 and arr.dtype.itemsize > np.dtype(dtype).itemsize):   # the cast must not overflow

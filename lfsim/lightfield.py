@@ -203,12 +203,11 @@ class LightField:
         return self.data.mean(axis=(0, 1))
 
     # -- helpers -------------------------------------------------------------------------
-    def crop_views(self, n: int) -> "LightField":
-        """Central ``n x n`` views."""
-        if n > min(self.V, self.U) or n < 1:
-            raise LfsimError(f"cannot take {n}x{n} central views from a {self.V}x{self.U} grid")
-        v0 = (self.V - n) // 2
-        u0 = (self.U - n) // 2
+    def crop_views(self, n: int, where: str = "", asked: str | None = None, by: str | None = None
+                   ) -> "LightField":
+        """Central ``n x n`` views (:func:`central_views` judges the grid; ``where``, ``asked``
+        and ``by`` go to its message)."""
+        v0, u0 = central_views(self.V, self.U, n, where, asked, by)
         return LightField(self.data[v0:v0 + n, u0:u0 + n], self.geometry, check=False)
 
     def resample(self, scale: float) -> "LightField":
@@ -233,6 +232,29 @@ class LightField:
 
     def to_json(self) -> str:
         return json.dumps(self.metadata())
+
+
+def central_views(V: int, U: int, n: int, where: str = "", asked: str | None = None,
+                  by: str | None = None) -> tuple[int, int]:
+    """The first view ``(v0, u0)`` of the central ``n x n`` views of a ``V x U`` view grid.
+
+    A grid with fewer than ``n`` views a side is refused with a message that describes the grid
+    and what is needed; ``where`` (a file or folder) opens it.  ``asked`` names the option that
+    asked for ``n`` views when the user gave it (``"--views"``): only then is an option named,
+    with the largest value the grid allows.  ``by`` names who reads ``n`` views by default
+    (``"lfsim evaluate"``), so that a default is not blamed on an option nobody gave."""
+    n = int(n)
+    if 1 <= n <= min(V, U):
+        return (V - n) // 2, (U - n) // 2
+    head = f"{where}: " if where else ""
+    grid = f"a {V}x{U} view grid ({V} row{'s' * (V != 1)} of {U} view{'s' * (U != 1)})"
+    if asked:
+        raise LfsimError(f"{head}{asked} {n} asks for the central {n}x{n} views, but the light field has {grid}; "
+                         f"{asked} {min(V, U)} at most")
+    if by:
+        raise LfsimError(f"{head}{grid}, too small for the central {n}x{n} views {by} reads by default: at least "
+                         f"{n} views a side are needed")
+    raise LfsimError(f"{head}{grid} has no central {n}x{n} views: at least {n} views a side are needed")
 
 
 def check_resample(H: int, W: int, scale: float, what: str) -> None:

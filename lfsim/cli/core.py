@@ -6,6 +6,8 @@ import json
 import os
 import time
 
+import numpy as np
+
 from ..capture import simulate_capture
 from ..errors import LfsimError
 from ..sensor import MAX_EXPOSURE, MIN_EXPOSURE
@@ -44,6 +46,15 @@ def add_import_args(p, scale: bool = True) -> None:
                    help="files hold linear values (default: sRGB-encoded, decoded to linear)")
     if scale:
         g.add_argument("--scale", type=SCALE, help="resample every view by this factor (default: 1, as stored)")
+    views = p.get_default("views")
+    if isinstance(views, int) and not isinstance(views, bool):   # a command's own --views default, marked
+        p.set_defaults(views=Default(views))
+
+
+class Default(int):
+    """An option's default value, told apart from the same value given on the command line: an
+    error about it then describes the input and what is needed, not an option the user never
+    gave (:func:`load_from_args`)."""
 
 
 def import_options(a) -> dict:
@@ -53,10 +64,16 @@ def import_options(a) -> dict:
 
 
 def load_from_args(a, path, views: int | None = None, progress: bool = False):
-    """The light field ``path`` (EXR or folder) read with the import options of ``a``."""
+    """The light field ``path`` (EXR or folder) read with the import options of ``a``; a grid
+    without the central ``views x views`` views names ``--views`` only when the user gave it (a
+    command's default is a :class:`Default`)."""
     from ..io import load_lightfield
 
+    given = views is not None and not isinstance(views, Default)
     return load_lightfield(path, views=views, scale=getattr(a, "scale", None), progress=progress,
+                           views_asked="--views" if given else None,
+                           views_by=f"lfsim {getattr(a, 'command', None) or 'this command'}"
+                           if views is not None and not given else None,
                            **import_options(a))
 
 
@@ -77,7 +94,8 @@ def cmd_import(a) -> int:
     if not os.path.isdir(a.folder):
         raise LfsimError(f"{a.folder}: no such folder (lfsim import reads a folder of view images)")
     t0 = time.perf_counter()
-    lf = import_lightfield(a.folder, views=a.views, scale=a.scale, progress=True, **import_options(a))
+    lf = import_lightfield(a.folder, views=a.views, scale=a.scale, progress=True, **import_options(a),
+                           views_asked="--views")
     src = lf.geometry.source
     print(f"found {src['format']} layout: {src['grid'][0]}x{src['grid'][1]} views in {a.folder}")
     print(f"kept {describe_lightfield(lf)}")
@@ -118,8 +136,17 @@ def design_from_args(a):
         from ..design.maskfile import load_mask
         from ..errors import check_array
         from ..optics.designs import CodedAperture, DualLayer
+        from ..optics.patterns import user_tile
 
         z = load_mask(a.mask)
+        if "tiles" in z and "aperture_codes" in z:   # lfsim writes one or the other: neither is dropped
+            raise LfsimError(f"{a.mask}: holds both 'tiles' (one mask tile per shot) and 'aperture_codes'; a mask "
+                             "file has one or the other (a dual layer's is one 'tile' and the aperture codes), so "
+                             "one of them would be ignored (an edited file)")
+        if "tiles" in z and "tile" in z and (z["tile"].shape != z["tiles"].shape[1:]
+                                             or not np.array_equal(z["tile"], z["tiles"][0])):
+            raise LfsimError(f"{a.mask}: its 'tile' {z['tile'].shape} is not the first of its 'tiles' "
+                             f"{z['tiles'].shape} (lfsim writes the first shot's tile as both; an edited file)")
         if "tiles" in z and len(z["tiles"]) > 1:  # one tile per shot (jointly optimised)
             from ..optics.designs import MaskPerShot
 
@@ -129,10 +156,14 @@ def design_from_args(a):
             if a.tile is not None or a.tau is not None:
                 raise LfsimError(f"{a.mask}: the tiles and their transmission come from the file; drop --tile/--tau")
             tiles = check_array(z["tiles"], f"{a.mask}: tiles", ndim=3, lo=0.0, hi=1.0)
+            for k, t in enumerate(tiles):
+                user_tile(t, f"{a.mask}: tile {k} of its 'tiles'")
             return MaskPerShot(tiles=tiles.tolist(), **({} if a.shear is None else {"shear": a.shear}))
         aps = check_array(z["aperture_codes"], f"{a.mask}: aperture codes", ndim=3, lo=0.0, hi=1.0) \
             if "aperture_codes" in z else None
-        tile = check_array(z["tile"], f"{a.mask}: tile", ndim=2, lo=0.0, hi=1.0) if "tile" in z else None
+        for k, code in enumerate(aps if aps is not None else ()):
+            user_tile(code, f"{a.mask}: the aperture code of shot {k}")
+        tile = user_tile(z["tile"], f"{a.mask}: tile") if "tile" in z else None
         if aps is not None:   # a coded aperture, or a dual layer (tile + aperture codes)
             if a.tile is not None or a.tau is not None:
                 raise LfsimError(f"{a.mask}: the codes and their transmission come from the file; drop --tile/--tau")
@@ -270,9 +301,9 @@ def cmd_info(a) -> int:
                 raise LfsimError(f"{p}: entry {k!r} is not readable ({type(e).__name__})") from None
             print(f"  {k}: {v.dtype} {v.shape}" + (f" = {v.item()!s:.120}" if v.ndim == 0 else ""))
         return 0
-    from ..io.exr import _read_channels
+    from ..io.exr import _header
 
-    chans, meta = _read_channels(p)
+    meta, (H, W), names = _header(p)   # what the file is, before any pixel is decoded
     if meta.get("kind") == "lightfield":
         from ..io import read_lightfield
 
@@ -280,21 +311,24 @@ def cmd_info(a) -> int:
         print(f"light field {p}: {describe_lightfield(lf)}")
         print(f"  geometry {json.dumps(lf.geometry.to_dict())[:300]}")
     else:
-        any_ch = next(iter(chans.values()))
-        print(f"EXR image {p}: {any_ch.shape[1]}x{any_ch.shape[0]}, channels {sorted(chans)}")
+        shown = ", ".join(names[:6]) + (", ..." if len(names) > 6 else "")
+        print(f"EXR image {p}: {W}x{H} px, {len(names)} channel(s) ({shown})")
     return 0
 
 
 # -- study -----------------------------------------------------------------------------
 def cmd_study(a) -> int:
     from ..study import load_studies, run_study
+    from ..study.runner import studies_dir, unknown_study
 
     studies = load_studies()
     if a.name and a.name not in studies:
-        raise LfsimError(f"unknown study {a.name!r}; known: {', '.join(sorted(studies))}")
+        raise unknown_study(a.name, studies)
     if not a.name and (a.force or a.full or a.output):
         raise LfsimError("--force, --full and -o go with a study name (lfsim study NAME ...)")
     if a.list or not a.name:
+        if not studies:
+            print(f"no studies: {studies_dir()} holds no study scripts")
         for name, cls in sorted(studies.items()):
             print(f"{name:18s} {cls.description}")
             print(f"{'':18s}   data: {cls.data}" + (f"; run time: {cls.runtime}" if cls.runtime else ""))

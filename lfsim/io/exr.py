@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 
 import numpy as np
@@ -105,6 +106,12 @@ def read_header(path: str) -> tuple[dict, tuple[int, int], int]:
     """The decoded ``lfsim`` metadata (a JSON object, ``{}`` when absent), the size ``(H, W)`` and
     the channel count of an EXR file, from its header alone: no pixel is decoded (a small ZIP
     file can decode to gigabytes), so every reader checks the size before the pixels."""
+    meta, size, names = _header(path)
+    return meta, size, len(names)
+
+
+def _header(path: str) -> tuple[dict, tuple[int, int], list[str]]:
+    """:func:`read_header` with the channels' names (sorted) in place of their count."""
     OpenEXR = _openexr()
 
     regular_file(path)
@@ -112,7 +119,8 @@ def read_header(path: str) -> tuple[dict, tuple[int, int], int]:
     header = _library_read(path, lambda: OpenEXR.File(path, separate_channels=True, header_only=True).header())
     try:
         (x0, y0), (x1, y1) = (tuple(int(v) for v in c) for c in header["dataWindow"])
-        size, nch = (y1 - y0 + 1, x1 - x0 + 1), len(header.get("channels", ()))
+        size = (y1 - y0 + 1, x1 - x0 + 1)
+        names = sorted(str(getattr(c, "name", c)) for c in header.get("channels", ()))
     except (KeyError, TypeError, ValueError):
         raise LfsimError(f"{path}: not a readable OpenEXR file (no data window in its header)") from None
     if min(size) < 1:
@@ -126,7 +134,7 @@ def read_header(path: str) -> tuple[dict, tuple[int, int], int]:
         if not isinstance(meta, dict):
             raise LfsimError(f"{path}: corrupt '{ATTR}' metadata attribute (a JSON "
                              f"{_JSON_KINDS.get(type(meta), type(meta).__name__)}, not an object)")
-    return meta, size, nch
+    return meta, size, names
 
 
 def check_size(path: str, size: tuple[int, int], want: tuple[int, int] | None,
@@ -141,15 +149,16 @@ def check_size(path: str, size: tuple[int, int], want: tuple[int, int] | None,
 
 def _read_channels(path: str, check=None) -> tuple[dict, dict]:
     """The channels and the decoded ``lfsim`` metadata (a JSON object, ``{}`` when absent) of an
-    EXR file.  The header is read first (:func:`read_header`): ``check(meta, (H, W), channels)``,
-    when given, judges it, and the pixels are decoded only when they fit in memory.  The library
-    prints why it could not read a file (on stdout and stderr): that is caught and becomes the one
-    error's reason."""
+    EXR file.  The header is read first (:func:`read_header`): ``check(meta, (H, W), names)`` (the
+    channels' names), when given, judges it, and the pixels are decoded only when they fit in
+    memory.  The library prints why it could not read a file (on stdout and stderr): that is
+    caught and becomes the one error's reason."""
     OpenEXR = _openexr()
 
-    meta, (H, W), nch = read_header(path)
+    meta, (H, W), names = _header(path)
+    nch = len(names)
     if check is not None:
-        check(meta, (H, W), nch)
+        check(meta, (H, W), names)
     check_memory(2.0 * 4 * H * W * max(nch, 1), f"{path}: reading {nch} channel(s) of {W}x{H} px")
 
     def read():
@@ -215,9 +224,16 @@ def _lightfield_shape(path: str, meta: dict, size: tuple[int, int] | None = None
     return V, U, H, W, C
 
 
+def lightfield_grid(path: str) -> tuple[int, int]:
+    """The view grid ``(V, U)`` of a light field file, from its header alone (checked as
+    :func:`read_lightfield` checks it, no pixel decoded)."""
+    meta, size, names = _header(path)
+    return _lightfield_shape(path, meta, size, len(names))[:2]
+
+
 def read_lightfield(path: str) -> LightField:
     """Read a light field written by :func:`write_lightfield`."""
-    chans, meta = _read_channels(path, check=lambda m, size, nch: _lightfield_shape(path, m, size, nch))
+    chans, meta = _read_channels(path, check=lambda m, size, names: _lightfield_shape(path, m, size, len(names)))
     V, U, H, W, C = _lightfield_shape(path, meta)
     geometry = meta.get("geometry")
     sizes = {np.shape(a) for a in chans.values()}
@@ -259,9 +275,32 @@ def read_image(path: str, size: tuple[int, int] | None = None, what: tuple[str, 
                ) -> tuple[np.ndarray, dict]:
     """Read an EXR image as (H, W, C) float32 and its lfsim metadata (may be empty); ``size``
     (H, W), when the caller knows it (``what``: which image, whose size), is checked from the header
-    before any pixel is decoded (:func:`check_size`)."""
-    chans, meta = _read_channels(path, check=lambda m, hw, nch: check_size(path, hw, size, what))
-    for names in (("R", "G", "B"), ("Y",)):
-        if all(n in chans for n in names):
-            return np.stack([chans[n].astype(np.float32) for n in names], axis=-1), meta
-    raise LfsimError(f"{path}: expected R,G,B or Y channels, found {sorted(chans)}")
+    before any pixel is decoded (:func:`check_size`), as are its channels (:func:`_image_channels`:
+    a light field given as an image is named for what it is)."""
+    def check(meta, hw, names):
+        _image_channels(path, meta, names, what[0])
+        check_size(path, hw, size, what)
+
+    chans, meta = _read_channels(path, check=check)
+    names = _image_channels(path, meta, sorted(chans), what[0])
+    return np.stack([chans[n].astype(np.float32) for n in names], axis=-1), meta
+
+
+def _image_channels(path: str, meta: dict, names: list[str], what: str = "an image") -> tuple[str, ...]:
+    """The channels an image is read from (``R, G, B``, else ``Y``; others, such as alpha, are
+    left out).  An image without them is refused with a summary of what it holds: the count, the
+    first few names, and a light field (one layer per view, ``v0u0.R``) named as one."""
+    for want in (("R", "G", "B"), ("Y",)):
+        if all(n in names for n in want):
+            return want
+    n = len(names)
+    shown = ", ".join(names[:4]) + (", ..." if n > 4 else "")
+    layers = {x.split(".", 1)[0] for x in names if "." in x}
+    if meta.get("kind") == "lightfield" or (layers and all(re.fullmatch(r"v\d+u\d+", x) for x in layers)):
+        grid = meta.get("shape") if isinstance(meta.get("shape"), list) else None
+        said = grid is not None and len(grid) == 5 and all(isinstance(g, int) for g in grid[:2])
+        views = f" of {grid[0]}x{grid[1]} views" if said else f" of {len(layers)} view layers"
+        raise LfsimError(f"{path}: a light field{views} ({n} channels: {shown}), not {what}, which holds R, G, B or "
+                         f"Y channels; `lfsim info {path}` describes it")
+    raise LfsimError(f"{path}: {what} needs R, G, B or Y channels; it holds {n} channel(s)"
+                     + (f" ({shown})" if n else ""))

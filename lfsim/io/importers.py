@@ -39,7 +39,7 @@ from ..progress import progress_bar
 from ..colour import linear_to_srgb, srgb_to_linear  # noqa: F401  (re-exported)
 from ..data import regular_file
 from ..errors import LfsimError, check_memory
-from ..lightfield import MAX_SCALE, Geometry, LightField, check_resample, resize_image
+from ..lightfield import MAX_SCALE, Geometry, LightField, central_views, check_resample, resize_image
 from ..output import lfsim_folder, manifest_kind
 
 IMAGE_EXT = (".png", ".tif", ".tiff", ".jpg", ".jpeg")
@@ -110,25 +110,45 @@ def _readable_types() -> str:
 
 def no_image_files(folder: str) -> LfsimError:
     """The error for a folder holding no view image lfsim reads, naming what it holds instead: a
-    folder of GIF (or BMP, WebP, ...) views is a format lfsim does not read, not an empty folder, and
-    an lfsim capture or rig folder is what it is, not a light field."""
+    folder of GIF (or BMP, WebP, ...) views is a format lfsim does not read, not an empty folder; an
+    lfsim capture or rig folder is what it is, not a light field; hidden files (``.v_0_0.png``,
+    macOS's ``._v_0_0.png``) are there but never read as views; sub-folders are not views either."""
     manifest = lfsim_folder(folder)
     if manifest is not None:
         return LfsimError(f"{folder}: is an lfsim {manifest_kind(manifest)} (it holds {manifest}), not a light field "
                           "(an EXR light field or a folder of view images)")
-    names = sorted(f for f in os.listdir(folder) if not f.startswith("."))
+    entries = sorted(os.listdir(folder))
+    hidden = [f for f in entries if f.startswith(".")]
+    hidden_images = [f for f in hidden if f.lower().endswith(IMAGE_EXT)]
+    subdirs = [f for f in entries if not f.startswith(".") and os.path.isdir(os.path.join(folder, f))]
+    names = [f for f in entries if not f.startswith(".") and f not in subdirs]
+    more = " ..." if len(hidden_images) > 1 else ""
+    ignored = (f"; its {len(hidden_images)} hidden image file(s) ({hidden_images[0]}{more}) are not read as views: "
+               "a name starting with '.' never is" if hidden_images else "")
     exts: dict = {}
     for f in names:
         e = os.path.splitext(f)[1].lower()
         if e:
             exts.setdefault(e, []).append(f)
     if not exts:
-        held = "it holds no files" if not names else f"it holds {len(names)} file(s) without a type suffix ({names[0]} ...)"
-        return LfsimError(f"{folder}: no view images: {held}; lfsim reads {_readable_types()}")
+        if names:
+            held = f"it holds {len(names)} file(s) without a type suffix ({names[0]} ...)"
+        elif hidden:
+            shown = ", ".join(hidden[:3]) + (" ..." if len(hidden) > 3 else "")
+            return LfsimError(f"{folder}: no view images: it holds only hidden files ({len(hidden)}: {shown}), which "
+                              "are not read as views (a name starting with '.' never is: macOS writes ._NAME files "
+                              "beside the real ones); rename real views without the leading '.'")
+        elif subdirs:
+            shown = ", ".join(subdirs[:3]) + (" ..." if len(subdirs) > 3 else "")
+            return LfsimError(f"{folder}: no view images: it holds only {len(subdirs)} folder(s) ({shown}); give the "
+                              f"folder that holds the views")
+        else:
+            held = "it holds no files"
+        return LfsimError(f"{folder}: no view images: {held}; lfsim reads {_readable_types()}{ignored}")
     e, fs = max(exts.items(), key=lambda kv: len(kv[1]))
     return LfsimError(f"{folder}: no view images lfsim reads: it holds {len(fs)} {e} file(s) ({fs[0]}"
                       f"{' ...' if len(fs) > 1 else ''}), a format lfsim does not read as views; convert them to "
-                      f"{_readable_types()}")
+                      f"{_readable_types()}{ignored}")
 
 
 _HCI = re.compile(r"^input_Cam(\d{3})\.png$")
@@ -295,7 +315,14 @@ def pattern_layout(folder: str, pattern: str, grid: tuple[int, int] | None = Non
     found = _views(((tuple(int(g, b) for g, b in zip(m.groups(), bases)), f)
                     for f in sorted(files) for m in [rx.match(f)] if m), f"{folder}: pattern {pattern!r}")
     if not found:
-        raise LfsimError(f"{folder}: no file matches pattern {pattern!r} (files: {', '.join(sorted(files)[:3]) or 'none'}"
+        hidden = sorted(f for f in os.listdir(folder) if f.startswith(".") and rx.match(f))
+        if hidden:   # the pattern names hidden files, which are never views
+            raise LfsimError(f"{folder}: pattern {pattern!r} matches only hidden files ({len(hidden)}: {hidden[0]}"
+                             f"{' ...' if len(hidden) > 1 else ''}), which are not read as views (a name starting "
+                             "with '.' never is); rename the views without the leading '.'")
+        if not files:
+            raise no_image_files(folder)
+        raise LfsimError(f"{folder}: no file matches pattern {pattern!r} (files: {', '.join(sorted(files)[:3])}"
                          f"{' ...' if len(files) > 3 else ''})")
     idx = [dict(zip(names, t)) for t in found]
     lo = min(min(i.values()) for i in idx)
@@ -414,7 +441,8 @@ def _check_view_headers(folder: str, names: list[str], scale: float | None) -> N
 
 def import_lightfield(folder: str, views: int | None = None, scale: float | None = None, *,
                       fmt: str | None = None, pattern: str | None = None, grid: tuple[int, int] | None = None,
-                      index_base: int | None = None, srgb: bool = True, progress: bool = False) -> LightField:
+                      index_base: int | None = None, srgb: bool = True, progress: bool = False,
+                      views_asked: str | None = None, views_by: str | None = None) -> LightField:
     """Read a folder of view images as a linear :class:`LightField`.
 
     Parameters
@@ -431,15 +459,18 @@ def import_lightfield(folder: str, views: int | None = None, scale: float | None
         the file names when not given).
     srgb : bool
         Decode sRGB values to linear radiance (``False``: the files hold linear values).
+    views_asked, views_by : str, optional
+        For the message of a grid without the central ``views x views`` views
+        (:func:`~lfsim.lightfield.central_views`): the option that asked for them when the user
+        gave it (``"--views"``), or who reads them by default.
     """
     folder = folder.rstrip("/") or "/"
     layout, mapping, (V, U) = folder_layout(folder, fmt, pattern, grid, index_base)
     v0 = u0 = 0
     nv, nu = V, U
     if views is not None:
-        if views < 1 or views > min(V, U):
-            raise LfsimError(f"--views {views}: the folder has a {V}x{U} grid")
-        v0, u0, nv, nu = (V - views) // 2, (U - views) // 2, views, views
+        v0, u0 = central_views(V, U, views, folder, views_asked, views_by)
+        nv = nu = int(views)
     if scale is not None and not (0 < scale <= MAX_SCALE):
         raise LfsimError(f"--scale must lie in (0, {MAX_SCALE:g}], got {scale}")
     keys = [(v, u) for v in range(v0, v0 + nv) for u in range(u0, u0 + nu)]

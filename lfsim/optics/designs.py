@@ -333,14 +333,17 @@ class CodedAperture(CameraDesign):
             c = np.asarray(self.codes, np.float32)
             if c.ndim != 3 or c.shape[0] != self.shots:
                 raise LfsimError(f"coded-aperture: codes must have shape (shots, V, U), got {c.shape}")
-            P.user_tile(c.reshape(c.shape[0], -1))
+            for k, ck in enumerate(c):   # every shot lets light through (a shot of zeros records nothing)
+                P.user_tile(ck, f"coded-aperture: the code of shot {k}")
             object.__setattr__(self, "codes", tuple(tuple(tuple(float(x) for x in r) for r in s) for s in c))
 
     def code(self, V: int, U: int, k: int) -> np.ndarray:
         if self.codes is not None:
             c = np.asarray(self.codes[k], np.float32)
             if c.shape != (V, U):
-                raise LfsimError(f"coded-aperture: codes are {c.shape} but the light field has {V}x{U} views")
+                raise LfsimError(f"coded-aperture: codes are {c.shape} but the light field has {V}x{U} views (the "
+                                 f"codes are for {c.shape[0]}x{c.shape[1]} views: aperture codes hold one weight per "
+                                 "view of the grid they were made for)")
             return c
         rng = np.random.default_rng([self.seed, k, 7])
         gen = P.random_binary if self.binary else P.random_uniform
@@ -432,6 +435,8 @@ class DualLayer(MaskAtOffset):
     def __post_init__(self):
         super().__post_init__()
         P.check_tau(self.aperture_transmission)
+        if self.aperture_codes is not None:   # judged now (shape, values, light in every shot), not at build
+            object.__setattr__(self, "aperture_codes", self.aperture().codes)
 
     def aperture(self) -> CodedAperture:
         return CodedAperture(shots=self.shots, seed=self.seed + 1000, transmission=self.aperture_transmission,

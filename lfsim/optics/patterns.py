@@ -120,18 +120,20 @@ def open_mask(T=1) -> np.ndarray:
     return np.ones(_tile_shape(T), np.float32)
 
 
-def user_tile(tile) -> np.ndarray:
-    """A user-supplied tile; values must lie in [0, 1]."""
-    a = check_array(tile, "mask tile", ndim=2, lo=0.0, hi=1.0)
+def user_tile(tile, what: str = "mask tile") -> np.ndarray:
+    """A user-supplied tile; values must lie in [0, 1].  NaN or Inf is named before any check of
+    the values' range (:func:`~lfsim.errors.check_array`); ``what`` names the tile in errors (a
+    file's ``"mask.npz: tile"``)."""
+    a = check_array(tile, what, ndim=2, lo=0.0, hi=1.0)
     if a.size == 0:
-        raise LfsimError("mask tile is empty")
+        raise LfsimError(f"{what} is empty")
     if max(a.shape) > MAX_TILE:
-        raise LfsimError(f"mask tile is {a.shape[0]}x{a.shape[1]}; at most {MAX_TILE} mask pixels a side")
+        raise LfsimError(f"{what} is {a.shape[0]}x{a.shape[1]}; at most {MAX_TILE} mask pixels a side")
     if not a.max() > 0:
-        raise LfsimError("mask tile lets no light through (transmission tau = 0)")
+        raise LfsimError(f"{what} lets no light through (all {a.size} values are 0: transmission tau = 0)")
     faint = (a > 0) & (a < MIN_OPEN)
     if faint.any():
-        raise LfsimError(f"mask tile: {int(faint.sum())} value(s) between 0 and {MIN_OPEN:g} (smallest "
+        raise LfsimError(f"{what}: {int(faint.sum())} value(s) between 0 and {MIN_OPEN:g} (smallest "
                          f"{float(a[faint].min()):.3g}); a mask pixel is opaque (0) or lets through at least "
                          f"{MIN_OPEN:g} of the light (less cannot be measured, and decoding divides by it)")
     return a

@@ -45,11 +45,16 @@ class PixelwiseOperator(LinearOperator):
     """
 
     def __init__(self, weights: np.ndarray, period: tuple[int, int] | None = None, name: str = "pixelwise"):
-        w = np.asarray(weights, np.float32)
+        w = np.asarray(weights)
         if w.ndim != 5:
             raise LfsimError(f"{name}: weights must have shape (S, V, U, H, W), got {w.shape}")
-        if not np.isfinite(w).all():
+        if w.dtype.kind not in "biuf":
+            raise LfsimError(f"{name}: weights must be real numbers, got {w.dtype}")
+        if not np.isfinite(w).all():   # named before the cast, which would turn huge values into Inf
             raise LfsimError(f"{name}: weights contain NaN or Inf")
+        if w.size and w.dtype.kind == "f" and float(np.abs(w).max()) > float(np.finfo(np.float32).max):
+            raise LfsimError(f"{name}: weights reach {float(np.abs(w).max()):.3g}, beyond float32")
+        w = w.astype(np.float32, copy=False)
         if w.size and w.min() < 0:
             raise LfsimError(f"{name}: weights must be >= 0 (an attenuator cannot add light), min {w.min():.3g}")
         S, V, U, H, W = w.shape

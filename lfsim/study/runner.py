@@ -13,6 +13,15 @@ study again resumes it and re-writes its results in place (each file atomically,
 :mod:`lfsim.output`; a planted symbolic link is never followed); ``force`` runs every cell
 again.  Any other non-empty folder is refused.
 
+A study script runs inside the lfsim process: it is imported, and its ``grid``, ``setup``,
+``run_cell`` and ``finish`` are called in place.  One that raises ``SystemExit`` (``sys.exit``)
+there is stopped and named (:func:`run_study`: the study did not finish), never taken for a
+finished study.  One that ends the process itself (``os._exit``, a signal it sends itself) ends
+lfsim at once with the status it chose: nothing in the process runs after that call, so no
+check here can see it, and a status of 0 then does not mean the study ran.  What does is its
+results: ``findings.md`` is (re)written last, after ``results.csv`` and ``results.json``, only
+by a run that finished, so a ``findings.md`` older than the run means the run did not finish.
+
 Writing a study::
 
     from lfsim.study import Study, register
@@ -56,10 +65,19 @@ REAL_LIGHTFIELDS = tuple(DATASETS)
 def studies_dir() -> Path:
     """The folder of study scripts: ``$LFSIM_STUDIES`` (which must name a folder), else ``studies/``
     beside the package."""
-    env = os.environ.get("LFSIM_STUDIES")
+    env = os.environ.get("LFSIM_STUDIES") or None   # empty is not set, as for every LFSIM_ variable
     if env is not None and not os.path.isdir(env):
         raise LfsimError(f"LFSIM_STUDIES={env} names no folder of study scripts; unset it or point it at one")
     return Path(env) if env is not None else Path(__file__).resolve().parents[2] / "studies"
+
+
+def unknown_study(name: str, studies: dict) -> LfsimError:
+    """The error for a study name no script registers, naming the known ones, or the folder
+    that holds none."""
+    if not studies:
+        return LfsimError(f"unknown study {name!r}: {studies_dir()} holds no study scripts"
+                          + (" (LFSIM_STUDIES names it)" if os.environ.get("LFSIM_STUDIES") else ""))
+    return LfsimError(f"unknown study {name!r}; known: {', '.join(sorted(studies))}")
 
 
 def register(cls: type["Study"]) -> type["Study"]:
@@ -219,7 +237,7 @@ def run_study(name: str, outdir: str | Path | None = None, full: bool = False, l
               force: bool = False) -> list[dict]:
     studies = load_studies()
     if name not in studies:
-        raise LfsimError(f"unknown study {name!r}; known: {', '.join(sorted(studies)) or 'none'}")
+        raise unknown_study(name, studies)
     study = studies[name]()
     out = Path(outdir or Path("results") / name)
     _study_folder(out, name, force)
@@ -229,7 +247,7 @@ def run_study(name: str, outdir: str | Path | None = None, full: bool = False, l
             f"(data: {study.data})" if absent else "")
     if note:
         log(f"study {name}: {note}")
-    cells = study.grid(full)
+    cells = _call(study, "grid", full)
     done = 0
     rows = []
     todo = []
@@ -245,23 +263,36 @@ def run_study(name: str, outdir: str | Path | None = None, full: bool = False, l
             todo.append((cell, p))
     log(f"study {name}: {len(cells)} cells, {done} already done" + (" (--full)" if full else ""))
     if todo:
-        study.setup(ctx)
+        _call(study, "setup", ctx)
     for cell, p in progress_bar(todo, desc=name, unit="cell", disable=not todo):
         t0 = time.perf_counter()
-        metrics = study.run_cell(cell, ctx)
+        metrics = _call(study, "run_cell", cell, ctx)
         row = {**cell, **metrics, "cell_seconds": round(time.perf_counter() - t0, 3)}
         atomic_json(p, row)
         rows.append(row)
     order = {cell_key(c): i for i, c in enumerate(cells)}
     rows.sort(key=lambda r: order.get(cell_key({k: r[k] for k in cells[0] if k in r}) if cells else "", 0))
     _write_table(out, name, rows, study, full)
-    findings = ([note] if note else []) + list(study.finish(rows, ctx) or [])
+    findings = ([note] if note else []) + list(_call(study, "finish", rows, ctx) or [])
     text = f"# {name}: {study.description}\n\nPaper: {study.paper_claim}\n\n" + "".join(f"- {line}\n" for line in findings)
     write_text(out / "findings.md", text, force=True)
     for line in findings:
         log(f"  {line}")
     log(f"study {name}: wrote {out}/results.csv, results.json, findings.md")
     return rows
+
+
+def _call(study: Study, method: str, *args):
+    """``study.method(*args)``; a ``SystemExit`` from the study's code (``sys.exit`` in a script)
+    is a one-line error naming the study, the method and the status, not an exit of lfsim that
+    would look like a finished study."""
+    try:
+        return getattr(study, method)(*args)
+    except SystemExit as e:
+        where = sys.modules.get(type(study).__module__)
+        where = getattr(where, "__file__", None) or type(study).__module__
+        raise LfsimError(f"study {study.name!r}: its {method} exited with {e.code!r} ({where}); the study did not "
+                         "finish (its finished cells are kept: running it again resumes)") from None
 
 
 def _write_table(out: Path, name: str, rows: list[dict], study: Study, full: bool) -> None:
