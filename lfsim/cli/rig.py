@@ -12,6 +12,8 @@
 
 Outputs follow the output rule (:mod:`lfsim.output`): nothing is replaced without ``--force``,
 and no output goes inside the rig folder (or any other input): a rig folder is only ever read.
+Another command may add to a rig folder only what its rig.json can name, an image or a light
+field; any other output inside one is refused, naming the folder.
 """
 
 from __future__ import annotations
@@ -319,7 +321,7 @@ def register(sub) -> None:
     rs = rig.add_subparsers(dest="rig_command", metavar="RIG_COMMAND")
     rig.set_defaults(func=lambda a: (rig.print_help(), 1)[1])
 
-    from ..rig.simulated import MAX_CALIBRATION_EXPOSURE, MIN_CALIBRATION_EXPOSURE
+    from ..rig.simulated import MAX_CALIBRATION_EXPOSURE, MIN_CALIBRATION_EXPOSURE, SATURATING_CALIBRATION_EXPOSURE
 
     p = rs.add_parser("simulate", help="record a hardware-format folder with a simulated, non-ideal prototype")
     p.add_argument("scene", nargs="+", help="scene name (rendered), light field EXR or importable folder")
@@ -334,8 +336,8 @@ def register(sub) -> None:
     p.add_argument("--dark-frames", type=Number(int, 0, 1000), default=4, help="dark frames per set (default: %(default)s)")
     p.add_argument("--calibration-exposure", type=Number(float, MIN_CALIBRATION_EXPOSURE, MAX_CALIBRATION_EXPOSURE),
                    default=1.0, help=f"factor on the calibration scans' automatic exposure, {MIN_CALIBRATION_EXPOSURE:g} "
-                   f"to {MAX_CALIBRATION_EXPOSURE:g} (below, noise buries the scans; above 1.25 they saturate) "
-                   "(default: %(default)s)")
+                   f"to {SATURATING_CALIBRATION_EXPOSURE:g} (below, noise buries the scans; above, their brightest "
+                   f"0.1%% saturates and the folder is refused before it is recorded) (default: %(default)s)")
     p.add_argument("--train", nargs="*", action="extend", help="training sources to record as pinhole scans; "
                                                                "repeatable, the sources add up (default: none)")
     p.add_argument("--spp", type=Number(int, 1, 2**20), help="samples per pixel for rendered scenes (default: the renderer's)")

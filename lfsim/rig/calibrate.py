@@ -22,12 +22,13 @@ view of each macropixel.  This is exact for Lambertian content on the focal plan
 model error elsewhere; it is the calibration of the paper.
 
 :class:`Calibrator` runs it on a recording: every scan set is checked (each pinhole offset once,
-none missing, calibration frames not saturated, no two scans holding each other's offsets'
-content), every scanned pattern's weights are measured and compared with the displayed pattern
-(a mismatch names the better-matching pattern or a mask origin under which the scans match;
-:func:`matches_nominal` is the rule, which a rig capture's operator is held to as well), and a
-saved :class:`Calibration` is checked against the recording's geometry and patterns before it is
-used.  No calibration, measured or loaded, may pass on average more than all the light through a
+none missing, calibration frames not saturated, none unlit over its frame or, for the white
+target, over a row, column or block of it where the set's other scans are lit, no two scans
+holding each other's offsets' content), every scanned pattern's weights are measured and
+compared with the displayed pattern (a mismatch names the better-matching pattern or a mask
+origin under which the scans match; :func:`matches_nominal` is the rule, which a rig capture's
+operator is held to as well), and a saved :class:`Calibration` is checked against the
+recording's geometry and patterns before it is used.  No calibration, measured or loaded, may pass on average more than all the light through a
 pattern (:data:`MAX_TRANSMISSION`).
 """
 
@@ -146,8 +147,16 @@ def correlation(a: np.ndarray, b: np.ndarray) -> float:
 #: macropixels), exchanged scans 0.25 to 1.5 (19 in 20 of them; the rest fit alike either way)
 EXCHANGE_BY = 0.25
 #: a scanned pattern passing less than this fraction of its nominal light is refused (its scans'
-#: frames or exposure are wrong: :meth:`Calibrator._check_light`)
+#: frames or exposure are wrong: :meth:`Calibrator._check_light`), and so is a scan bringing less
+#: than this fraction of what its set's scans bring, over the whole frame or a region of it
+#: (:meth:`Calibrator._check_lit`): sound scans of the simulated prototype bring 0.2 or more of the
+#: set's typical light in every region, down to its extreme settings (an LCoS gamma of 20, 99 %
+#: vignetting, a blur of 8 LCoS pixels, a mask rotated to the limit its calibration takes)
 NEARLY_BLACK = 0.02
+#: a scan's region is judged only where its rays' displayed codes pass at least this share of the
+#: light fully open codes pass through the same rays (by the set's own response,
+#: :func:`expected_light`): where a pattern shows (nearly) black, no light is expected to go by
+RAYS_LIT = 0.1
 
 #: relative agreement required between a saved calibration's weights and the statistics it
 #: records of them (and absolute, for its correlations): float32 weights reproduce their
@@ -194,6 +203,76 @@ def exchanged_scans(scans: dict, nominal: dict) -> tuple[float, tuple, tuple, fl
     np.fill_diagonal(gain, -np.inf)
     i, j = np.unravel_index(int(np.argmax(gain)), gain.shape)
     return float(gain[i, j]), keys[i], keys[j], float(swapped[i, j]), float(labelled[i, j])
+
+
+def expected_light(ray: np.ndarray, codes: np.ndarray, flat: np.ndarray | None, bins: int = 16
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """What each ray of a scan set is expected to bring, from the set itself.
+
+    ``ray`` (V, U, H, W) is the set's light per ray (:func:`assemble`), ``codes`` the displayed
+    codes the rays cross (V, U, H, W, in [0, 1]; ``open``: 1), ``flat`` the flat field's weights
+    (or None: uniform).  The pattern's response (the LCoS curve, unknown to the rig) is read off
+    the set: ``tau(c)``, the median of ``ray / flat`` over the rays of each of ``bins`` code bins,
+    made non-decreasing.  Returns (``flat tau(codes)``, ``flat tau_max``): the light each ray
+    brings by its code, and what a fully open code would bring through it.  A few dead rays move
+    no median: this is the reference a dead region of one scan is found against."""
+    V, U = ray.shape[:2]
+    flat = np.full(ray.shape, 1.0 / (V * U)) if flat is None else np.asarray(flat, np.float64)
+    t = np.asarray(ray, np.float64) / np.maximum(flat, 1e-30)
+    idx = np.clip((np.asarray(codes) * bins).astype(int), 0, bins - 1).ravel()
+    t = t.ravel()
+    order = np.argsort(idx, kind="stable")
+    starts = np.searchsorted(idx[order], np.arange(bins))
+    ends = np.searchsorted(idx[order], np.arange(bins), side="right")
+    have = ends > starts
+    med = np.zeros(bins)
+    med[have] = [np.median(t[order[a:b]]) for a, b in zip(starts[have], ends[have])]
+    med = np.interp(np.arange(bins), np.flatnonzero(have), med[have])
+    tau = np.maximum.accumulate(np.clip(med, 0, None))
+    return flat * tau[idx].reshape(flat.shape), flat * tau[-1]
+
+
+def region_sums(img: np.ndarray, spacing, regions: bool) -> tuple[np.ndarray, list]:
+    """Sums of scans ``img`` (K, H, W) over the regions a scan is judged in: the whole frame, and
+    with ``regions`` every row, every column and every block of a pinhole period (sliding).
+    Returns (sums (K, R), [(kind, index)] of the R regions; kind 'frame', 'row', 'column' or
+    'block' with its top-left pixel)."""
+    K, H, W = img.shape
+    out = [img.sum(axis=(1, 2))[:, None]]
+    labels: list = [("frame", 0)]
+    if regions:
+        out += [img.sum(axis=2), img.sum(axis=1)]
+        labels += [("row", y) for y in range(H)] + [("column", x) for x in range(W)]
+        py, px = min(int(spacing[0]), H), min(int(spacing[1]), W)
+        c = np.zeros((K, H + 1, W + 1))
+        c[:, 1:, 1:] = img.cumsum(axis=1).cumsum(axis=2)
+        box = c[:, py:, px:] - c[:, :-py, px:] - c[:, py:, :-px] + c[:, :-py, :-px]
+        out.append(box.reshape(K, -1))
+        labels += [("block", (y, x)) for y in range(H - py + 1) for x in range(W - px + 1)]
+    return np.concatenate(out, axis=1), labels
+
+
+def dead_extent(labels: list, dead: np.ndarray, spacing, binning: int, H: int, W: int) -> str:
+    """Where one scan's dead regions lie, in raw pixels of its frame (``dead``: a flag per region)."""
+    rows = [i for (k, i), d in zip(labels, dead) if d and k == "row"]
+    cols = [i for (k, i), d in zip(labels, dead) if d and k == "column"]
+    blocks = [i for (k, i), d in zip(labels, dead) if d and k == "block"]
+    py, px = min(int(spacing[0]), H), min(int(spacing[1]), W)
+
+    def span(lo: int, hi: int) -> str:   # binned pixels lo..hi as raw ones
+        return f"{lo * binning}-{(hi + 1) * binning - 1}"
+
+    if rows and not cols:
+        return f"raw rows {span(min(rows), max(rows))}"
+    if cols and not rows:
+        return f"raw columns {span(min(cols), max(cols))}"
+    ys = [y for y, _ in blocks] + rows
+    ye = [y + py - 1 for y, _ in blocks] + rows
+    xs = [x for _, x in blocks] + cols
+    xe = [x + px - 1 for _, x in blocks] + cols
+    ys, ye = (min(ys), max(ye)) if ys else (0, H - 1)
+    xs, xe = (min(xs), max(xe)) if xs else (0, W - 1)
+    return f"raw rows {span(ys, ye)}, columns {span(xs, xe)}"
 
 
 class Calibration:
@@ -344,10 +423,13 @@ class Calibrator:
         self.decoder = decoder
         self.patterns = patterns
 
-    def scans(self, frames: list, what: str, check_saturation: bool, pattern: str = "open") -> dict:
+    def scans(self, frames: list, what: str, check_saturation: bool, pattern: str = "open", white: bool = False,
+              flat: np.ndarray | None = None) -> dict:
         """Binned scans {(a, b): (H, W, C)} of a list of pinhole frames through the displayed
         ``pattern`` (training scans: ``'open'``), checked: every offset once, none unlit
-        (:meth:`_check_lit`), and with ``check_saturation`` none saturated."""
+        (:meth:`_check_lit`; ``white``: scans of the uniform white target, judged region by
+        region, against the flat field's weights ``flat`` when measured), and with
+        ``check_saturation`` none saturated."""
         s = self.spec
         V, U, H, W = s.shape
         need = required_offsets(s.views, s.view_shift, s.origin, s.spacing, H, W)
@@ -377,33 +459,68 @@ class Calibrator:
                 raise LfsimError(f"{what}: {len(bad)} of {len(sats)} frames saturated (more than {tol:.2%} of pixels "
                                  f"at the white level; worst {self.decoder.describe(worst[1])} with {worst[0]} "
                                  f"pixels): recapture them with a shorter exposure")
-        self._check_lit(what, {k: frames[seen[k]]["file"] for k in need}, out, pattern)
+        self._check_lit(what, {k: frames[seen[k]]["file"] for k in need}, out, pattern, white, flat)
         return out
 
-    def _check_lit(self, what: str, files: dict, scans: dict, pattern: str) -> None:
-        """Refuse a scan of a set that brings almost no light: less than :data:`NEARLY_BLACK` of
-        what the set's scans typically bring (their median), each taken relative to the light
-        its pinhole offset passes nominally through ``pattern``.  An unlit frame among sound ones
-        (the light off, the pinholes closed, the wrong file) left a set's mean transmission
-        nearly whole, and its rays were calibrated (or recovered) as black."""
+    def _check_lit(self, what: str, files: dict, scans: dict, pattern: str, white: bool = False,
+                   flat: np.ndarray | None = None) -> None:
+        """Refuse a scan of a set that brings almost no light, over its whole frame or, for scans
+        of the uniform white target (``white``), over any row, column or pinhole-period block of
+        it: less than :data:`NEARLY_BLACK` of what the set's scans typically bring there (their
+        median), each taken relative to the light its rays are expected to bring through
+        ``pattern`` (:func:`expected_light`: the flat field ``flat`` times the pattern's response
+        as the set shows it).  A region is judged where a scan's rays pass at least
+        :data:`RAYS_LIT` of the open light and three scans of the set or more are judged, alike
+        (their spread within half their median).  An unlit frame among sound ones (the light off,
+        the pinholes closed, the wrong file), or one with dead rows, columns or a dead block (a
+        readout fault, something in the beam), left a set's mean transmission nearly whole, and
+        those rays were calibrated as black.  Scans of a scene (training) are judged over the
+        whole frame only: their views differ region by region where the scene has parallax."""
         s = self.spec
-        nom = nominal_scans(self.patterns.ideal_weights(pattern), s.views, s.view_shift, s.origin, s.spacing)
-        ratio = {k: float(np.mean(img, dtype=np.float64)) / float(nom[k].mean())
-                 for k, img in scans.items() if nom[k].mean() > 0}
-        if len(ratio) < 2:
+        V, U, H, W = s.shape
+        keys = list(scans)
+        ray = assemble(scans, s.views, s.view_shift, s.origin, s.spacing).mean(axis=-1)
+        codes = self.patterns.ideal_weights(pattern) * (V * U)
+        exp_w, open_w = expected_light(ray, codes, flat)
+        exp_s = nominal_scans(exp_w, s.views, s.view_shift, s.origin, s.spacing)
+        open_s = nominal_scans(open_w, s.views, s.view_shift, s.origin, s.spacing)
+        M, labels = region_sums(np.stack([np.asarray(scans[k], np.float64).mean(axis=-1) for k in keys]), s.spacing, white)
+        E, _ = region_sums(np.stack([exp_s[k] for k in keys]).astype(np.float64), s.spacing, white)
+        F, _ = region_sums(np.stack([open_s[k] for k in keys]).astype(np.float64), s.spacing, white)
+        judged = (E > 0) & (E >= RAYS_LIT * F)
+        judged[:, 0] = E[:, 0] > 0          # the whole frame: wherever its rays pass light at all
+        ratio = np.where(judged, M / np.where(judged, E, 1.0), np.nan)
+        n = judged.sum(axis=0)
+        some = n > 0
+        typical = np.zeros(n.shape)
+        spread = np.zeros(n.shape)
+        typical[some] = np.nanmedian(ratio[:, some], axis=0)
+        spread[some] = np.nanmedian(np.abs(ratio[:, some] - typical[some]), axis=0)
+        # a region is judged where its scans bring clear light, alike: three of them at least (the
+        # whole frame: two), their spread within half their median (else the set as a whole brings
+        # no clear light there: the frame's own check, _check_light, says so)
+        clear = (n >= 3) & (typical > 0) & (spread <= 0.5 * typical)
+        clear[0] = n[0] >= 2 and typical[0] > 0 and spread[0] <= 0.5 * typical[0]
+        share = np.where(judged & clear[None], ratio / np.where(clear, typical, 1.0)[None], np.inf)
+        dead = share < NEARLY_BLACK
+        if not dead.any():
             return
-        r = np.array(list(ratio.values()))
-        typical = float(np.median(r))
-        if not typical > 0 or float(np.median(np.abs(r - typical))) > 0.5 * typical:
-            return   # the set as a whole brings no clear light: its own check (_check_light) says so
-        k = min(ratio, key=ratio.get)
-        if ratio[k] < NEARLY_BLACK * typical:
-            dark = sorted(j for j, r in ratio.items() if r < NEARLY_BLACK * typical)
-            more = f" (and {len(dark) - 1} more scan(s) of the set)" if len(dark) > 1 else ""
+        worst = int(np.argmin(share.min(axis=1)))
+        k = keys[worst]
+        if dead[worst, 0]:
+            others = int(dead[:, 0].sum()) - 1
+            more = f" (and {others} more scan(s) of the set)" if others else ""
             raise LfsimError(f"{what}: {self.decoder.describe(files[k])} (pinhole offset {list(k)}){more} is unlit: "
-                             f"it brings {max(ratio[k], 0.0) / typical:.3g} of the light the set's scans typically "
+                             f"it brings {max(share[worst, 0], 0.0):.3g} of the light the set's scans typically "
                              f"bring through their pinholes; recapture it (light off, pinholes not displayed, or the "
                              f"wrong file?)")
+        others = int(dead.any(axis=1).sum()) - 1
+        more = f" (and {others} more scan(s) of the set)" if others else ""
+        where = dead_extent(labels, dead[worst], s.spacing, s.binning, H, W)
+        raise LfsimError(f"{what}: {self.decoder.describe(files[k])} (pinhole offset {list(k)}){more} is unlit in "
+                         f"{where} of the frame: it brings {max(float(share[worst].min()), 0.0):.3g} of the light the "
+                         f"set's scans bring there through their pinholes, where the rest of it is lit; recapture it "
+                         f"(a readout fault, or something in the beam?)")
 
     def calibrate(self, source: str, progress: bool = False) -> Calibration:
         """Calibrate every scanned pattern; ``source`` names the recording in the result's meta."""
@@ -419,7 +536,8 @@ class Calibrator:
         nominal = {p: pats.ideal_weights(p) for p in pats.names()}
         for name, frames in items:
             what = f"calibration scans of pattern {name!r}"
-            sc = self.scans(frames, what, check_saturation=True, pattern=name if name in nominal else "open")
+            sc = self.scans(frames, what, check_saturation=True, pattern=name if name in nominal else "open",
+                            white=True, flat=weights.get("open"))
             ray = assemble(sc, s.views, s.view_shift, s.origin, s.spacing) / s.white_radiance
             gains = ray.mean(axis=(0, 1, 2, 3))
             w = ray.mean(axis=-1)

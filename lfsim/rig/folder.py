@@ -175,6 +175,7 @@ class Recording:
         imgs, sats = [], []
         for i, sh in enumerate(shots):
             img, sat = self.decoder.binned(sh)
+            self._check_lit_shot(name, sh, img)
             imgs.append(img)
             sats.append(sat)
         patterns = [sh["pattern"] for sh in shots]
@@ -191,6 +192,20 @@ class Recording:
                 "exposure": [float(sh["exposure"]) for sh in shots], "saturated_pixels": sats,
                 "binning": self.binning, "design": self.spec["design"] if realised else None}
         return Capture(np.stack(imgs), op, meta)
+
+    def _check_lit_shot(self, name: str, shot: dict, img: np.ndarray) -> None:
+        """Refuse a capture shot that holds no light: its brightest pixels (the top 1 %) rise less
+        than :data:`~lfsim.rig.calibrate.NEARLY_BLACK` of the sensor's range above its dark
+        reference (:meth:`FrameDecoder.lit_level`), the rule unlit pinhole scans are held to, taken
+        against the sensor's range since a shot has no set of its own to go by.  An unlit shot
+        (lens capped, the light off, the wrong file) passed as a capture of a black scene, and its
+        reconstruction failed later on values it could not explain."""
+        level = self.decoder.lit_level(shot, img)
+        if not level >= C.NEARLY_BLACK:
+            raise LfsimError(f"capture {name!r}: {self._describe(shot['file'])} is unlit: its brightest pixels (the "
+                             f"top 1%) rise {max(level, 0.0):.2%} of the sensor's range above its dark reference, a lit "
+                             f"shot {C.NEARLY_BLACK:.0%} or more; recapture it (lens capped, light off, or the wrong "
+                             f"file?)")
 
     def truth(self, name: str) -> LightField | None:
         """The ground-truth light field of a capture or training scene, when recorded (simulations)."""

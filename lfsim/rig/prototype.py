@@ -49,6 +49,10 @@ from ..errors import LfsimError
 from ..sensor import RawSensor
 
 
+#: the share of full scale :meth:`Prototype.auto_exposure` puts the brightest 0.1 % of an image's
+#: pixels at (the 99.9th percentile)
+EXPOSURE_TARGET = 0.8
+
 #: the fields of :class:`Prototype` that describe its sensor (:class:`lfsim.sensor.RawSensor`)
 SENSOR_FIELDS = ("bits", "black_level", "dsnu", "full_well", "read_noise", "encoding", "gamma", "file_bits", "seed")
 
@@ -283,7 +287,7 @@ class Prototype:
         """Sensor irradiance (Hr, Wr, C) -> file codes (uint8 or uint16), noise and all."""
         return self._sensor.record(irradiance, exposure, rng)
 
-    def auto_exposure(self, irradiance: np.ndarray, target: float = 0.8) -> float:
+    def auto_exposure(self, irradiance: np.ndarray, target: float = EXPOSURE_TARGET) -> float:
         """Exposure putting the 99.9th percentile of ``irradiance`` at ``target`` of full scale."""
         hi = float(np.percentile(irradiance, 99.9))
         if not hi > 0:

@@ -27,7 +27,7 @@ from ..optics.pixelwise import PixelwiseOperator
 from . import calibrate as C
 from .folder import MemoryRecording
 from .schema import SPEC_FILE
-from .prototype import Prototype
+from .prototype import EXPOSURE_TARGET, Prototype
 from ..io.exr import write_image
 from ..io import write_lightfield
 from ..optics import get_design
@@ -75,6 +75,12 @@ MAX_CALIBRATION_EXPOSURE = 1e6
 #: the smallest: the scans' brightest pixels then reach 0.8 of this of full scale, a few percent
 #: (below, a 12-bit sensor's noise and quantisation bury the weights of the darker rays)
 MIN_CALIBRATION_EXPOSURE = 0.05
+#: the factor beyond which the calibration scans saturate: the automatic exposure puts their brightest
+#: 0.1 % at :data:`~lfsim.rig.prototype.EXPOSURE_TARGET` of full scale, so above 1 / EXPOSURE_TARGET
+#: that 0.1 % (more than the 0.01 % of a frame's pixels the rig check lets saturate) lies beyond the
+#: white level.  A recording with such scans is refused before it is made (:meth:`SimulatedRig.write_folder`
+#: with ``checked``); :meth:`SimulatedRig.record` still makes one, to test the check on
+SATURATING_CALIBRATION_EXPOSURE = 1 / EXPOSURE_TARGET
 
 #: the most a misaligned mask's rotation and scale may move it where the outer views cross it at
 #: the corners of the sensor footprint, in macropixels (:meth:`Prototype.drift`), for its pinhole calibration to match the
@@ -106,7 +112,8 @@ class SimulatedRig:
     dark_frames : int
         Dark frames recorded per exposure (0: use the black level).
     calibration_exposure : float
-        Factor on the automatic exposure of the calibration scans (> 1.25 saturates them).
+        Factor on the automatic exposure of the calibration scans (above
+        :data:`SATURATING_CALIBRATION_EXPOSURE`, 1.25, it saturates them).
     seed : int
         Seed of all sensor noise.
     """
@@ -452,8 +459,18 @@ class SimulatedRig:
                      progress: bool = False, *, force: bool = False, inputs=(), checked: bool = False) -> MemoryRecording:
         """Record and write a hardware-format rig folder; an existing rig folder is replaced only
         with ``force`` (and nothing else ever is).  With ``checked``, nothing is written unless
-        the recording passes what ``lfsim rig check`` reads (:meth:`Recording.check`)."""
+        the recording passes what ``lfsim rig check`` reads (:meth:`Recording.check`), and a
+        calibration exposure that saturates the scans (:data:`SATURATING_CALIBRATION_EXPOSURE`)
+        is refused before anything is recorded."""
         check_output(folder, force=force, inputs=inputs, folder=SPEC_FILE)
+        f = self.calibration_exposure
+        if checked and f > SATURATING_CALIBRATION_EXPOSURE:
+            raise LfsimError(f"simulated rig: {folder} not written, its recording fails the rig check: "
+                             f"calibration_exposure {f:g} (a factor on the automatic exposure, which puts the brightest "
+                             f"0.1% of the scans' pixels at {EXPOSURE_TARGET:g} of the white level) leaves its "
+                             f"calibration frames saturated, that 0.1% at {EXPOSURE_TARGET * f:.3g} times the white "
+                             f"level where the check lets 0.01% of a frame's pixels reach it; use a calibration "
+                             f"exposure of at most {SATURATING_CALIBRATION_EXPOSURE:g}")
         rec = self.record(captures, training, progress=progress)
         if checked:
             try:
