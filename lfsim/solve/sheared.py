@@ -377,16 +377,26 @@ class _Windows:
         out -= np.matmul(out, qk[:, :, None]) * qk[:, None, :]
         return out.reshape(k, G, self.C, self.m).astype(self.dtype)
 
-    def cov_mats(self, Sd: np.ndarray, kidx: np.ndarray):
+    def cov_mats(self, Sd: np.ndarray, kidx: np.ndarray, with_A: bool = True):
         """For keys ``kidx``: ``T = Phi_k Sigma`` (P, k S, n: per pixel, :meth:`rows` orders it) and ``A = Phi_k Sigma Phi_k^T``
-        (k, m, m, float64), ``Sigma`` given in :data:`GEMM_DTYPE`.  Only the rays of a pixel
+        (k, m, m, float64; None unless ``with_A``), ``Sigma`` given in :data:`GEMM_DTYPE`.  Only the rays of a pixel
         reach it, so ``T`` is one (S x J) by (J x n) product per pixel."""
         P, J, S, m, n = self.P, self.J, self.S, self.m, self.n
         Wc = self.W32[kidx]  # (k, S, P, J)
         k = Wc.shape[0]
         T = np.matmul(Wc.transpose(2, 0, 1, 3).reshape(P, k * S, J), Sd.reshape(P, J, n))  # (P, k S, n)
+        if not with_A:
+            return T, None
         A = np.einsum("aksqj,ktqj->ksatq", T.reshape(P, k, S, P, J), Wc).reshape(k, m, m).astype(np.float64)
         return T, 0.5 * (A + A.transpose(0, 2, 1))
+
+    def image(self, f: np.ndarray, kidx: np.ndarray) -> np.ndarray:
+        """``Phi_k f`` (k, G, m) of light field patches ``f`` (k, G, n) under keys ``kidx``: per
+        pixel the J rays that reach it, m J products per patch (``A b`` for ``f = T^T b`` is m^2)."""
+        k, G = f.shape[:2]
+        Wc = self.W32[kidx].transpose(0, 2, 3, 1)  # (k, P, J, S)
+        out = np.matmul(f.reshape(k, G, self.P, self.J).transpose(0, 2, 1, 3), Wc)  # (k, P, G, S)
+        return out.transpose(0, 2, 3, 1).reshape(k, G, self.m)
 
     def rows(self, T: np.ndarray) -> np.ndarray:
         """``T`` of :meth:`cov_mats` as (k, m, n), rows (s, p)."""
@@ -472,7 +482,7 @@ class _ClassPasses:
             L2, Na = (2 * w.grid.p - 1) ** 2, w.codes.shape[1]
             out["flop"] += 2.0 * w.S * L2 * Na * w.J * (w.J + w.S)
         if self.cache:
-            out["lam"], out["PU"] = np.zeros((w.K, m)), np.zeros((w.K, m, m))
+            out["lam"], out["PU"] = np.zeros((w.K, m)), np.zeros((w.K, m, m), dtype)
         idx, jdx = self.idx1, self.idxd
         with threadpool_limits(1):  # many small products: one BLAS thread each, classes in parallel
             for ks in _key_chunks(idx, self.key_chunk, w.m, w.n, jdx.shape[1]):
@@ -526,7 +536,7 @@ class _ClassPasses:
         with threadpool_limits(1):
             for ks in _key_chunks(pos, self.key_chunk, w.m, w.n):
                 kidx = keys2[ks]
-                T, A = w.cov_mats(Sd, kidx)
+                T, A = w.cov_mats(Sd, kidx, with_A=lam is None)  # A only for its eigenvectors
                 lk, Pk = (lam[kidx], PU[kidx]) if lam is not None else w.eig(A, kidx)
                 ps = pos[ks]
                 kk, G = ps.shape
@@ -542,8 +552,9 @@ class _ClassPasses:
                 f = np.matmul(b.astype(dtype), w.rows(T)).reshape(kk, G, C, n)  # T^T b
                 ok = ps >= 0
                 overlap_add(acc, f[ok], w.YY[ix[ok]], w.XX[ix[ok]])
-                pf_out[dst] += np.matmul(b, A).reshape(kk, G, C, m)  # Phi f = A b
-                flop += 2.0 * ix.size * C * (m * n + 3 * m * m) + _mats_flop(w, kk)
+                pf_out[dst] += w.image(f.reshape(kk, G * C, n), kidx).reshape(kk, G, C, m)  # Phi f (= A b)
+                flop += 2.0 * ix.size * C * (m * n + 2 * m * m + m * w.J) + (
+                    _mats_flop(w, kk) if lam is None else 2.0 * kk * w.S * w.P * w.J * w.n)
         return sel, acc, pf_out[:-1], flop, t_cov
 
 
@@ -890,7 +901,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
     idxd = _padded(win.dec_key, K) if win.dec_key.size else np.full((K, 0), -1)  # the decoys, likewise
     isz = np.dtype(dtype).itemsize
     threads = cpu_threads()
-    cache = nD * K * m * (m + 1) * 8 <= CACHE_BYTES
+    cache = nD * K * m * (m * np.dtype(dtype).itemsize + 8) <= CACHE_BYTES
     choose = own_prior and st.rho is None  # the residual level from the capture's evidence: its cost counts too
     est = (nD * (2.0 * C * (idx1.size * m * (m + nS) + idxd.size * m * (win.P + nS)) + _mats_flop(win, K))
            + (_rho_flop(win, nS) if choose else 0.0)) / 1e9
@@ -898,7 +909,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
                     f"{K} patch matrices and {nD} classes)", "use fewer shots or a smaller sensor, or method no-angle")
     check_memory(idx1.size * C * m * isz + N * C * (nD * (nS * 4 + 8) + m * 8) + nd_dec * N * nD * 8
                  + (8 * N * C * win.P * 8 if nd_dec else 0)  # the decoys' windows, up to 8 transforms
-                 + (nD * K * m * (m + 1) * 8 if cache else 0)
+                 + (nD * K * m * (m * np.dtype(dtype).itemsize + 8) if cache else 0)
                  + threads * (max(CHUNK_BYTES, _key_bytes(m, n)) + ITEM_CHUNK * C * (3 * m + nS + n) * 8)
                  + (16.0 + 4 * threads) * V * U * H * W * C, f"the sheared reconstruction of {W}x{H} px x {C} channels, "
                  f"{S} shot(s), {nD} classes")
@@ -923,7 +934,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
     job = _ClassPasses(win, Yp, idx1, idxd, _Classes(prior.R, disp, rhos, bool(prior.meta.get("blurred")), sc, Strained),
                        noise_var, key_chunk, cache)
     lamc = np.zeros((nD, K, m)) if cache else None
-    PUc = np.zeros((nD, K, m, m)) if cache else None
+    PUc = np.zeros((nD, K, m, m), dtype) if cache else None  # pass 2 projects in the products' precision
     ev = np.zeros((nD, N, C))  # log p(y_i | delta), the scales marginalised, per channel
     cond = np.zeros((nD, N * C, nS), np.float32)  # log p(s | delta, y_i), rows (window, channel)
     evdec = np.zeros((nd_dec * N, nD))
