@@ -222,7 +222,9 @@ def _parallax_odds(ev, evd, logp0, still: float, alpha: float, shape, region: in
 #: projection of the patch mean and the evidence sums stay in float64 (the float32 result is
 #: checked against float64 throughout in ``tests/solve/test_sheared.py``)
 GEMM_DTYPE = np.float32
-#: the eigenvectors of every (patch matrix, class) are kept between the passes up to this size
+#: the eigenvectors of (patch matrix, class) pairs are kept between the passes up to this size:
+#: every class with one or two shots; with more, the classes most windows prefer (the largest
+#: summed log evidence), the others recomputed in pass 2
 CACHE_BYTES = 256 * 2 ** 20
 #: contributions below this fraction of a product's largest are dropped: they cannot change a
 #: float32 result, and subnormal floats make every product they enter tens of times slower
@@ -901,7 +903,8 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
     idxd = _padded(win.dec_key, K) if win.dec_key.size else np.full((K, 0), -1)  # the decoys, likewise
     isz = np.dtype(dtype).itemsize
     threads = cpu_threads()
-    cache = nD * K * m * (m * np.dtype(dtype).itemsize + 8) <= CACHE_BYTES
+    per_class = K * m * (m * isz + 8)  # one class's eigenvalues and vectors, kept for pass 2
+    cache = min(nD, CACHE_BYTES // per_class)  # that many classes' are kept
     choose = own_prior and st.rho is None  # the residual level from the capture's evidence: its cost counts too
     est = (nD * (2.0 * C * (idx1.size * m * (m + nS) + idxd.size * m * (win.P + nS)) + _mats_flop(win, K))
            + (_rho_flop(win, nS) if choose else 0.0)) / 1e9
@@ -909,7 +912,7 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
                     f"{K} patch matrices and {nD} classes)", "use fewer shots or a smaller sensor, or method no-angle")
     check_memory(idx1.size * C * m * isz + N * C * (nD * (nS * 4 + 8) + m * 8) + nd_dec * N * nD * 8
                  + (8 * N * C * win.P * 8 if nd_dec else 0)  # the decoys' windows, up to 8 transforms
-                 + (nD * K * m * (m * np.dtype(dtype).itemsize + 8) if cache else 0)
+                 + cache * per_class
                  + threads * (max(CHUNK_BYTES, _key_bytes(m, n)) + ITEM_CHUNK * C * (3 * m + nS + n) * 8)
                  + (16.0 + 4 * threads) * V * U * H * W * C, f"the sheared reconstruction of {W}x{H} px x {C} channels, "
                  f"{S} shot(s), {nD} classes")
@@ -932,9 +935,8 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
     for ks in _key_chunks(idx1, key_chunk, m, n):
         Yp[ks] = win.gather(idx1[ks], np.arange(ks.start, ks.stop))
     job = _ClassPasses(win, Yp, idx1, idxd, _Classes(prior.R, disp, rhos, bool(prior.meta.get("blurred")), sc, Strained),
-                       noise_var, key_chunk, cache)
-    lamc = np.zeros((nD, K, m)) if cache else None
-    PUc = np.zeros((nD, K, m, m), dtype) if cache else None  # pass 2 projects in the products' precision
+                       noise_var, key_chunk, cache > 0)
+    kept: dict = {}  # class -> (summed log evidence, eigenvalues, eigenvectors in the products' precision)
     ev = np.zeros((nD, N, C))  # log p(y_i | delta), the scales marginalised, per channel
     cond = np.zeros((nD, N * C, nS), np.float32)  # log p(s | delta, y_i), rows (window, channel)
     evdec = np.zeros((nd_dec * N, nD))
@@ -946,8 +948,10 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
             if progress and (di + 1) % max(1, nD // 4) == 0:
                 print(f"  evidence: {di + 1}/{nD} classes, {time.perf_counter() - t0:.1f} s", flush=True)
             ev[di], cond[di], evdec[:, di] = r["ev"], r["cond"], r["evdec"]
-            if cache:
-                lamc[di], PUc[di] = r["lam"], r["PU"]
+            if cache:  # the classes of largest summed evidence (whatever order they arrive in)
+                kept[di] = (float(r["ev"].sum()), r["lam"], r["PU"])
+                if len(kept) > cache:
+                    del kept[min(kept, key=lambda c: (kept[c][0], -c))]
             flop += r["flop"]
             t_cov += r["t_cov"]
     job.Yp = Yp = None  # pass 2 gathers its few windows itself
@@ -995,8 +999,8 @@ def reconstruct_sheared(capture, prior: ShearedPrior | None = None, settings: Sh
     acc = np.zeros((V, U, H, W, C), np.float32)  # the overlap-added posterior means (less the window means)
     PhiF = np.zeros((N, C, m))
     todo = [(di, np.flatnonzero(pd[:, di] >= min_weight)) for di in range(nD)]
-    todo = [(di, sel, pd[sel, di], cond[di].reshape(N, C, nS)[sel], None if not cache else lamc[di],
-             None if not cache else PUc[di]) for di, sel in todo if sel.size]
+    todo = [(di, sel, pd[sel, di], cond[di].reshape(N, C, nS)[sel]) + (kept[di][1:] if di in kept else (None, None))
+            for di, sel in todo if sel.size]
     with threadpool_limits(1):
         for _, (sel, a, pf, fl, tc) in tasks.run(job.estimate, todo, scheduler, threads):
             acc += a

@@ -167,6 +167,23 @@ def test_two_shots_and_colour(rng):
     assert lf_scores(gt, rec, 5)["psnr_y_mean_views"] > base + 2
 
 
+@pytest.mark.parametrize("kept", [0, 1, None])
+def test_eigenvectors_kept_for_some_classes_give_the_same_estimate(kept, rng, monkeypatch):
+    """Pass 2 reuses pass 1's eigenvectors for the classes the cache holds (none, the one of
+    largest evidence, all) and recomputes the others: the estimate is the same to float32
+    rounding (the kept vectors are float32, recomputed ones float64)."""
+    import lfsim.solve.sheared as sh
+
+    cap = _capture(lambertian(rng, 1.0), shots=2)
+    ref, _ = reconstruct_sheared(cap, None, stride=3)
+    if kept is not None:
+        K = len({cap.operator.patch_key(y, x) for y in range(0, 44 - 6, 3) for x in range(0, 44 - 6, 3)})
+        m = 2 * 7 * 7
+        monkeypatch.setattr(sh, "CACHE_BYTES", kept * K * m * (m * 4 + 8))
+    rec, _ = reconstruct_sheared(cap, None, stride=3)
+    np.testing.assert_allclose(rec, ref, rtol=0, atol=1e-4 * float(np.abs(ref).max()))
+
+
 def test_trained_prior_learns_the_disparity_and_round_trips(rng, tmp_path):
     train = [lambertian(rng, 1.0), lambertian(rng, 1.0)]
     pr = train_sheared_prior(train, patch=5, disparities=DISP)
