@@ -13,7 +13,10 @@ from __future__ import annotations
 
 import os as _os
 
-_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+#: environment variables lfsim set itself (the OpenMP check does not ask the runtime about them)
+OWN_ENVIRONMENT: dict = {}
+if "OMP_WAIT_POLICY" not in _os.environ:
+    _os.environ["OMP_WAIT_POLICY"] = OWN_ENVIRONMENT["OMP_WAIT_POLICY"] = "PASSIVE"
 
 __version__ = "0.1.0"
 

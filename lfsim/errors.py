@@ -61,8 +61,10 @@ def check_array(a, what: str, ndim: int | tuple[int, ...] | None = None, *, fini
 
 
 def available_memory() -> int:
-    """Bytes of memory available to a new allocation now (``MemAvailable`` of /proc/meminfo,
-    else physical memory), capped by the address-space limit when one is set."""
+    """Bytes of memory available to a new allocation now: ``MemAvailable`` of /proc/meminfo
+    (else physical memory), capped by what the process's limits leave -- the address-space
+    limit (``ulimit -v``) less the address space already mapped, and a cgroup's memory limit
+    (a container's or a batch job's) less what the group already uses."""
     avail = None
     try:
         with open("/proc/meminfo") as f:
@@ -84,10 +86,54 @@ def available_memory() -> int:
 
         soft = resource.getrlimit(resource.RLIMIT_AS)[0]
         if soft != resource.RLIM_INFINITY:
-            avail = min(avail, soft)
+            avail = min(avail, max(0, soft - _status_bytes("VmSize")))
     except (ImportError, ValueError, OSError):  # pragma: no cover
         pass
+    avail = min(avail, _cgroup_room())
     return int(avail)
+
+
+def _status_bytes(field: str) -> int:
+    """A size field of /proc/self/status (``VmSize``: the address space mapped now), 0 if unknown."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith(field + ":"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return 0
+
+
+def _cgroup_room() -> float:
+    """Bytes the process's memory cgroup may still use: its limit less its usage (cgroup v2
+    ``memory.max - memory.current``, or v1 ``memory.limit_in_bytes - memory.usage_in_bytes``);
+    inf without a limit, or where there is no cgroup to read."""
+    try:
+        with open("/proc/self/cgroup") as f:
+            lines = [ln.strip().split(":", 2) for ln in f if ln.count(":") >= 2]
+    except OSError:
+        return float("inf")
+    tries = []
+    for _, ctrl, rel in lines:
+        rel = rel.rstrip("/")
+        if ctrl == "":   # v2 (unified)
+            tries += [(f"/sys/fs/cgroup{rel}/memory.max", f"/sys/fs/cgroup{rel}/memory.current")]
+        elif "memory" in ctrl.split(","):   # v1: the group's own folder, or the mount's root in a namespace
+            tries += [(f"/sys/fs/cgroup/memory{r}/memory.limit_in_bytes", f"/sys/fs/cgroup/memory{r}/memory.usage_in_bytes")
+                      for r in dict.fromkeys((rel, ""))]
+    for lim_f, cur_f in tries:
+        try:
+            with open(lim_f) as f:
+                lim = f.read().strip()
+            if lim == "max" or int(lim) >= 1 << 60:
+                continue
+            with open(cur_f) as f:
+                cur = int(f.read().strip())
+            return float(max(0, int(lim) - cur))
+        except (OSError, ValueError):
+            continue
+    return float("inf")
 
 
 def _gib(n: float) -> str:
@@ -152,13 +198,17 @@ def check_openmp_environment() -> None:
     SciPy load) rejects: it would print ``libgomp: Invalid value for environment variable ...``
     on stderr in the middle of a command, each time a copy of it loads, and ignore the value.
     The runtime itself judges (its rules are many: lists, places, schedules, sizes): it is loaded
-    in a subprocess, only when such a variable is set, and what it says becomes one line."""
+    in a subprocess, only when such a variable is set (other than lfsim's own
+    ``OMP_WAIT_POLICY``), and what it says becomes one line."""
     import os
     import re
     import subprocess
     import sys
 
-    said = tuple(sorted((k, v) for k, v in os.environ.items() if k.startswith(("OMP_", "GOMP_"))))
+    from . import OWN_ENVIRONMENT   # what lfsim set itself is good: no runtime to ask about it
+
+    said = tuple(sorted((k, v) for k, v in os.environ.items()
+                        if k.startswith(("OMP_", "GOMP_")) and OWN_ENVIRONMENT.get(k) != v))
     if not said or said in _OPENMP_OK:
         return
     code = ("import ctypes, sys\nfor n in ('libgomp.so.1', 'libgomp.so'):\n    try:\n        ctypes.CDLL(n)\n"

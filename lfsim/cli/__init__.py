@@ -226,6 +226,9 @@ def main(argv: list[str] | None = None) -> int:
     except LfsimError as e:
         print(f"lfsim: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:   # the checks may ask a subprocess (the OpenMP runtime's rules)
+        print("lfsim: interrupted", file=sys.stderr)
+        return 130
     try:
         parser = build_parser(argv)  # imports the command's modules: Ctrl-C here is the same one line
         args = parser.parse_args(argv)
@@ -254,6 +257,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"lfsim {name}: interrupted", file=sys.stderr)
         return 130
+    except MemoryError as e:  # an allocation no estimate foresaw (another process took the memory meanwhile)
+        detail = str(e).replace("Unable to allocate", "could not allocate") if str(e) else "an allocation failed"
+        print(f"lfsim {name}: error: out of memory: {detail}; free memory or make the job smaller", file=sys.stderr)
+        return 2
     except BrokenPipeError:  # the reader of our output went away (``lfsim info x | head``): stop quietly
         try:
             devnull = os.open(os.devnull, os.O_WRONLY)

@@ -434,7 +434,7 @@ def _check_view_headers(folder: str, names: list[str], scale: float | None) -> N
         if s != first:
             raise LfsimError(f"{folder}: view {n} is {s}, others are {first}")
     H, W, C = max(s for _, s in known)
-    f = 1.0 if scale is None else min(float(scale), 1.0) ** 2
+    f = 1.0 if scale is None else float(scale) ** 2  # every view resampled as it is read: up, or down
     view = 4.0 * H * W * max(C, 1)
     check_memory(2 * len(names) * view * f + 2 * view, f"importing {len(names)} views of {W}x{H} px from {folder}")
 
