@@ -128,6 +128,9 @@ def cmd_simulate(a) -> int:
     print(f"prototype: {json.dumps({k: v for k, v in proto.to_dict().items()})}")
     print(f"design {design.label()}: {rig.shape[3]}x{rig.shape[2]} px light field, {rig.views}x{rig.views} views, "
           f"raw {rig.raw_shape[1]}x{rig.raw_shape[0]}, mask {rig.mask_size[1]}x{rig.mask_size[0]} macropixels")
+    n, Cc = len(caps) + len(train), 3   # channels as at most: the scenes are not loaded yet
+    print(f"recording: {rig.describe_cost(n, Cc, len(train))}")
+    rig.check_memory(n, Cc, len(train))
     rec = rig.write_folder(a.output, caps, train, progress=True, force=a.force, inputs=inputs, checked=True)
     nfiles = len(rec.frames) + len(rec.truths)
     print(f"recorded {len(rec.spec['calibration']['scans'])} calibration scan sets, {len(caps)} capture(s), "
@@ -182,22 +185,33 @@ def cmd_calibrate(a) -> int:
 
 
 def cmd_training(a) -> int:
+    """The training light fields as one folder of ``NAME.exr`` files, written as every folder
+    output is (:func:`lfsim.output.write_folder`): in a temporary beside it, renamed into place
+    when whole, so an interruption leaves nothing; an existing one is replaced only with
+    ``--force`` (its first light field is the folder's mark)."""
     from ..io import write_lightfield
-    from ..output import make_folder, plain_name
+    from ..output import check, plain_name, write_folder
     from ..rig.folder import FolderRig
 
     rig = FolderRig(a.folder, calibration=a.calibration)
     names = rig.training_names()
     if not names:
         raise LfsimError(f"{a.folder}: no training entries")
-    inputs = [a.folder, a.calibration]
-    paths = [os.path.join(a.output, plain_name(n, "training name") + ".exr") for n in names]
-    for p in paths:
-        _refuse_existing(p, a.force, inputs, "exr")
-    make_folder(a.output, inputs=[i for i in inputs if i], own={os.path.basename(p) for p in paths})
-    for n, lf, p in zip(names, rig.training_lightfields(), paths):
-        write_lightfield(p, lf, force=a.force)
-        print(f"wrote {p}: {lf}")
+    inputs = [i for i in (a.folder, a.calibration) if i]
+    files = [plain_name(n, "training name") + ".exr" for n in names]
+    for f in files:   # each file by the rule of its kind (none inside a capture or rig folder), then the folder
+        _refuse_existing(os.path.join(a.output, f), a.force, inputs, "exr")
+    check(a.output, force=a.force, inputs=inputs, folder=files[0])   # before any work
+    done = []
+
+    def fill(tmp):
+        for f, lf in zip(files, rig.training_lightfields()):
+            write_lightfield(os.path.join(tmp, f), lf)
+            done.append((f, lf))
+
+    write_folder(a.output, fill, marker=files[0], force=a.force, inputs=inputs)
+    for f, lf in done:
+        print(f"wrote {os.path.join(a.output, f)}: {lf}")
     return 0
 
 
@@ -247,10 +261,13 @@ def _rig_solver_args(p) -> None:
 
 
 def _add_prototype_args(p) -> None:
-    from ..rig.simulated import MAX_DRIFT
+    from ..rig.simulated import MAX_BINNING, MAX_DRIFT
 
     p.add_argument("--views", type=VIEWS, default=5, help="views per side (default: %(default)s)")
-    p.add_argument("--binning", type=Number(int, 1, 64), default=4, help="LCoS pixels per macropixel, 4 in the paper (default: %(default)s)")
+    p.add_argument("--binning", type=Number(int, 1, MAX_BINNING), default=4,
+                   help=f"LCoS pixels per macropixel, 4 in the paper, at most {MAX_BINNING} (beyond, the "
+                   "macropixel's optics are resolved already and a larger binning only lowers the binned noise, "
+                   "as --read-noise does, at a cost growing as its square) (default: %(default)s)")
     p.add_argument("--preset", choices=["typical", "ideal"], default="typical",
                    help="starting non-idealities, typical: lfsim.rig.Prototype.typical (default: %(default)s)")
     p.add_argument("--misalign", help="mask misalignment DY,DX[,ROT_DEG[,SCALE]] in macropixels and degrees; the "
@@ -303,11 +320,13 @@ def cmd_compare(a) -> int:
                                stride=a.stride, merge=a.merge)
     proto = _prototype(a)
     report = compare(a.scene, rec, design=a.design, prototype=proto, size=_size(a.size), seed=a.seed,
-                     border=a.border, render_options={"spp": a.spp} if a.spp else None)
+                     border=a.border, render_options={"spp": a.spp} if a.spp else None, prior=d, stride=a.stride)
+    print(f"PSNR (linear, border {a.border} px) beside the no-angle and linear-MMSE baselines of the same captures "
+          f"and operator:")
     for k in ("calibrated", "ideal", "aligned", "aligned_calibrated"):
         r = report[k]
-        print(f"{k:>19}: PSNR {r['psnr_rgb']:.2f} dB (Y per view {r['psnr_y_mean_views']:.2f}, worst "
-              f"{r['psnr_worst_view']:.2f}), model residual {r['model_residual']:.4f}, {r['seconds']:.1f} s")
+        print(f"{k:>19}: {r['verdict']}; RGB {r['psnr_rgb']:.2f} dB, worst view {r['psnr_worst_view']:.2f} dB, "
+              f"model residual {r['model_residual']:.4f}, {r['seconds']:.1f} s")
     if a.json:
         from ..output import write_json
 

@@ -469,9 +469,10 @@ class Calibrator:
         it: less than :data:`NEARLY_BLACK` of what the set's scans typically bring there (their
         median), each taken relative to the light its rays are expected to bring through
         ``pattern`` (:func:`expected_light`: the flat field ``flat`` times the pattern's response
-        as the set shows it).  A region is judged where a scan's rays pass at least
-        :data:`RAYS_LIT` of the open light and three scans of the set or more are judged, alike
-        (their spread within half their median).  An unlit frame among sound ones (the light off,
+        as the set shows it).  A region, the whole frame as any other, is judged where a scan's
+        rays pass at least :data:`RAYS_LIT` of the open light (a scan whose codes pass almost none
+        brings almost none by design) and three scans of the set or more (the whole frame: two)
+        are judged, alike (their spread within half their median).  An unlit frame among sound ones (the light off,
         the pinholes closed, the wrong file), or one with dead rows, columns or a dead block (a
         readout fault, something in the beam), left a set's mean transmission nearly whole, and
         those rays were calibrated as black.  Scans of a scene (training) are judged over the
@@ -487,8 +488,10 @@ class Calibrator:
         M, labels = region_sums(np.stack([np.asarray(scans[k], np.float64).mean(axis=-1) for k in keys]), s.spacing, white)
         E, _ = region_sums(np.stack([exp_s[k] for k in keys]).astype(np.float64), s.spacing, white)
         F, _ = region_sums(np.stack([open_s[k] for k in keys]).astype(np.float64), s.spacing, white)
+        # the whole frame as every region: a scan whose codes pass almost none of the open light
+        # (a mask tile of the pinhole period shows one code at every pinhole of a scan, nearly
+        # black for some scans) brings almost none by design and cannot be told unlit
         judged = (E > 0) & (E >= RAYS_LIT * F)
-        judged[:, 0] = E[:, 0] > 0          # the whole frame: wherever its rays pass light at all
         ratio = np.where(judged, M / np.where(judged, E, 1.0), np.nan)
         n = judged.sum(axis=0)
         some = n > 0

@@ -8,6 +8,9 @@ prototype with perfect optics (same sensor, same noise seed), and reconstructs:
 ``aligned``             aligned-prototype captures, the nominal operator
 ``aligned_calibrated``  aligned-prototype captures, its calibrated operator
 
+Each score stands beside the baselines of the same captures and operator, as every other
+command reports them (:func:`lfsim.pipeline.baselines`): the no-angle photo and, given a
+``prior`` dictionary, the linear MMSE, with a verdict in words (:func:`lfsim.pipeline.verdict`).
 It also reports how well each operator explains its captures from the ground truth
 (``model_residual = |Phi l - i| / |i|``: noise plus model error) and the calibration's
 statistics.
@@ -20,7 +23,7 @@ import time
 import numpy as np
 
 from ..errors import LfsimError
-from ..metrics import lf_scores
+from ..pipeline import baselines, score, verdict, with_baselines
 from .prototype import Prototype
 from .simulated import SimulatedRig
 from ..solve import reconstruct
@@ -37,7 +40,8 @@ def solver_reconstructor(dictionary, **options):
 
 
 def compare(scene, reconstructor, design="random", prototype: Prototype | None = None, size=(48, 48),
-            seed: int = 0, border: int = 0, render_options: dict | None = None) -> dict:
+            seed: int = 0, border: int = 0, render_options: dict | None = None, prior=None,
+            stride: int = 2) -> dict:
     """Scores of the four reconstructions (see the module docstring).
 
     Parameters
@@ -48,11 +52,15 @@ def compare(scene, reconstructor, design="random", prototype: Prototype | None =
         ``reconstructor(capture) -> LightField`` (e.g. :func:`solver_reconstructor`).
     prototype : Prototype
         The non-ideal prototype (default :meth:`Prototype.typical`).
+    prior : Dictionary, optional
+        The dictionary whose second moments give the linear-MMSE baseline (patch ``stride``);
+        None: the no-angle baseline alone.
 
     Returns
     -------
-    dict with one entry per case (:func:`lfsim.metrics.lf_scores` plus ``model_residual`` and
-    ``seconds``), ``calibration`` statistics and the ``prototype`` parameters.
+    dict with one entry per case (:func:`lfsim.metrics.lf_scores` with the baselines' keys of
+    :func:`lfsim.pipeline.with_baselines`, its ``verdict``, ``model_residual`` and ``seconds``),
+    ``calibration`` statistics and the ``prototype`` parameters.
     """
     if not callable(reconstructor):
         raise LfsimError("compare: reconstructor must be a callable capture -> LightField")
@@ -73,5 +81,6 @@ def compare(scene, reconstructor, design="random", prototype: Prototype | None =
             lf = reconstructor(cap)
             secs = time.perf_counter() - t0
             data = lf.data if hasattr(lf, "data") else np.asarray(lf)
-            out[name] = {**lf_scores(truth, data, border=border), "model_residual": resid, "seconds": round(secs, 2)}
+            r = with_baselines(score(truth, data, border), baselines(cap, truth, prior, border, stride=stride))
+            out[name] = {**r, "verdict": verdict(r), "model_residual": resid, "seconds": round(secs, 2)}
     return out

@@ -23,7 +23,7 @@ from ..io.capture import Capture
 from ..lightfield import Geometry, LightField
 from ..optics.pixelwise import PixelwiseOperator
 from . import calibrate as C
-from ..sensor import FileCoding
+from ..sensor import FileCoding, SensorModel
 from .frames import FrameDecoder, read_frame_file
 from .patterns import Patterns
 from .spec import SPEC_FILE, RigSpec
@@ -185,6 +185,10 @@ class Recording:
             op = self.ideal_operator(patterns)
         else:
             raise LfsimError(f"operator must be 'calibrated' or 'ideal', got {operator!r}")
+        flat = op.weights.sum(axis=(1, 2), dtype=np.float64)  # each shot's image of a uniform light field
+        for k, (sh, sat) in enumerate(zip(shots, sats)):
+            if float(np.ptp(flat[k])) > 1e-6 * float(flat[k].max(initial=0.0)):
+                self._check_signal_shot(name, sh, sat)
         # the declared design goes with a capture only where its shots are that design's: the
         # capture folder's design is held against its operator (lfsim.io.capture.check_design)
         realised = self.design_patterns() == patterns
@@ -206,6 +210,21 @@ class Recording:
                              f"top 1%) rise {max(level, 0.0):.2%} of the sensor's range above its dark reference, a lit "
                              f"shot {C.NEARLY_BLACK:.0%} or more; recapture it (lens capped, light off, or the wrong "
                              f"file?)")
+
+    def _check_signal_shot(self, name: str, shot: dict, saturated: int) -> None:
+        """Refuse a capture shot that records nothing, by the rule ``lfsim capture`` holds a
+        sensor to (:meth:`lfsim.sensor.SensorModel.check_signal`): every pixel at one level where
+        the optics vary over them, above all every pixel at the top code (saturated: the
+        exposure too high).  Such a shot passed the rig check and was written as a capture."""
+        s = self.rig_spec
+        dn = self.decoder.linear_dn(self.decoder.codes(shot["file"]))
+        top = saturated >= dn.size                    # every pixel at the white level: a sensor that clips
+        white = int(s.white_level) + 1
+        bits = None if top or white & (white - 1) else white.bit_length() - 1   # the ADC's, where it has 2^bits levels
+        try:
+            SensorModel(saturate=True, bits=bits).check_signal(None, dn)
+        except LfsimError as e:
+            raise LfsimError(f"capture {name!r}: {self._describe(shot['file'])}: {e}") from None
 
     def truth(self, name: str) -> LightField | None:
         """The ground-truth light field of a capture or training scene, when recorded (simulations)."""

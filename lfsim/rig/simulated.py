@@ -20,7 +20,7 @@ import zlib
 import numpy as np
 
 from ..progress import progress_bar
-from ..errors import LfsimError, check_memory
+from ..errors import LfsimError, _gib, check_memory
 from ..lightfield import LightField
 from ..optics.designs import MaskAtOffset
 from ..optics.pixelwise import PixelwiseOperator
@@ -89,6 +89,17 @@ MAX_DRIFT = 2.5
 
 #: the largest square size tried for the smallest one an untiled design's calibration can check
 MAX_SEARCH_SIZE = 64
+
+#: the largest binning the simulated prototype takes from the command line: at 16 LCoS pixels per
+#: macropixel its sub-macropixel optics (a blur, a fractional misalignment) are resolved to a
+#: sixteenth of a macropixel, and averaging more raw pixels only lowers the binned noise, as a
+#: smaller read noise or a larger full well does; the work and memory grow as the binning squared
+#: (24x24 px, 5 views: 1.3 GB and a minute at 32, over 5 GB at 64)
+MAX_BINNING = 16
+
+#: working memory of a simulation per raw pixel and ray (V^2 Hr Wr): the optics' sampling
+#: coordinates, attenuation and weights (float32 and float64 temporaries), measured 36-40 bytes
+RAY_BYTES = 40
 
 
 class SimulatedRig:
@@ -166,9 +177,7 @@ class SimulatedRig:
                              f"smaller size")
         self.spacing = (p.view_shift * (p.views - 1) + 1,) * 2
         C.check_spacing(p.views, p.view_shift, self.spacing)
-        Hr, Wr = self.raw_shape  # the light field at raw size, its frames and the operator, float32
-        check_memory(4.0 * p.views ** 2 * Hr * Wr * 3 * 3, f"a simulated rig of {Wr}x{Hr} raw px and "
-                     f"{p.views}x{p.views} views")
+        self.check_memory()
         one = self._single_valued_view()
         if one is not None:
             H, W = self.size
@@ -179,6 +188,36 @@ class SimulatedRig:
                              f"view {one[1]} of pattern {one[0]} sees one mask value over its pixels, and calibration "
                              f"correlates every view's weights with the displayed pattern, which needs two values; "
                              f"{smallest}")
+
+    def working_memory(self, scenes: int = 0, channels: int = 1, training: int = 0) -> float:
+        """Bytes a recording of ``scenes`` light fields (``training`` of them scanned through
+        pinholes, the rest captured) with ``channels`` channels needs, estimated before anything
+        is allocated: the optics' per-ray arrays (:data:`RAY_BYTES` per raw pixel and ray), the
+        white target and every scene at raw resolution (float32), and every frame recorded (at
+        most float32)."""
+        V = self.views
+        Hr, Wr = self.raw_shape
+        rays = float(V * V * Hr * Wr)
+        offsets = len(C.required_offsets(V, self.prototype.view_shift, self.origin, self.spacing, *self.size))
+        shots = self.design.shots
+        frames = (shots + 1) * offsets + (scenes - training) * shots + training * offsets
+        frames += self.dark_frames * (shots + 1 + scenes)   # a dark set per exposure at most
+        return rays * (RAY_BYTES + 4.0 * channels * (scenes + 1)) + 4.0 * frames * Hr * Wr * channels
+
+    def describe_cost(self, scenes: int = 0, channels: int = 1, training: int = 0) -> str:
+        """The raw sensor and the working memory of a recording, in words."""
+        Hr, Wr = self.raw_shape
+        return (f"raw sensor {Wr}x{Hr} px ({self.size[1]}x{self.size[0]} px binned {self.prototype.binning}x), "
+                f"about {_gib(self.working_memory(scenes, channels, training))} of working memory")
+
+    def check_memory(self, scenes: int = 0, channels: int = 1, training: int = 0) -> None:
+        """Refuse a recording whose working memory (:meth:`working_memory`) does not fit."""
+        Hr, Wr = self.raw_shape
+        V = self.views
+        check_memory(self.working_memory(scenes, channels, training),
+                     f"simulated rig: recording {f'{scenes} scene(s) and ' if scenes else ''}its calibration at "
+                     f"binning {self.prototype.binning} ({self.size[1]}x{self.size[0]} px binned) on {Wr}x{Hr} raw px "
+                     f"and {V}x{V} views")
 
     def _smallest_checkable_size(self) -> tuple[int | None, int]:
         """(the smallest square size at which no view sees a single mask value, or None; the largest
@@ -384,6 +423,8 @@ class SimulatedRig:
         Returns the in-memory recording (the same reader as a hardware folder)."""
         captures = dict(captures or {})
         training = dict(training or {})
+        # before any scene is loaded at raw resolution: as three channels unless told
+        self.check_memory(len(captures) + len(training), channels or 3, len(training))
         lfs = {("c", n): self.scene_lightfield(s) for n, s in captures.items()}
         lfs.update({("t", n): self.scene_lightfield(s) for n, s in training.items()})
         chans = {lf.C for lf in lfs.values()}
