@@ -257,7 +257,9 @@ def check_npz_sizes(p: str, what: str = "npz", limit: int | dict | None = None, 
     when all members together would not fit in memory (:func:`lfsim.errors.check_memory`); a
     header that claims more data than its member holds is refused too.  Only the few bytes of
     each ``.npy`` header are inflated.  ``limit`` is one bound for every member, or a dict of
-    bounds by member name (without ``.npy``; key ``None``: the others')."""
+    bounds by member name (without ``.npy``; key ``None``: the others'), on the array a member
+    holds: its ``.npy`` header (numpy reads at most 10 000 bytes of one) is not counted, so a
+    bound of ``n`` bytes admits an array of ``n`` bytes."""
 
     import numpy as np
     from numpy.lib import format as npf
@@ -271,7 +273,7 @@ def check_npz_sizes(p: str, what: str = "npz", limit: int | dict | None = None, 
     with zf:
         for info in zf.infolist():
             name, size = info.filename, int(info.file_size)
-            claimed, dtype = size, None
+            claimed, dtype, data = size, None, size   # data: the member less its .npy header
             if name.endswith(".npy") and size:
                 try:
                     with zf.open(info) as f:
@@ -279,6 +281,7 @@ def check_npz_sizes(p: str, what: str = "npz", limit: int | dict | None = None, 
                         read = npf.read_array_header_1_0 if version == (1, 0) else npf.read_array_header_2_0
                         shape, _, dtype = read(f)
                         head = f.tell()
+                    data = size - head
                 except Exception as e:
                     raise LfsimError(f"{p}: member {name!r} is not a readable .npy array "
                                      f"({type(e).__name__}: {e})") from None
@@ -289,7 +292,7 @@ def check_npz_sizes(p: str, what: str = "npz", limit: int | dict | None = None, 
                                          f"{tuple(shape)} ({_gib(claimed)}), but holds only {size - head} bytes")
             lim = limit.get(name[:-4] if name.endswith(".npy") else name, limit.get(None)) \
                 if isinstance(limit, dict) else limit
-            if lim is not None and max(size, claimed) > lim:
+            if lim is not None and max(data, claimed) > lim:
                 raise LfsimError(f"{p}: member {name!r} inflates to {_gib(size)} ({_gib(info.compress_size)} in "
                                  f"the file), more than the {_gib(lim)} {art} {what} file of this kind may hold"
                                  + (f" ({limit_from})" if limit_from else "")

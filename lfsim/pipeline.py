@@ -193,7 +193,7 @@ def evaluate(lightfield, design="random", dictionary="dct", sensor=0.0, *, seed:
     if isinstance(dictionary, Dictionary):
         D = dictionary
     else:
-        D = resolve_dictionary(str(dictionary), (7, 7, V, U))
+        D = resolve_dictionary(str(dictionary), (7, 7, V, U), sensor=(lf.H, lf.W))
     if D.views != (V, U):
         raise LfsimError(f"evaluate: dictionary has {D.views[0]}x{D.views[1]} views, the light field {V}x{U}")
     if isinstance(sensor, SensorModel):

@@ -139,7 +139,8 @@ class SensorModel:
         self.check_signal(clean, s)
         return (s / self.exposure).astype(np.float32), clipped
 
-    def check_signal(self, clean: np.ndarray, recorded: np.ndarray | None = None) -> None:
+    def check_signal(self, clean: np.ndarray | None, recorded: np.ndarray | None = None, *,
+                     white: float | None = None) -> None:
         """The one rule for a sensor that records nothing of its image: ``clean`` is the exposed
         image (units of the white level), ``recorded`` what the sensor made of it.  Refused:
 
@@ -150,7 +151,31 @@ class SensorModel:
           or clipped at the white level) where the image varied: the bits are too few for the
           signal's range (``--bits 1`` below half a step), or the exposure too high.
 
-        An image that is itself constant (a black or uniform scene) records as such."""
+        An image that is itself constant (a black or uniform scene) records as such.
+
+        ``clean`` None: a recording read back (a capture folder, a rig's shot), whose exposed image
+        is not known; the caller passes it only where that image varied (the optics' weights vary
+        over the pixels).  A recording that is one nonzero value everywhere from a sensor that
+        clips (``saturate``, ``bits``) is then refused, as it was when recorded.  ``white``, the
+        white level in the recording's units where the caller knows them (a capture folder:
+        ``1 / exposure``), narrows that to every pixel at the white level (to float32 rounding):
+        one value below it may be a measurement, and a recording in other units (raw counts) is
+        not judged by it.  From a sensor that does not clip any recording is a measurement."""
+        if clean is None:
+            rec = np.asarray(recorded)
+            if not (rec.size and (self.saturate or self.bits is not None) and float(np.ptp(rec)) == 0
+                    and float(rec.flat[0]) > 0):
+                return
+            value = float(rec.flat[0])
+            if white is not None and abs(value - float(white)) > 1e-6 * float(white):
+                return
+            if self.bits is None or white is not None:
+                raise LfsimError(f"sensor: every pixel reads {value:.10g}, where the optics vary: the sensor saturates "
+                                 "and every pixel saturated, so the capture would record nothing; capture it again "
+                                 "at a lower exposure")
+            raise LfsimError(f"sensor: every pixel reads {value:.10g}, where the optics vary: the {self.bits}-bit "
+                             "sensor clipped or rounded every pixel to one level, so the capture would record "
+                             "nothing; capture it again with more bits or another exposure")
         peak = float(np.max(clean, initial=0.0))
         spread = float(np.ptp(clean)) if clean.size else 0.0
         if recorded is None:

@@ -58,9 +58,20 @@ def _check_member_sizes(path: str, header: dict) -> None:
                                                           for v in ps) and isinstance(d, int) and d > 0):
         return  # the header's own checks name what is wrong
     n = int(np.prod(ps))
-    pad = 1 << 12  # the .npy header
-    check_npz_sizes(path, "dictionary", {"atoms": 8 * n * d + pad, "moments": 8 * n * max(n, d) + pad, None: 64 << 20},
+    check_npz_sizes(path, "dictionary", {"atoms": 8 * n * d, "moments": 8 * n * max(n, d), None: 64 << 20},
                     f"for {d} atoms of {'x'.join(map(str, ps))}, as its header says")
+
+
+def check_fits(patch_shape, sensor=None, what: str = "dictionary", advice: str = "") -> None:
+    """Refuse patches of ``patch_shape`` (p, p, V, U) larger than a sensor of ``sensor`` (H, W)
+    px, which they could not tile.  A basis's name or a file's header is enough, so this runs
+    before any atom is built or read; ``what`` (a file, a basis) begins the message, ``advice``
+    ends it."""
+    p = int(patch_shape[0])
+    if sensor is not None and p > min(int(sensor[0]), int(sensor[1])):
+        H, W = int(sensor[0]), int(sensor[1])
+        raise LfsimError(f"{what}: patch {p} larger than the {W}x{H} sensor it would tile (patches of at most "
+                         f"{min(H, W)} px fit){'; ' + advice if advice else ''}")
 
 
 @dataclass
@@ -182,7 +193,9 @@ class Dictionary:
         return write_npz(path, arrays, compressed=False, force=force, inputs=inputs)
 
     @classmethod
-    def load(cls, path: str) -> "Dictionary":
+    def load(cls, path: str, sensor=None) -> "Dictionary":
+        """Read a dictionary file; with ``sensor`` (H, W), one whose header's patches are larger
+        than that sensor is refused before its arrays are read (:func:`check_fits`)."""
         if not os.path.exists(path):
             raise LfsimError(f"{path}: no such dictionary file")
         z = open_npz(path, "dictionary")
@@ -190,6 +203,10 @@ class Dictionary:
             header = json.loads(str(z["header"]))  # a few KiB: the archive's sizes were checked on opening
             if not isinstance(header, dict):
                 raise LfsimError(f"the header is a JSON {type(header).__name__}, not an object")
+            ps = header.get("patch_shape")
+            if isinstance(ps, list) and len(ps) == 4 and all(isinstance(v, int) and not isinstance(v, bool)
+                                                             for v in ps):
+                check_fits(ps, sensor, path, "learn one of smaller patches (lfsim learn --patch)")
             _check_member_sizes(path, header)
             atoms = z["atoms"]
             moments = z["moments"] if "moments" in z.files else None

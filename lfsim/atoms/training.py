@@ -19,7 +19,7 @@ from ..metrics import luma
 from ..data import shared_lightfield
 from .bases import ANALYTIC, dct4, haar4, pca_basis
 from .coreset import StreamingCoreset, coreset
-from .dictionary import Dictionary
+from .dictionary import Dictionary, check_fits
 from .learn import DictionaryLearner
 from .sheared import train_sheared_prior
 
@@ -271,36 +271,63 @@ def demo_dictionary(verbose: bool = True, refresh: bool = False) -> Dictionary:
     return D
 
 
-def analytic_dictionary(name: str, patch_shape, training: np.ndarray | None = None) -> Dictionary:
-    """``dct``, ``haar`` or ``pca`` (``pca`` needs training patches (N, n), or uses the demo sources)."""
+def basis_memory(name: str, n: int, training: int = 0) -> float:
+    """Bytes an analytic basis of ``n``-dimensional patches takes to build, at its peak, with a
+    margin over what was measured: ``dct``/``haar``: the float64 Kronecker product and its
+    float32 copy (16 n^2), then the dictionary's float64 norms beside the float32 atoms (20 n^2);
+    ``pca``: the float64 second moments, their eigenvectors and the signed copy (32 n^2), and
+    the ``training`` patches (float32, with their float64 copy)."""
+    n = float(n)
+    if name == "pca":
+        return 36.0 * n * n + 12.0 * training * n
+    return 24.0 * n * n
+
+
+def analytic_dictionary(name: str, patch_shape, training: np.ndarray | None = None, sensor=None) -> Dictionary:
+    """``dct``, ``haar`` or ``pca`` (``pca`` needs training patches (N, n), or uses the demo sources).
+
+    Before anything is built: the memory the build takes (:func:`basis_memory`) and, with
+    ``sensor`` (H, W), that the patches fit the sensor they will tile (:func:`check_fits`)."""
 
     ps = tuple(int(s) for s in patch_shape)
     require(len(ps) == 4 and min(ps) >= 1, f"basis {name!r}: patch shape must be 4 positive sides, got {ps}")
+    if name not in ANALYTIC:
+        raise LfsimError(f"unknown analytic basis {name!r}; known: {', '.join(ANALYTIC)}")
     n = int(np.prod(ps))
-    check_memory(16.0 * n * n, f"the {name} basis of {'x'.join(map(str, ps))} patches ({n} x {n})")
+    N = 0 if name != "pca" else (PCA_PATCHES if training is None else int(np.shape(training)[0]))
+    check_memory(basis_memory(name, n, N), f"the {name} basis of {'x'.join(map(str, ps))} patches ({n} x {n})")
+    check_fits(ps, sensor, f"the {name} basis", "give a smaller --patch")
     if name == "dct":
         return Dictionary(dct4(ps), ps, {"kind": "dct"})
     if name == "haar":
         return Dictionary(haar4(ps), ps, {"kind": "haar"})
-    if name == "pca":
-        if training is None:
-            rng = np.random.default_rng(0)
-            lfs = [load_lightfield(str(shared_lightfield(n)), views=ps[2]) for n in DEMO_TRAIN]
-            training = training_patches(lfs, ps[0], 100_000, None, rng)
-            src = list(DEMO_TRAIN)
-        else:
-            src = ["given patches"]
-        return Dictionary(pca_basis(training), ps, {"kind": "pca", "sources": src})
-    raise LfsimError(f"unknown analytic basis {name!r}; known: dct, haar, pca")
+    if training is None:
+        rng = np.random.default_rng(0)
+        lfs = [load_lightfield(str(shared_lightfield(n)), views=ps[2]) for n in DEMO_TRAIN]
+        training = training_patches(lfs, ps[0], PCA_PATCHES, None, rng)
+        src = list(DEMO_TRAIN)
+    else:
+        src = ["given patches"]
+    return Dictionary(pca_basis(training), ps, {"kind": "pca", "sources": src})
 
 
-def resolve_dictionary(spec: str, patch_shape=None) -> Dictionary:
-    """A dictionary file, or the name of an analytic basis (needs ``patch_shape``)."""
+#: the demo training patches a ``pca`` basis is computed from when none are given
+PCA_PATCHES = 100_000
+
+
+def resolve_dictionary(spec: str, patch_shape=None, sensor=None) -> Dictionary:
+    """A dictionary file, or the name of an analytic basis (needs ``patch_shape``).
+
+    With ``sensor`` (H, W), the sensor the patches will tile: patches larger than it are refused
+    before a basis is built, a file's arrays read or the demo dictionary learned
+    (:func:`check_fits`)."""
 
     if spec in ANALYTIC:
         if patch_shape is None:
             raise LfsimError(f"basis {spec!r} needs a patch shape")
-        return analytic_dictionary(spec, patch_shape)
+        return analytic_dictionary(spec, patch_shape, sensor=sensor)
     if spec == "demo":
+        p = DEMO_SETTINGS["patch"]
+        check_fits((p, p), sensor, "the demo dictionary", "give a dictionary of smaller patches")
         return demo_dictionary()
-    return Dictionary.load(spec)
+    return Dictionary.load(spec, sensor=sensor)

@@ -87,12 +87,13 @@ def describe_lightfield(lf) -> str:
 
 # -- import ----------------------------------------------------------------------------
 def cmd_import(a) -> int:
-    from ..io import import_lightfield, write_lightfield
+    from ..io import check_view_folder, import_lightfield, write_lightfield
     from ..output import check
 
     check(a.output, force=a.force, inputs=[a.folder], kind="exr")
     if not os.path.isdir(a.folder):
         raise LfsimError(f"{a.folder}: no such folder (lfsim import reads a folder of view images)")
+    check_view_folder(a.folder)
     t0 = time.perf_counter()
     lf = import_lightfield(a.folder, views=a.views, scale=a.scale, progress=True, **import_options(a),
                            views_asked="--views")
@@ -277,8 +278,10 @@ def cmd_info(a) -> int:
               f"(`lfsim rig check {p}` decodes and calibrates it)")
         return 0
     if os.path.isdir(p):
+        from ..io import check_view_folder
         from ..io.importers import folder_layout, read_png
 
+        check_view_folder(p)
         o = import_options(a)
         fmt, mapping, (V, U) = folder_layout(p, o["fmt"], o["pattern"], o["grid"], o["index_base"])
         first = mapping[(0, 0)]

@@ -36,7 +36,8 @@ def _solver_args(p):
     g.add_argument("--sparsity", type=COUNT, default=DEFAULTS["sparsity"],
                    help="atoms per patch, greedy solvers (default: %(default)s)")
     g.add_argument("--lam", type=Number(float, 0, 1, lo_open=True),
-                   help="L1 weight relative to each patch, lasso/fista; at 1 every code is zero (default: 0.02)")
+                   help="L1 weight relative to each patch's norm, lasso/fista; below 1 (from 1 on every code is zero; "
+                        "default: 0.02)")
     g.add_argument("--tol", type=Number(float, 0, 1, hi_open=True), default=_CODING["tol"], help="relative residual at which a greedy solver stops a patch (omp, ormp, spams-omp; default: %(default)s)")
     g.add_argument("--merge", default=DEFAULTS["merge"], choices=["median", "mean"],
                    help="how overlapping patch estimates are merged (default: %(default)s)")
@@ -102,14 +103,16 @@ def _check_outputs(a, inputs) -> None:
 PATCH_DEFAULT = 7
 
 
-def _dictionary(a, views, kw: dict):
-    """The dictionary of ``a.dictionary``: an analytic basis of ``--patch`` px (default
-    :data:`PATCH_DEFAULT`), or a file, which brings its own patch size (a different ``--patch``
-    is refused).  ``--patch`` is also the window of ``sheared-capture`` (set in ``kw``)."""
+def _dictionary(a, views, sensor, kw: dict):
+    """The dictionary of ``a.dictionary`` for a light field of ``views`` (V, U) on a ``sensor``
+    (H, W): an analytic basis of ``--patch`` px (default :data:`PATCH_DEFAULT`), or a file,
+    which brings its own patch size (a different ``--patch`` is refused); patches that do not
+    fit the sensor are refused before a basis is built or a file's atoms read.  ``--patch`` is
+    also the window of ``sheared-capture`` (set in ``kw``)."""
     from ..atoms.training import ANALYTIC, resolve_dictionary
 
     p = PATCH_DEFAULT if a.patch is None else a.patch
-    D = resolve_dictionary(a.dictionary, (p, p) + tuple(views))
+    D = resolve_dictionary(a.dictionary, (p, p) + tuple(views), sensor=tuple(sensor))
     if a.dictionary not in ANALYTIC and a.patch is not None and a.patch != D.p and a.method != "sheared-capture":
         raise LfsimError(f"--patch {a.patch}: {a.dictionary} brings its own {D.p} px patches; drop --patch "
                          f"(it sets the size of an analytic basis and the windows of sheared-capture)")
@@ -140,7 +143,7 @@ def cmd_reconstruct(a) -> int:
     _check_outputs(a, [a.capture, a.dictionary] + ([a.truth] if a.truth else []))
     kw = _solve_kw(a, scored=bool(a.truth))
     cap = Capture.load(a.capture)
-    D = _dictionary(a, cap.operator.ishape[:2], kw)
+    D = _dictionary(a, cap.operator.ishape[:2], cap.images.shape[1:3], kw)
     gt = None
     if a.truth:  # read and checked before any work, so a bad --truth writes nothing
         from .core import load_from_args
@@ -188,7 +191,7 @@ def cmd_evaluate(a) -> int:
     print(f"light field {a.lightfield}: {lf.V}x{lf.U} views of {lf.W}x{lf.H} px; design {design.label()}, "
           f"read noise {a.noise:g}; dictionary {a.dictionary}", flush=True)
     print(describe_settings(a.method, a.stride, a.solver, a.sparsity, a.merge, _lam(a)), flush=True)
-    D = _dictionary(a, (lf.V, lf.U), kw)
+    D = _dictionary(a, (lf.V, lf.U), (lf.H, lf.W), kw)
     _check_border(D.p if a.border is None else a.border, lf.H, lf.W)
     res = evaluate(lf, design=design, dictionary=D, sensor=a.noise, stride=a.stride, seed=a.seed,
                    border=a.border, method=a.method, progress=True, **kw)

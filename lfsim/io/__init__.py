@@ -1,6 +1,6 @@
 """Light field and capture I/O."""
 
-from .exr import lightfield_grid, read_image, read_lightfield, write_image, write_lightfield
+from .exr import lightfield_files, lightfield_grid, read_image, read_lightfield, write_image, write_lightfield
 from .capture import Capture
 from ..errors import LfsimError
 from ..lightfield import central_views
@@ -9,6 +9,30 @@ __all__ = ["read_image", "read_lightfield", "write_image", "write_lightfield", "
 from .importers import import_lightfield, detect_layout, srgb_to_linear, linear_to_srgb  # noqa: E402
 
 __all__ += ["import_lightfield", "detect_layout", "srgb_to_linear", "linear_to_srgb"]
+
+
+def check_view_folder(folder: str) -> None:
+    """Refuse a folder read as views (``lfsim import``, ``info``, any light field argument) that
+    holds no view image but EXR light fields: each of those is a light field already, to be given
+    as the ``.exr`` file itself, not a view of one."""
+    import os
+
+    from .importers import IMAGE_EXT
+
+    try:
+        names = [f for f in os.listdir(folder) if not f.startswith(".")]
+    except OSError:
+        return   # the reader names what is wrong
+    if any(os.path.splitext(f)[1].lower() in IMAGE_EXT for f in names):
+        return
+    found = lightfield_files(folder)
+    if found:
+        shown = ", ".join(found[:3]) + (" ..." if len(found) > 3 else "")
+        raise LfsimError(f"{folder}: a folder of EXR light fields ({shown}), not of view images; give the .exr file "
+                         f"itself (e.g. {os.path.join(folder, found[0])}), which lfsim reads as a light field")
+
+
+__all__ += ["check_view_folder"]
 
 
 def load_lightfield(path, views: int | None = None, scale: float | None = None, *, views_asked: str | None = None,
@@ -26,6 +50,7 @@ def load_lightfield(path, views: int | None = None, scale: float | None = None, 
 
     path = os.fspath(path)
     if os.path.isdir(path):
+        check_view_folder(path)
         return import_lightfield(path, views=views, scale=scale, views_asked=views_asked, views_by=views_by,
                                  **import_options)
     if not os.path.isfile(path):

@@ -30,7 +30,7 @@ from ..optics.match import MATCH_MIN, MAX_TRANSMISSION, correlations, matches_no
 from ..optics.pixelwise import PixelwiseOperator
 from ..output import write_folder
 from ..sensor import SensorModel
-from .exr import MAX_RADIANCE, read_image, write_image
+from .exr import MAX_RADIANCE, read_header, read_image, write_image
 
 
 def _number(x) -> bool:
@@ -193,13 +193,13 @@ def check_operator_weights(path: str, w, per) -> np.ndarray:
 
 def _operator_limit(meta: dict) -> int | None:
     """The most bytes an operator member may inflate to for the capture the manifest describes
-    (``shots`` x the light field's V*U*H*W weights of 8 bytes each, plus a header); ``None`` when
+    (``shots`` x the light field's V*U*H*W weights of 8 bytes each); ``None`` when
     the manifest does not say (its own checks then name what is wrong)."""
     shots, shape = meta.get("shots"), meta.get("lf_shape")
     ok = lambda v: isinstance(v, int) and not isinstance(v, bool) and v > 0  # noqa: E731
     if not (ok(shots) and isinstance(shape, list) and len(shape) in (4, 5) and all(ok(v) for v in shape)):
         return None
-    return shots * int(np.prod(shape[:4], dtype=object)) * 8 + 4096
+    return shots * int(np.prod(shape[:4], dtype=object)) * 8
 
 
 @dataclass
@@ -249,6 +249,18 @@ class Capture:
 
     @classmethod
     def load(cls, folder: str) -> "Capture":
+        if os.path.isfile(folder):
+            kind = None
+            if folder.lower().endswith(".exr"):
+                try:
+                    kind = read_header(folder)[0].get("kind")
+                except LfsimError:
+                    pass
+            if kind == "lightfield":
+                raise LfsimError(f"{folder}: a light field EXR, not a capture folder; make a capture of it with "
+                                 f"lfsim capture {folder} -o FOLDER (or score a method on it with lfsim evaluate)")
+            raise LfsimError(f"{folder}: a file, not a capture folder (the folder lfsim capture writes: capture.json, "
+                             "operator.npz and the shot images)")
         if not os.path.isdir(folder):
             raise LfsimError(f"{folder}: no such capture folder")
         try:
@@ -290,7 +302,7 @@ class Capture:
             if not isinstance(sensor, dict):
                 raise LfsimError(f"{jpath}: 'sensor' must be an object, got {type(sensor).__name__}")
             try:
-                SensorModel(**{k: v for k, v in sensor.items() if k in known})
+                sensor = SensorModel(**{k: v for k, v in sensor.items() if k in known})
             except LfsimError as e:
                 raise LfsimError(f"{jpath}: {e}") from None
         shots = meta.get("shots", w.shape[0])
@@ -320,5 +332,12 @@ class Capture:
         if im.size and im.min() < -0.1 * max(float(np.abs(im).max()), 1e-30):
             raise LfsimError(f"{folder}: sensor images go negative (min {float(im.min()):.4g}, max {float(im.max()):.4g}); "
                              "radiance is >= 0 up to noise")
+        if sensor is not None:   # the rule the sensor recorded by, where the optics vary over the pixels
+            flat = op.weights.sum(axis=(1, 2), dtype=np.float64)  # the image of a uniform light field
+            if float(np.ptp(flat)) > 1e-6 * float(flat.max(initial=0.0)):
+                try:
+                    sensor.check_signal(None, im, white=1.0 / sensor.exposure)
+                except LfsimError as e:
+                    raise LfsimError(f"{folder}: {e}") from None
         check_design(design, meta, op, jpath)
         return cls(im, op, meta)

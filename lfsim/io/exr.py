@@ -137,6 +137,24 @@ def _header(path: str) -> tuple[dict, tuple[int, int], list[str]]:
     return meta, size, names
 
 
+def lightfield_files(folder: str, most: int = 16) -> list[str]:
+    """The names of the EXR light fields (header ``kind`` "lightfield") among the first ``most``
+    ``.exr`` files of ``folder`` (sorted, hidden files left out), judged from their headers alone;
+    a file whose header cannot be read is not counted."""
+    try:
+        names = sorted(f for f in os.listdir(folder) if f.lower().endswith(".exr") and not f.startswith("."))
+    except OSError:
+        return []
+    found = []
+    for f in names[:most]:
+        try:
+            if _header(os.path.join(folder, f))[0].get("kind") == "lightfield":
+                found.append(f)
+        except LfsimError:
+            pass
+    return found
+
+
 def check_size(path: str, size: tuple[int, int], want: tuple[int, int] | None,
                what: tuple[str, str] = ("an image", "the size expected")) -> None:
     """The one size rule of the image readers, applied to a header before any pixel is decoded:

@@ -242,8 +242,23 @@ LAM = 0.02
 
 
 def solver_lam(solver: str, lam: float | None) -> float | None:
-    """``lam`` when given, else the solver's own: :data:`LAM` for the L1 solvers, None for the greedy ones."""
-    return lam if lam is not None or solver in GREEDY else LAM
+    """``lam`` when given, else the solver's own: :data:`LAM` for the L1 solvers, None for the greedy ones;
+    an L1 solver's is checked (:func:`check_lam`)."""
+    lam = lam if lam is not None or solver in GREEDY else LAM
+    if solver in L1:
+        check_lam(solver, lam)
+    return lam
+
+
+def check_lam(solver: str, lam) -> None:
+    """The L1 weight of ``solver``, relative to each patch's norm, must lie in [0, 1): each patch
+    (and so ``|A^T y|`` over unit columns) has norm 1 when coded, so from ``lam = 1`` on every code
+    is zero and the reconstruction would be a black light field."""
+    if lam is None or not (isinstance(lam, (int, float, np.integer, np.floating)) and np.isfinite(lam) and lam >= 0):
+        raise LfsimError(f"solver {solver!r} needs lam in [0, 1) (relative to each patch's norm), got {lam}")
+    if lam >= 1:
+        raise LfsimError(f"solver {solver!r}: lam {lam:g} is relative to each patch's norm: from 1 on every code is "
+                         f"zero and the light field would be black; give lam below 1 (default {LAM})")
 
 
 def _check_settings(solver, sparsity, lam, tol, stride, merge):
@@ -256,9 +271,7 @@ def _check_settings(solver, sparsity, lam, tol, stride, merge):
     if solver in GREEDY and (int(sparsity) != sparsity or sparsity < 1):
         raise LfsimError(f"sparsity must be a positive integer, got {sparsity}")
     if solver in L1:
-        if lam is None or not (np.isfinite(lam) and 0 <= lam <= 1):
-            raise LfsimError(f"solver {solver!r} needs lam in [0, 1] (relative to each patch's norm: from 1 on "
-                             f"every code is zero), got {lam}")
+        check_lam(solver, lam)
     if not (np.isfinite(tol) and tol >= 0):
         raise LfsimError(f"tol must be finite and >= 0, got {tol}")
     if tol and solver not in RESIDUAL_STOP:
