@@ -12,6 +12,8 @@ import io
 
 import numpy as np
 
+from . import OWN_ENVIRONMENT  # environment variables lfsim set itself
+
 
 class LfsimError(ValueError):
     """Bad input or an impossible request; the message is one line and names the problem."""
@@ -205,10 +207,8 @@ def check_openmp_environment() -> None:
     import subprocess
     import sys
 
-    from . import OWN_ENVIRONMENT   # what lfsim set itself is good: no runtime to ask about it
-
     said = tuple(sorted((k, v) for k, v in os.environ.items()
-                        if k.startswith(("OMP_", "GOMP_")) and OWN_ENVIRONMENT.get(k) != v))
+                        if k.startswith(("OMP_", "GOMP_")) and OWN_ENVIRONMENT.get(k) != v))  # lfsim's own is good
     if not said or said in _OPENMP_OK:
         return
     code = ("import ctypes, sys\nfor n in ('libgomp.so.1', 'libgomp.so'):\n    try:\n        ctypes.CDLL(n)\n"

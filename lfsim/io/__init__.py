@@ -6,7 +6,7 @@ from ..errors import LfsimError
 from ..lightfield import central_views
 
 __all__ = ["read_image", "read_lightfield", "write_image", "write_lightfield", "Capture"]
-from .importers import import_lightfield, detect_layout, srgb_to_linear, linear_to_srgb  # noqa: E402
+from .importers import IMAGE_EXT, import_lightfield, detect_layout, srgb_to_linear, linear_to_srgb  # noqa: E402
 
 __all__ += ["import_lightfield", "detect_layout", "srgb_to_linear", "linear_to_srgb"]
 
@@ -16,8 +16,6 @@ def check_view_folder(folder: str) -> None:
     holds no view image but EXR light fields: each of those is a light field already, to be given
     as the ``.exr`` file itself, not a view of one."""
     import os
-
-    from .importers import IMAGE_EXT
 
     try:
         names = [f for f in os.listdir(folder) if not f.startswith(".")]
