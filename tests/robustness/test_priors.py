@@ -104,21 +104,28 @@ def test_a_malformed_mask_file_is_one_line(tmp_path, arrays, message):
         load_mask(str(tmp_path / "m.npz"))
 
 
-def test_ctrl_c_while_the_modules_load_is_one_line():
-    """The console command imports lfsim inside a guard (``lfsim._entry``): an interrupt during
-    the imports is "interrupted", exit 130, like one later on."""
+_WHILE_IMPORTING = ("import builtins\n"
+                    "real = builtins.__import__\n"
+                    "def imp(name, *a, **k):\n"
+                    "    if name == 'lfsim.cli':\n"
+                    "        raise KeyboardInterrupt\n"
+                    "    return real(name, *a, **k)\n"
+                    "builtins.__import__ = imp\n")
+_WHILE_RUNNING = ("import lfsim.cli\n"   # anywhere the command's own handlers do not reach
+                  "def boom(argv=None):\n"
+                  "    raise KeyboardInterrupt\n"
+                  "lfsim.cli.main = boom\n")
+
+
+@pytest.mark.parametrize("setup", [_WHILE_IMPORTING, _WHILE_RUNNING], ids=["importing", "running"])
+def test_ctrl_c_while_the_modules_load_is_one_line(setup):
+    """The console command runs lfsim inside a guard (``lfsim._entry``): an interrupt during
+    the imports, or anywhere the command's own handlers do not reach, is "interrupted", exit
+    130, like one later on."""
     import subprocess
     import sys
 
-    code = ("import builtins, sys\n"
-            "real = builtins.__import__\n"
-            "def imp(name, *a, **k):\n"
-            "    if name == 'lfsim.cli':\n"
-            "        raise KeyboardInterrupt\n"
-            "    return real(name, *a, **k)\n"
-            "builtins.__import__ = imp\n"
-            "import lfsim._entry\n"
-            "sys.exit(lfsim._entry.main())\n")
+    code = "import sys\n" + setup + "import lfsim._entry\nsys.exit(lfsim._entry.main())\n"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 130 and r.stderr.strip() == "lfsim: interrupted", (r.returncode, r.stderr)
 

@@ -23,18 +23,6 @@ def test_ctrl_c_while_the_environment_is_checked_is_one_line(monkeypatch, capsys
     assert capsys.readouterr().err == "lfsim: interrupted\n"
 
 
-def test_the_console_guard_covers_the_whole_command():
-    """An interrupt anywhere the command's own handlers do not reach ends the same way."""
-    code = ("import sys, lfsim.cli\n"
-            "def boom(argv=None):\n"
-            "    raise KeyboardInterrupt\n"
-            "lfsim.cli.main = boom\n"
-            "import lfsim._entry\n"
-            "sys.exit(lfsim._entry.main())\n")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 130 and r.stderr.strip() == "lfsim: interrupted", (r.returncode, r.stderr)
-
-
 def test_lfsims_own_openmp_setting_asks_no_runtime(monkeypatch):
     """The OpenMP check starts a subprocess only for settings the user made: lfsim's own
     ``OMP_WAIT_POLICY`` is known good (every command paid for a subprocess before)."""
